@@ -1,0 +1,123 @@
+"""Phase and frequency kernels shared by the P-DMP (eqs 10-11) and the P-TP (eqs 16-18).
+
+One implementation serves both primitives:
+
+* von Mises phase kernels ``psi_i(phi) = exp(h (cos(phi - c_i) - 1))`` (eqs 11 and 17), centres
+  ``c_i`` equally spaced on ``[0, 2*pi)``;
+* Gaussian frequency kernels ``Psi_j(Omega) = exp(-h^Omega (Omega - c_j)^2)`` (eq 18), centres
+  equally spaced on a closed interval ``freq_range``;
+* normalised bases ``psi_i / sum(psi)`` (eq 10) and ``psi_i Psi_j / sum(psi Psi)`` (eq 16).
+
+Normalised bases are computed from log-activations with the maximum subtracted (a softmax), so that
+they never underflow to ``0/0``: with frequency centres on ``[0, pi]`` every ``Psi_j`` at
+``Omega = 2 pi`` is below ``1e-30`` and the naive ratio is NaN above about 13.4 rad/s (DESIGN 3.3).
+Far outside the covered range the basis tends to the nearest edge kernel, which is the natural
+extrapolation of a normalised RBF model.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from ._checks import check_count, check_positive
+
+TWO_PI = 2.0 * math.pi
+
+
+def default_phase_width(n_kernels: int) -> float:
+    """Default phase-kernel width ``h = 2.5 N`` (DESIGN 3.2; the paper gives none)."""
+    return 2.5 * n_kernels
+
+
+def default_freq_width(freq_range: tuple[float, float], n_kernels: int) -> float:
+    """Width ``h^Omega`` at which neighbouring frequency kernels cross at 0.5 (DESIGN 3.3).
+
+    With spacing ``d``, ``exp(-h (d/2)^2) = 0.5`` gives ``h = 4 ln 2 / d^2``. A single kernel
+    (``K = 1``) makes the frequency dependence constant; its width is then set from the range.
+    """
+    lo, hi = freq_range
+    d = (hi - lo) / (n_kernels - 1) if n_kernels > 1 else max(hi - lo, 1.0)
+    return 4.0 * math.log(2.0) / d**2
+
+
+def phase_centres(n_kernels: int, dtype: torch.dtype | None = None) -> torch.Tensor:
+    """Centres ``c_i = 2 pi i / N``, ``i = 0..N-1``, equally spaced on ``[0, 2 pi)``."""
+    check_count("n_kernels", n_kernels)
+    return torch.arange(n_kernels, dtype=dtype or torch.get_default_dtype()) * (TWO_PI / n_kernels)
+
+
+def freq_centres(freq_range: tuple[float, float], n_kernels: int, dtype: torch.dtype | None = None) -> torch.Tensor:
+    """Centres ``c_j`` equally spaced on the closed interval ``freq_range`` (both ends included)."""
+    check_count("n_freq", n_kernels)
+    lo, hi = validate_freq_range(freq_range)
+    if n_kernels == 1:
+        return torch.tensor([0.5 * (lo + hi)], dtype=dtype or torch.get_default_dtype())
+    return torch.linspace(lo, hi, n_kernels, dtype=dtype or torch.get_default_dtype())
+
+
+def validate_freq_range(freq_range: tuple[float, float]) -> tuple[float, float]:
+    """Check ``freq_range = (lo, hi)`` is a finite increasing pair."""
+    try:
+        lo, hi = (float(v) for v in freq_range)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"freq_range: expected a pair (lo, hi) of numbers, got {freq_range!r}") from exc
+    if not (math.isfinite(lo) and math.isfinite(hi)) or hi <= lo:
+        raise ValueError(f"freq_range: expected finite lo < hi, got {freq_range!r}")
+    return lo, hi
+
+
+def log_phase_kernels(phase: torch.Tensor, centres: torch.Tensor, width: float | torch.Tensor) -> torch.Tensor:
+    """``log psi_i(phi) = h (cos(phi - c_i) - 1)``, shape ``[..., N]`` (eqs 11, 17)."""
+    return width * (torch.cos(phase.unsqueeze(-1) - centres) - 1.0)
+
+
+def log_freq_kernels(omega: torch.Tensor, centres: torch.Tensor, width: float | torch.Tensor) -> torch.Tensor:
+    """``log Psi_j(Omega) = -h^Omega (Omega - c_j)^2``, shape ``[..., K]`` (eq 18)."""
+    return -width * (omega.unsqueeze(-1) - centres) ** 2
+
+
+def phase_kernels(phase: torch.Tensor, centres: torch.Tensor, width: float | torch.Tensor) -> torch.Tensor:
+    """Raw activations ``psi_i(phi)`` in ``(0, 1]``, shape ``[..., N]`` (eq 11)."""
+    return torch.exp(log_phase_kernels(phase, centres, width))
+
+
+def phase_basis(phase: torch.Tensor, centres: torch.Tensor, width: float | torch.Tensor) -> torch.Tensor:
+    """Normalised basis ``psi_i / sum_k psi_k``, shape ``[..., N]``, rows sum to 1 (eq 10)."""
+    return torch.softmax(log_phase_kernels(phase, centres, width), dim=-1)
+
+
+def phase_freq_basis(
+    phase: torch.Tensor,
+    omega: torch.Tensor,
+    phase_c: torch.Tensor,
+    phase_w: float | torch.Tensor,
+    freq_c: torch.Tensor,
+    freq_w: float | torch.Tensor,
+) -> torch.Tensor:
+    """Normalised product basis ``psi_i Psi_j / sum psi Psi``, shape ``[..., M, K]`` (eq 16).
+
+    Computed as one softmax over the ``M*K`` log-activations, so it is finite for every finite
+    ``(phase, omega)``.
+    """
+    logits = log_phase_kernels(phase, phase_c, phase_w).unsqueeze(-1) + log_freq_kernels(
+        omega, freq_c, freq_w
+    ).unsqueeze(-2)
+    shape = logits.shape
+    return torch.softmax(logits.flatten(-2), dim=-1).reshape(shape)
+
+
+def check_width(name: str, width: float) -> float:
+    """Kernel widths must be finite and positive."""
+    check_positive(name, width)
+    return float(width)
+
+
+def wrap_phase(phase: torch.Tensor) -> torch.Tensor:
+    """Wrap to ``[0, 2 pi)`` (DESIGN 1).
+
+    ``remainder`` of a tiny negative number rounds to exactly ``2 pi``; that value is mapped to 0.
+    """
+    r = torch.remainder(phase, TWO_PI)
+    return torch.where(r >= TWO_PI, r - TWO_PI, r)

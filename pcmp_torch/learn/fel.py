@@ -1,0 +1,94 @@
+"""Feedback-error learning of P-TP weights (eq 21; Kawato 1990, Nakanishi & Schaal 2004).
+
+The feedback torque ``tau_b`` of the compliant controller (eq 20) is the learning signal: whatever
+the feedback has to supply, the feed-forward P-TP should supply instead.
+
+``rule="weighted"`` (default, DESIGN 3.4)
+    ``v_ij <- v_ij + dt * iota * tau_b * psi_i Psi_j / sum(psi Psi)``: each kernel learns in
+    proportion to its normalised activation, so ``tau_f`` learns the *shape* of the torque profile.
+``rule="literal"``
+    Eq 21 as printed, ``v_ij <- v_ij + dt * iota * tau_b`` for every kernel: all ``v_ij`` of a joint
+    move together and ``tau_f`` can only learn a constant (kept for comparison).
+
+Eq 21 is a rate per second, integrated here with explicit Euler over ``dt``.
+
+Learning gate: with ``gate`` set (Nm, per joint or scalar), samples where any ``|tau_b|`` exceeds it
+are not learned from (an external push is not task dynamics). ``None`` (default) learns always.
+When ``tau_b`` has batch dimensions the updates of all samples are averaged (one shared primitive).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+
+from .._checks import as_tensor, check_dt, check_last_dim, check_positive
+from ..torque import PTP
+from ._base import OnlineLearner
+
+
+class FEL(OnlineLearner):
+    """On-line feedback-error learning of a :class:`~pcmp_torch.PTP` (eq 21).
+
+    Parameters
+    ----------
+    ptp : PTP
+        The torque primitive trained in place.
+    rate : float
+        iota, the learning rate (1/s), > 0. Paper: 10.
+    rule : {"weighted", "literal"}
+        See the module docstring.
+    gate : float, optional
+        Learning gate on ``|tau_b|`` (Nm); ``None`` disables it.
+    """
+
+    _state_names = ("updates", "gated")
+
+    def __init__(self, ptp: PTP, rate: float = 10.0, rule: str = "weighted", gate: float | None = None) -> None:
+        if not isinstance(ptp, PTP):
+            raise TypeError(f"ptp: expected a PTP, got {type(ptp).__name__}")
+        check_positive("rate", rate)
+        if rule not in ("weighted", "literal"):
+            raise ValueError(f"rule: expected 'weighted' or 'literal', got {rule!r}")
+        if gate is not None:
+            check_positive("gate", gate)
+        self.ptp = ptp
+        self.rate = float(rate)
+        self.rule = rule
+        self.gate = None if gate is None else float(gate)
+        w = ptp.weight.detach()
+        self.updates = torch.zeros((), dtype=torch.int64, device=w.device)
+        self.gated = torch.zeros((), dtype=torch.int64, device=w.device)
+
+    def _config(self) -> dict[str, Any]:
+        return {"rate": self.rate, "rule": self.rule, "gate": self.gate, "shape": tuple(self.ptp.weight.shape)}
+
+    @torch.no_grad()
+    def step(
+        self, phase: torch.Tensor | float, omega: torch.Tensor | float, tau_b: torch.Tensor, dt: float
+    ) -> bool:
+        """Apply one update of eq 21 with feedback torque ``tau_b [..., n_dof]`` at ``(phase, omega) [...]``.
+
+        Returns ``False`` when the learning gate rejected the sample, ``True`` otherwise.
+        """
+        check_dt(dt)
+        w = self.ptp.weight
+        tau_b = as_tensor("tau_b", tau_b, w)
+        check_last_dim("tau_b", tau_b, self.ptp.n_dof)
+        basis = self.ptp.basis(phase, omega)
+        if basis.shape[:-2] != tau_b.shape[:-1]:
+            raise ValueError(
+                f"tau_b: batch shape {tuple(tau_b.shape[:-1])} differs from phase/omega's {tuple(basis.shape[:-2])}"
+            )
+        if self.gate is not None and bool((tau_b.abs() > self.gate).any()):
+            self.gated += 1
+            return False
+        n = max(tau_b[..., 0].numel(), 1)
+        scale = dt * self.rate / n
+        if self.rule == "weighted":
+            w.add_(torch.einsum("...d,...mk->dmk", tau_b, basis), alpha=scale)
+        else:
+            w.add_(tau_b.reshape(-1, self.ptp.n_dof).sum(0)[:, None, None], alpha=scale)
+        self.updates += 1
+        return True

@@ -1,0 +1,115 @@
+"""The periodic compliant movement primitive, P-CMP (eq 1).
+
+``h(Omega, phi) = [p_d; pd_d; pdd_d; tau_f]``: an oscillator (P-AFO or AFO) extracts phase and
+frequency from an input signal (or a commanded frequency drives the phase), the P-DMP turns them
+into the desired trajectory and the P-TP into the feed-forward torque.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import torch
+from torch import nn
+
+from ._checks import as_tensor, check_dt
+from .dmp import PDMP, DMPState
+from .kernels import wrap_phase
+from .oscillator import AdaptiveOscillator, OscillatorState
+from .torque import PTP
+
+
+class PCMPState(NamedTuple):
+    """State of a :class:`PCMP`: the oscillator's and the P-DMP's."""
+
+    osc: OscillatorState
+    dmp: DMPState
+
+
+class PCMPOutput(NamedTuple):
+    """``h`` of eq 1 plus the phase and frequency that produced it; ``[..., n_dof]`` / ``[...]``."""
+
+    p: torch.Tensor
+    pd: torch.Tensor
+    pdd: torch.Tensor
+    tau_f: torch.Tensor
+    phase: torch.Tensor
+    omega: torch.Tensor
+
+
+class PCMP(nn.Module):
+    """Composition of eq 1: oscillator -> (P-DMP, P-TP).
+
+    Parameters
+    ----------
+    oscillator : AdaptiveOscillator
+        A :class:`~pcmp_torch.PAFO` (recommended) or :class:`~pcmp_torch.AFO`.
+    dmp : PDMP
+        The kinematic primitive.
+    ptp : PTP
+        The torque primitive; must have ``ptp.n_dof == dmp.n_dof``.
+
+    A learned skill is ``PCMP.state_dict()`` (all weights and kernel centres).
+    """
+
+    def __init__(self, oscillator: AdaptiveOscillator, dmp: PDMP, ptp: PTP) -> None:
+        super().__init__()
+        if not isinstance(oscillator, AdaptiveOscillator):
+            raise TypeError(f"oscillator: expected a PAFO or AFO, got {type(oscillator).__name__}")
+        if not isinstance(dmp, PDMP):
+            raise TypeError(f"dmp: expected a PDMP, got {type(dmp).__name__}")
+        if not isinstance(ptp, PTP):
+            raise TypeError(f"ptp: expected a PTP, got {type(ptp).__name__}")
+        if ptp.n_dof != dmp.n_dof:
+            raise ValueError(f"ptp: n_dof {ptp.n_dof} differs from dmp.n_dof {dmp.n_dof}")
+        self.oscillator = oscillator
+        self.dmp = dmp
+        self.ptp = ptp
+
+    @property
+    def n_dof(self) -> int:
+        return self.dmp.n_dof
+
+    def initial_state(
+        self,
+        batch_shape: tuple[int, ...] | torch.Size = (),
+        phase: float | torch.Tensor = 0.0,
+        omega: float | torch.Tensor = 2 * torch.pi,
+        coef: float | torch.Tensor = 0.0,
+        y0: torch.Tensor | None = None,
+    ) -> PCMPState:
+        """Oscillator state (see :meth:`AdaptiveOscillator.initial_state`) and P-DMP state at ``y0``
+        (default: the goal), broadcast to ``[*batch_shape, n_dof]``."""
+        osc = self.oscillator.initial_state(batch_shape, phase, omega, coef)
+        d = self.dmp.initial_state(y0)
+        shape = (*batch_shape, self.n_dof)
+        return PCMPState(osc, DMPState(d.y.expand(shape).clone(), d.z.expand(shape).clone()))
+
+    def step(
+        self,
+        state: PCMPState,
+        q: torch.Tensor | float | None,
+        dt: float,
+        *,
+        omega: torch.Tensor | float | None = None,
+    ) -> tuple[PCMPState, PCMPOutput]:
+        """Advance by ``dt`` and return the new state and ``h`` (eq 1).
+
+        Exactly one of ``q`` and ``omega`` drives the phase:
+
+        * ``q`` (shape = batch shape): the input signal fed to the oscillator (eqs 2-7);
+        * ``omega`` (rad/s, broadcastable to the batch shape): a commanded frequency; the phase then
+          integrates ``phi_dot = Omega`` and the Fourier coefficients are left unchanged.
+        """
+        check_dt(dt)
+        if (q is None) == (omega is None):
+            raise ValueError("q/omega: give exactly one of the input signal q or a commanded omega")
+        osc = state.osc
+        if q is not None:
+            osc = self.oscillator.step(osc, q, dt)
+        else:
+            om = as_tensor("omega", omega, osc.phase).expand_as(osc.omega)
+            osc = OscillatorState(wrap_phase(osc.phase + dt * om), om.clone(), osc.a, osc.b)
+        dmp_state, pd, pdd = self.dmp._step(state.dmp, osc.phase, osc.omega, dt, None, 1.0)
+        tau_f = self.ptp(osc.phase, osc.omega)
+        return PCMPState(osc, dmp_state), PCMPOutput(dmp_state.y, pd, pdd, tau_f, osc.phase, osc.omega)
