@@ -1,0 +1,5 @@
+"""MuJoCo plants (the robot simulations the primitives are learned on)."""
+
+from .plant import COMPENSATIONS, BatchedMujocoPlant, MujocoPlant
+
+__all__ = ["COMPENSATIONS", "BatchedMujocoPlant", "MujocoPlant"]

@@ -1,0 +1,294 @@
+"""MuJoCo plant for learning loops: torque in, joint state out, as torch float64 tensors.
+
+``compensation`` adds the robot's *own* model to the commanded torque, as the robot controllers of the
+paper do: the KUKA joint-impedance law adds its dynamic model, the Franka FCI adds gravity. The own
+model is the robot's MJCF (``panda`` for ``panda_elbow``: the Franka knows nothing of the human arm)
+with joint damping removed, since a vendor's rigid-body model does not contain the friction; what the
+compensation misses (friction, the human arm, inertial torques unless a reference acceleration is
+given) is what a P-TP has to learn.
+
+* ``"none"``: no compensation.
+* ``"gravity"``: ``g(q)`` of the own model (``mj_inverse`` at zero velocity and acceleration).
+* ``"full"``: ``c(q, qd) + g(q)``, plus ``M(q) qdd_ref`` when :meth:`MujocoPlant.step` is given a
+  reference acceleration (the KUKA ``f_dynamics(q, qd, qdd)``).
+
+The total torque is clipped to the actuators' ``ctrlrange`` (the published torque limits); every
+clipping is recorded in ``saturation_count`` / ``last_saturated`` and optionally warned about.
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import torch
+
+from .._checks import as_tensor, check_last_dim, check_positive
+from ..robots import ROBOTS, load_model
+
+COMPENSATIONS = ("none", "gravity", "full")
+_OWN_MODEL = {"lwr4": "lwr4", "panda": "panda", "panda_elbow": "panda"}
+
+
+class MujocoPlant:
+    """A MuJoCo simulation of one robot, stepped with joint torques.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        "lwr4", "panda", "panda_elbow" or an MJCF file (whose actuated joints are the robot).
+    compensation : {"none", "gravity", "full"}
+        The robot's own-model compensation added to every command (module docstring).
+    timestep : float
+        Simulation step in seconds (default 1 ms, the 1 kHz of FRI and FCI).
+    warn_saturation : bool
+        Also emit a ``RuntimeWarning`` whenever the torque is clipped.
+    """
+
+    def __init__(
+        self,
+        name_or_path: str | Path,
+        compensation: str = "none",
+        timestep: float = 1e-3,
+        warn_saturation: bool = False,
+    ) -> None:
+        if compensation not in COMPENSATIONS:
+            raise ValueError(f"compensation: expected one of {COMPENSATIONS}, got {compensation!r}")
+        check_positive("timestep", timestep)
+        self.name = name_or_path if isinstance(name_or_path, str) and name_or_path in ROBOTS else None
+        self.model = load_model(name_or_path)
+        self.model.opt.timestep = float(timestep)
+        self.data = mujoco.MjData(self.model)
+        self.compensation = compensation
+        self.warn_saturation = warn_saturation
+        m = self.model
+        if m.nu == 0:
+            raise ValueError("name_or_path: the model has no actuators")
+        self.joint_ids = np.array([m.actuator_trnid[i, 0] for i in range(m.nu)])
+        self.qpos_adr = m.jnt_qposadr[self.joint_ids]
+        self.dof_adr = m.jnt_dofadr[self.joint_ids]
+        self.n = m.nu
+        self.tau_min, self.tau_max = m.actuator_ctrlrange[:, 0].copy(), m.actuator_ctrlrange[:, 1].copy()
+        self.passive_dofs = np.setdiff1d(np.arange(m.nv), self.dof_adr)
+        self.passive_qpos = np.array([m.jnt_qposadr[m.dof_jntid[i]] for i in self.passive_dofs], dtype=int)
+        own = load_model(_OWN_MODEL[self.name]) if self.name is not None else load_model(name_or_path)
+        own.dof_damping[:] = 0.0
+        own.dof_frictionloss[:] = 0.0
+        self._own = own
+        self._own_data = mujoco.MjData(own)
+        own_dofs = own.jnt_dofadr[[own.actuator_trnid[i, 0] for i in range(own.nu)]]
+        if own.nu != self.n or own.nv != self.n:
+            raise ValueError("name_or_path: the robot's own model must have one actuated hinge per DOF")
+        self._own_qpos = own.jnt_qposadr[[own.actuator_trnid[i, 0] for i in range(own.nu)]]
+        self._own_dofs = own_dofs
+        self.saturation_count = np.zeros(self.n, dtype=np.int64)
+        self.last_saturated = np.zeros(self.n, dtype=bool)
+        self.steps = 0
+
+    # ------------------------------------------------------------------ state
+    @property
+    def dt(self) -> float:
+        return float(self.model.opt.timestep)
+
+    @property
+    def q(self) -> torch.Tensor:
+        """Robot joint positions ``[n]``."""
+        return torch.from_numpy(self.data.qpos[self.qpos_adr].copy())
+
+    @property
+    def qd(self) -> torch.Tensor:
+        """Robot joint velocities ``[n]``."""
+        return torch.from_numpy(self.data.qvel[self.dof_adr].copy())
+
+    @property
+    def qdd(self) -> torch.Tensor:
+        """Measured joint accelerations ``[n]`` of the last step."""
+        return torch.from_numpy(self.data.qacc[self.dof_adr].copy())
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def passive_state(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Positions and velocities of the unactuated joints (e.g. the human elbow), ``[n_passive]``."""
+        return (
+            torch.from_numpy(self.data.qpos[self.passive_qpos].copy()),
+            torch.from_numpy(self.data.qvel[self.passive_dofs].copy()),
+        )
+
+    def _vec(self, name: str, value, default: np.ndarray | None = None) -> np.ndarray:
+        if value is None:
+            if default is None:
+                raise ValueError(f"{name}: required")
+            return default
+        t = as_tensor(name, value, torch.zeros((), dtype=torch.float64))
+        check_last_dim(name, t, self.n)
+        if t.dim() != 1:
+            raise ValueError(f"{name}: expected shape [{self.n}], got {tuple(t.shape)}")
+        return t.detach().cpu().numpy()
+
+    def reset(self, q=None, qd=None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Set the robot state (default: home pose of a named robot, else zeros; zero velocity).
+
+        Passive joints closed by an equality constraint (``panda_elbow``) are solved for so that the
+        constraint holds (Gauss-Newton on the constraint residual), with matching velocities.
+        """
+        mujoco.mj_resetData(self.model, self.data)
+        home = np.array(ROBOTS[self.name].home) if self.name else np.zeros(self.n)
+        self.data.qpos[self.qpos_adr] = self._vec("q", q, home)
+        self.data.qvel[self.dof_adr] = self._vec("qd", qd, np.zeros(self.n))
+        if len(self.passive_dofs) and self.model.neq:
+            self._settle_passive()
+        mujoco.mj_forward(self.model, self.data)
+        self.saturation_count[:] = 0
+        self.last_saturated[:] = False
+        self.steps = 0
+        return self.q, self.qd
+
+    def _connect_sites(self) -> list[tuple[int, int]]:
+        m = self.model
+        pairs = []
+        for i in range(m.neq):
+            if m.eq_type[i] != mujoco.mjtEq.mjEQ_CONNECT or m.eq_objtype[i] != mujoco.mjtObj.mjOBJ_SITE:
+                raise ValueError("name_or_path: only site-to-site connect constraints can be settled on reset")
+            pairs.append((int(m.eq_obj1id[i]), int(m.eq_obj2id[i])))
+        return pairs
+
+    def _constraint_residual(self) -> tuple[np.ndarray, np.ndarray]:
+        """Stacked site-position residuals ``p2 - p1`` and their Jacobians ``[3k, nv]``."""
+        m, d = self.model, self.data
+        res, jac = [], []
+        for s1, s2 in self._connect_sites():
+            j1, j2 = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+            mujoco.mj_jacSite(m, d, j1, None, s1)
+            mujoco.mj_jacSite(m, d, j2, None, s2)
+            res.append(d.site_xpos[s2] - d.site_xpos[s1])
+            jac.append(j2 - j1)
+        return np.concatenate(res), np.concatenate(jac)
+
+    def _settle_passive(self) -> None:
+        m, d = self.model, self.data
+        for _ in range(50):
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            r, J = self._constraint_residual()
+            if np.abs(r).max() < 1e-12:
+                break
+            d.qpos[self.passive_qpos] -= np.linalg.lstsq(J[:, self.passive_dofs], r, rcond=None)[0]
+        rhs = -J[:, self.dof_adr] @ d.qvel[self.dof_adr]
+        d.qvel[self.passive_dofs] = np.linalg.lstsq(J[:, self.passive_dofs], rhs, rcond=None)[0]
+
+    def constraint_violation(self) -> float:
+        """Largest distance (m) between the sites of a connect constraint (0 without constraints)."""
+        if not self.model.neq:
+            return 0.0
+        return float(np.abs(self._constraint_residual()[0]).max())
+
+    # ------------------------------------------------------------------ dynamics
+    def compensation_torque(self, q=None, qd=None, qdd_ref=None) -> np.ndarray:
+        """The own-model torque that ``compensation`` adds at ``(q, qd)`` (default: current state)."""
+        if self.compensation == "none":
+            return np.zeros(self.n)
+        m, d = self._own, self._own_data
+        d.qpos[self._own_qpos] = self.data.qpos[self.qpos_adr] if q is None else q
+        full = self.compensation == "full"
+        d.qvel[self._own_dofs] = (self.data.qvel[self.dof_adr] if qd is None else qd) if full else 0.0
+        d.qacc[self._own_dofs] = qdd_ref if (full and qdd_ref is not None) else 0.0
+        mujoco.mj_inverse(m, d)
+        return d.qfrc_inverse[self._own_dofs].copy()
+
+    def step(self, tau, qdd_ref=None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Apply joint torque ``tau [n]`` (plus compensation) for one time step; return ``(q, qd)``.
+
+        ``qdd_ref`` ``[n]``: reference acceleration for ``compensation="full"``.
+        """
+        tau_np = self._vec("tau", tau)
+        ref = None if qdd_ref is None else self._vec("qdd_ref", qdd_ref)
+        total = tau_np + self.compensation_torque(qdd_ref=ref)
+        clipped = np.clip(total, self.tau_min, self.tau_max)
+        sat = clipped != total
+        self.last_saturated = sat
+        if sat.any():
+            self.saturation_count += sat
+            if self.warn_saturation:
+                warnings.warn(f"torque saturated on joints {np.flatnonzero(sat).tolist()} at t={self.time:.3f}s",
+                              RuntimeWarning, stacklevel=2)
+        self.data.ctrl[:] = clipped
+        mujoco.mj_step(self.model, self.data)
+        self.steps += 1
+        return self.q, self.qd
+
+    @property
+    def applied_torque(self) -> torch.Tensor:
+        """The (clipped) actuator torque of the last step ``[n]``."""
+        return torch.from_numpy(self.data.ctrl.copy())
+
+    def inverse_dynamics(self, q, qd, qdd) -> torch.Tensor:
+        """Joint torques that produce ``qdd`` at ``(q, qd)`` in the *plant* model (``mj_inverse``).
+
+        Inputs ``[..., n]`` (any batch shape); passive joints are held at their current state.
+        Returns ``[..., n]`` float64.
+        """
+        arrs = [self._batch(nm, v) for nm, v in (("q", q), ("qd", qd), ("qdd", qdd))]
+        shape = np.broadcast_shapes(*(a.shape for a in arrs))
+        arrs = [np.broadcast_to(a, shape).reshape(-1, self.n) for a in arrs]
+        d = mujoco.MjData(self.model)
+        d.qpos[:], d.qvel[:] = self.data.qpos, self.data.qvel
+        out = np.empty_like(arrs[0])
+        for i, (qi, qdi, qddi) in enumerate(zip(*arrs, strict=True)):
+            d.qpos[self.qpos_adr], d.qvel[self.dof_adr] = qi, qdi
+            d.qacc[:] = 0.0
+            d.qacc[self.dof_adr] = qddi
+            mujoco.mj_inverse(self.model, d)
+            out[i] = d.qfrc_inverse[self.dof_adr]
+        return torch.from_numpy(out.reshape(shape))
+
+    def _batch(self, name: str, value) -> np.ndarray:
+        t = as_tensor(name, value, torch.zeros((), dtype=torch.float64))
+        check_last_dim(name, t, self.n)
+        return t.detach().cpu().numpy()
+
+
+class BatchedMujocoPlant:
+    """``batch`` independent copies of a :class:`MujocoPlant` stepped together (parallel episodes).
+
+    ``step(tau [B, n])`` returns ``(q, qd)`` of shape ``[B, n]``.
+    """
+
+    def __init__(self, name_or_path: str | Path, batch: int, **kwargs) -> None:
+        if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
+            raise ValueError(f"batch: expected an int >= 1, got {batch!r}")
+        self.plants = [MujocoPlant(name_or_path, **kwargs) for _ in range(batch)]
+        self.n = self.plants[0].n
+
+    def reset(self, q=None, qd=None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Reset all copies; ``q``/``qd`` are ``[B, n]`` or ``[n]`` (shared) or None."""
+        for i, p in enumerate(self.plants):
+            p.reset(None if q is None else self._row("q", q, i), None if qd is None else self._row("qd", qd, i))
+        return self.q, self.qd
+
+    def _row(self, name: str, v, i: int) -> torch.Tensor:
+        t = as_tensor(name, v, torch.zeros((), dtype=torch.float64))
+        if t.dim() == 1:
+            return t
+        if t.shape != (len(self.plants), self.n):
+            raise ValueError(f"{name}: expected shape [{len(self.plants)}, {self.n}] or [{self.n}], got {tuple(t.shape)}")
+        return t[i]
+
+    def step(self, tau, qdd_ref=None) -> tuple[torch.Tensor, torch.Tensor]:
+        t = as_tensor("tau", tau, torch.zeros((), dtype=torch.float64))
+        if t.shape != (len(self.plants), self.n):
+            raise ValueError(f"tau: expected shape [{len(self.plants)}, {self.n}], got {tuple(t.shape)}")
+        for i, p in enumerate(self.plants):
+            p.step(t[i], None if qdd_ref is None else self._row("qdd_ref", qdd_ref, i))
+        return self.q, self.qd
+
+    @property
+    def q(self) -> torch.Tensor:
+        return torch.stack([p.q for p in self.plants])
+
+    @property
+    def qd(self) -> torch.Tensor:
+        return torch.stack([p.qd for p in self.plants])
