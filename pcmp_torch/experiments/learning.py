@@ -45,6 +45,7 @@ def make_skill(task: Task, omega: float, oscillator: AdaptiveOscillator | None =
     return PCMP(osc, task.fit_dmp(omega), ptp).double()
 
 
+@torch.no_grad()
 def run(
     task: Task,
     skill: PCMP,

@@ -14,6 +14,9 @@ given) is what a P-TP has to learn.
 
 The total torque is clipped to the actuators' ``ctrlrange`` (the published torque limits); every
 clipping is recorded in ``saturation_count`` / ``last_saturated`` and optionally warned about.
+
+``inverse_dynamics`` uses ``mj_inverse`` with ``mjENBL_INVDISCRETE``, so the torque it returns produces
+the requested acceleration in the *discrete* step (MuJoCo's Euler treats joint damping implicitly).
 """
 
 from __future__ import annotations
@@ -60,6 +63,8 @@ class MujocoPlant:
         self.name = name_or_path if isinstance(name_or_path, str) and name_or_path in ROBOTS else None
         self.model = load_model(name_or_path)
         self.model.opt.timestep = float(timestep)
+        # mj_inverse consistent with the discrete-time (implicit-damping Euler) step
+        self.model.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_INVDISCRETE
         self.data = mujoco.MjData(self.model)
         self.compensation = compensation
         self.warn_saturation = warn_saturation
@@ -76,6 +81,7 @@ class MujocoPlant:
         own = load_model(_OWN_MODEL[self.name]) if self.name is not None else load_model(name_or_path)
         own.dof_damping[:] = 0.0
         own.dof_frictionloss[:] = 0.0
+        own.opt.timestep = float(timestep)
         self._own = own
         self._own_data = mujoco.MjData(own)
         own_dofs = own.jnt_dofadr[[own.actuator_trnid[i, 0] for i in range(own.nu)]]
@@ -86,6 +92,7 @@ class MujocoPlant:
         self.saturation_count = np.zeros(self.n, dtype=np.int64)
         self.last_saturated = np.zeros(self.n, dtype=bool)
         self.steps = 0
+        self._qdd = np.zeros(self.n)
 
     # ------------------------------------------------------------------ state
     @property
@@ -104,8 +111,9 @@ class MujocoPlant:
 
     @property
     def qdd(self) -> torch.Tensor:
-        """Measured joint accelerations ``[n]`` of the last step."""
-        return torch.from_numpy(self.data.qacc[self.dof_adr].copy())
+        """Measured joint accelerations ``[n]`` of the last step: ``(qd_new - qd_old) / dt`` (the
+        acceleration the discrete step realised, implicit damping included)."""
+        return torch.from_numpy(self._qdd.copy())
 
     @property
     def time(self) -> float:
@@ -145,6 +153,7 @@ class MujocoPlant:
         self.saturation_count[:] = 0
         self.last_saturated[:] = False
         self.steps = 0
+        self._qdd = np.zeros(self.n)
         return self.q, self.qd
 
     def _connect_sites(self) -> list[tuple[int, int]]:
@@ -216,7 +225,9 @@ class MujocoPlant:
                 warnings.warn(f"torque saturated on joints {np.flatnonzero(sat).tolist()} at t={self.time:.3f}s",
                               RuntimeWarning, stacklevel=2)
         self.data.ctrl[:] = clipped
+        qd_old = self.data.qvel[self.dof_adr].copy()
         mujoco.mj_step(self.model, self.data)
+        self._qdd = (self.data.qvel[self.dof_adr] - qd_old) / self.dt
         self.steps += 1
         return self.q, self.qd
 

@@ -1,0 +1,40 @@
+import json
+import re
+from pathlib import Path
+
+import pytest
+import torch
+
+import pcmp_torch as pc
+from pcmp_torch.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_learn_command_writes_skill_metrics_plots(tmp_path, capsys):
+    assert main(["learn", "--robot", "lwr4", "--freq", "1.0", "--periods", "4", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "SSE" in out
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    sse = [r["sse"] for r in metrics["per_period"]]
+    assert len(sse) == 4 and sse[-1] < sse[1]  # learning (from period 2) lowers the error
+    for name in ("trajectories.png", "torques.png", "sse.png"):
+        assert (tmp_path / name).stat().st_size > 1000
+    skill = torch.load(tmp_path / "skill.pt")
+    assert skill["ptp.weight"].shape == (7, 25, 6) and bool(skill["ptp.weight"].abs().sum() > 0)
+
+
+def test_bad_cli_arguments():
+    with pytest.raises(SystemExit):
+        main(["learn", "--periods", "1"])
+    with pytest.raises(SystemExit):
+        main(["learn", "--freq", "-1"])
+
+
+def test_readme_quick_start_runs(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code = re.search(r"## Quick start\s+```python\n(.*?)```", (ROOT / "README.md").read_text(), re.S).group(1)
+    namespace: dict = {}
+    exec(compile(code, "README.md", "exec"), namespace)
+    assert (tmp_path / "skill.pt").exists()
+    assert isinstance(namespace["cmp"], pc.PCMP)
