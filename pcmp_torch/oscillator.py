@@ -23,8 +23,11 @@ Numerical choices the paper leaves open
   ``(phi, Omega, B) -> (-phi, -Omega, -B)``, so a run can lock onto ``-omega`` and a P-CMP driven by it
   would replay backwards. With ``omega_min`` set, ``Omega`` is clamped from below after each step.
   Default ``0.2 Hz = 0.4 pi rad/s`` (DESIGN 3.1: fixed every case tried). ``omega_min=None`` gives
-  the paper-faithful system. Measured here (tests/test_oscillator.py grid, P-AFO, 1 Hz input,
-  random coefficients in [-1, 1], Omega(0) in [pi, 3 pi]): see the test for the figures.
+  the paper-faithful system. Measured (P-AFO, kappa 20, eta 2, m 4, Euler dt 1-2 ms, 1 Hz cosine
+  input, random phase, Omega(0) in [pi, 3 pi], coefficients uniform in [-1, 1]): paper-faithful, 11 of
+  60 runs (and 34 of 200 on a second grid, 17%) locked onto -omega; with the default guard none of them
+  did, and all 200 runs locked onto +omega with phase-offset spread 1e-5 rad after 120 s (runs that
+  sat on the bound for a while take up to ~90 s to converge). See tests/test_oscillator.py.
 * Amplitude: only ``kappa * amplitude`` and ``A(0)/amplitude`` matter (exact scaling invariance), so
   ``input_scale`` divides ``q`` before it enters (4) and multiplies ``q_hat`` back; default 1
   (paper-faithful). Set it to the expected input amplitude for inputs far from unit size.

@@ -31,10 +31,14 @@ def test_bad_cli_arguments():
         main(["learn", "--freq", "-1"])
 
 
-def test_readme_quick_start_runs(tmp_path, monkeypatch):
+def test_readme_code_examples_run(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    code = re.search(r"## Quick start\s+```python\n(.*?)```", (ROOT / "README.md").read_text(), re.S).group(1)
-    namespace: dict = {}
-    exec(compile(code, "README.md", "exec"), namespace)
+    blocks = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), re.S)
+    assert len(blocks) >= 2
+    namespaces = []
+    for code in blocks:
+        namespace: dict = {}
+        exec(compile(code, "README.md", "exec"), namespace)
+        namespaces.append(namespace)
     assert (tmp_path / "skill.pt").exists()
-    assert isinstance(namespace["cmp"], pc.PCMP)
+    assert isinstance(namespaces[0]["cmp"], pc.PCMP)
