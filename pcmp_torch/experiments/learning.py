@@ -5,6 +5,9 @@ P-DMP gives ``p_d, pd_d, pdd_d``, the P-TP gives ``tau_f``, the controller ``tau
 receives ``tau_u = tau_b + tau_f`` (eq 19) plus its own-model compensation; FEL updates the P-TP
 (eq 21). At each frequency the first ``baseline_periods`` run without learning (the "no learning"
 figure); the P-TP is shared across frequencies (its frequency kernels are what make that possible).
+At each frequency the oscillator starts synchronised (``Omega(0)`` = the frequency, ``A_1 = 1``, other
+coefficients 0): without it, at low frequency (``kappa |q| >> Omega``) the P-AFO's phase stalls while
+``A_1`` adapts and the desired trajectory stops and jumps (seen at 0.25 Hz on the Panda).
 """
 
 from __future__ import annotations
@@ -71,7 +74,10 @@ def run(
         phase0 = (omega * t) % (2 * math.pi)
         y0 = _path_at(task, phase0)
         state = skill.initial_state((), phase=phase0, omega=omega, coef=0.0, y0=y0)
-        state = state._replace(dmp=state.dmp._replace(z=_path_slope_at(task, phase0)))
+        # start synchronised to the leader's cos(Omega t): A_1 = 1, so q_hat = q at t = 0
+        a = state.osc.a.clone()
+        a[1] = 1.0
+        state = state._replace(osc=state.osc._replace(a=a), dmp=state.dmp._replace(z=_path_slope_at(task, phase0)))
         q, qd = plant.reset(y0)
         n_per = round(2 * math.pi / omega / dt)
         for p in range(periods):
