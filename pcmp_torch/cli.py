@@ -48,6 +48,76 @@ def _learn(args: argparse.Namespace) -> int:
     return 0
 
 
+EXPERIMENTS = ("afo", "swing", "phase-shift", "elbow")
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    import torch
+
+    from .experiments import afo, elbow, swing
+
+    torch.set_num_threads(1)
+    names = EXPERIMENTS if args.experiment == "all" else (args.experiment,)
+    out = Path(args.out)
+    results = {}
+    skills = None
+    for name in names:
+        sub = out / name
+        sub.mkdir(parents=True, exist_ok=True)
+        tic = time.perf_counter()
+        print(f"== {name}{' (quick)' if args.quick else ''}", flush=True)
+        if name == "afo":
+            m = afo.run(sub, quick=args.quick)
+        elif name == "swing":
+            m, skills = swing.run(sub, quick=args.quick)
+            for f, skill in skills.items():
+                torch.save(skill.state_dict(), sub / f"skill_{f}hz.pt")
+        elif name == "phase-shift":
+            if skills is None:
+                _, skills = swing.run(out / "swing", quick=args.quick)
+            m = swing.run_phase_shift(sub, skills[1.0], 1.0, quick=args.quick)
+        else:
+            m = elbow.run(sub, quick=args.quick)
+        m["wall_s"] = time.perf_counter() - tic
+        m["quick"] = args.quick
+        (sub / "metrics.json").write_text(json.dumps(m, indent=2))
+        results[name] = m
+        print(json.dumps({k: v for k, v in m.items() if k != "figures"}, indent=1))
+    (out / "metrics.json").write_text(json.dumps(results, indent=2))
+    print(f"wrote {out / 'metrics.json'}")
+    return 0
+
+
+def _replay(args: argparse.Namespace) -> int:
+    import torch
+
+    from .experiments import learning
+    from .experiments.tasks import TASKS
+
+    torch.set_num_threads(1)
+    try:
+        state = torch.load(args.skill, map_location="cpu", weights_only=True)
+    except (OSError, RuntimeError, EOFError) as exc:
+        raise SystemExit(f"SKILL: cannot read {args.skill}: {exc}") from exc
+    task = TASKS[args.robot]()
+    skill = learning.make_skill(task, 2 * math.pi * args.freq)
+    try:
+        skill.load_state_dict(state)
+    except (RuntimeError, KeyError) as exc:
+        raise SystemExit(f"SKILL: {args.skill} is not a {args.robot} skill: {exc}") from exc
+    runner = learning.Runner(task, skill)
+    recs = runner.execute(args.freq, periods=args.periods, learn=False)
+    print(f"{'period':>6} {'SSE [rad^2]':>12} {'saturations':>11}")
+    for r in recs:
+        print(f"{r['period']:>6d} {r['sse']:>12.4g} {r['saturations']:>11d}")
+    empty = learning.make_skill(task, 2 * math.pi * args.freq)
+    base = learning.Runner(task, empty).execute(args.freq, periods=args.periods, learn=False)
+    ratio = base[-1]["sse"] / recs[-1]["sse"]
+    print(f"replayed skill: last-period SSE {recs[-1]['sse']:.4g} vs {base[-1]['sse']:.4g} without feed-forward "
+          f"({ratio:.1f}x better)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m pcmp_torch", description="P-CMP experiments on MuJoCo robots")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -58,13 +128,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rate", type=float, default=10.0, help="FEL learning rate iota (eq 21)")
     p.add_argument("--out", default="runs/learn", help="output directory")
     p.set_defaults(func=_learn)
+    p = sub.add_parser("reproduce", help="run the paper's experiments (section 4)")
+    p.add_argument("experiment", choices=(*EXPERIMENTS, "all"))
+    p.add_argument("--quick", action="store_true", help="reduced version (CI, notebooks)")
+    p.add_argument("--out", default="runs/reproduce", help="output directory")
+    p.set_defaults(func=_reproduce)
+    p = sub.add_parser("replay", help="execute a saved skill (no learning) and report tracking error")
+    p.add_argument("skill", help="a skill.pt written by learn or reproduce")
+    p.add_argument("--robot", choices=("lwr4", "panda_elbow"), default="lwr4")
+    p.add_argument("--freq", type=float, default=1.0, help="frequency in Hz")
+    p.add_argument("--periods", type=int, default=4)
+    p.set_defaults(func=_replay)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if getattr(args, "periods", 1) < 3:
+    if args.command == "learn" and args.periods < 3:
         raise SystemExit("--periods: must be >= 3 (2 baseline periods, then learning)")
-    if any(not (0 < f <= 5) for f in getattr(args, "freq", [1.0])):
+    if args.command == "replay" and args.periods < 1:
+        raise SystemExit("--periods: must be >= 1")
+    freqs = args.freq if args.command == "learn" else [args.freq] if args.command == "replay" else []
+    if any(not (0 < f <= 5) for f in freqs):
         raise SystemExit("--freq: each frequency must be in (0, 5] Hz")
     return args.func(args)

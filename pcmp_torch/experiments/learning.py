@@ -1,13 +1,19 @@
-"""On-line learning of a P-CMP on a simulated robot (the loop of Fig. 1 and section 3.3).
+"""On-line execution and learning of a P-CMP on a simulated robot (Fig. 1 and section 3.3).
 
-Per control step (1 kHz): the P-AFO synchronises to the leader's input signal ``cos(Omega t)``, the
-P-DMP gives ``p_d, pd_d, pdd_d``, the P-TP gives ``tau_f``, the controller ``tau_b`` (eq 20); the plant
-receives ``tau_u = tau_b + tau_f`` (eq 19) plus its own-model compensation; FEL updates the P-TP
-(eq 21). At each frequency the first ``baseline_periods`` run without learning (the "no learning"
-figure); the P-TP is shared across frequencies (its frequency kernels are what make that possible).
-At each frequency the oscillator starts synchronised (``Omega(0)`` = the frequency, ``A_1 = 1``, other
-coefficients 0): without it, at low frequency (``kappa |q| >> Omega``) the P-AFO's phase stalls while
-``A_1`` adapts and the desired trajectory stops and jumps (seen at 0.25 Hz on the Panda).
+Per control step (1 kHz): the oscillator synchronises to the leader's input signal ``cos(Omega t)``,
+the P-DMP gives ``p_d, pd_d, pdd_d``, the P-TP gives ``tau_f``, the controller ``tau_b`` (eq 20); the
+plant receives ``tau_u = tau_b + tau_f`` (eq 19) plus its own-model compensation; FEL updates the P-TP
+(eq 21) and, optionally, RLS keeps the P-DMP anchored to the demonstrated motion (eqs 12-15).
+
+Choices documented here
+-----------------------
+* At each frequency the first ``baseline_periods`` run without learning (the "no learning" figure).
+* The oscillator starts synchronised (``Omega(0)`` = the frequency, ``A_1 = 1``, other coefficients 0)
+  unless an initial oscillator state is given: without it, at low frequency (``kappa |q| >> Omega``)
+  the P-AFO's phase stalls while ``A_1`` adapts and the desired trajectory stops and jumps (seen at
+  0.25 Hz on the Panda).
+* Per-period SSE is ``sum_k |p_ref - q|^2`` over the period's steps (rad^2), with ``p_ref`` the
+  P-DMP output, or the demonstrated motion when RLS is on (then it is the task that is tracked).
 """
 
 from __future__ import annotations
@@ -19,8 +25,8 @@ from dataclasses import dataclass, field
 import torch
 
 from ..control import CompliantController
-from ..learn import FEL
-from ..oscillator import PAFO, AdaptiveOscillator
+from ..learn import FEL, RLS
+from ..oscillator import PAFO, AdaptiveOscillator, OscillatorState
 from ..primitive import PCMP
 from ..sim import MujocoPlant
 from ..torque import PTP
@@ -29,7 +35,7 @@ from .tasks import Task
 
 @dataclass
 class Log:
-    """Per-step and per-period records of a run."""
+    """Per-step (every ``log_every`` steps) and per-period records of a run."""
 
     t: list[float] = field(default_factory=list)
     q: list[torch.Tensor] = field(default_factory=list)
@@ -39,6 +45,7 @@ class Log:
     phase: list[float] = field(default_factory=list)
     omega: list[float] = field(default_factory=list)
     periods: list[dict] = field(default_factory=list)
+    weights: list[torch.Tensor] = field(default_factory=list)
 
 
 def make_skill(task: Task, omega: float, oscillator: AdaptiveOscillator | None = None) -> PCMP:
@@ -48,73 +55,123 @@ def make_skill(task: Task, omega: float, oscillator: AdaptiveOscillator | None =
     return PCMP(osc, task.fit_dmp(omega), ptp).double()
 
 
-@torch.no_grad()
-def run(
-    task: Task,
-    skill: PCMP,
-    freqs_hz: Sequence[float],
-    periods: int,
-    learn: bool = True,
-    baseline_periods: int = 2,
-    rate: float = 10.0,
-    dt: float = 1e-3,
-    progress: Callable[[int], None] | None = None,
-    log_every: int = 10,
-) -> Log:
-    """Execute ``task`` with ``skill`` at each frequency for ``periods`` periods (learning after the
-    baseline periods if ``learn``). Returns a :class:`Log`; per-period SSE is ``sum_k |p_d - q|^2``
-    over the period's steps (rad^2)."""
-    plant = MujocoPlant(task.robot, compensation=task.compensation, timestep=dt)
-    ctrl = CompliantController(task.kp, task.kd()).double()
-    fel = FEL(skill.ptp, rate=rate)
-    log = Log()
-    t = 0.0
-    for f in freqs_hz:
-        omega = 2 * math.pi * f
-        phase0 = (omega * t) % (2 * math.pi)
-        y0 = _path_at(task, phase0)
-        state = skill.initial_state((), phase=phase0, omega=omega, coef=0.0, y0=y0)
-        # start synchronised to the leader's cos(Omega t): A_1 = 1, so q_hat = q at t = 0
-        a = state.osc.a.clone()
-        a[1] = 1.0
-        state = state._replace(osc=state.osc._replace(a=a), dmp=state.dmp._replace(z=_path_slope_at(task, phase0)))
-        q, qd = plant.reset(y0)
-        n_per = round(2 * math.pi / omega / dt)
-        for p in range(periods):
-            sse, sat0 = 0.0, int(plant.saturation_count.sum())
-            learning = learn and p >= baseline_periods
-            for _ in range(n_per):
-                q_in = torch.tensor(math.cos(omega * t), dtype=torch.float64)
-                state, h = skill.step(state, q_in, dt)
-                tau_b = ctrl(h.p, h.pd, h.pdd, q, qd)
-                tau_u = tau_b + h.tau_f
+class Runner:
+    """Executes a task with a skill on a MuJoCo plant, keeping time, plant and learners between calls.
+
+    Parameters
+    ----------
+    task : Task
+    skill : PCMP
+    rate : float
+        FEL learning rate iota (paper: 10).
+    dt : float
+        Control period = plant step (1 ms).
+    rls : bool
+        Keep the P-DMP anchored to the demonstrated motion with global RLS (forgetting 0.998).
+    gate : float, optional
+        FEL learning gate on ``|tau_b|`` (Nm).
+    """
+
+    def __init__(self, task: Task, skill: PCMP, rate: float = 10.0, dt: float = 1e-3, rls: bool = False,
+                 gate: float | None = None) -> None:
+        self.task, self.skill, self.dt = task, skill, dt
+        self.plant = MujocoPlant(task.robot, compensation=task.compensation, timestep=dt)
+        self.ctrl = CompliantController(task.kp, task.kd()).double()
+        self.fel = FEL(skill.ptp, rate=rate, gate=gate)
+        self.rls = RLS(skill.dmp, forgetting=0.998, mode="global") if rls else None
+        self.d1, self.d2 = task.derivatives()
+        self.log = Log()
+        self.t = 0.0
+        self.leader_phase = 0.0
+
+    def _demo(self, phase: float, omega: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Demonstrated motion at the leader's phase (nearest sample of the task path)."""
+        K = self.task.path.shape[0]
+        i = round(phase / (2 * math.pi) * K) % K
+        return self.task.path[i], omega * self.d1[i], omega**2 * self.d2[i]
+
+    @torch.no_grad()
+    def execute(
+        self,
+        freq_hz: float | Callable[[float], float],
+        periods: int | None = None,
+        seconds: float | None = None,
+        learn: bool = True,
+        baseline_periods: int = 0,
+        osc_state: OscillatorState | None = None,
+        reset: bool = True,
+        progress: Callable[[int], None] | None = None,
+        log_every: int = 10,
+        window: float | None = None,
+    ) -> list[dict]:
+        """Run for ``periods`` periods (or ``seconds``) at ``freq_hz`` (Hz, or a function of time for a
+        sweep). ``window`` (s): length of an SSE record (default: one period of the frequency at its start).
+        Returns the per-window records (also appended to ``self.log.periods``)."""
+        dt, task, skill = self.dt, self.task, self.skill
+        f_of_t = freq_hz if callable(freq_hz) else (lambda _t, f=float(freq_hz): f)
+        omega = 2 * math.pi * f_of_t(self.t)
+        if reset:
+            y0 = self._demo(self.leader_phase, omega)[0].clone()
+            state = skill.initial_state((), phase=self.leader_phase, omega=omega, coef=0.0, y0=y0)
+            if osc_state is None:
+                a = state.osc.a.clone()
+                a[1] = 1.0
+                osc_state = state.osc._replace(a=a)
+            K = task.path.shape[0]
+            z0 = self.d1[round(self.leader_phase / (2 * math.pi) * K) % K].clone()
+            self.state = state._replace(osc=osc_state, dmp=state.dmp._replace(z=z0))
+            self.q, self.qd = self.plant.reset(y0)
+        if seconds is None:
+            if periods is None:
+                raise ValueError("periods/seconds: give one")
+            seconds = periods / f_of_t(self.t)
+        window = window or 1.0 / f_of_t(self.t)
+        n_win = round(window / dt)
+        records = []
+        for w in range(round(seconds / window)):
+            sse, sat0 = 0.0, int(self.plant.saturation_count.sum())
+            learning = learn and w >= baseline_periods
+            for _ in range(n_win):
+                f = f_of_t(self.t)
+                omega = 2 * math.pi * f
+                self.leader_phase = (self.leader_phase + omega * dt) % (2 * math.pi)
+                q_in = torch.tensor(math.cos(self.leader_phase), dtype=torch.float64)
+                self.state, h = skill.step(self.state, q_in, dt)
+                if self.rls is not None:
+                    y_d, yd_d, ydd_d = self._demo(self.leader_phase, omega)
+                    self.rls.step(h.phase, h.omega, y_d, yd_d, ydd_d)
+                    ref = y_d
+                else:
+                    ref = h.p
+                tau_b = self.ctrl(h.p, h.pd, h.pdd, self.q, self.qd)
                 if learning:
-                    fel.step(h.phase, h.omega, tau_b, dt)
-                q, qd = plant.step(tau_u.detach())
-                t += dt
-                sse += float((h.p - q).pow(2).sum())
-                if len(log.t) == 0 or t - log.t[-1] >= log_every * dt - 1e-12:
-                    log.t.append(t)
-                    log.q.append(q)
-                    log.p_d.append(h.p.detach())
-                    log.tau_b.append(tau_b.detach())
-                    log.tau_f.append(h.tau_f.detach())
-                    log.phase.append(float(h.phase))
-                    log.omega.append(float(h.omega))
-            log.periods.append(
-                dict(freq_hz=f, period=p, learning=learning, sse=sse, saturations=int(plant.saturation_count.sum()) - sat0)
-            )
+                    self.fel.step(h.phase, h.omega, tau_b, dt)
+                self.q, self.qd = self.plant.step(tau_b + h.tau_f)
+                self.t += dt
+                sse += float((ref - self.q).pow(2).sum())
+                lg = self.log
+                if not lg.t or self.t - lg.t[-1] >= log_every * dt - 1e-12:
+                    lg.t.append(self.t)
+                    lg.q.append(self.q)
+                    lg.p_d.append(ref.clone())
+                    lg.tau_b.append(tau_b)
+                    lg.tau_f.append(h.tau_f)
+                    lg.phase.append(float(h.phase))
+                    lg.omega.append(float(h.omega))
+            rec = dict(t=self.t, freq_hz=f, period=w, learning=learning, sse=sse,
+                       saturations=int(self.plant.saturation_count.sum()) - sat0)
+            records.append(rec)
+            self.log.periods.append(rec)
+            self.log.weights.append(skill.ptp.weight.detach().clone())
             if progress:
                 progress(1)
-    return log
+        return records
 
 
-def _path_at(task: Task, phase: float) -> torch.Tensor:
-    K = task.path.shape[0]
-    return task.path[round(phase / (2 * math.pi) * K) % K].clone()
-
-
-def _path_slope_at(task: Task, phase: float) -> torch.Tensor:
-    """``z = yd / Omega = dq/dphi`` at ``phase`` (the P-DMP's scaled velocity)."""
-    K = task.path.shape[0]
-    return task.derivatives()[0][round(phase / (2 * math.pi) * K) % K].clone()
+def run(task: Task, skill: PCMP, freqs_hz: Sequence[float], periods: int, learn: bool = True,
+        baseline_periods: int = 2, rate: float = 10.0, progress: Callable[[int], None] | None = None) -> Log:
+    """The ``learn`` command: one plant, one P-TP shared across ``freqs_hz``, ``periods`` each."""
+    runner = Runner(task, skill, rate=rate)
+    for f in freqs_hz:
+        runner.execute(f, periods=periods, learn=learn, baseline_periods=baseline_periods, progress=progress)
+    return runner.log

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import torch
 
 
-def learning_plots(log, out: Path) -> list[Path]:
+def learning_plots(log, out: Path, prefix: str = "") -> list[Path]:
     """Trajectories, torques, SSE per period and the learned weights; returns the written paths."""
     import matplotlib
 
@@ -28,7 +29,7 @@ def learning_plots(log, out: Path) -> list[Path]:
     ax[0].legend(ncol=7, fontsize=7)
     ax[1].set_ylabel("tracking error [rad]")
     ax[1].set_xlabel("time [s]")
-    paths.append(_save(fig, out / "trajectories.png"))
+    paths.append(_save(fig, out / f"{prefix}trajectories.png"))
 
     fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     for j in range(q.shape[1]):
@@ -37,7 +38,7 @@ def learning_plots(log, out: Path) -> list[Path]:
     ax[0].set_ylabel("feed-forward tau_f [Nm]")
     ax[1].set_ylabel("feedback tau_b [Nm]")
     ax[1].set_xlabel("time [s]")
-    paths.append(_save(fig, out / "torques.png"))
+    paths.append(_save(fig, out / f"{prefix}torques.png"))
 
     fig, ax = plt.subplots(figsize=(7, 4))
     freqs = sorted({r["freq_hz"] for r in log.periods})
@@ -47,23 +48,8 @@ def learning_plots(log, out: Path) -> list[Path]:
     ax.set_xlabel("period (learning from period 2)")
     ax.set_ylabel("SSE per period [rad$^2$]")
     ax.legend()
-    paths.append(_save(fig, out / "sse.png"))
+    paths.append(_save(fig, out / f"{prefix}sse.png"))
     return paths
-
-
-def weights_plot(weight: torch.Tensor, out: Path, joint: int = 0) -> Path:
-    """Heat map of one joint's P-TP weight matrix ``v`` (M x K)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(5, 4))
-    im = ax.imshow(weight[joint].detach().T, aspect="auto", origin="lower", cmap="coolwarm")
-    ax.set_xlabel("phase kernel i")
-    ax.set_ylabel("frequency kernel j")
-    fig.colorbar(im, label="v_ij [Nm]")
-    return _save(fig, out)
 
 
 def _save(fig, path: Path) -> Path:
@@ -73,3 +59,128 @@ def _save(fig, path: Path) -> Path:
 
     plt.close(fig)
     return path
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def afo_plots(typical: dict, grids: dict, out: Path) -> list[Path]:
+    """Figs 2-3 (input vs approximation, phase offset, frequency) and the offset distribution."""
+    plt = _plt()
+    t = typical["t"]
+    paths = []
+    for name in ("sinusoid", "non-sinusoidal"):
+        fig, ax = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+        for cls, style in (("AFO", "C0"), ("PAFO", "C3")):
+            r = typical[(name, cls)]
+            ax[0].plot(t, r["q_hat"], color=style, lw=0.8, label=f"{cls} q_hat")
+            ax[1].plot(t, r["offset"], color=style, lw=0.8, label=cls)
+            ax[2].plot(t, r["omega"] / (2 * torch.pi), color=style, lw=0.8, label=cls)
+        ax[0].plot(t, typical[(name, "AFO")]["q"], "k--", lw=0.8, label="input q")
+        ax[0].set_ylabel("q, q_hat")
+        ax[1].set_ylabel("phase - input phase [rad]")
+        ax[2].set_ylabel("Omega [Hz]")
+        ax[2].set_xlabel("time [s]")
+        for a in ax:
+            a.legend(fontsize=7)
+        fig.suptitle(f"AFO vs P-AFO, {name} input (kappa 20, eta 2, m 4, coefficients 0.5)")
+        paths.append(_save(fig, out / f"afo_{name}.png"))
+    fig, ax = plt.subplots(1, 2, figsize=(9, 3.5), sharey=True)
+    for a, name in zip(ax, ("sinusoid", "non-sinusoidal"), strict=True):
+        for cls, color in (("AFO", "C0"), ("PAFO", "C3")):
+            a.hist(grids[(name, cls)].numpy(), bins=40, range=(-math.pi, math.pi), color=color, alpha=0.6, label=cls)
+        a.set_title(name)
+        a.set_xlabel("converged phase offset [rad]")
+        a.legend()
+    ax[0].set_ylabel("runs")
+    paths.append(_save(fig, out / "afo_offset_distribution.png"))
+    return paths
+
+
+def swing_plots(task, curves: dict, profiles: dict, log, baseline: int, out: Path) -> list[Path]:
+    """Figs 4-5: desired motion over phase, SSE per period per frequency, 1 Hz run, learned vs ID torque."""
+    plt = _plt()
+    paths = []
+    fig, ax = plt.subplots(1, 2, figsize=(10, 3.8))
+    phi = torch.arange(task.path.shape[0]) * 2 * math.pi / task.path.shape[0]
+    for j in range(task.n):
+        ax[0].plot(phi, task.path[:, j], label=f"q{j + 1}")
+    ax[0].set_xlabel("phase [rad]")
+    ax[0].set_ylabel("desired q_d [rad]")
+    ax[0].legend(fontsize=7, ncol=2)
+    for f, sse in curves.items():
+        ax[1].semilogy(range(len(sse)), sse, "o-", ms=3, label=f"{f} Hz")
+    ax[1].axvline(baseline - 0.5, color="k", lw=0.5)
+    ax[1].set_xlabel(f"period (learning from period {baseline})")
+    ax[1].set_ylabel("SSE per period [rad$^2$]")
+    ax[1].legend()
+    paths.append(_save(fig, out / "swing_sse.png"))
+    fig, ax = plt.subplots(len(profiles), 1, figsize=(8, 2.6 * len(profiles)), sharex=True)
+    for a, (f, (phase, learned, target)) in zip(ax, profiles.items(), strict=True):
+        for j in range(learned.shape[1]):
+            a.plot(phase, target[:, j], "--", color=f"C{j}", lw=0.8)
+            a.plot(phase, learned[:, j], color=f"C{j}", lw=0.8)
+        a.set_ylabel(f"{f} Hz: tau [Nm]")
+    ax[0].set_title("learned tau_f (solid) vs MuJoCo inverse dynamics minus compensation (dashed)")
+    ax[-1].set_xlabel("phase [rad]")
+    paths.append(_save(fig, out / "swing_torques_vs_id.png"))
+    paths.extend(learning_plots(log, out, prefix="swing_1hz_"))
+    return paths
+
+
+def phase_shift_plots(traces: dict, out: Path) -> list[Path]:
+    """Fig 6: tracking error and phase offset of the reused skill under AFO and P-AFO."""
+    plt = _plt()
+    fig, ax = plt.subplots(2, 2, figsize=(10, 5.5), sharex=True)
+    for col, cls in enumerate(("AFO", "PAFO")):
+        for i, ((_, c), lg) in enumerate((k, v) for k, v in traces.items() if k[0] == cls):
+            t = torch.tensor(lg.t)
+            err = (torch.stack(lg.p_d) - torch.stack(lg.q)).norm(dim=-1)
+            ax[0, col].plot(t, err, lw=0.7, color=f"C{i}", label=f"coef0 = {c}")
+            ph = torch.tensor(lg.phase)
+            ax[1, col].plot(t, ph, lw=0.5, color=f"C{i}")
+        ax[0, col].set_title(cls)
+        ax[0, col].legend(fontsize=7)
+    ax[0, 0].set_ylabel("|q_demo - q| [rad]")
+    ax[1, 0].set_ylabel("oscillator phase [rad]")
+    for a in ax[1]:
+        a.set_xlabel("time [s]")
+    return [_save(fig, out / "phase_shift.png")]
+
+
+def elbow_plots(records: list, rel: list, weights: list, stages: tuple, log, out: Path) -> list[Path]:
+    """Fig 8: frequency, SSE, weight convergence over time; snapshots of one joint's weights."""
+    plt = _plt()
+    t = [r["t"] for r in records]
+    fig, ax = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    ax[0].plot(log.t, [o / (2 * math.pi) for o in log.omega], lw=0.8)
+    ax[0].set_ylabel("P-AFO Omega [Hz]")
+    ax[1].semilogy(t, [r["sse"] for r in records], "o-", ms=3)
+    ax[1].set_ylabel("SSE per 5 s [rad$^2$]")
+    ax[2].plot(t, rel)
+    ax[2].set_ylabel("|v - v_final| / |v_final|")
+    ax[2].set_xlabel("time [s]")
+    for a in ax:
+        for s in stages:
+            a.axvline(s, color="k", lw=0.6)
+    paths = [_save(fig, out / "elbow_learning.png")]
+    picks = [len(weights) // 4, len(weights) // 2, len(weights) - 1]
+    fig, ax = plt.subplots(1, 3, figsize=(11, 3.2))
+    joint = 3  # joint 4, the Panda's elbow-like joint, carries the largest share of the load
+    vmax = float(weights[-1][joint].abs().max())
+    for a, i in zip(ax, picks, strict=True):
+        im = a.imshow(weights[i][joint].T, aspect="auto", origin="lower", cmap="coolwarm", vmin=-vmax, vmax=vmax)
+        a.set_title(f"joint 4 weights, t = {t[i]:.0f} s")
+        a.set_xlabel("phase kernel i")
+    ax[0].set_ylabel("frequency kernel j")
+    fig.colorbar(im, ax=ax, label="v_ij [Nm]")
+    paths.append(out / "elbow_weights.png")
+    fig.savefig(paths[-1], dpi=90)
+    plt.close(fig)
+    return paths

@@ -1,0 +1,71 @@
+"""Section 4.3, Figs 7-8: Panda elbow-rehabilitation stretching with a frequency sweep.
+
+Kp = 20 Nm/rad, iota = 10, P-TP with M = 25 phase and K = 6 frequency kernels on [0, pi] rad/s, the
+Franka's own gravity compensation; the forearm (its weight, the passive elbow) is what is learned. The
+stretching motion comes from IK of the wrist along the elbow arc (a kinesthetic-like demonstration).
+Three stages: (1) no feed-forward at a few frequencies, (2) learning over two sweeps through the
+frequency range (up and down), (3) validation over a sweep with learning off. The leader's frequency
+follows the sweep and the P-AFO tracks it. Reported: SSE per window, ``|v - v_final| / |v_final|``
+over time, snapshots of one joint's weight matrix.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from pathlib import Path
+
+from .learning import Runner, make_skill
+from .tasks import elbow_task
+
+F_LO, F_HI = 0.1, 0.45  # Hz; inside the kernels' [0, pi] rad/s = [0, 0.5] Hz
+
+
+def sweep(t0: float, duration: float) -> Callable[[float], float]:
+    """Frequency (Hz) going F_LO -> F_HI -> F_LO linearly over ``duration`` seconds from ``t0``."""
+
+    def f(t: float) -> float:
+        x = min(max((t - t0) / duration, 0.0), 1.0)
+        return F_LO + (F_HI - F_LO) * (1 - abs(2 * x - 1))
+
+    return f
+
+
+def run(out: Path, quick: bool = False) -> dict:
+    """Run the three stages; write figures into ``out``; return the metrics."""
+    from . import plots
+
+    task = elbow_task()
+    sweep_s = 60.0 if quick else 200.0
+    window = 5.0
+    skill = make_skill(task, 2 * math.pi * F_LO)
+    runner = Runner(task, skill)
+    stage1 = runner.execute(F_LO, seconds=2 * window, learn=False, window=window)
+    t1 = runner.t
+    stage2 = runner.execute(sweep(t1, sweep_s), seconds=sweep_s, window=window, reset=False)
+    stage2 += runner.execute(sweep(t1 + sweep_s, sweep_s), seconds=sweep_s, window=window, reset=False)
+    t2 = runner.t
+    stage3 = runner.execute(sweep(t2, sweep_s), seconds=sweep_s, learn=False, window=window, reset=False)
+    weights = runner.log.weights
+    v_final = weights[len(stage1) + len(stage2) - 1]
+    rel = [float((w - v_final).norm() / v_final.norm()) for w in weights]
+    end_learning = sum(r["sse"] for r in stage2[-len(stage2) // 4:]) / max(len(stage2) // 4, 1)
+    validation = sum(r["sse"] for r in stage3) / len(stage3)
+    first_sweep_end = len(stage1) + len(stage2) // 2 - 1
+    metrics = {
+        "sweep_seconds": sweep_s,
+        "window_seconds": window,
+        "freq_range_hz": [F_LO, F_HI],
+        "sse_no_feedforward": sum(r["sse"] for r in stage1) / len(stage1),
+        "sse_first_learning_window": stage2[0]["sse"],
+        "sse_end_of_learning": end_learning,
+        "sse_validation": validation,
+        "validation_over_end_of_learning": validation / end_learning,
+        "weights_rel_to_final_after_first_sweep": rel[first_sweep_end],
+        "saturations": int(runner.plant.saturation_count.sum()),
+        "paper_claim": ("one sweep already improves tracking significantly; weights at ~80% of final after the "
+                        "first sweep; validation error stays low"),
+    }
+    records = stage1 + stage2 + stage3
+    metrics["figures"] = [str(p) for p in plots.elbow_plots(records, rel, weights, (t1, t2), runner.log, out)]
+    return metrics
