@@ -6,6 +6,7 @@ argument's name, so that a user sees *which* input was wrong and what was expect
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import torch
@@ -53,6 +54,10 @@ def _is_functorch_wrapped(t: torch.Tensor) -> bool:
 
 def check_positive(name: str, value: float | torch.Tensor, *, allow_zero: bool = False) -> None:
     """Raise ``ValueError`` unless ``value`` (scalar or tensor) is finite and > 0 (>= 0)."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        if not math.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
+            raise ValueError(f"{name}: must be finite and {'>= 0' if allow_zero else '> 0'}, got {value}")
+        return
     t = torch.as_tensor(value)
     if torch.compiler.is_compiling() or (isinstance(value, torch.Tensor) and _is_functorch_wrapped(value)):
         return

@@ -27,7 +27,8 @@ class PCMPState(NamedTuple):
 
 
 class PCMPOutput(NamedTuple):
-    """``h`` of eq 1 plus the phase and frequency that produced it; ``[..., n_dof]`` / ``[...]``."""
+    """``h`` of eq 1 plus the phase and frequency that produced it (``[..., n_dof]`` / ``[...]``) and the
+    P-TP's normalised activations ``[..., M, K]`` (so that a learner need not recompute them)."""
 
     p: torch.Tensor
     pd: torch.Tensor
@@ -35,6 +36,7 @@ class PCMPOutput(NamedTuple):
     tau_f: torch.Tensor
     phase: torch.Tensor
     omega: torch.Tensor
+    basis: torch.Tensor
 
 
 class PCMP(nn.Module):
@@ -110,6 +112,8 @@ class PCMP(nn.Module):
         else:
             om = as_tensor("omega", omega, osc.phase).expand_as(osc.omega)
             osc = OscillatorState(wrap_phase(osc.phase + dt * om), om.clone(), osc.a, osc.b)
+        # the oscillator's outputs are finite whenever its inputs were: no second validation
         dmp_state, pd, pdd = self.dmp._step(state.dmp, osc.phase, osc.omega, dt, None, 1.0)
-        tau_f = self.ptp(osc.phase, osc.omega)
-        return PCMPState(osc, dmp_state), PCMPOutput(dmp_state.y, pd, pdd, tau_f, osc.phase, osc.omega)
+        basis = self.ptp._basis(osc.phase, osc.omega)
+        tau_f = self.ptp.evaluate(basis)
+        return PCMPState(osc, dmp_state), PCMPOutput(dmp_state.y, pd, pdd, tau_f, osc.phase, osc.omega, basis)

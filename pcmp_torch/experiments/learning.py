@@ -145,7 +145,7 @@ class Runner:
                     ref = h.p
                 tau_b = self.ctrl(h.p, h.pd, h.pdd, self.q, self.qd)
                 if learning:
-                    self.fel.step(h.phase, h.omega, tau_b, dt)
+                    self.fel.step(h.phase, h.omega, tau_b, dt, basis=h.basis)
                 self.q, self.qd = self.plant.step(tau_b + h.tau_f)
                 self.t += dt
                 sse += float((ref - self.q).pow(2).sum())

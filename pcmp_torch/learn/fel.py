@@ -66,17 +66,26 @@ class FEL(OnlineLearner):
 
     @torch.no_grad()
     def step(
-        self, phase: torch.Tensor | float, omega: torch.Tensor | float, tau_b: torch.Tensor, dt: float
+        self,
+        phase: torch.Tensor | float,
+        omega: torch.Tensor | float,
+        tau_b: torch.Tensor,
+        dt: float,
+        basis: torch.Tensor | None = None,
     ) -> bool:
         """Apply one update of eq 21 with feedback torque ``tau_b [..., n_dof]`` at ``(phase, omega) [...]``.
 
+        ``basis``: the P-TP activations at ``(phase, omega)`` if already computed (``PCMPOutput.basis``).
         Returns ``False`` when the learning gate rejected the sample, ``True`` otherwise.
         """
         check_dt(dt)
         w = self.ptp.weight
         tau_b = as_tensor("tau_b", tau_b, w)
         check_last_dim("tau_b", tau_b, self.ptp.n_dof)
-        basis = self.ptp.basis(phase, omega)
+        if basis is None:
+            basis = self.ptp.basis(phase, omega)
+        elif basis.shape[-2:] != (self.ptp.n_phase, self.ptp.n_freq):
+            raise ValueError(f"basis: expected shape [..., {self.ptp.n_phase}, {self.ptp.n_freq}], got {tuple(basis.shape)}")
         if basis.shape[:-2] != tau_b.shape[:-1]:
             raise ValueError(
                 f"tau_b: batch shape {tuple(tau_b.shape[:-1])} differs from phase/omega's {tuple(basis.shape[:-2])}"
