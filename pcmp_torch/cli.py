@@ -73,9 +73,7 @@ def _reproduce(args: argparse.Namespace) -> int:
             for f, skill in skills.items():
                 torch.save(skill.state_dict(), sub / f"skill_{f}hz.pt")
         elif name == "phase-shift":
-            if skills is None:
-                _, skills = swing.run(out / "swing", quick=args.quick)
-            m = swing.run_phase_shift(sub, skills[1.0], 1.0, quick=args.quick)
+            m = swing.run_phase_shift(sub, _swing_skill(out, skills, args.quick), 1.0, quick=args.quick)
         else:
             m = elbow.run(sub, quick=args.quick)
         m["wall_s"] = time.perf_counter() - tic
@@ -86,6 +84,28 @@ def _reproduce(args: argparse.Namespace) -> int:
     (out / "metrics.json").write_text(json.dumps(results, indent=2))
     print(f"wrote {out / 'metrics.json'}")
     return 0
+
+
+def _swing_skill(out: Path, skills: dict | None, quick: bool):
+    """The 1 Hz skill of the swing experiment: from this run, from ``out/swing/skill_1.0hz.pt`` of an
+    earlier one, or learned now."""
+    import torch
+
+    from .experiments import learning, swing
+    from .experiments.tasks import swing_task
+
+    if skills is not None:
+        return skills[1.0]
+    path = out / "swing" / "skill_1.0hz.pt"
+    if path.exists():
+        skill = learning.make_skill(swing_task(), 2 * math.pi)
+        skill.load_state_dict(torch.load(path, weights_only=True))
+        print(f"reusing {path}")
+        return skill
+    (out / "swing").mkdir(parents=True, exist_ok=True)
+    _, skills = swing.run(out / "swing", quick=quick)
+    torch.save(skills[1.0].state_dict(), path)
+    return skills[1.0]
 
 
 def _replay(args: argparse.Namespace) -> int:

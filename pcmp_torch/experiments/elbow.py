@@ -3,10 +3,10 @@
 Kp = 20 Nm/rad, iota = 10, P-TP with M = 25 phase and K = 6 frequency kernels on [0, pi] rad/s, the
 Franka's own gravity compensation; the forearm (its weight, the passive elbow) is what is learned. The
 stretching motion comes from IK of the wrist along the elbow arc (a kinesthetic-like demonstration).
-Three stages: (1) no feed-forward at a few frequencies, (2) learning over two sweeps through the
-frequency range (up and down), (3) validation over a sweep with learning off. The leader's frequency
-follows the sweep and the P-AFO tracks it. Reported: SSE per window, ``|v - v_final| / |v_final|``
-over time, snapshots of one joint's weight matrix.
+Three stages, each over the same frequency sweep (up and down through the range): (1) no feed-forward,
+(2) learning over two sweeps, (3) validation with learning off. As in Fig 8 (top, "the
+desired motion frequency") the frequency is commanded: the P-CMP's phase integrates it. Reported:
+SSE per window, ``|v - v_final| / |v_final|`` over time, snapshots of one joint's weight matrix.
 """
 
 from __future__ import annotations
@@ -36,11 +36,11 @@ def run(out: Path, quick: bool = False) -> dict:
     from . import plots
 
     task = elbow_task()
-    sweep_s = 60.0 if quick else 200.0
+    sweep_s = 45.0 if quick else 200.0
     window = 5.0
     skill = make_skill(task, 2 * math.pi * F_LO)
-    runner = Runner(task, skill)
-    stage1 = runner.execute(F_LO, seconds=2 * window, learn=False, window=window)
+    runner = Runner(task, skill, commanded=True)
+    stage1 = runner.execute(sweep(0.0, sweep_s), seconds=sweep_s, learn=False, window=window)
     t1 = runner.t
     stage2 = runner.execute(sweep(t1, sweep_s), seconds=sweep_s, window=window, reset=False)
     stage2 += runner.execute(sweep(t1 + sweep_s, sweep_s), seconds=sweep_s, window=window, reset=False)
@@ -49,7 +49,8 @@ def run(out: Path, quick: bool = False) -> dict:
     weights = runner.log.weights
     v_final = weights[len(stage1) + len(stage2) - 1]
     rel = [float((w - v_final).norm() / v_final.norm()) for w in weights]
-    end_learning = sum(r["sse"] for r in stage2[-len(stage2) // 4:]) / max(len(stage2) // 4, 1)
+    # like for like: the validation sweep against the last learning sweep (same frequency profile)
+    end_learning = sum(r["sse"] for r in stage2[len(stage2) // 2:]) / (len(stage2) - len(stage2) // 2)
     validation = sum(r["sse"] for r in stage3) / len(stage3)
     first_sweep_end = len(stage1) + len(stage2) // 2 - 1
     metrics = {
@@ -59,6 +60,7 @@ def run(out: Path, quick: bool = False) -> dict:
         "sse_no_feedforward": sum(r["sse"] for r in stage1) / len(stage1),
         "sse_first_learning_window": stage2[0]["sse"],
         "sse_end_of_learning": end_learning,
+        "sse_first_learning_sweep": sum(r["sse"] for r in stage2[: len(stage2) // 2]) / (len(stage2) // 2),
         "sse_validation": validation,
         "validation_over_end_of_learning": validation / end_learning,
         "weights_rel_to_final_after_first_sweep": rel[first_sweep_end],

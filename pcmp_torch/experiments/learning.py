@@ -12,6 +12,9 @@ Choices documented here
   unless an initial oscillator state is given: without it, at low frequency (``kappa |q| >> Omega``)
   the P-AFO's phase stalls while ``A_1`` adapts and the desired trajectory stops and jumps (seen at
   0.25 Hz on the Panda).
+* Anti-windup: a joint whose torque saturated in the previous step does not learn from this one
+  (``FEL.step(active=...)``); without it the P-TP of a saturated joint integrates a feedback error it
+  cannot remove (seen on the Panda's 12 Nm wrist joint 6 in the elbow task).
 * Per-period SSE is ``sum_k |p_ref - q|^2`` over the period's steps (rad^2), with ``p_ref`` the
   P-DMP output, or the demonstrated motion when RLS is on (then it is the task that is tracked).
 """
@@ -70,11 +73,15 @@ class Runner:
         Keep the P-DMP anchored to the demonstrated motion with global RLS (forgetting 0.998).
     gate : float, optional
         FEL learning gate on ``|tau_b|`` (Nm).
+    commanded : bool
+        Drive the phase by the commanded frequency (``PCMP.step(..., omega=...)``) instead of the
+        oscillator synchronising to the leader's signal.
     """
 
     def __init__(self, task: Task, skill: PCMP, rate: float = 10.0, dt: float = 1e-3, rls: bool = False,
-                 gate: float | None = None) -> None:
+                 gate: float | None = None, commanded: bool = False) -> None:
         self.task, self.skill, self.dt = task, skill, dt
+        self.commanded = commanded
         self.plant = MujocoPlant(task.robot, compensation=task.compensation, timestep=dt)
         self.ctrl = CompliantController(task.kp, task.kd()).double()
         self.fel = FEL(skill.ptp, rate=rate, gate=gate)
@@ -135,8 +142,11 @@ class Runner:
                 f = f_of_t(self.t)
                 omega = 2 * math.pi * f
                 self.leader_phase = (self.leader_phase + omega * dt) % (2 * math.pi)
-                q_in = torch.tensor(math.cos(self.leader_phase), dtype=torch.float64)
-                self.state, h = skill.step(self.state, q_in, dt)
+                if self.commanded:
+                    self.state, h = skill.step(self.state, None, dt, omega=omega)
+                else:
+                    q_in = torch.tensor(math.cos(self.leader_phase), dtype=torch.float64)
+                    self.state, h = skill.step(self.state, q_in, dt)
                 if self.rls is not None:
                     y_d, yd_d, ydd_d = self._demo(self.leader_phase, omega)
                     self.rls.step(h.phase, h.omega, y_d, yd_d, ydd_d)
@@ -145,7 +155,8 @@ class Runner:
                     ref = h.p
                 tau_b = self.ctrl(h.p, h.pd, h.pdd, self.q, self.qd)
                 if learning:
-                    self.fel.step(h.phase, h.omega, tau_b, dt, basis=h.basis)
+                    self.fel.step(h.phase, h.omega, tau_b, dt, basis=h.basis,
+                                  active=torch.from_numpy(~self.plant.last_saturated))
                 self.q, self.qd = self.plant.step(tau_b + h.tau_f)
                 self.t += dt
                 sse += float((ref - self.q).pow(2).sum())

@@ -160,7 +160,7 @@ def elbow_plots(records: list, rel: list, weights: list, stages: tuple, log, out
     t = [r["t"] for r in records]
     fig, ax = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     ax[0].plot(log.t, [o / (2 * math.pi) for o in log.omega], lw=0.8)
-    ax[0].set_ylabel("P-AFO Omega [Hz]")
+    ax[0].set_ylabel("commanded frequency [Hz]")
     ax[1].semilogy(t, [r["sse"] for r in records], "o-", ms=3)
     ax[1].set_ylabel("SSE per 5 s [rad$^2$]")
     ax[2].plot(t, rel)

@@ -105,7 +105,7 @@ def run_phase_shift(out: Path, skill, freq_hz: float = 1.0, quick: bool = False)
     task = swing_task()
     seconds = 8.0 if quick else 20.0
     omega = 2 * math.pi * freq_hz
-    inits = [0.5, -0.5, 0.25, -0.25] if quick else [0.5, -0.5, 0.25, -0.25, 0.4, -0.4]
+    inits = [0.5, -0.5, 0.25] if quick else [0.5, -0.5, 0.25, -0.25, 0.4, -0.4]
     metrics: dict = {"freq_hz": freq_hz, "seconds": seconds, "runs": []}
     traces = {}
     for cls in (AFO, PAFO):

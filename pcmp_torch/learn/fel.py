@@ -72,11 +72,14 @@ class FEL(OnlineLearner):
         tau_b: torch.Tensor,
         dt: float,
         basis: torch.Tensor | None = None,
+        active: torch.Tensor | None = None,
     ) -> bool:
         """Apply one update of eq 21 with feedback torque ``tau_b [..., n_dof]`` at ``(phase, omega) [...]``.
 
         ``basis``: the P-TP activations at ``(phase, omega)`` if already computed (``PCMPOutput.basis``).
-        Returns ``False`` when the learning gate rejected the sample, ``True`` otherwise.
+        ``active``: boolean ``[n_dof]`` mask of the joints that learn from this sample (anti-windup: a
+        joint whose command saturated cannot reduce its error, so integrating its ``tau_b`` only winds
+        up ``tau_f`` beyond the actuator's limit). Returns ``False`` when the learning gate rejected the sample, ``True`` otherwise.
         """
         check_dt(dt)
         w = self.ptp.weight
@@ -93,6 +96,11 @@ class FEL(OnlineLearner):
         if self.gate is not None and bool((tau_b.abs() > self.gate).any()):
             self.gated += 1
             return False
+        if active is not None:
+            active = torch.as_tensor(active, dtype=torch.bool, device=w.device)
+            if active.shape != (self.ptp.n_dof,):
+                raise ValueError(f"active: expected a boolean mask of shape [{self.ptp.n_dof}], got {tuple(active.shape)}")
+            tau_b = tau_b * active.to(tau_b.dtype)
         n = max(tau_b[..., 0].numel(), 1)
         scale = dt * self.rate / n
         if self.rule == "weighted":

@@ -1,0 +1,66 @@
+"""The paper's experiments, quick versions, run through the notebooks (so these cannot rot either):
+each notebook calls ``python -m pcmp_torch reproduce <experiment> --quick``; together they are
+``reproduce all --quick``. The qualitative claims of section 4 are asserted on the metrics they write."""
+
+import json
+import os
+from pathlib import Path
+
+import nbformat
+import pytest
+from nbclient import NotebookClient
+
+ROOT = Path(__file__).resolve().parents[2]
+ORDER = ("afo", "swing", "phase_shift", "elbow")
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduce")
+    old = os.environ.get("PCMP_NOTEBOOK_OUT")
+    os.environ["PCMP_NOTEBOOK_OUT"] = str(out)
+    try:
+        for name in ORDER:
+            nb = nbformat.read(ROOT / "notebooks" / f"{name}.ipynb", as_version=4)
+            NotebookClient(nb, timeout=1800, kernel_name="python3", resources={"metadata": {"path": str(out)}}).execute()
+    finally:
+        if old is None:
+            os.environ.pop("PCMP_NOTEBOOK_OUT")
+        else:
+            os.environ["PCMP_NOTEBOOK_OUT"] = old
+    return {name: json.loads((out / name / "metrics.json").read_text()) for name in ("afo", "swing", "phase-shift", "elbow")}
+
+
+def test_pafo_offset_spread_much_smaller_than_afo(results):
+    m = results["afo"]
+    for inp in ("sinusoid", "non-sinusoidal"):
+        pafo, afo = m[f"PAFO/{inp}"], m[f"AFO/{inp}"]
+        assert pafo["locked_fraction"] == 1.0
+        assert pafo["offset_spread_rad"] < 0.05 and afo["offset_spread_rad"] > 0.3
+        assert afo["offset_spread_rad"] > 10 * pafo["offset_spread_rad"]
+
+
+def test_swing_learning_reduces_sse_tenfold_at_every_frequency(results):
+    freqs = results["swing"]["freqs"]
+    assert len(freqs) >= 3
+    for f, m in freqs.items():
+        assert m["sse_ratio"] >= 10, f
+        assert m["saturations"] == 0
+
+
+def test_reused_skill_tracks_worse_with_afo(results):
+    m = results["phase-shift"]
+    assert m["AFO_mean_sse"] > 1.5 * m["PAFO_mean_sse"]
+    assert m["PAFO_max_abs_offset_rad"] < 0.05 < m["AFO_max_abs_offset_rad"]
+
+
+def test_elbow_validation_stays_near_end_of_learning(results):
+    m = results["elbow"]
+    assert m["validation_over_end_of_learning"] <= 2.0
+    assert m["sse_end_of_learning"] < m["sse_no_feedforward"]
+
+
+def test_figures_written(results):
+    for m in results.values():
+        for fig in m["figures"]:
+            assert Path(fig).stat().st_size > 5000
