@@ -179,6 +179,49 @@ class Runner:
         return records
 
 
+    # ------------------------------------------------------------------ checkpointing
+    def state_dict(self) -> dict:
+        """Everything needed to continue the run exactly: time, leader phase, P-CMP and plant state,
+        skill weights, learner states and the per-period records (the sampled trajectory log is not kept)."""
+        return {
+            "robot": self.task.robot,
+            "t": self.t,
+            "leader_phase": self.leader_phase,
+            "pcmp_state": {"osc": self.state.osc._asdict(), "dmp": self.state.dmp._asdict()},
+            "q": self.q,
+            "qd": self.qd,
+            "skill": self.skill.state_dict(),
+            "fel": self.fel.state_dict(),
+            "rls": None if self.rls is None else self.rls.state_dict(),
+            "plant": self.plant.state_dict(),
+            "periods": list(self.log.periods),
+            "weights": list(self.log.weights),
+        }
+
+    def load_state_dict(self, sd: dict) -> None:
+        """Restore a :meth:`state_dict`; ``ValueError`` if it comes from another task or skill layout."""
+        from ..dmp import DMPState
+        from ..primitive import PCMPState
+
+        if not isinstance(sd, dict) or sd.get("robot") != self.task.robot:
+            raise ValueError(f"state_dict: checkpoint is for robot {sd.get('robot') if isinstance(sd, dict) else None!r}, "
+                             f"not {self.task.robot!r}")
+        if (sd["rls"] is None) != (self.rls is None):
+            raise ValueError("state_dict: RLS on/off differs between the checkpoint and this runner")
+        try:
+            self.skill.load_state_dict(sd["skill"])
+        except RuntimeError as exc:
+            raise ValueError(f"state_dict: skill does not match this runner's P-CMP: {exc}") from exc
+        self.fel.load_state_dict(sd["fel"])
+        if self.rls is not None:
+            self.rls.load_state_dict(sd["rls"])
+        self.plant.load_state_dict(sd["plant"])
+        self.state = PCMPState(OscillatorState(**sd["pcmp_state"]["osc"]), DMPState(**sd["pcmp_state"]["dmp"]))
+        self.t, self.leader_phase = float(sd["t"]), float(sd["leader_phase"])
+        self.q, self.qd = sd["q"].clone(), sd["qd"].clone()
+        self.log = Log(periods=list(sd["periods"]), weights=list(sd["weights"]))
+
+
 def run(task: Task, skill: PCMP, freqs_hz: Sequence[float], periods: int, learn: bool = True,
         baseline_periods: int = 2, rate: float = 10.0, progress: Callable[[int], None] | None = None) -> Log:
     """The ``learn`` command: one plant, one P-TP shared across ``freqs_hz``, ``periods`` each."""

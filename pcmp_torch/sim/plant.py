@@ -195,6 +195,35 @@ class MujocoPlant:
             return 0.0
         return float(np.abs(self._constraint_residual()[0]).max())
 
+    # ------------------------------------------------------------------ checkpointing
+    def state_dict(self) -> dict:
+        """Full integration state (``mj_getState(mjSTATE_INTEGRATION)``) and the saturation record."""
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        state = np.empty(mujoco.mj_stateSize(self.model, spec))
+        mujoco.mj_getState(self.model, self.data, state, spec)
+        return {
+            "model": self.name or "",
+            "nq": int(self.model.nq),
+            "mj_state": torch.from_numpy(state),
+            "saturation_count": torch.from_numpy(self.saturation_count.copy()),
+            "last_saturated": torch.from_numpy(self.last_saturated.copy()),
+            "qdd": torch.from_numpy(self._qdd.copy()),
+            "steps": self.steps,
+        }
+
+    def load_state_dict(self, sd: dict) -> None:
+        """Restore a :meth:`state_dict`; ``ValueError`` if it belongs to another model."""
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        size = mujoco.mj_stateSize(self.model, spec)
+        if sd.get("model") != (self.name or "") or sd.get("nq") != self.model.nq or sd["mj_state"].numel() != size:
+            raise ValueError(f"state_dict: plant state of model {sd.get('model')!r} does not fit {self.name!r}")
+        mujoco.mj_setState(self.model, self.data, sd["mj_state"].numpy().astype(np.float64), spec)
+        mujoco.mj_forward(self.model, self.data)
+        self.saturation_count = sd["saturation_count"].numpy().copy()
+        self.last_saturated = sd["last_saturated"].numpy().copy()
+        self._qdd = sd["qdd"].numpy().copy()
+        self.steps = int(sd["steps"])
+
     # ------------------------------------------------------------------ dynamics
     def compensation_torque(self, q=None, qd=None, qdd_ref=None) -> np.ndarray:
         """The own-model torque that ``compensation`` adds at ``(q, qd)`` (default: current state)."""

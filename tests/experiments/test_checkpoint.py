@@ -1,0 +1,69 @@
+"""Interrupted learning: stopping at a period boundary and resuming from a checkpoint gives exactly
+the run that never stopped; bad checkpoints are refused; a failed save never replaces a good file."""
+
+import math
+import pickle
+
+import pytest
+import torch
+
+from pcmp_torch import checkpoint
+from pcmp_torch.experiments.learning import Runner, make_skill
+from pcmp_torch.experiments.tasks import swing_task
+
+
+def _runner(task, rls=False):
+    return Runner(task, make_skill(task, 2 * math.pi), rls=rls)
+
+
+@pytest.mark.parametrize("rls", [False, True])
+def test_resume_is_bit_identical(tmp_path, rls):
+    task = swing_task()
+    straight = _runner(task, rls)
+    straight.execute(1.0, periods=2, learn=False)
+    straight.execute(1.0, periods=3, reset=False)
+
+    first = _runner(task, rls)
+    first.execute(1.0, periods=2, learn=False)
+    first.execute(1.0, periods=1, reset=False)
+    path = checkpoint.save(first.state_dict(), tmp_path / "run.ckpt")
+    del first
+    resumed = _runner(task, rls)
+    resumed.load_state_dict(checkpoint.load(path))
+    resumed.execute(1.0, periods=2, reset=False)
+
+    assert [r["sse"] for r in resumed.log.periods] == [r["sse"] for r in straight.log.periods]
+    assert torch.equal(resumed.skill.ptp.weight, straight.skill.ptp.weight)
+    assert torch.equal(resumed.skill.dmp.weight, straight.skill.dmp.weight)
+    assert torch.equal(resumed.q, straight.q) and torch.equal(resumed.qd, straight.qd)
+    assert resumed.t == straight.t
+
+
+def test_corrupted_and_mismatched_checkpoints_refused(tmp_path):
+    task = swing_task()
+    r = _runner(task)
+    r.execute(1.0, periods=1, learn=False)
+    path = checkpoint.save(r.state_dict(), tmp_path / "good.ckpt")
+    raw = bytearray(path.read_bytes())
+    raw[len(raw) // 2] ^= 0xFF
+    bad = tmp_path / "bad.ckpt"
+    bad.write_bytes(bytes(raw))
+    with pytest.raises(ValueError, match="path"):
+        checkpoint.load(bad)
+    (tmp_path / "junk.ckpt").write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match="path"):
+        checkpoint.load(tmp_path / "junk.ckpt")
+    sd = checkpoint.load(path)
+    sd["robot"] = "panda_elbow"
+    with pytest.raises(ValueError, match="state_dict"):
+        _runner(task).load_state_dict(sd)
+    with pytest.raises(ValueError, match="RLS"):
+        _runner(task, rls=True).load_state_dict(checkpoint.load(path))
+
+
+def test_failed_save_keeps_previous_file(tmp_path):
+    path = checkpoint.save({"x": torch.ones(3)}, tmp_path / "c.ckpt")
+    with pytest.raises((AttributeError, TypeError, pickle.PicklingError)):
+        checkpoint.save({"x": lambda: 0}, path)
+    assert torch.equal(checkpoint.load(path)["x"], torch.ones(3))
+    assert not (tmp_path / "c.ckpt.tmp").exists()
