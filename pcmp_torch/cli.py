@@ -117,7 +117,7 @@ def _replay(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     try:
         state = torch.load(args.skill, map_location="cpu", weights_only=True)
-    except (OSError, RuntimeError, EOFError) as exc:
+    except Exception as exc:  # torch.load raises many types (struct.error, UnpicklingError, ...) on junk
         raise SystemExit(f"SKILL: cannot read {args.skill}: {exc}") from exc
     task = TASKS[args.robot]()
     skill = learning.make_skill(task, 2 * math.pi * args.freq)

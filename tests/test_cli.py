@@ -18,10 +18,23 @@ def test_learn_command_writes_skill_metrics_plots(tmp_path, capsys):
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     sse = [r["sse"] for r in metrics["per_period"]]
     assert len(sse) == 4 and sse[-1] < sse[1]  # learning (from period 2) lowers the error
-    for name in ("trajectories.png", "torques.png", "sse.png"):
+    for name in ("trajectories.png", "torques.png", "sse.png", "weights.png"):
         assert (tmp_path / name).stat().st_size > 1000
     skill = torch.load(tmp_path / "skill.pt")
     assert skill["ptp.weight"].shape == (7, 25, 6) and bool(skill["ptp.weight"].abs().sum() > 0)
+    # the exported skill is usable: replay it without learning
+    assert main(["replay", str(tmp_path / "skill.pt"), "--robot", "lwr4", "--freq", "1.0", "--periods", "3"]) == 0
+    out = capsys.readouterr().out
+    assert "better" in out and "replayed skill" in out
+
+
+def test_replay_refuses_bad_skill(tmp_path):
+    (tmp_path / "junk.pt").write_bytes(b"junk")
+    with pytest.raises(SystemExit, match="SKILL"):
+        main(["replay", str(tmp_path / "junk.pt")])
+    torch.save({"ptp.weight": torch.zeros(2, 2, 2)}, tmp_path / "other.pt")
+    with pytest.raises(SystemExit, match="SKILL"):
+        main(["replay", str(tmp_path / "other.pt")])
 
 
 def test_bad_cli_arguments():

@@ -49,7 +49,26 @@ def learning_plots(log, out: Path, prefix: str = "") -> list[Path]:
     ax.set_ylabel("SSE per period [rad$^2$]")
     ax.legend()
     paths.append(_save(fig, out / f"{prefix}sse.png"))
+    if log.weights:
+        paths.append(weights_plot(log.weights[-1], out / f"{prefix}weights.png"))
     return paths
+
+
+def weights_plot(weight: torch.Tensor, path: Path) -> Path:
+    """Heat maps of every joint's learned P-TP weight matrix ``v`` (M x K), one panel per joint."""
+    plt = _plt()
+    n = weight.shape[0]
+    fig, ax = plt.subplots(1, n, figsize=(2.2 * n, 3.0), sharey=True)
+    vmax = float(weight.abs().max()) or 1.0
+    for j, a in enumerate(ax if n > 1 else [ax]):
+        im = a.imshow(weight[j].T, aspect="auto", origin="lower", cmap="coolwarm", vmin=-vmax, vmax=vmax)
+        a.set_title(f"joint {j + 1}")
+        a.set_xlabel("phase kernel")
+    (ax[0] if n > 1 else ax).set_ylabel("frequency kernel")
+    fig.colorbar(im, ax=ax, label="v_ij [Nm]")
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
 
 
 def _save(fig, path: Path) -> Path:
