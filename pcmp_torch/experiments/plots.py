@@ -61,7 +61,7 @@ def weights_plot(weight: torch.Tensor, path: Path) -> Path:
     fig, ax = plt.subplots(1, n, figsize=(2.2 * n, 3.0), sharey=True)
     vmax = float(weight.abs().max()) or 1.0
     for j, a in enumerate(ax if n > 1 else [ax]):
-        im = a.imshow(weight[j].T, aspect="auto", origin="lower", cmap="coolwarm", vmin=-vmax, vmax=vmax)
+        im = a.imshow(weight[j].T.numpy(), aspect="auto", origin="lower", cmap="coolwarm", vmin=-vmax, vmax=vmax)
         a.set_title(f"joint {j + 1}")
         a.set_xlabel("phase kernel")
     (ax[0] if n > 1 else ax).set_ylabel("frequency kernel")
@@ -194,7 +194,7 @@ def elbow_plots(records: list, rel: list, weights: list, stages: tuple, log, out
     joint = 3  # joint 4, the Panda's elbow-like joint, carries the largest share of the load
     vmax = float(weights[-1][joint].abs().max())
     for a, i in zip(ax, picks, strict=True):
-        im = a.imshow(weights[i][joint].T, aspect="auto", origin="lower", cmap="coolwarm", vmin=-vmax, vmax=vmax)
+        im = a.imshow(weights[i][joint].T.numpy(), aspect="auto", origin="lower", cmap="coolwarm", vmin=-vmax, vmax=vmax)
         a.set_title(f"joint 4 weights, t = {t[i]:.0f} s")
         a.set_xlabel("phase kernel i")
     ax[0].set_ylabel("frequency kernel j")

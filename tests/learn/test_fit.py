@@ -1,0 +1,76 @@
+import math
+
+import torch
+
+import pcmp_torch as pc
+from pcmp_torch.experiments.tasks import swing_task
+from pcmp_torch.kernels import wrap_phase
+from pcmp_torch.sim import DifferentiableStep, MujocoPlant
+
+
+def test_fit_ptp_recovers_known_weights():
+    g = torch.Generator().manual_seed(0)
+    truth = pc.PTP(2, n_phase=8, n_freq=3, freq_range=(0.0, 6.0), phase_width=8.0)
+    with torch.no_grad():
+        truth.weight.copy_(torch.randn(2, 8, 3, generator=g))
+    phase = torch.rand(3000, generator=g) * 2 * math.pi
+    omega = torch.rand(3000, generator=g) * 6.0
+    tau = truth(phase, omega).detach()
+    model = pc.PTP(2, n_phase=8, n_freq=3, freq_range=(0.0, 6.0), phase_width=8.0)
+    losses = pc.learn.fit_ptp(model, phase, omega, tau, iters=10)
+    assert losses[-1] < 1e-10
+    assert torch.allclose(model.weight, truth.weight, atol=1e-4)
+
+
+def test_fit_dmp_rollout_recovers_known_weights():
+    g = torch.Generator().manual_seed(1)
+    omega, dt = 2 * math.pi, 0.01
+    truth = pc.PDMP(2, n_kernels=6, width=4.0)
+    with torch.no_grad():
+        truth.weight.copy_(torch.randn(2, 6, generator=g) * 5)
+        truth.goal.copy_(torch.tensor([0.3, -0.2]))
+    phase = wrap_phase(omega * torch.arange(300) * dt)
+    y0 = torch.tensor([0.1, 0.1])
+    y = truth.rollout(phase, omega, dt, truth.initial_state(y0)).y.detach()
+    model = pc.PDMP(2, n_kernels=6, width=4.0)
+    losses = pc.learn.fit_dmp_rollout(model, phase, omega, y, dt, model.initial_state(y0), iters=40)
+    assert losses[-1] < 1e-10 < losses[0]
+    # weights and goal are identifiable only up to w_i + alpha_z beta_z g (the normalised basis sums to 1)
+    ab = truth.alpha_z * truth.beta_z
+
+    def effective(m):
+        return (m.weight + ab * m.goal[:, None]).detach()
+
+    assert torch.allclose(effective(model), effective(truth), atol=1e-5)
+    eff = effective(model)
+    with torch.no_grad():
+        model.goal.copy_(truth.goal)
+        model.weight.copy_(eff - ab * truth.goal[:, None])
+    assert torch.allclose(model.weight, truth.weight, atol=1e-5)
+
+
+def test_closed_loop_gradient_lowers_tracking_loss_on_lwr4():
+    task = swing_task()
+    f = 1.0
+    omega = 2 * math.pi * f
+    T = 300  # 0.3 s of the swing at 1 kHz
+    K = task.path.shape[0]
+    phase = torch.arange(T) * 1e-3 * omega
+    idx = (phase / (2 * math.pi) * K).round().long() % K
+    d1, d2 = task.derivatives()
+    p_d, pd_d, pdd_d = task.path[idx], omega * d1[idx], omega**2 * d2[idx]
+    plant = MujocoPlant("lwr4", "full")
+    step = DifferentiableStep(plant)
+    ctrl = pc.CompliantController(task.kp, task.kd())
+    ptp = pc.PTP(7, 25, 6, task.freq_range)
+    om = torch.full((T,), omega)
+    opt = torch.optim.Adam(ptp.parameters(), lr=2.0)
+    losses = []
+    for _ in range(4):
+        opt.zero_grad()
+        loss = pc.learn.closed_loop_loss(ptp, ctrl, step, p_d[0], pd_d[0], p_d, pd_d, pdd_d, wrap_phase(phase), om)
+        loss.backward()
+        losses.append(float(loss))
+        opt.step()
+    print("closed-loop tracking loss per gradient step", losses)
+    assert losses[-1] < 0.7 * losses[0]
