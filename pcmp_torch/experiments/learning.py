@@ -118,7 +118,7 @@ class Runner:
         f_of_t = freq_hz if callable(freq_hz) else (lambda _t, f=float(freq_hz): f)
         omega = 2 * math.pi * f_of_t(self.t)
         if reset:
-            y0 = self._demo(self.leader_phase, omega)[0].clone()
+            y0, yd0, _ = (v.clone() for v in self._demo(self.leader_phase, omega))
             state = skill.initial_state((), phase=self.leader_phase, omega=omega, coef=0.0, y0=y0)
             if osc_state is None:
                 a = state.osc.a.clone()
@@ -127,7 +127,7 @@ class Runner:
             K = task.path.shape[0]
             z0 = self.d1[round(self.leader_phase / (2 * math.pi) * K) % K].clone()
             self.state = state._replace(osc=osc_state, dmp=state.dmp._replace(z=z0))
-            self.q, self.qd = self.plant.reset(y0)
+            self.q, self.qd = self.plant.reset(y0, yd0)  # the robot starts on the trajectory
         if seconds is None:
             if periods is None:
                 raise ValueError("periods/seconds: give one")
