@@ -1,23 +1,26 @@
-"""The on-line vs gradient comparison benchmark runs in its --quick mode and writes its outputs."""
+"""The on-line vs gradient comparison benchmark, in its --quick mode, run through its notebook."""
 
-import importlib.util
 import json
+import os
 from pathlib import Path
+
+import nbformat
+from nbclient import NotebookClient
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_online_vs_gradient_quick(tmp_path):
-    spec = importlib.util.spec_from_file_location("online_vs_gradient", ROOT / "benchmarks" / "online_vs_gradient.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    results = mod.main(["--quick", "--out", str(tmp_path)])
-    lwr = results["lwr4"]
+def test_online_vs_gradient_quick(tmp_path, monkeypatch):
+    monkeypatch.setenv("PCMP_NOTEBOOK_OUT", str(tmp_path))
+    monkeypatch.setenv("PCMP_ROOT", str(ROOT))
+    nb = nbformat.read(ROOT / "notebooks" / "online_vs_gradient.ipynb", as_version=4)
+    NotebookClient(nb, timeout=1800, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}).execute()
+    out = tmp_path / "compare"
+    lwr = json.loads((out / "results.json").read_text())["lwr4"]
     for name in ("online", "supervised", "gradient", "model"):
-        assert name in lwr
-    # every learning route improves on no feed-forward at the training frequencies
-    for name in ("online", "supervised", "gradient", "model"):
+        # every learning route improves on no feed-forward at the training frequencies
         assert all(v < 1.0 for v in lwr[name]["final_sse_ratio"].values()), name
-    assert json.loads((tmp_path / "results.json").read_text())["lwr4"]["online"]["periods_executed"] == 4
-    assert (tmp_path / "table.md").read_text().count("| lwr4 |") == 4
-    assert (tmp_path / "sse_vs_periods.png").stat().st_size > 5000
+    assert lwr["online"]["periods_executed"] == 4
+    assert (out / "table.md").read_text().count("| lwr4 |") == 4
+    assert (out / "sse_vs_periods.png").stat().st_size > 5000
+    assert os.environ["PCMP_ROOT"] == str(ROOT)

@@ -70,7 +70,26 @@ def test_closed_loop_gradient_lowers_tracking_loss_on_lwr4():
         opt.zero_grad()
         loss = pc.learn.closed_loop_loss(ptp, ctrl, step, p_d[0], pd_d[0], p_d, pd_d, pdd_d, wrap_phase(phase), om)
         loss.backward()
-        losses.append(float(loss))
+        losses.append(float(loss.detach()))
         opt.step()
     print("closed-loop tracking loss per gradient step", losses)
     assert losses[-1] < 0.7 * losses[0]
+
+
+def test_closed_loop_gradient_reaches_dmp_weights():
+    """With p_d from a differentiable P-DMP rollout, the closed-loop loss also back-propagates to the
+    P-DMP weights and goal."""
+    task = swing_task()
+    omega = 2 * math.pi
+    T = 50
+    dmp = task.fit_dmp(omega)
+    phase = wrap_phase(torch.arange(1, T + 1) * 1e-3 * omega)
+    tr = dmp.rollout(phase, omega, 1e-3, dmp.initial_state(task.path[0]))
+    step = DifferentiableStep(MujocoPlant("lwr4", "full"))
+    ptp = pc.PTP(7, 25, 6, task.freq_range)
+    ctrl = pc.CompliantController(task.kp, task.kd())
+    loss = pc.learn.closed_loop_loss(ptp, ctrl, step, task.path[0], torch.zeros(7), tr.y, tr.yd, tr.ydd, phase,
+                                     torch.full((T,), omega))
+    loss.backward()
+    for p in (dmp.weight, dmp.goal, ptp.weight):
+        assert p.grad is not None and bool(torch.isfinite(p.grad).all()) and float(p.grad.abs().sum()) > 0
