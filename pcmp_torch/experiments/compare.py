@@ -10,7 +10,8 @@ Methods, each learning one P-TP shared by the training frequencies:
                 is back-propagated through :class:`~pcmp_torch.sim.DifferentiableStep` (MuJoCo transition
                 derivatives) to the P-TP weights (Adam); each iteration executes one period. Needs a
                 model whose state is the robot's only, so it is not run on the closed-chain elbow.
-``model``       (reference) P-TP fitted to MuJoCo inverse dynamics minus compensation: no execution.
+``model``       (reference, LWR-4 only) P-TP fitted to MuJoCo inverse dynamics minus compensation: no
+                execution.
 
 Reported per method: SSE per executed period, periods to reach the target (10% of the no-feed-forward
 SSE), final SSE, wall-clock compute, and SSE at an unseen frequency afterwards (all as ratios to the
@@ -133,5 +134,7 @@ def run(quick: bool = False) -> dict:
     iters = 2 if quick else 12
     results = {"lwr4": compare_task(swing_task(), (0.5, 1.0), 0.75, iters, ("online", "supervised", "gradient", "model"))}
     if not quick:
-        results["panda_elbow"] = compare_task(elbow_task(), (0.2, 0.4), 0.3, iters, ("online", "supervised", "model"))
+        # no "gradient" (the closed chain's state is not the robot's alone) and no "model": mj_inverse of the
+        # closed chain with the forearm held at its current state is not the torque the task needs
+        results["panda_elbow"] = compare_task(elbow_task(), (0.2, 0.4), 0.3, iters, ("online", "supervised"))
     return results
