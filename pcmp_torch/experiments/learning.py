@@ -110,10 +110,18 @@ class Runner:
         progress: Callable[[int], None] | None = None,
         log_every: int = 10,
         window: float | None = None,
+        hook: Callable[[Runner], None] | None = None,
+        noise_std: float = 0.0,
+        noise_seed: int = 0,
     ) -> list[dict]:
         """Run for ``periods`` periods (or ``seconds``) at ``freq_hz`` (Hz, or a function of time for a
         sweep). ``window`` (s): length of an SSE record (default: one period of the frequency at its start).
-        Returns the per-window records (also appended to ``self.log.periods``)."""
+        Returns the per-window records (also appended to ``self.log.periods``).
+
+        Fault injection: ``hook(runner)`` is called before every plant step (e.g. to push the robot with
+        ``runner.plant.set_external_wrench``); ``noise_std`` (rad, rad/s) adds Gaussian noise to the
+        measured ``q, qd`` the controller and learner see. Each record counts the FEL samples rejected by
+        the learning gate (``gated``)."""
         dt, task, skill = self.dt, self.task, self.skill
         f_of_t = freq_hz if callable(freq_hz) else (lambda _t, f=float(freq_hz): f)
         omega = 2 * math.pi * f_of_t(self.t)
@@ -134,9 +142,10 @@ class Runner:
             seconds = periods / f_of_t(self.t)
         window = window or 1.0 / f_of_t(self.t)
         n_win = round(window / dt)
+        gen = torch.Generator().manual_seed(noise_seed) if noise_std > 0 else None
         records = []
         for w in range(round(seconds / window)):
-            sse, sat0 = 0.0, int(self.plant.saturation_count.sum())
+            sse, sat0, gated0 = 0.0, int(self.plant.saturation_count.sum()), int(self.fel.gated)
             learning = learn and w >= baseline_periods
             for _ in range(n_win):
                 f = f_of_t(self.t)
@@ -153,10 +162,16 @@ class Runner:
                     ref = y_d
                 else:
                     ref = h.p
-                tau_b = self.ctrl(h.p, h.pd, h.pdd, self.q, self.qd)
+                q_meas, qd_meas = self.q, self.qd
+                if gen is not None:
+                    q_meas = q_meas + noise_std * torch.randn(q_meas.shape, generator=gen, dtype=q_meas.dtype)
+                    qd_meas = qd_meas + noise_std * torch.randn(qd_meas.shape, generator=gen, dtype=qd_meas.dtype)
+                tau_b = self.ctrl(h.p, h.pd, h.pdd, q_meas, qd_meas)
                 if learning:
                     self.fel.step(h.phase, h.omega, tau_b, dt, basis=h.basis,
                                   active=torch.from_numpy(~self.plant.last_saturated))
+                if hook is not None:
+                    hook(self)
                 self.q, self.qd = self.plant.step(tau_b + h.tau_f)
                 self.t += dt
                 sse += float((ref - self.q).pow(2).sum())
@@ -170,7 +185,7 @@ class Runner:
                     lg.phase.append(float(h.phase))
                     lg.omega.append(float(h.omega))
             rec = dict(t=self.t, freq_hz=f, period=w, learning=learning, sse=sse,
-                       saturations=int(self.plant.saturation_count.sum()) - sat0)
+                       saturations=int(self.plant.saturation_count.sum()) - sat0, gated=int(self.fel.gated) - gated0)
             records.append(rec)
             self.log.periods.append(rec)
             self.log.weights.append(skill.ptp.weight.detach().clone())

@@ -260,6 +260,20 @@ class MujocoPlant:
         self.steps += 1
         return self.q, self.qd
 
+    def set_external_wrench(self, body: str, force=(0.0, 0.0, 0.0), torque=(0.0, 0.0, 0.0)) -> None:
+        """Apply a world-frame force (N) and torque (Nm) at ``body``'s centre of mass until changed
+        (``mjData.xfrc_applied``): a push. ``set_external_wrench(body)`` removes it."""
+        try:
+            bid = self.model.body(body).id
+        except KeyError as exc:
+            raise ValueError(f"body: unknown body {body!r}") from exc
+        f = as_tensor("force", force, torch.zeros((), dtype=torch.float64))
+        t = as_tensor("torque", torque, torch.zeros((), dtype=torch.float64))
+        if f.shape != (3,) or t.shape != (3,):
+            raise ValueError("force/torque: expected 3-vectors")
+        self.data.xfrc_applied[bid, :3] = f.numpy()
+        self.data.xfrc_applied[bid, 3:] = t.numpy()
+
     @property
     def applied_torque(self) -> torch.Tensor:
         """The (clipped) actuator torque of the last step ``[n]``."""
