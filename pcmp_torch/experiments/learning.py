@@ -91,10 +91,14 @@ class Runner:
         self.t = 0.0
         self.leader_phase = 0.0
 
+    def _path_index(self, phase: float) -> int:
+        """Index of the task-path sample nearest to ``phase``."""
+        K = self.task.path.shape[0]
+        return round(phase / (2 * math.pi) * K) % K
+
     def _demo(self, phase: float, omega: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Demonstrated motion at the leader's phase (nearest sample of the task path)."""
-        K = self.task.path.shape[0]
-        i = round(phase / (2 * math.pi) * K) % K
+        i = self._path_index(phase)
         return self.task.path[i], omega * self.d1[i], omega**2 * self.d2[i]
 
     @torch.no_grad()
@@ -122,7 +126,7 @@ class Runner:
         ``runner.plant.set_external_wrench``); ``noise_std`` (rad, rad/s) adds Gaussian noise to the
         measured ``q, qd`` the controller and learner see. Each record counts the FEL samples rejected by
         the learning gate (``gated``)."""
-        dt, task, skill = self.dt, self.task, self.skill
+        dt, skill = self.dt, self.skill
         f_of_t = freq_hz if callable(freq_hz) else (lambda _t, f=float(freq_hz): f)
         omega = 2 * math.pi * f_of_t(self.t)
         if reset:
@@ -132,8 +136,7 @@ class Runner:
                 a = state.osc.a.clone()
                 a[1] = 1.0
                 osc_state = state.osc._replace(a=a)
-            K = task.path.shape[0]
-            z0 = self.d1[round(self.leader_phase / (2 * math.pi) * K) % K].clone()
+            z0 = self.d1[self._path_index(self.leader_phase)].clone()
             self.state = state._replace(osc=osc_state, dmp=state.dmp._replace(z=z0))
             self.q, self.qd = self.plant.reset(y0, yd0)  # the robot starts on the trajectory
         if seconds is None:
@@ -192,7 +195,6 @@ class Runner:
             if progress:
                 progress(1)
         return records
-
 
     # ------------------------------------------------------------------ checkpointing
     def state_dict(self) -> dict:

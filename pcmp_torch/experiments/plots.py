@@ -10,11 +10,7 @@ import torch
 
 def learning_plots(log, out: Path, prefix: str = "") -> list[Path]:
     """Trajectories, torques, SSE per period and the learned weights; returns the written paths."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _plt()
     t = torch.tensor(log.t)
     q, p_d = torch.stack(log.q), torch.stack(log.p_d)
     tau_b, tau_f = torch.stack(log.tau_b), torch.stack(log.tau_f)
@@ -66,17 +62,15 @@ def weights_plot(weight: torch.Tensor, path: Path) -> Path:
         a.set_xlabel("phase kernel")
     (ax[0] if n > 1 else ax).set_ylabel("frequency kernel")
     fig.colorbar(im, ax=ax, label="v_ij [Nm]")
+    return _save(fig, path, tight=False)
+
+
+def _save(fig, path: Path, tight: bool = True) -> Path:
+    """Write ``fig`` as PNG and close it (``tight=False`` for figures with a shared colorbar)."""
+    if tight:
+        fig.tight_layout()
     fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
-
-
-def _save(fig, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
+    _plt().close(fig)
     return path
 
 
@@ -199,7 +193,5 @@ def elbow_plots(records: list, rel: list, weights: list, stages: tuple, log, out
         a.set_xlabel("phase kernel i")
     ax[0].set_ylabel("frequency kernel j")
     fig.colorbar(im, ax=ax, label="v_ij [Nm]")
-    paths.append(out / "elbow_weights.png")
-    fig.savefig(paths[-1], dpi=90)
-    plt.close(fig)
+    paths.append(_save(fig, out / "elbow_weights.png", tight=False))
     return paths

@@ -67,8 +67,8 @@ def run(out: Path, quick: bool = False) -> tuple[dict, dict]:
         reduction = [1 - s / base for s in sse[BASELINE:]]
         p90 = _first_at_least(reduction, 0.9 * (1 - final / base))
         phase, target = torque_target(runner, omega)
-        om = torch.full_like(phase, omega)
-        prof = [_profile(skill.ptp, w, phase, om) for w in runner.log.weights[BASELINE:]]
+        basis = skill.ptp.basis(phase, torch.full_like(phase, omega))
+        prof = [torch.einsum("smk,dmk->sd", basis, w) for w in runner.log.weights[BASELINE:]]
         final_prof = prof[-1]
         closeness = [-float((p - final_prof).norm() / final_prof.norm()) for p in prof]
         conv = _first_at_least(closeness, -0.1)
@@ -92,10 +92,6 @@ def run(out: Path, quick: bool = False) -> tuple[dict, dict]:
                               "about four periods; learning rate does not depend on frequency")
     metrics["figures"] = [str(p) for p in plots.swing_plots(task, curves, profiles, log_1hz, BASELINE, out)]
     return metrics, skills
-
-
-def _profile(ptp, weight, phase, omega):
-    return torch.einsum("smk,dmk->sd", ptp.basis(phase, omega), weight)
 
 
 def run_phase_shift(out: Path, skill, freq_hz: float = 1.0, quick: bool = False) -> dict:

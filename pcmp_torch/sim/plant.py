@@ -32,6 +32,7 @@ from .._checks import as_tensor, check_last_dim, check_positive
 from ..robots import ROBOTS, load_model
 
 COMPENSATIONS = ("none", "gravity", "full")
+_F64 = torch.zeros((), dtype=torch.float64)  # dtype/device template for input conversion
 _OWN_MODEL = {"lwr4": "lwr4", "panda": "panda", "panda_elbow": "panda"}
 
 
@@ -131,11 +132,10 @@ class MujocoPlant:
             if default is None:
                 raise ValueError(f"{name}: required")
             return default
-        t = as_tensor(name, value, torch.zeros((), dtype=torch.float64))
-        check_last_dim(name, t, self.n)
-        if t.dim() != 1:
+        t = self._batch(name, value)
+        if t.ndim != 1:
             raise ValueError(f"{name}: expected shape [{self.n}], got {tuple(t.shape)}")
-        return t.detach().cpu().numpy()
+        return t
 
     def reset(self, q=None, qd=None) -> tuple[torch.Tensor, torch.Tensor]:
         """Set the robot state (default: home pose of a named robot, else zeros; zero velocity).
@@ -267,8 +267,8 @@ class MujocoPlant:
             bid = self.model.body(body).id
         except KeyError as exc:
             raise ValueError(f"body: unknown body {body!r}") from exc
-        f = as_tensor("force", force, torch.zeros((), dtype=torch.float64))
-        t = as_tensor("torque", torque, torch.zeros((), dtype=torch.float64))
+        f = as_tensor("force", force, _F64)
+        t = as_tensor("torque", torque, _F64)
         if f.shape != (3,) or t.shape != (3,):
             raise ValueError("force/torque: expected 3-vectors")
         self.data.xfrc_applied[bid, :3] = f.numpy()
@@ -300,7 +300,7 @@ class MujocoPlant:
         return torch.from_numpy(out.reshape(shape))
 
     def _batch(self, name: str, value) -> np.ndarray:
-        t = as_tensor(name, value, torch.zeros((), dtype=torch.float64))
+        t = as_tensor(name, value, _F64)
         check_last_dim(name, t, self.n)
         return t.detach().cpu().numpy()
 
@@ -324,7 +324,7 @@ class BatchedMujocoPlant:
         return self.q, self.qd
 
     def _row(self, name: str, v, i: int) -> torch.Tensor:
-        t = as_tensor(name, v, torch.zeros((), dtype=torch.float64))
+        t = as_tensor(name, v, _F64)
         if t.dim() == 1:
             return t
         if t.shape != (len(self.plants), self.n):
@@ -332,7 +332,7 @@ class BatchedMujocoPlant:
         return t[i]
 
     def step(self, tau, qdd_ref=None) -> tuple[torch.Tensor, torch.Tensor]:
-        t = as_tensor("tau", tau, torch.zeros((), dtype=torch.float64))
+        t = as_tensor("tau", tau, _F64)
         if t.shape != (len(self.plants), self.n):
             raise ValueError(f"tau: expected shape [{len(self.plants)}, {self.n}], got {tuple(t.shape)}")
         for i, p in enumerate(self.plants):
