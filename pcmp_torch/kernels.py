@@ -98,14 +98,13 @@ def phase_freq_basis(
 ) -> torch.Tensor:
     """Normalised product basis ``psi_i Psi_j / sum psi Psi``, shape ``[..., M, K]`` (eq 16).
 
-    Computed as one softmax over the ``M*K`` log-activations, so it is finite for every finite
-    ``(phase, omega)``.
+    The denominator factorises, ``sum_ij psi_i Psi_j = (sum_i psi_i)(sum_j Psi_j)``, so the basis is
+    the outer product of two softmaxes of log-activations (``M + K`` exponentials instead of ``M K``),
+    finite for every finite ``(phase, omega)``.
     """
-    logits = log_phase_kernels(phase, phase_c, phase_w).unsqueeze(-1) + log_freq_kernels(
-        omega, freq_c, freq_w
-    ).unsqueeze(-2)
-    shape = logits.shape
-    return torch.softmax(logits.flatten(-2), dim=-1).reshape(shape)
+    p = torch.softmax(log_phase_kernels(phase, phase_c, phase_w), dim=-1)
+    f = torch.softmax(log_freq_kernels(omega, freq_c, freq_w), dim=-1)
+    return p.unsqueeze(-1) * f.unsqueeze(-2)
 
 
 def check_width(name: str, width: float) -> float:

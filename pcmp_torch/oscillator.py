@@ -28,9 +28,20 @@ Numerical choices the paper leaves open
   60 runs (and 34 of 200 on a second grid, 17%) locked onto -omega; with the default guard none of them
   did, and all 200 runs locked onto +omega with phase-offset spread 1e-5 rad after 120 s (runs that
   sat on the bound for a while take up to ~90 s to converge). See tests/test_oscillator.py.
-* Amplitude: only ``kappa * amplitude`` and ``A(0)/amplitude`` matter (exact scaling invariance), so
-  ``input_scale`` divides ``q`` before it enters (4) and multiplies ``q_hat`` back; default 1
-  (paper-faithful). Set it to the expected input amplitude for inputs far from unit size.
+* Amplitude: only ``kappa * amplitude`` and ``A(0)/amplitude`` matter (exact scaling invariance): with
+  kappa 20 an input of amplitude 0.1 does not lock within 100 s and one of amplitude 10 ripples
+  (DESIGN 3.1). The input therefore enters (4) as ``q / s`` and ``q_hat`` is reported as ``s q_hat``.
+  ``normalize=True`` (default) makes ``s`` (a state variable, ``OscillatorState.scale``) track the
+  amplitude of a cosine with the input's running RMS::
+
+      r_dot = (q^2 - r) / scale_time,     s = sqrt(2 r)    (explicit Euler; s(0) = input_scale)
+
+  and clips the normalised input ``q / s`` to ``[-clip, clip]`` (``clip = 5``), so that an input that
+  appears after a long silence (``s`` small) cannot blow the coefficients up. The filter leaves a
+  ripple at twice the input frequency of relative size ``~ 1 / (4 omega scale_time)`` on ``s``
+  (0.4% at 1 Hz with the default 5 s), which is why the experiments of section 4 (unit-amplitude
+  inputs) use ``normalize=False``: it keeps ``s = input_scale`` fixed, and with ``input_scale=1`` that
+  is the paper-faithful system. Measured lock rates: :mod:`pcmp_torch.experiments.lock`.
 """
 
 from __future__ import annotations
@@ -43,6 +54,12 @@ from torch import nn
 
 from ._checks import as_tensor, check_count, check_dt, check_finite, check_positive
 from .kernels import TWO_PI, wrap_phase
+
+PAPER_OSCILLATOR = {"order": 4, "kappa": 20.0, "eta": 2.0, "normalize": False}
+"""Section 4's settings (m 4, kappa 20, eta 2, unit-amplitude inputs, no normalisation): ``PAFO(**PAPER_OSCILLATOR)``."""
+
+_CLIP = 5.0  # bound on the normalised input |q / s| (normalize=True)
+_MIN_SCALE = 1e-9  # floor of s relative to input_scale: no 0/0 after a silent input
 
 
 class OscillatorState(NamedTuple):
@@ -58,12 +75,15 @@ class OscillatorState(NamedTuple):
         A_0 .. A_m (cosine coefficients).
     b : Tensor ``[..., m-s+1]``
         B_s .. B_m (sine coefficients; ``s = 2`` for P-AFO, ``1`` for AFO).
+    scale : Tensor ``[...]`` or None
+        Input normalisation ``s`` (module docstring); ``None`` means the oscillator's ``input_scale``.
     """
 
     phase: torch.Tensor
     omega: torch.Tensor
     a: torch.Tensor
     b: torch.Tensor
+    scale: torch.Tensor | None = None
 
 
 class OscillatorTrace(NamedTuple):
@@ -90,8 +110,12 @@ class AdaptiveOscillator(nn.Module):
     omega_min : float or None
         Lower bound on Omega in rad/s (negative-frequency guard, see module docstring); ``None``
         disables it (paper-faithful).
+    normalize : bool
+        Adapt the input scale ``s`` (module docstring); ``False`` keeps ``s = input_scale``.
     input_scale : float
-        Input normalisation: q enters eq 4 as ``q / input_scale``.
+        ``s`` (fixed, ``normalize=False``) or its initial value (``normalize=True``), > 0.
+    scale_time : float
+        Time constant of the scale adaptation, seconds, > 0.
     """
 
     def __init__(
@@ -101,7 +125,9 @@ class AdaptiveOscillator(nn.Module):
         eta: float = 2.0,
         *,
         omega_min: float | None = 0.4 * math.pi,
+        normalize: bool = True,
         input_scale: float = 1.0,
+        scale_time: float = 5.0,
     ) -> None:
         super().__init__()
         sine_start = self.sine_start
@@ -109,13 +135,18 @@ class AdaptiveOscillator(nn.Module):
         check_positive("kappa", kappa)
         check_positive("eta", eta)
         check_positive("input_scale", input_scale)
+        check_positive("scale_time", scale_time)
+        if not isinstance(normalize, bool):
+            raise TypeError(f"normalize: expected a bool, got {type(normalize).__name__}")
         if omega_min is not None and not math.isfinite(omega_min):
             raise ValueError(f"omega_min: must be finite or None, got {omega_min}")
         self.order = order
         self.kappa = float(kappa)
         self.eta = float(eta)
         self.omega_min = None if omega_min is None else float(omega_min)
+        self.normalize = normalize
         self.input_scale = float(input_scale)
+        self.scale_time = float(scale_time)
         self.register_buffer("cos_index", torch.arange(0, order + 1, dtype=torch.get_default_dtype()))
         self.register_buffer("sin_index", torch.arange(sine_start, order + 1, dtype=torch.get_default_dtype()))
 
@@ -124,7 +155,7 @@ class AdaptiveOscillator(nn.Module):
     def extra_repr(self) -> str:
         return (
             f"order={self.order}, kappa={self.kappa}, eta={self.eta}, omega_min={self.omega_min}, "
-            f"input_scale={self.input_scale}"
+            f"normalize={self.normalize}, input_scale={self.input_scale}, scale_time={self.scale_time}"
         )
 
     @property
@@ -145,8 +176,9 @@ class AdaptiveOscillator(nn.Module):
         """Make a state of shape ``batch_shape``.
 
         ``phase``, ``omega`` and ``coef`` broadcast to ``batch_shape``; ``coef`` sets every A_i and
-        B_j (the paper's experiments use 0.5). ``a`` ``[..., m+1]`` and ``b`` ``[..., n_sine]``
-        override ``coef`` when given.
+        B_j (the paper's experiments use 0.5; they are coefficients of the *normalised* input
+        ``q / s``). ``a`` ``[..., m+1]`` and ``b`` ``[..., n_sine]`` override ``coef`` when given. The
+        scale starts at ``input_scale``.
         """
         like = self.cos_index
         shape = torch.Size(batch_shape)
@@ -161,11 +193,14 @@ class AdaptiveOscillator(nn.Module):
             raise ValueError(f"a: expected shape {(*shape, self.order + 1)}, got {tuple(av.shape)}")
         if bv.shape != (*shape, self.n_sine):
             raise ValueError(f"b: expected shape {(*shape, self.n_sine)}, got {tuple(bv.shape)}")
-        return OscillatorState(ph, om, av, bv)
+        return OscillatorState(ph, om, av, bv, torch.full_like(ph, self.input_scale))
 
     def estimate(self, state: OscillatorState) -> torch.Tensor:
         """``q_hat`` of eq 5 (in input units), shape ``[...]``."""
-        return self._q_hat(state)[0] * self.input_scale
+        return self._q_hat(state)[0] * self._scale(state)
+
+    def _scale(self, state: OscillatorState) -> torch.Tensor | float:
+        return self.input_scale if state.scale is None else state.scale
 
     def _q_hat(self, state: OscillatorState) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         ph = state.phase.unsqueeze(-1)
@@ -194,14 +229,24 @@ class AdaptiveOscillator(nn.Module):
 
     def _step(self, state: OscillatorState, q: torch.Tensor, dt: float) -> OscillatorState:
         q_hat, cos_t, sin_t = self._q_hat(state)
-        eps = q / self.input_scale - q_hat
+        scale = self._scale(state)
+        q_n = q / scale
+        if self.normalize:
+            q_n = q_n.clamp(-_CLIP, _CLIP)
+        eps = q_n - q_hat
         coupling = self.kappa * eps * torch.sin(state.phase)
         phase = wrap_phase(state.phase + dt * (state.omega - coupling))
         omega = state.omega - dt * coupling
         if self.omega_min is not None:
             omega = omega.clamp(min=self.omega_min)
         e = (self.eta * dt) * eps.unsqueeze(-1)
-        return OscillatorState(phase, omega, state.a + e * cos_t, state.b + e * sin_t)
+        a, b = state.a + e * cos_t, state.b + e * sin_t
+        return OscillatorState(phase, omega, a, b, self._next_scale(scale, q, dt) if self.normalize else state.scale)
+
+    def _next_scale(self, scale: torch.Tensor | float, q: torch.Tensor, dt: float) -> torch.Tensor:
+        r = 0.5 * scale * scale
+        r = r + (dt / self.scale_time) * (q * q - r)
+        return torch.sqrt(2.0 * r).clamp(min=_MIN_SCALE * self.input_scale)
 
     def forward(self, q_seq: torch.Tensor, dt: float, state: OscillatorState | None = None) -> OscillatorTrace:
         """Run over a time-first input ``q_seq [T, ...]``.

@@ -15,7 +15,7 @@ from torch import nn
 from ._checks import as_tensor, check_dt
 from .dmp import PDMP, DMPState
 from .kernels import wrap_phase
-from .oscillator import AdaptiveOscillator, OscillatorState
+from .oscillator import AdaptiveOscillator
 from .torque import PTP
 
 
@@ -106,14 +106,34 @@ class PCMP(nn.Module):
         check_dt(dt)
         if (q is None) == (omega is None):
             raise ValueError("q/omega: give exactly one of the input signal q or a commanded omega")
+        phase = state.osc.phase
+        if q is not None:
+            q = as_tensor("q", q, phase)
+            if q.shape != phase.shape:
+                raise ValueError(f"q: expected shape {tuple(phase.shape)} (the state's batch shape), got {tuple(q.shape)}")
+        else:
+            omega = as_tensor("omega", omega, phase).expand_as(phase).clone()
+        return self._step(state, q, omega, dt)
+
+    def _step(
+        self,
+        state: PCMPState,
+        q: torch.Tensor | None,
+        omega: torch.Tensor | None,
+        dt: float,
+        dmp_weight: torch.Tensor | None = None,
+        goal: torch.Tensor | None = None,
+        ptp_weight: torch.Tensor | None = None,
+    ) -> tuple[PCMPState, PCMPOutput]:
+        """:meth:`step` on validated tensors; the weights, when given, replace the modules' own
+        (the functional form used by :mod:`pcmp_torch.fast`)."""
         osc = state.osc
         if q is not None:
-            osc = self.oscillator.step(osc, q, dt)
+            osc = self.oscillator._step(osc, q, dt)
         else:
-            om = as_tensor("omega", omega, osc.phase).expand_as(osc.omega)
-            osc = OscillatorState(wrap_phase(osc.phase + dt * om), om.clone(), osc.a, osc.b)
+            osc = osc._replace(phase=wrap_phase(osc.phase + dt * omega), omega=omega)
         # the oscillator's outputs are finite whenever its inputs were: no second validation
-        dmp_state, pd, pdd = self.dmp._step(state.dmp, osc.phase, osc.omega, dt, None, 1.0)
+        dmp_state, pd, pdd = self.dmp._step(state.dmp, osc.phase, osc.omega, dt, goal, 1.0, dmp_weight)
         basis = self.ptp._basis(osc.phase, osc.omega)
-        tau_f = self.ptp.evaluate(basis)
+        tau_f = self.ptp.evaluate(basis, ptp_weight)
         return PCMPState(osc, dmp_state), PCMPOutput(dmp_state.y, pd, pdd, tau_f, osc.phase, osc.omega, basis)

@@ -99,6 +99,7 @@ class PTP(nn.Module):
         """Feed-forward torque ``tau_f [..., n_dof]`` for phase and frequency of shape ``[...]`` (eq 16)."""
         return self.evaluate(self.basis(phase, omega))
 
-    def evaluate(self, basis: torch.Tensor) -> torch.Tensor:
-        """``tau_f`` from a precomputed :meth:`basis` (lets a learner reuse the activations)."""
-        return torch.einsum("...mk,dmk->...d", basis, self.weight)
+    def evaluate(self, basis: torch.Tensor, weight: torch.Tensor | None = None) -> torch.Tensor:
+        """``tau_f`` from a precomputed :meth:`basis` (lets a learner reuse the activations); ``weight``
+        ``[n_dof, M, K]`` replaces ``self.weight`` (functional use, see :mod:`pcmp_torch.fast`)."""
+        return torch.einsum("...mk,dmk->...d", basis, self.weight if weight is None else weight)

@@ -95,7 +95,7 @@ def test_afo_invariant_predicts_locked_offset():
     n = 7
     b1 = torch.linspace(-0.6, 0.6, n)
     om0 = torch.full((n,), 1.2 * W)
-    osc = pc.AFO(4, 20.0, 2.0)
+    osc = pc.AFO(4, 20.0, 2.0, normalize=False)  # the paper's system
     s = osc.initial_state((n,), 0.0, om0, 0.0, b=torch.stack([b1] + [torch.zeros(n)] * 3, -1))
     inv0 = s.b[:, 0] + osc.eta / osc.kappa * s.omega
     steps = int(60 / DT)

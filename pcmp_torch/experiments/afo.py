@@ -14,7 +14,7 @@ from pathlib import Path
 import torch
 
 from ..kernels import wrap_phase
-from ..oscillator import AFO, PAFO
+from ..oscillator import AFO, PAFO, PAPER_OSCILLATOR
 
 W = 2 * math.pi  # 1 Hz
 
@@ -39,7 +39,7 @@ def typical_runs(seconds: float, dt: float = 1e-3) -> dict:
     for name, signal in INPUTS.items():
         q = signal(W * t)
         for cls in (AFO, PAFO):
-            osc = cls(order=4, kappa=20.0, eta=2.0).double()
+            osc = cls(**PAPER_OSCILLATOR).double()
             tr = osc(q, dt, state=osc.initial_state((), phase=0.0, omega=W * 0.8, coef=0.5))
             out[(name, cls.__name__)] = dict(q=q, q_hat=tr.q_hat, phase=tr.phase, omega=tr.omega,
                                              offset=wrap_phase(tr.phase - W * (t + dt) + math.pi) - math.pi)
@@ -51,7 +51,7 @@ def offset_grid(cls, n: int, seconds: float, dt: float = 2e-3, seed: int = 0) ->
     runs per input from random initial conditions: phase in [0, 2 pi), Omega(0) in [pi, 3 pi],
     coefficients in [-0.5, 0.5], input start time in [0, 2] s (input zero before)."""
     g = torch.Generator().manual_seed(seed)
-    osc = cls(order=4, kappa=20.0, eta=2.0).double()
+    osc = cls(**PAPER_OSCILLATOR).double()
     shape = (len(INPUTS), n)
     coef = (torch.rand(n, 5, generator=g, dtype=torch.float64) - 0.5).expand(*shape, 5)
     s = osc.initial_state(

@@ -29,7 +29,7 @@ import torch
 
 from ..control import CompliantController
 from ..learn import FEL, RLS
-from ..oscillator import PAFO, AdaptiveOscillator, OscillatorState
+from ..oscillator import PAFO, PAPER_OSCILLATOR, AdaptiveOscillator, OscillatorState
 from ..primitive import PCMP
 from ..sim import MujocoPlant
 from ..torque import PTP
@@ -52,8 +52,8 @@ class Log:
 
 
 def make_skill(task: Task, omega: float, oscillator: AdaptiveOscillator | None = None) -> PCMP:
-    """P-CMP for ``task``: P-AFO (m=4, kappa=20, eta=2), P-DMP fitted to the path, empty P-TP."""
-    osc = oscillator or PAFO(order=4, kappa=20.0, eta=2.0)
+    """P-CMP for ``task``: P-AFO (:data:`PAPER_OSCILLATOR`), P-DMP fitted to the path, empty P-TP."""
+    osc = oscillator or PAFO(**PAPER_OSCILLATOR)
     ptp = PTP(task.n, task.n_phase, task.n_freq, task.freq_range)
     return PCMP(osc, task.fit_dmp(omega), ptp).double()
 

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import torch
 
-from ..oscillator import AFO, PAFO
+from ..oscillator import AFO, PAFO, PAPER_OSCILLATOR
 from .learning import Runner, make_skill
 from .tasks import swing_task
 
@@ -106,7 +106,7 @@ def run_phase_shift(out: Path, skill, freq_hz: float = 1.0, quick: bool = False)
     traces = {}
     for cls in (AFO, PAFO):
         for c in inits:
-            reused = make_skill(task, omega, cls(order=4, kappa=20.0, eta=2.0))
+            reused = make_skill(task, omega, cls(**PAPER_OSCILLATOR))
             reused.ptp.load_state_dict(skill.ptp.state_dict())
             runner = Runner(task, reused, rls=True)
             osc0 = reused.oscillator.initial_state((), phase=0.0, omega=omega, coef=c)

@@ -93,7 +93,7 @@ class FEL(OnlineLearner):
             raise ValueError(
                 f"tau_b: batch shape {tuple(tau_b.shape[:-1])} differs from phase/omega's {tuple(basis.shape[:-2])}"
             )
-        if self.gate is not None and bool((tau_b.abs() > self.gate).any()):
+        if not bool(self.admits(tau_b)):
             self.gated += 1
             return False
         if active is not None:
@@ -101,11 +101,20 @@ class FEL(OnlineLearner):
             if active.shape != (self.ptp.n_dof,):
                 raise ValueError(f"active: expected a boolean mask of shape [{self.ptp.n_dof}], got {tuple(active.shape)}")
             tau_b = tau_b * active.to(tau_b.dtype)
+        w.add_(self.increment(tau_b, basis, dt))
+        self.updates += 1
+        return True
+
+    def admits(self, tau_b: torch.Tensor) -> torch.Tensor:
+        """The learning gate: boolean tensor, ``False`` when some ``|tau_b|`` exceeds ``gate``."""
+        if self.gate is None:
+            return torch.ones((), dtype=torch.bool, device=tau_b.device)
+        return (tau_b.abs() <= self.gate).all()
+
+    def increment(self, tau_b: torch.Tensor, basis: torch.Tensor, dt: float) -> torch.Tensor:
+        """The weight change ``[n_dof, M, K]`` of one update of eq 21 (averaged over batch dims; no checks)."""
         n = max(tau_b[..., 0].numel(), 1)
         scale = dt * self.rate / n
         if self.rule == "weighted":
-            w.add_(torch.einsum("...d,...mk->dmk", tau_b, basis), alpha=scale)
-        else:
-            w.add_(tau_b.reshape(-1, self.ptp.n_dof).sum(0)[:, None, None], alpha=scale)
-        self.updates += 1
-        return True
+            return scale * torch.einsum("...d,...mk->dmk", tau_b, basis)
+        return (scale * tau_b.reshape(-1, self.ptp.n_dof).sum(0))[:, None, None].expand_as(self.ptp.weight)

@@ -1,0 +1,269 @@
+"""Fused control step: P-CMP + compliant controller + FEL in one function, for 1 kHz loops (issue 6).
+
+:func:`make_step` builds a *pure* function of flat tensors (state, weights and measurements in; new
+state, new P-TP weights and torques out) from the modules' own step methods (``PCMP._step``,
+``CompliantController.feedback``, ``FEL.admits`` / ``FEL.increment``), so there is one source of truth
+for the math: the fused step is the reference modules minus input validation, autograd and Python
+dispatch between them. :class:`FusedStep` runs it with one of three back ends:
+
+``"eager"``
+    the pure function in PyTorch eager mode (no validation, no autograd);
+``"compile"``
+    ``torch.compile(fullgraph=True, dynamic=False)`` (Inductor C++ kernels; its Python guards and
+    wrappers cost tens of microseconds per call, which dominates at batch 1);
+``"aoti"``
+    the function exported (``torch.export``) and compiled ahead of time by AOTInductor into a shared
+    library, called through its C++ runner (``AOTIModelPackageLoader.run``): no guards, no Python in the
+    step. The ``.pt2`` package can also be loaded from C++ (``torch::inductor::AOTIModelPackageLoader``)
+    for a real-time control loop.
+
+Kernel centres, widths and gains are constants of the compiled step; weights, the goal and all state
+are inputs, so on-line learning (FEL) and weight changes from elsewhere (RLS, gradient fitting,
+``load_state_dict``) are seen by every back end. Rebuild the step after changing a module's
+configuration, dtype or device. ``Ki`` (acceleration-error gain) must be 0: the fused step takes no
+acceleration measurement.
+
+Equality with the reference (``PCMP.step`` + ``CompliantController`` + ``FEL.step``): tests/test_fast.py
+(every back end, float64, 1e-12).
+"""
+
+from __future__ import annotations
+
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import NamedTuple
+
+import torch
+
+from ._checks import as_tensor, check_dt
+from .control import CompliantController
+from .dmp import DMPState
+from .learn.fel import FEL
+from .oscillator import OscillatorState
+from .primitive import PCMP, PCMPState
+
+BACKENDS = ("eager", "compile", "aoti")
+# intermediates on the stack instead of the heap: the step's buffers are tiny (batch 1) and their
+# allocation otherwise dominates the call
+_AOTI_CONFIG = {"aot_inductor.allow_stack_allocation": True}
+DRIVES = ("input", "omega")
+
+
+class Layout(NamedTuple):
+    """Sizes of the packed tensors of :func:`make_step` (last dimension)."""
+
+    n_dof: int
+    n_cos: int
+    n_sin: int
+
+    @property
+    def state(self) -> int:
+        """``[phase, omega, A_0..A_m, B_s..B_m, scale, y (n_dof), z (n_dof)]``."""
+        return 3 + self.n_cos + self.n_sin + 2 * self.n_dof
+
+    @property
+    def meas(self) -> int:
+        """``[u, q (n_dof), qd (n_dof)]``."""
+        return 1 + 2 * self.n_dof
+
+    def pack(self, state: PCMPState, input_scale: float) -> torch.Tensor:
+        """A :class:`~pcmp_torch.PCMPState` as one ``[..., state]`` tensor."""
+        o = state.osc
+        scale = o.scale if o.scale is not None else torch.full_like(o.phase, input_scale)
+        return torch.cat([o.phase[..., None], o.omega[..., None], o.a, o.b, scale[..., None], state.dmp.y, state.dmp.z], -1)
+
+    def unpack(self, x: torch.Tensor) -> PCMPState:
+        """Inverse of :meth:`pack` (views into ``x``)."""
+        n, c, s = self.n_dof, self.n_cos, self.n_sin
+        i = 2 + c + s
+        osc = OscillatorState(x[..., 0], x[..., 1], x[..., 2 : 2 + c], x[..., 2 + c : i], x[..., i])
+        return PCMPState(osc, DMPState(x[..., i + 1 : i + 1 + n], x[..., i + 1 + n : i + 1 + 2 * n]))
+
+
+def layout(skill: PCMP) -> Layout:
+    """The packed layout of ``skill``'s fused step."""
+    return Layout(skill.n_dof, skill.oscillator.order + 1, skill.oscillator.n_sine)
+
+
+class FusedOutput(NamedTuple):
+    """Torques and desired position of one fused step, ``[..., n_dof]``."""
+
+    tau_u: torch.Tensor
+    tau_b: torch.Tensor
+    tau_f: torch.Tensor
+    p_d: torch.Tensor
+
+
+def make_step(
+    skill: PCMP, controller: CompliantController, dt: float, fel: FEL | None = None, drive: str = "input"
+) -> Callable[..., tuple[torch.Tensor, ...]]:
+    """The pure fused step on packed tensors (few inputs and outputs: each costs the compiled call
+    about a microsecond).
+
+    Signature (``L = layout(skill)``, ``n = n_dof``)::
+
+        step(state [..., L.state], ptp_weight [n, M, K], counters int64 [2],
+             dmp_weight [n, N], goal [n], meas [..., L.meas], flags bool [1 + n])
+          -> (state [..., L.state], ptp_weight, counters, out [..., 4 n])
+
+    ``meas = [u, q, qd]``: ``u`` is the oscillator's input signal (``drive="input"``) or the commanded
+    frequency (``drive="omega"``), ``q, qd`` the measured joint state. ``flags = [learning, active_1 ..
+    active_n]``: apply FEL this step, and the per-joint anti-windup mask of :meth:`FEL.step`.
+    ``counters = [updates, gated]`` of the FEL. ``out = [tau_u, tau_b, tau_f, p_d]``.
+    """
+    check_dt(dt)
+    if drive not in DRIVES:
+        raise ValueError(f"drive: expected one of {DRIVES}, got {drive!r}")
+    if bool((controller.ki != 0).any()):
+        raise ValueError("controller: the fused step needs ki == 0 (it takes no acceleration measurement)")
+    if fel is not None and fel.ptp is not skill.ptp:
+        raise ValueError("fel: must train skill.ptp")
+    by_input = drive == "input"
+    lay = layout(skill)
+    n = lay.n_dof
+
+    def step(state, ptp_weight, counters, dmp_weight, goal, meas, flags):
+        u, q, qd = meas[..., 0], meas[..., 1 : 1 + n], meas[..., 1 + n :]
+        new, h = skill._step(lay.unpack(state), u if by_input else None, None if by_input else u, dt, dmp_weight, goal,
+                             ptp_weight)
+        tau_b = controller.feedback(h.p, h.pd, q, qd)
+        if fel is not None:
+            ok = fel.admits(tau_b)
+            learning = flags[0]
+            apply = learning & ok
+            inc = fel.increment(tau_b * flags[1:].to(tau_b.dtype), h.basis, dt)
+            ptp_weight = ptp_weight + torch.where(apply, inc, torch.zeros_like(inc))
+            counters = counters + torch.stack([apply, learning & ~ok]).to(counters.dtype)
+        return lay.pack(new, skill.oscillator.input_scale), ptp_weight, counters, torch.cat([tau_b + h.tau_f, tau_b, h.tau_f, h.p], -1)
+
+    return step
+
+
+class _Exported(torch.nn.Module):
+    def __init__(self, fn: Callable[..., tuple[torch.Tensor, ...]]) -> None:
+        super().__init__()
+        self.fn = fn
+
+    def forward(self, *args: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        return self.fn(*args)
+
+
+class FusedStep:
+    """Stateful convenience around :func:`make_step`: keeps the packed state and measurement buffers
+    between calls and writes the learned P-TP weights and FEL counters back into the modules.
+
+    Parameters
+    ----------
+    skill, controller, dt, fel, drive
+        As :func:`make_step`. ``fel=None`` executes without learning.
+    backend : {"eager", "compile", "aoti"}
+        See the module docstring. ``"compile"`` and ``"aoti"`` compile on the first step (seconds).
+    package_path : str or Path, optional
+        Where the ``"aoti"`` back end writes its ``.pt2`` package (default: a temporary directory).
+
+    Use :meth:`reset` with a :class:`~pcmp_torch.PCMPState`, then :meth:`__call__` once per control
+    period (or fill :attr:`meas` and :attr:`flags` in place and call :meth:`run`, the lowest-overhead
+    form); :attr:`state` returns the current :class:`~pcmp_torch.PCMPState`.
+
+    The P-TP and P-DMP weights (through views taken at :meth:`reset`) and the FEL counters are read
+    at every call, so in-place changes made to them between calls (``load_state_dict``, RLS, an
+    optimizer step) take effect; call :meth:`reset` again after replacing a parameter tensor.
+    """
+
+    def __init__(
+        self,
+        skill: PCMP,
+        controller: CompliantController,
+        dt: float,
+        fel: FEL | None = None,
+        *,
+        drive: str = "input",
+        backend: str = "eager",
+        package_path: str | Path | None = None,
+    ) -> None:
+        if backend not in BACKENDS:
+            raise ValueError(f"backend: expected one of {BACKENDS}, got {backend!r}")
+        self.skill, self.fel, self.backend = skill, fel, backend
+        self.layout = layout(skill)
+        self._fn = make_step(skill, controller, dt, fel, drive)
+        self._package_path = package_path
+        self._run: Callable | None = None
+        self._state: torch.Tensor | None = None
+        like = skill.ptp.weight.detach()
+        self.flags = torch.ones(1 + skill.n_dof, dtype=torch.bool, device=like.device)
+        self._counters = torch.zeros(2, dtype=torch.int64, device=like.device)
+
+    def reset(self, state: PCMPState) -> None:
+        """Start from ``state``; allocates :attr:`meas` ``[..., 1 + 2 n_dof]`` for its batch shape."""
+        skill = self.skill
+        self._state = self.layout.pack(state, skill.oscillator.input_scale)
+        self.meas = self._state.new_zeros(*self._state.shape[:-1], self.layout.meas)
+        # detached views share the parameters' storage (valid while they are updated in place)
+        self._ptp_w, self._dmp_w, self._goal = (p.detach() for p in (skill.ptp.weight, skill.dmp.weight, skill.dmp.goal))
+        if self._run is None:
+            self._run = self._compile()
+
+    @property
+    def state(self) -> PCMPState:
+        """The current P-CMP state (a copy)."""
+        if self._state is None:
+            raise RuntimeError("FusedStep: call reset(state) first")
+        return self.layout.unpack(self._state.clone())
+
+    def _args(self) -> list[torch.Tensor]:
+        fel = self.fel
+        counters = self._counters if fel is None else torch.stack([fel.updates, fel.gated])
+        return [self._state, self._ptp_w, counters, self._dmp_w, self._goal, self.meas, self.flags]
+
+    def _compile(self) -> Callable:
+        if self.backend == "aoti":
+            path = Path(self._package_path) if self._package_path else Path(tempfile.mkdtemp(prefix="pcmp_aoti_")) / "step.pt2"
+            ep = torch.export.export(_Exported(self._fn), tuple(self._args()), strict=False)
+            path = torch._inductor.aoti_compile_and_package(ep, package_path=str(path), inductor_configs=_AOTI_CONFIG)
+            return torch._inductor.aoti_load_package(path).loader.run
+        fn = self._fn if self.backend == "eager" else torch.compile(self._fn, fullgraph=True, dynamic=False)
+
+        def run(args: list[torch.Tensor]) -> tuple[torch.Tensor, ...]:
+            with torch.no_grad():
+                return fn(*args)
+
+        return run
+
+    def run(self) -> torch.Tensor:
+        """One control period from the current :attr:`meas` and :attr:`flags`; returns the packed
+        ``[tau_u, tau_b, tau_f, p_d]`` ``[..., 4 n_dof]`` (:meth:`__call__` splits it)."""
+        if self._run is None:
+            raise RuntimeError("FusedStep: call reset(state) first")
+        state, w, counters, out = self._run(self._args())
+        self._state = state
+        fel = self.fel
+        if fel is not None:
+            self._ptp_w.copy_(w)
+            fel.updates, fel.gated = counters[0], counters[1]
+        return out
+
+    def __call__(
+        self,
+        u: torch.Tensor | float,
+        q: torch.Tensor,
+        qd: torch.Tensor,
+        learning: bool = True,
+        active: torch.Tensor | None = None,
+    ) -> FusedOutput:
+        """One control period: ``tau_u = tau_b + tau_f`` (eq 19), its parts and ``p_d``.
+
+        ``u``: oscillator input or commanded frequency (batch shape); ``q, qd``: measured joint state
+        ``[..., n_dof]``; ``learning``: apply FEL; ``active``: boolean ``[n_dof]`` anti-windup mask
+        (default all joints). Shapes are checked by the buffer assignment only (fast path).
+        """
+        if self._run is None:
+            raise RuntimeError("FusedStep: call reset(state) first")
+        n = self.layout.n_dof
+        m = self.meas
+        m[..., 0] = u
+        m[..., 1 : 1 + n] = q
+        m[..., 1 + n :] = qd
+        self.flags[0] = learning
+        self.flags[1:] = True if active is None else active
+        return FusedOutput(*self.run().split(n, -1))
