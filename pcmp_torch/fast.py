@@ -36,7 +36,7 @@ from typing import NamedTuple
 
 import torch
 
-from ._checks import as_tensor, check_dt
+from ._checks import check_dt
 from .control import CompliantController
 from .dmp import DMPState
 from .learn.fel import FEL
@@ -44,9 +44,6 @@ from .oscillator import OscillatorState
 from .primitive import PCMP, PCMPState
 
 BACKENDS = ("eager", "compile", "aoti")
-# intermediates on the stack instead of the heap: the step's buffers are tiny (batch 1) and their
-# allocation otherwise dominates the call
-_AOTI_CONFIG = {"aot_inductor.allow_stack_allocation": True}
 DRIVES = ("input", "omega")
 
 
@@ -135,7 +132,8 @@ def make_step(
             inc = fel.increment(tau_b * flags[1:].to(tau_b.dtype), h.basis, dt)
             ptp_weight = ptp_weight + torch.where(apply, inc, torch.zeros_like(inc))
             counters = counters + torch.stack([apply, learning & ~ok]).to(counters.dtype)
-        return lay.pack(new, skill.oscillator.input_scale), ptp_weight, counters, torch.cat([tau_b + h.tau_f, tau_b, h.tau_f, h.p], -1)
+        out = torch.cat([tau_b + h.tau_f, tau_b, h.tau_f, h.p], -1)
+        return lay.pack(new, skill.oscillator.input_scale), ptp_weight, counters, out
 
     return step
 
@@ -193,6 +191,7 @@ class FusedStep:
         like = skill.ptp.weight.detach()
         self.flags = torch.ones(1 + skill.n_dof, dtype=torch.bool, device=like.device)
         self._counters = torch.zeros(2, dtype=torch.int64, device=like.device)
+        self._views: tuple[torch.Tensor | None, ...] = (None, None)  # the FEL counters as views of _counters
 
     def reset(self, state: PCMPState) -> None:
         """Start from ``state``; allocates :attr:`meas` ``[..., 1 + 2 n_dof]`` for its batch shape."""
@@ -213,14 +212,17 @@ class FusedStep:
 
     def _args(self) -> list[torch.Tensor]:
         fel = self.fel
-        counters = self._counters if fel is None else torch.stack([fel.updates, fel.gated])
-        return [self._state, self._ptp_w, counters, self._dmp_w, self._goal, self.meas, self.flags]
+        if fel is not None and not (fel.updates is self._views[0] and fel.gated is self._views[1]):
+            # (re)bind the FEL counters to views of one tensor that run() updates in place
+            self._counters = torch.stack([fel.updates, fel.gated])
+            self._views = fel.updates, fel.gated = self._counters.unbind()
+        return [self._state, self._ptp_w, self._counters, self._dmp_w, self._goal, self.meas, self.flags]
 
     def _compile(self) -> Callable:
         if self.backend == "aoti":
             path = Path(self._package_path) if self._package_path else Path(tempfile.mkdtemp(prefix="pcmp_aoti_")) / "step.pt2"
             ep = torch.export.export(_Exported(self._fn), tuple(self._args()), strict=False)
-            path = torch._inductor.aoti_compile_and_package(ep, package_path=str(path), inductor_configs=_AOTI_CONFIG)
+            path = torch._inductor.aoti_compile_and_package(ep, package_path=str(path))
             return torch._inductor.aoti_load_package(path).loader.run
         fn = self._fn if self.backend == "eager" else torch.compile(self._fn, fullgraph=True, dynamic=False)
 
@@ -240,7 +242,7 @@ class FusedStep:
         fel = self.fel
         if fel is not None:
             self._ptp_w.copy_(w)
-            fel.updates, fel.gated = counters[0], counters[1]
+            self._counters.copy_(counters)
         return out
 
     def __call__(

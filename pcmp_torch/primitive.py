@@ -15,7 +15,7 @@ from torch import nn
 from ._checks import as_tensor, check_dt
 from .dmp import PDMP, DMPState
 from .kernels import wrap_phase
-from .oscillator import AdaptiveOscillator
+from .oscillator import AdaptiveOscillator, OscillatorState
 from .torque import PTP
 
 

@@ -25,9 +25,11 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
+import numpy as np
 import torch
 
 from ..control import CompliantController
+from ..fast import BACKENDS, FusedStep
 from ..learn import FEL, RLS
 from ..oscillator import PAFO, PAPER_OSCILLATOR, AdaptiveOscillator, OscillatorState
 from ..primitive import PCMP
@@ -76,12 +78,20 @@ class Runner:
     commanded : bool
         Drive the phase by the commanded frequency (``PCMP.step(..., omega=...)``) instead of the
         oscillator synchronising to the leader's signal.
+    backend : {"reference", "eager", "compile", "aoti"}
+        ``"reference"``: the modules' public, validated API (``PCMP.step``, the controller,
+        ``FEL.step``). Otherwise the fused step of :mod:`pcmp_torch.fast` with that back end (same
+        math, measured equal; ``"aoti"`` is the fastest, after a compile of ~10-30 s). With a fused
+        back end ``runner.state`` is brought up to date at the end of each :meth:`execute`.
     """
 
     def __init__(self, task: Task, skill: PCMP, rate: float = 10.0, dt: float = 1e-3, rls: bool = False,
-                 gate: float | None = None, commanded: bool = False) -> None:
+                 gate: float | None = None, commanded: bool = False, backend: str = "reference") -> None:
+        if backend not in ("reference", *BACKENDS):
+            raise ValueError(f"backend: expected 'reference' or one of {BACKENDS}, got {backend!r}")
         self.task, self.skill, self.dt = task, skill, dt
         self.commanded = commanded
+        self.backend = backend
         self.plant = MujocoPlant(task.robot, compensation=task.compensation, timestep=dt)
         self.ctrl = CompliantController(task.kp, task.kd()).double()
         self.fel = FEL(skill.ptp, rate=rate, gate=gate)
@@ -90,6 +100,7 @@ class Runner:
         self.log = Log()
         self.t = 0.0
         self.leader_phase = 0.0
+        self._fused: FusedStep | None = None
 
     def _path_index(self, phase: float) -> int:
         """Index of the task-path sample nearest to ``phase``."""
@@ -146,6 +157,10 @@ class Runner:
         window = window or 1.0 / f_of_t(self.t)
         n_win = round(window / dt)
         gen = torch.Generator().manual_seed(noise_seed) if noise_std > 0 else None
+        control = self._control_reference if self.backend == "reference" else self._control_fused
+        if self.backend != "reference":
+            self._start_fused()
+        q, qd = self.q.numpy().copy(), self.qd.numpy().copy()
         records = []
         for w in range(round(seconds / window)):
             sse, sat0, gated0 = 0.0, int(self.plant.saturation_count.sum()), int(self.fel.gated)
@@ -154,39 +169,33 @@ class Runner:
                 f = f_of_t(self.t)
                 omega = 2 * math.pi * f
                 self.leader_phase = (self.leader_phase + omega * dt) % (2 * math.pi)
-                if self.commanded:
-                    self.state, h = skill.step(self.state, None, dt, omega=omega)
-                else:
-                    q_in = torch.tensor(math.cos(self.leader_phase), dtype=torch.float64)
-                    self.state, h = skill.step(self.state, q_in, dt)
+                q_meas, qd_meas = q, qd
+                if gen is not None:
+                    q_meas = q + noise_std * torch.randn(q.shape, generator=gen, dtype=torch.float64).numpy()
+                    qd_meas = qd + noise_std * torch.randn(qd.shape, generator=gen, dtype=torch.float64).numpy()
+                tau_u, p_d, tau_b, tau_f, phase, om = control(omega, learning, q_meas, qd_meas)
                 if self.rls is not None:
                     y_d, yd_d, ydd_d = self._demo(self.leader_phase, omega)
-                    self.rls.step(h.phase, h.omega, y_d, yd_d, ydd_d)
-                    ref = y_d
+                    self.rls.step(phase, om, y_d, yd_d, ydd_d)
+                    ref = y_d.numpy()
                 else:
-                    ref = h.p
-                q_meas, qd_meas = self.q, self.qd
-                if gen is not None:
-                    q_meas = q_meas + noise_std * torch.randn(q_meas.shape, generator=gen, dtype=q_meas.dtype)
-                    qd_meas = qd_meas + noise_std * torch.randn(qd_meas.shape, generator=gen, dtype=qd_meas.dtype)
-                tau_b = self.ctrl(h.p, h.pd, h.pdd, q_meas, qd_meas)
-                if learning:
-                    self.fel.step(h.phase, h.omega, tau_b, dt, basis=h.basis,
-                                  active=torch.from_numpy(~self.plant.last_saturated))
+                    ref = p_d
                 if hook is not None:
                     hook(self)
-                self.q, self.qd = self.plant.step(tau_b + h.tau_f)
+                q, qd = self.plant.step_array(tau_u)
                 self.t += dt
-                sse += float((ref - self.q).pow(2).sum())
+                e = ref - q
+                sse += float(e @ e)
                 lg = self.log
                 if not lg.t or self.t - lg.t[-1] >= log_every * dt - 1e-12:
                     lg.t.append(self.t)
-                    lg.q.append(self.q)
-                    lg.p_d.append(ref.clone())
-                    lg.tau_b.append(tau_b)
-                    lg.tau_f.append(h.tau_f)
-                    lg.phase.append(float(h.phase))
-                    lg.omega.append(float(h.omega))
+                    lg.q.append(torch.from_numpy(q))
+                    lg.p_d.append(torch.from_numpy(ref.copy()))
+                    lg.tau_b.append(torch.from_numpy(tau_b.copy()))
+                    lg.tau_f.append(torch.from_numpy(tau_f.copy()))
+                    lg.phase.append(float(phase))
+                    lg.omega.append(float(om))
+            self.q, self.qd = torch.from_numpy(q), torch.from_numpy(qd)
             rec = dict(t=self.t, freq_hz=f, period=w, learning=learning, sse=sse,
                        saturations=int(self.plant.saturation_count.sum()) - sat0, gated=int(self.fel.gated) - gated0)
             records.append(rec)
@@ -194,7 +203,41 @@ class Runner:
             self.log.weights.append(skill.ptp.weight.detach().clone())
             if progress:
                 progress(1)
+        if self._fused is not None:
+            self.state = self._fused.state
         return records
+
+    def _control_reference(self, omega: float, learning: bool, q: np.ndarray, qd: np.ndarray) -> tuple:
+        """One control period through the modules' public API: ``(tau_u, p_d, tau_b, tau_f)`` as arrays
+        and the phase and frequency (tensors)."""
+        skill, dt = self.skill, self.dt
+        if self.commanded:
+            self.state, h = skill.step(self.state, None, dt, omega=omega)
+        else:
+            self.state, h = skill.step(self.state, torch.tensor(math.cos(self.leader_phase), dtype=torch.float64), dt)
+        tau_b = self.ctrl(h.p, h.pd, h.pdd, torch.from_numpy(q), torch.from_numpy(qd))
+        if learning:
+            self.fel.step(h.phase, h.omega, tau_b, dt, basis=h.basis, active=torch.from_numpy(~self.plant.last_saturated))
+        return (tau_b + h.tau_f).numpy(), h.p.numpy(), tau_b.numpy(), h.tau_f.numpy(), h.phase, h.omega
+
+    def _start_fused(self) -> None:
+        if self._fused is None:
+            self._fused = FusedStep(self.skill, self.ctrl, self.dt, self.fel,
+                                    drive="omega" if self.commanded else "input", backend=self.backend)
+        self._fused.reset(self.state)
+        self._meas, self._flags = self._fused.meas.numpy(), self._fused.flags.numpy()
+
+    def _control_fused(self, omega: float, learning: bool, q: np.ndarray, qd: np.ndarray) -> tuple:
+        """:meth:`_control_reference` through the fused step (buffers filled in place)."""
+        n, m, fl = self.plant.n, self._meas, self._flags
+        m[0] = omega if self.commanded else math.cos(self.leader_phase)
+        m[1 : 1 + n] = q
+        m[1 + n :] = qd
+        fl[0] = learning
+        fl[1:] = ~self.plant.last_saturated
+        out = self._fused.run().numpy()
+        state = self._fused._state.numpy()
+        return out[:n], out[3 * n :], out[n : 2 * n], out[2 * n : 3 * n], state[0], state[1]
 
     # ------------------------------------------------------------------ checkpointing
     def state_dict(self) -> dict:

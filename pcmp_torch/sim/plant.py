@@ -36,6 +36,13 @@ _F64 = torch.zeros((), dtype=torch.float64)  # dtype/device template for input c
 _OWN_MODEL = {"lwr4": "lwr4", "panda": "panda", "panda_elbow": "panda"}
 
 
+def _index(adr: np.ndarray) -> slice | np.ndarray:
+    """``adr`` as a slice when it is a contiguous increasing range, else unchanged."""
+    if len(adr) and np.array_equal(adr, np.arange(adr[0], adr[0] + len(adr))):
+        return slice(int(adr[0]), int(adr[0]) + len(adr))
+    return adr
+
+
 class MujocoPlant:
     """A MuJoCo simulation of one robot, stepped with joint torques.
 
@@ -90,10 +97,13 @@ class MujocoPlant:
             raise ValueError("name_or_path: the robot's own model must have one actuated hinge per DOF")
         self._own_qpos = own.jnt_qposadr[[own.actuator_trnid[i, 0] for i in range(own.nu)]]
         self._own_dofs = own_dofs
+        # hot-path indices: slices where the addresses are contiguous (views instead of gathers)
+        self._qpos_ix, self._dof_ix = _index(self.qpos_adr), _index(self.dof_adr)
+        self._own_qpos_ix, self._own_dof_ix = _index(self._own_qpos), _index(own_dofs)
         self.saturation_count = np.zeros(self.n, dtype=np.int64)
         self.last_saturated = np.zeros(self.n, dtype=bool)
         self.steps = 0
-        self._qdd = np.zeros(self.n)
+        self._qd_old: np.ndarray | None = None
 
     # ------------------------------------------------------------------ state
     @property
@@ -114,7 +124,9 @@ class MujocoPlant:
     def qdd(self) -> torch.Tensor:
         """Measured joint accelerations ``[n]`` of the last step: ``(qd_new - qd_old) / dt`` (the
         acceleration the discrete step realised, implicit damping included)."""
-        return torch.from_numpy(self._qdd.copy())
+        if self._qd_old is None:
+            return torch.zeros(self.n, dtype=torch.float64)
+        return torch.from_numpy((self.data.qvel[self._dof_ix] - self._qd_old) / self.model.opt.timestep)
 
     @property
     def time(self) -> float:
@@ -153,7 +165,7 @@ class MujocoPlant:
         self.saturation_count[:] = 0
         self.last_saturated[:] = False
         self.steps = 0
-        self._qdd = np.zeros(self.n)
+        self._qd_old: np.ndarray | None = None
         return self.q, self.qd
 
     def _connect_sites(self) -> list[tuple[int, int]]:
@@ -207,7 +219,7 @@ class MujocoPlant:
             "mj_state": torch.from_numpy(state),
             "saturation_count": torch.from_numpy(self.saturation_count.copy()),
             "last_saturated": torch.from_numpy(self.last_saturated.copy()),
-            "qdd": torch.from_numpy(self._qdd.copy()),
+            "qd_old": None if self._qd_old is None else torch.from_numpy(self._qd_old.copy()),
             "steps": self.steps,
         }
 
@@ -221,7 +233,7 @@ class MujocoPlant:
         mujoco.mj_forward(self.model, self.data)
         self.saturation_count = sd["saturation_count"].numpy().copy()
         self.last_saturated = sd["last_saturated"].numpy().copy()
-        self._qdd = sd["qdd"].numpy().copy()
+        self._qd_old = None if sd["qd_old"] is None else sd["qd_old"].numpy().copy()
         self.steps = int(sd["steps"])
 
     # ------------------------------------------------------------------ dynamics
@@ -230,12 +242,12 @@ class MujocoPlant:
         if self.compensation == "none":
             return np.zeros(self.n)
         m, d = self._own, self._own_data
-        d.qpos[self._own_qpos] = self.data.qpos[self.qpos_adr] if q is None else q
+        d.qpos[self._own_qpos_ix] = self.data.qpos[self._qpos_ix] if q is None else q
         full = self.compensation == "full"
-        d.qvel[self._own_dofs] = (self.data.qvel[self.dof_adr] if qd is None else qd) if full else 0.0
-        d.qacc[self._own_dofs] = qdd_ref if (full and qdd_ref is not None) else 0.0
+        d.qvel[self._own_dof_ix] = (self.data.qvel[self._dof_ix] if qd is None else qd) if full else 0.0
+        d.qacc[self._own_dof_ix] = qdd_ref if (full and qdd_ref is not None) else 0.0
         mujoco.mj_inverse(m, d)
-        return d.qfrc_inverse[self._own_dofs].copy()
+        return d.qfrc_inverse[self._own_dof_ix].copy()
 
     def step(self, tau, qdd_ref=None) -> tuple[torch.Tensor, torch.Tensor]:
         """Apply joint torque ``tau [n]`` (plus compensation) for one time step; return ``(q, qd)``.
@@ -244,8 +256,14 @@ class MujocoPlant:
         """
         tau_np = self._vec("tau", tau)
         ref = None if qdd_ref is None else self._vec("qdd_ref", qdd_ref)
-        total = tau_np + self.compensation_torque(qdd_ref=ref)
-        clipped = np.clip(total, self.tau_min, self.tau_max)
+        self.step_array(tau_np, ref)
+        return self.q, self.qd
+
+    def step_array(self, tau: np.ndarray, qdd_ref: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`step` without input checks on float64 NumPy arrays ``[n]`` (the fast path of a
+        control loop); returns copies of ``(q, qd)`` as arrays."""
+        total = tau + self.compensation_torque(qdd_ref=qdd_ref)
+        clipped = np.minimum(np.maximum(total, self.tau_min), self.tau_max)
         sat = clipped != total
         self.last_saturated = sat
         if sat.any():
@@ -253,12 +271,12 @@ class MujocoPlant:
             if self.warn_saturation:
                 warnings.warn(f"torque saturated on joints {np.flatnonzero(sat).tolist()} at t={self.time:.3f}s",
                               RuntimeWarning, stacklevel=2)
-        self.data.ctrl[:] = clipped
-        qd_old = self.data.qvel[self.dof_adr].copy()
-        mujoco.mj_step(self.model, self.data)
-        self._qdd = (self.data.qvel[self.dof_adr] - qd_old) / self.dt
+        d = self.data
+        d.ctrl[:] = clipped
+        self._qd_old = d.qvel[self._dof_ix].copy()
+        mujoco.mj_step(self.model, d)
         self.steps += 1
-        return self.q, self.qd
+        return d.qpos[self._qpos_ix].copy(), d.qvel[self._dof_ix].copy()
 
     def set_external_wrench(self, body: str, force=(0.0, 0.0, 0.0), torque=(0.0, 0.0, 0.0)) -> None:
         """Apply a world-frame force (N) and torque (Nm) at ``body``'s centre of mass until changed

@@ -1,0 +1,51 @@
+"""Runner back ends: the fused control step (eager, AOTInductor) reproduces the reference loop on the
+MuJoCo LWR-4, with learning, RLS, the commanded-frequency drive and checkpoint resume."""
+
+import math
+
+import pytest
+import torch
+
+from pcmp_torch.experiments.learning import Runner, make_skill
+from pcmp_torch.experiments.tasks import swing_task
+
+
+@pytest.fixture(scope="module")
+def task():
+    return swing_task()
+
+
+def _run(task, backend, rls=False, commanded=False, periods=2):
+    r = Runner(task, make_skill(task, 2 * math.pi), rls=rls, commanded=commanded, backend=backend, gate=8.0)
+    recs = r.execute(1.0, periods=periods, baseline_periods=1, log_every=1)
+    return r, recs
+
+
+@pytest.mark.parametrize(("backend", "rls", "commanded"), [("eager", False, True), ("eager", True, False), ("aoti", False, False)])
+def test_fused_runner_matches_reference(task, backend, rls, commanded):
+    ref, rec_ref = _run(task, "reference", rls, commanded)
+    fast, rec_fast = _run(task, backend, rls, commanded)
+    q_ref, q_fast = torch.stack(ref.log.q), torch.stack(fast.log.q)
+    assert q_ref.shape == q_fast.shape == (2000, 7)
+    assert float((q_ref - q_fast).abs().max()) < 1e-10
+    torch.testing.assert_close(fast.skill.ptp.weight, ref.skill.ptp.weight, rtol=0, atol=1e-10)
+    torch.testing.assert_close(fast.skill.dmp.weight, ref.skill.dmp.weight, rtol=0, atol=1e-10)
+    for a, b in zip(rec_ref, rec_fast, strict=True):
+        assert a["sse"] == pytest.approx(b["sse"], rel=1e-9)
+        assert (a["gated"], a["saturations"]) == (b["gated"], b["saturations"])
+    assert rec_ref[1]["gated"] > 0  # the gate was exercised
+    assert int(fast.fel.updates) == int(ref.fel.updates) > 0
+    for a, b in zip(list(ref.state.osc) + list(ref.state.dmp), list(fast.state.osc) + list(fast.state.dmp), strict=True):
+        torch.testing.assert_close(b, a, rtol=0, atol=1e-10)
+
+
+def test_fused_runner_resumes_from_checkpoint(task):
+    """Stopping after one period and resuming in a new eager-backend runner gives the uninterrupted run."""
+    whole, _ = _run(task, "eager")
+    first = Runner(task, make_skill(task, 2 * math.pi), backend="eager", gate=8.0)
+    first.execute(1.0, periods=1, baseline_periods=1, log_every=1)
+    second = Runner(task, make_skill(task, 2 * math.pi), backend="eager", gate=8.0)
+    second.load_state_dict(first.state_dict())
+    second.execute(1.0, periods=1, reset=False, log_every=1)
+    assert torch.equal(second.skill.ptp.weight, whole.skill.ptp.weight)
+    assert torch.equal(second.q, whole.q)

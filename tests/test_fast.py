@@ -1,0 +1,109 @@
+"""The fused control step equals the reference modules (PCMP.step + CompliantController + FEL.step)."""
+
+import math
+
+import pytest
+import torch
+
+import pcmp_torch as pc
+from pcmp_torch.fast import FusedStep, layout, make_step
+from pcmp_torch.learn import FEL
+
+N = 7
+
+
+def _system(gate=None, seed=0):
+    torch.manual_seed(seed)
+    skill = pc.PCMP(pc.PAFO(), pc.PDMP(N, 25), pc.PTP(N, 25, 6))
+    with torch.no_grad():
+        skill.dmp.weight.normal_()
+        skill.dmp.goal.normal_()
+        skill.ptp.weight.normal_()
+    ctrl = pc.CompliantController(torch.linspace(20.0, 60.0, N), torch.linspace(1.0, 4.0, N))
+    return skill, ctrl, FEL(skill.ptp, rate=10.0, gate=gate)
+
+
+def _inputs(k, batch=()):
+    t = k * 1e-3
+    g = torch.Generator().manual_seed(k)
+    u = torch.full(batch, math.cos(2 * math.pi * t)) + 0.05 * torch.randn(batch, generator=g)
+    q = 0.3 * torch.randn(*batch, N, generator=g)
+    qd = torch.randn(*batch, N, generator=g)
+    active = torch.rand(N, generator=g) > 0.2
+    return u, q, qd, active, k % 7 != 3  # some steps without learning
+
+
+def _reference(skill, ctrl, fel, state, k, batch, drive):
+    u, q, qd, active, learning = _inputs(k, batch)
+    if drive == "input":
+        state, h = skill.step(state, u, 1e-3)
+    else:
+        state, h = skill.step(state, None, 1e-3, omega=4.0 + u)
+    tau_b = ctrl(h.p, h.pd, h.pdd, q, qd)
+    if learning:
+        fel.step(h.phase, h.omega, tau_b, 1e-3, basis=h.basis, active=active)
+    return state, tau_b + h.tau_f
+
+
+@pytest.mark.parametrize("backend", ["eager", "compile", "aoti"])
+@pytest.mark.parametrize("batch", [(), (3,)])
+def test_fused_equals_reference(backend, batch, tmp_path):
+    """200 steps with learning, anti-windup masks and learning pauses: state, P-TP weights, torques
+    and FEL counters agree to 1e-12 (float64)."""
+    drive = "input" if batch == () else "omega"
+    gate = 90.0 if batch == () else 115.0  # near the median |tau_b|: some samples rejected, some learned
+    ref = _system(gate=gate)
+    fast = _system(gate=gate)
+    s_ref = ref[0].initial_state(batch, phase=0.3, omega=5.0, coef=0.1)
+    fs = FusedStep(fast[0], fast[1], 1e-3, fast[2], drive=drive, backend=backend, package_path=tmp_path / "step.pt2")
+    fs.reset(fast[0].initial_state(batch, phase=0.3, omega=5.0, coef=0.1))
+    for k in range(200):
+        s_ref, tau_ref = _reference(*ref, s_ref, k, batch, drive)
+        u, q, qd, active, learning = _inputs(k, batch)
+        out = fs(4.0 + u if drive == "omega" else u, q, qd, learning, active)
+        torch.testing.assert_close(out.tau_u, tau_ref, rtol=0, atol=1e-12)
+    s_fast = fs.state
+    for a, b in zip(list(s_ref.osc) + list(s_ref.dmp), list(s_fast.osc) + list(s_fast.dmp), strict=True):
+        torch.testing.assert_close(b, a, rtol=0, atol=1e-12)
+    torch.testing.assert_close(fast[0].ptp.weight, ref[0].ptp.weight, rtol=0, atol=1e-12)
+    assert int(fast[2].updates) == int(ref[2].updates) > 0
+    assert int(fast[2].gated) == int(ref[2].gated) > 0
+
+
+def test_fused_sees_weight_changes():
+    """Weights changed in place between calls (as RLS or load_state_dict do) are used by the next step."""
+    skill, ctrl, _ = _system()
+    fs = FusedStep(skill, ctrl, 1e-3)
+    state = skill.initial_state()
+    fs.reset(state)
+    u, q, qd, _, _ = _inputs(0)
+    a = fs(u, q, qd).tau_f
+    with torch.no_grad():
+        skill.ptp.weight.mul_(2.0)
+    fs.reset(state)
+    torch.testing.assert_close(fs(u, q, qd).tau_f, 2 * a)
+
+
+def test_layout_round_trip():
+    skill, _, _ = _system()
+    lay = layout(skill)
+    s = skill.initial_state((2, 3), phase=torch.rand(2, 3), coef=0.2)
+    x = lay.pack(s, 1.0)
+    assert x.shape == (2, 3, lay.state)
+    back = lay.unpack(x)
+    for a, b in zip(list(s.osc) + list(s.dmp), list(back.osc) + list(back.dmp), strict=True):
+        assert torch.equal(a, b)
+
+
+def test_fused_rejects_bad_configuration():
+    skill, ctrl, fel = _system()
+    with pytest.raises(ValueError, match="ki"):
+        make_step(skill, pc.CompliantController(1.0, 1.0, 0.5), 1e-3)
+    with pytest.raises(ValueError, match="drive"):
+        make_step(skill, ctrl, 1e-3, drive="phase")
+    with pytest.raises(ValueError, match="fel"):
+        make_step(skill, ctrl, 1e-3, FEL(pc.PTP(N, 25, 6)))
+    with pytest.raises(ValueError, match="backend"):
+        FusedStep(skill, ctrl, 1e-3, backend="jit")
+    with pytest.raises(RuntimeError, match="reset"):
+        FusedStep(skill, ctrl, 1e-3).run()
