@@ -24,8 +24,11 @@ def _learn(args: argparse.Namespace) -> int:
     skill = learning.make_skill(task, 2 * math.pi * args.freq[0])
     total = len(args.freq) * args.periods
     tic = time.perf_counter()
+    if args.backend in ("compile", "aoti"):
+        print(f"compiling the fused control step ({args.backend}) ...", file=sys.stderr)
     with tqdm(total=total, unit="period", desc=f"learning on {args.robot}", file=sys.stderr) as bar:
-        log = learning.run(task, skill, args.freq, args.periods, rate=args.rate, progress=bar.update)
+        log = learning.run(task, skill, args.freq, args.periods, rate=args.rate, progress=bar.update,
+                           backend=args.backend)
     wall = time.perf_counter() - tic
     print(f"{'freq [Hz]':>9} {'period':>6} {'learning':>8} {'SSE [rad^2]':>12} {'saturations':>11}")
     for r in log.periods:
@@ -39,7 +42,8 @@ def _learn(args: argparse.Namespace) -> int:
             metrics["sse_ratio"][str(f)] = base[-1] / rows[-1]["sse"]
     for f, ratio in metrics["sse_ratio"].items():
         print(f"{f} Hz: SSE without learning / after learning = {ratio:.1f}x")
-    print(f"simulated {log.t[-1]:.1f} s in {wall:.1f} s wall ({log.t[-1] / wall:.2f}x real time)")
+    print(f"simulated {log.t[-1]:.1f} s in {wall:.1f} s wall ({log.t[-1] / wall:.2f}x real time, "
+          f"back end {args.backend}, compile included)")
     torch.save(skill.state_dict(), out / "skill.pt")
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     for path in plots.learning_plots(log, out):
@@ -147,6 +151,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--periods", type=int, default=12, help="periods per frequency (the first 2 without learning)")
     p.add_argument("--rate", type=float, default=10.0, help="FEL learning rate iota (eq 21)")
     p.add_argument("--out", default="runs/learn", help="output directory")
+    p.add_argument("--backend", default="aoti", choices=["reference", "eager", "compile", "aoti"],
+                   help="control-step path (pcmp_torch.fast; aoti needs a C++ compiler, reference needs none)")
     p.set_defaults(func=_learn)
     p = sub.add_parser("reproduce", help="run the paper's experiments (section 4)")
     p.add_argument("experiment", choices=(*EXPERIMENTS, "all"))

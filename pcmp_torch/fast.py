@@ -29,6 +29,8 @@ Equality with the reference (``PCMP.step`` + ``CompliantController`` + ``FEL.ste
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -45,6 +47,25 @@ from .primitive import PCMP, PCMPState
 
 BACKENDS = ("eager", "compile", "aoti")
 DRIVES = ("input", "omega")
+
+
+def keep_freed_memory(threshold_mb: int = 32) -> bool:
+    """Opt-in, process-wide: make glibc keep freed CPU blocks up to ``threshold_mb`` in the heap.
+
+    By default glibc serves large allocations with ``mmap`` and returns them to the kernel when freed,
+    so a batched step that allocates megabyte-sized intermediates page-faults them back in on every
+    call (measured: ~30% of a batch-4096 step in kernel page-fault handling). This raises glibc's
+    ``M_MMAP_THRESHOLD`` and ``M_TRIM_THRESHOLD`` (``mallopt``); memory then stays with the process.
+    Returns ``False`` (and changes nothing) where the C library is not glibc.
+    """
+    name = ctypes.util.find_library("c")
+    try:
+        libc = ctypes.CDLL(name)
+        mallopt = libc.mallopt
+    except (OSError, AttributeError, TypeError):
+        return False
+    size = int(threshold_mb) * 1024 * 1024
+    return bool(mallopt(-3, size)) and bool(mallopt(-1, 8 * size))  # M_MMAP_THRESHOLD, M_TRIM_THRESHOLD
 
 
 class Layout(NamedTuple):
@@ -129,7 +150,7 @@ def make_step(
             ok = fel.admits(tau_b)
             learning = flags[0]
             apply = learning & ok
-            inc = fel.increment(tau_b * flags[1:].to(tau_b.dtype), h.basis, dt)
+            inc = fel.increment(tau_b * flags[1:].to(tau_b.dtype), h.factors, dt)
             ptp_weight = ptp_weight + torch.where(apply, inc, torch.zeros_like(inc))
             counters = counters + torch.stack([apply, learning & ~ok]).to(counters.dtype)
         out = torch.cat([tau_b + h.tau_f, tau_b, h.tau_f, h.p], -1)
@@ -221,9 +242,13 @@ class FusedStep:
     def _compile(self) -> Callable:
         if self.backend == "aoti":
             path = Path(self._package_path) if self._package_path else Path(tempfile.mkdtemp(prefix="pcmp_aoti_")) / "step.pt2"
-            ep = torch.export.export(_Exported(self._fn), tuple(self._args()), strict=False)
-            path = torch._inductor.aoti_compile_and_package(ep, package_path=str(path))
-            return torch._inductor.aoti_load_package(path).loader.run
+            try:
+                ep = torch.export.export(_Exported(self._fn), tuple(self._args()), strict=False)
+                path = torch._inductor.aoti_compile_and_package(ep, package_path=str(path))
+                return torch._inductor.aoti_load_package(path).loader.run
+            except Exception as exc:  # compiler missing or failing: say which back ends need none
+                raise RuntimeError(f"backend 'aoti': AOTInductor could not build the step ({type(exc).__name__}: {exc}); "
+                                   "it needs a working C++ compiler; backend='eager' needs none") from exc
         fn = self._fn if self.backend == "eager" else torch.compile(self._fn, fullgraph=True, dynamic=False)
 
         def run(args: list[torch.Tensor]) -> tuple[torch.Tensor, ...]:

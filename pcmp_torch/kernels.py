@@ -8,10 +8,14 @@ One implementation serves both primitives:
   equally spaced on a closed interval ``freq_range``;
 * normalised bases ``psi_i / sum(psi)`` (eq 10) and ``psi_i Psi_j / sum(psi Psi)`` (eq 16).
 
-Normalised bases are computed from log-activations with the maximum subtracted (a softmax), so that
-they never underflow to ``0/0``: with frequency centres on ``[0, pi]`` every ``Psi_j`` at
+Normalised bases never underflow to ``0/0``: with frequency centres on ``[0, pi]`` every ``Psi_j`` at
 ``Omega = 2 pi`` is below ``1e-30`` and the naive ratio is NaN above about 13.4 rad/s (DESIGN 3.3).
-Far outside the covered range the basis tends to the nearest edge kernel, which is the natural
+Frequency bases are therefore a softmax of log-activations (maximum subtracted). Phase kernels are
+bounded: ``log psi_i <= 0`` and the nearest centre is at most ``pi/N`` away, so
+``max_i log psi_i >= -h (1 - cos(pi/N))``; when that bound is above ``-50`` (always for the default
+``h = 2.5 N``: -0.05 at ``N = 25``) the plain ratio ``psi_i / sum psi`` cannot underflow even in float32
+and is used (the same value as the softmax up to rounding, at a quarter of its cost); otherwise the
+softmax. Far outside the covered range a frequency basis tends to the nearest edge kernel, the natural
 extrapolation of a normalised RBF model.
 """
 
@@ -84,8 +88,16 @@ def phase_kernels(phase: torch.Tensor, centres: torch.Tensor, width: float | tor
 
 
 def phase_basis(phase: torch.Tensor, centres: torch.Tensor, width: float | torch.Tensor) -> torch.Tensor:
-    """Normalised basis ``psi_i / sum_k psi_k``, shape ``[..., N]``, rows sum to 1 (eq 10)."""
-    return torch.softmax(log_phase_kernels(phase, centres, width), dim=-1)
+    """Normalised basis ``psi_i / sum_k psi_k``, shape ``[..., N]``, rows sum to 1 (eq 10); plain ratio
+    or softmax as the module docstring says."""
+    logits = log_phase_kernels(phase, centres, width)
+    if isinstance(width, torch.Tensor) or width * (1.0 - math.cos(math.pi / centres.shape[-1])) > _SAFE_LOG:
+        return torch.softmax(logits, dim=-1)
+    psi = torch.exp(logits)
+    return psi / psi.sum(-1, keepdim=True)
+
+
+_SAFE_LOG = 50.0  # -log of the smallest nearest-kernel activation for which the plain ratio is used
 
 
 def phase_freq_basis(
@@ -96,15 +108,28 @@ def phase_freq_basis(
     freq_c: torch.Tensor,
     freq_w: float | torch.Tensor,
 ) -> torch.Tensor:
-    """Normalised product basis ``psi_i Psi_j / sum psi Psi``, shape ``[..., M, K]`` (eq 16).
-
-    The denominator factorises, ``sum_ij psi_i Psi_j = (sum_i psi_i)(sum_j Psi_j)``, so the basis is
-    the outer product of two softmaxes of log-activations (``M + K`` exponentials instead of ``M K``),
-    finite for every finite ``(phase, omega)``.
-    """
-    p = torch.softmax(log_phase_kernels(phase, phase_c, phase_w), dim=-1)
-    f = torch.softmax(log_freq_kernels(omega, freq_c, freq_w), dim=-1)
+    """Normalised product basis ``psi_i Psi_j / sum psi Psi``, shape ``[..., M, K]`` (eq 16): the outer
+    product of :func:`phase_freq_factors`."""
+    p, f = phase_freq_factors(phase, omega, phase_c, phase_w, freq_c, freq_w)
     return p.unsqueeze(-1) * f.unsqueeze(-2)
+
+
+def phase_freq_factors(
+    phase: torch.Tensor,
+    omega: torch.Tensor,
+    phase_c: torch.Tensor,
+    phase_w: float | torch.Tensor,
+    freq_c: torch.Tensor,
+    freq_w: float | torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The two factors ``(psi / sum psi [..., M], Psi / sum Psi [..., K])`` of the product basis of eq 16.
+
+    The denominator factorises, ``sum_ij psi_i Psi_j = (sum_i psi_i)(sum_j Psi_j)``, so the normalised
+    basis is their outer product (``M + K`` exponentials instead of ``M K``), finite for every finite
+    ``(phase, omega)``.
+    """
+    f = torch.softmax(log_freq_kernels(omega, freq_c, freq_w), dim=-1)
+    return phase_basis(phase, phase_c, phase_w), f
 
 
 def check_width(name: str, width: float) -> float:

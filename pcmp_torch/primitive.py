@@ -28,7 +28,8 @@ class PCMPState(NamedTuple):
 
 class PCMPOutput(NamedTuple):
     """``h`` of eq 1 plus the phase and frequency that produced it (``[..., n_dof]`` / ``[...]``) and the
-    P-TP's normalised activations ``[..., M, K]`` (so that a learner need not recompute them)."""
+    two factors of the P-TP's normalised activations, ``[..., M]`` and ``[..., K]`` (so that a learner
+    need not recompute them; :attr:`basis` is their ``[..., M, K]`` outer product)."""
 
     p: torch.Tensor
     pd: torch.Tensor
@@ -36,7 +37,18 @@ class PCMPOutput(NamedTuple):
     tau_f: torch.Tensor
     phase: torch.Tensor
     omega: torch.Tensor
-    basis: torch.Tensor
+    phase_basis: torch.Tensor
+    freq_basis: torch.Tensor
+
+    @property
+    def basis(self) -> torch.Tensor:
+        """The P-TP's normalised activations ``[..., M, K]`` (eq 16)."""
+        return self.phase_basis.unsqueeze(-1) * self.freq_basis.unsqueeze(-2)
+
+    @property
+    def factors(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(phase_basis, freq_basis)``, the form :meth:`FEL.step` takes as ``basis``."""
+        return self.phase_basis, self.freq_basis
 
 
 class PCMP(nn.Module):
@@ -134,6 +146,6 @@ class PCMP(nn.Module):
             osc = osc._replace(phase=wrap_phase(osc.phase + dt * omega), omega=omega)
         # the oscillator's outputs are finite whenever its inputs were: no second validation
         dmp_state, pd, pdd = self.dmp._step(state.dmp, osc.phase, osc.omega, dt, goal, 1.0, dmp_weight)
-        basis = self.ptp._basis(osc.phase, osc.omega)
-        tau_f = self.ptp.evaluate(basis, ptp_weight)
-        return PCMPState(osc, dmp_state), PCMPOutput(dmp_state.y, pd, pdd, tau_f, osc.phase, osc.omega, basis)
+        pb, fb = self.ptp._factors(osc.phase, osc.omega)
+        tau_f = self.ptp.evaluate_factors(pb, fb, ptp_weight)
+        return PCMPState(osc, dmp_state), PCMPOutput(dmp_state.y, pd, pdd, tau_f, osc.phase, osc.omega, pb, fb)

@@ -28,6 +28,7 @@ from .kernels import (
     freq_centres,
     phase_centres,
     phase_freq_basis,
+    phase_freq_factors,
     validate_freq_range,
 )
 
@@ -95,9 +96,29 @@ class PTP(nn.Module):
             phase, omega, self.phase_centres, self.phase_width, self.freq_centres, self.freq_width
         )
 
+    def factors(self, phase: torch.Tensor | float, omega: torch.Tensor | float) -> tuple[torch.Tensor, torch.Tensor]:
+        """The basis as its two factors ``([..., n_phase], [..., n_freq])`` (``basis`` is their outer product)."""
+        phase = as_tensor("phase", phase, self.weight)
+        omega = as_tensor("omega", omega, self.weight)
+        phase, omega = torch.broadcast_tensors(phase, omega)
+        return self._factors(phase, omega)
+
+    def _factors(self, phase: torch.Tensor, omega: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return phase_freq_factors(
+            phase, omega, self.phase_centres, self.phase_width, self.freq_centres, self.freq_width
+        )
+
     def forward(self, phase: torch.Tensor | float, omega: torch.Tensor | float) -> torch.Tensor:
         """Feed-forward torque ``tau_f [..., n_dof]`` for phase and frequency of shape ``[...]`` (eq 16)."""
-        return self.evaluate(self.basis(phase, omega))
+        return self.evaluate_factors(*self.factors(phase, omega))
+
+    def evaluate_factors(self, p: torch.Tensor, f: torch.Tensor, weight: torch.Tensor | None = None) -> torch.Tensor:
+        """``tau_f`` from the basis factors of :meth:`factors`: ``sum_m p_m sum_k v_dmk f_k``, without
+        forming the ``M x K`` basis (a ``[.., K] x [K, n_dof M]`` product, then a weighted sum over M)."""
+        v = self.weight if weight is None else weight
+        n, m, k = v.shape
+        g = (f.reshape(-1, k) @ v.permute(2, 0, 1).reshape(k, n * m)).reshape(*f.shape[:-1], n, m)
+        return (g * p.unsqueeze(-2)).sum(-1)
 
     def evaluate(self, basis: torch.Tensor, weight: torch.Tensor | None = None) -> torch.Tensor:
         """``tau_f`` from a precomputed :meth:`basis` (lets a learner reuse the activations); ``weight``

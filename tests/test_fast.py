@@ -41,7 +41,7 @@ def _reference(skill, ctrl, fel, state, k, batch, drive):
         state, h = skill.step(state, None, 1e-3, omega=4.0 + u)
     tau_b = ctrl(h.p, h.pd, h.pdd, q, qd)
     if learning:
-        fel.step(h.phase, h.omega, tau_b, 1e-3, basis=h.basis, active=active)
+        fel.step(h.phase, h.omega, tau_b, 1e-3, basis=h.factors, active=active)
     return state, tau_b + h.tau_f
 
 

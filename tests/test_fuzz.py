@@ -68,7 +68,7 @@ def test_pcmp_and_learners_finite(shape, q, dt):
     rls = pc.learn.RLS(cmp.dmp, mode="global")
     for _ in range(3):
         s, h = cmp.step(s, torch.full(shape, q), dt)
-        fel.step(h.phase, h.omega, torch.ones(*shape, 2), dt, basis=h.basis)
+        fel.step(h.phase, h.omega, torch.ones(*shape, 2), dt, basis=h.factors)
     rls.step(h.phase.reshape(-1)[0], h.omega.reshape(-1)[0], torch.zeros(2), torch.zeros(2), torch.zeros(2))
     for t in (h.p, h.pd, h.pdd, h.tau_f, cmp.ptp.weight, cmp.dmp.weight, rls.P):
         assert bool(torch.isfinite(t).all())

@@ -217,7 +217,7 @@ class Runner:
             self.state, h = skill.step(self.state, torch.tensor(math.cos(self.leader_phase), dtype=torch.float64), dt)
         tau_b = self.ctrl(h.p, h.pd, h.pdd, torch.from_numpy(q), torch.from_numpy(qd))
         if learning:
-            self.fel.step(h.phase, h.omega, tau_b, dt, basis=h.basis, active=torch.from_numpy(~self.plant.last_saturated))
+            self.fel.step(h.phase, h.omega, tau_b, dt, basis=h.factors, active=torch.from_numpy(~self.plant.last_saturated))
         return (tau_b + h.tau_f).numpy(), h.p.numpy(), tau_b.numpy(), h.tau_f.numpy(), h.phase, h.omega
 
     def _start_fused(self) -> None:
@@ -283,9 +283,10 @@ class Runner:
 
 
 def run(task: Task, skill: PCMP, freqs_hz: Sequence[float], periods: int, learn: bool = True,
-        baseline_periods: int = 2, rate: float = 10.0, progress: Callable[[int], None] | None = None) -> Log:
+        baseline_periods: int = 2, rate: float = 10.0, progress: Callable[[int], None] | None = None,
+        backend: str = "reference") -> Log:
     """The ``learn`` command: one plant, one P-TP shared across ``freqs_hz``, ``periods`` each."""
-    runner = Runner(task, skill, rate=rate)
+    runner = Runner(task, skill, rate=rate, backend=backend)
     for f in freqs_hz:
         runner.execute(f, periods=periods, learn=learn, baseline_periods=baseline_periods, progress=progress)
     return runner.log

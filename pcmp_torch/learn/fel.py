@@ -71,35 +71,42 @@ class FEL(OnlineLearner):
         omega: torch.Tensor | float,
         tau_b: torch.Tensor,
         dt: float,
-        basis: torch.Tensor | None = None,
+        basis: torch.Tensor | tuple[torch.Tensor, torch.Tensor] | None = None,
         active: torch.Tensor | None = None,
     ) -> bool:
         """Apply one update of eq 21 with feedback torque ``tau_b [..., n_dof]`` at ``(phase, omega) [...]``.
 
-        ``basis``: the P-TP activations at ``(phase, omega)`` if already computed (``PCMPOutput.basis``).
+        ``basis``: the P-TP activations at ``(phase, omega)`` if already computed, either the
+        ``[..., M, K]`` basis or its factors ``([..., M], [..., K])`` (``PCMPOutput.factors``).
         ``active``: boolean ``[n_dof]`` mask of the joints that learn from this sample (anti-windup: a
         joint whose command saturated cannot reduce its error, so integrating its ``tau_b`` only winds
-        up ``tau_f`` beyond the actuator's limit). Returns ``False`` when the learning gate rejected the sample, ``True`` otherwise.
+        up ``tau_f`` beyond the actuator's limit). Returns ``False`` when the learning gate rejected the
+        sample, ``True`` otherwise.
         """
         check_dt(dt)
-        w = self.ptp.weight
+        ptp = self.ptp
+        w = ptp.weight
         tau_b = as_tensor("tau_b", tau_b, w)
-        check_last_dim("tau_b", tau_b, self.ptp.n_dof)
+        check_last_dim("tau_b", tau_b, ptp.n_dof)
         if basis is None:
-            basis = self.ptp.basis(phase, omega)
-        elif basis.shape[-2:] != (self.ptp.n_phase, self.ptp.n_freq):
-            raise ValueError(f"basis: expected shape [..., {self.ptp.n_phase}, {self.ptp.n_freq}], got {tuple(basis.shape)}")
-        if basis.shape[:-2] != tau_b.shape[:-1]:
-            raise ValueError(
-                f"tau_b: batch shape {tuple(tau_b.shape[:-1])} differs from phase/omega's {tuple(basis.shape[:-2])}"
-            )
+            basis = ptp.factors(phase, omega)
+        if isinstance(basis, tuple):
+            if len(basis) != 2 or basis[0].shape[-1] != ptp.n_phase or basis[1].shape[-1] != ptp.n_freq:
+                raise ValueError(f"basis: expected factors of shapes [..., {ptp.n_phase}] and [..., {ptp.n_freq}]")
+            batch = basis[0].shape[:-1]
+        else:
+            if basis.shape[-2:] != (ptp.n_phase, ptp.n_freq):
+                raise ValueError(f"basis: expected shape [..., {ptp.n_phase}, {ptp.n_freq}], got {tuple(basis.shape)}")
+            batch = basis.shape[:-2]
+        if batch != tau_b.shape[:-1]:
+            raise ValueError(f"tau_b: batch shape {tuple(tau_b.shape[:-1])} differs from phase/omega's {tuple(batch)}")
         if not bool(self.admits(tau_b)):
             self.gated += 1
             return False
         if active is not None:
             active = torch.as_tensor(active, dtype=torch.bool, device=w.device)
-            if active.shape != (self.ptp.n_dof,):
-                raise ValueError(f"active: expected a boolean mask of shape [{self.ptp.n_dof}], got {tuple(active.shape)}")
+            if active.shape != (ptp.n_dof,):
+                raise ValueError(f"active: expected a boolean mask of shape [{ptp.n_dof}], got {tuple(active.shape)}")
             tau_b = tau_b * active.to(tau_b.dtype)
         w.add_(self.increment(tau_b, basis, dt))
         self.updates += 1
@@ -111,10 +118,19 @@ class FEL(OnlineLearner):
             return torch.ones((), dtype=torch.bool, device=tau_b.device)
         return (tau_b.abs() <= self.gate).all()
 
-    def increment(self, tau_b: torch.Tensor, basis: torch.Tensor, dt: float) -> torch.Tensor:
-        """The weight change ``[n_dof, M, K]`` of one update of eq 21 (averaged over batch dims; no checks)."""
-        n = max(tau_b[..., 0].numel(), 1)
-        scale = dt * self.rate / n
-        if self.rule == "weighted":
-            return scale * torch.einsum("...d,...mk->dmk", tau_b, basis)
-        return (scale * tau_b.reshape(-1, self.ptp.n_dof).sum(0))[:, None, None].expand_as(self.ptp.weight)
+    def increment(
+        self, tau_b: torch.Tensor, basis: torch.Tensor | tuple[torch.Tensor, torch.Tensor], dt: float
+    ) -> torch.Tensor:
+        """The weight change ``[n_dof, M, K]`` of one update of eq 21 (averaged over batch dims; no checks).
+
+        With the basis given as factors ``(p, f)`` the weighted rule is ``sum_b (tau_b p)^T f``, a
+        ``[n_dof M, B] x [B, K]`` product that never forms the ``[B, M, K]`` basis."""
+        d, m, k = self.ptp.weight.shape
+        tb = tau_b.reshape(-1, d)
+        scale = dt * self.rate / max(tb.shape[0], 1)
+        if self.rule == "literal":
+            return (scale * tb.sum(0))[:, None, None].expand(d, m, k)
+        if isinstance(basis, tuple):
+            p, f = basis
+            return scale * ((tb[:, :, None] * p.reshape(-1, 1, m)).reshape(-1, d * m).T @ f.reshape(-1, k)).reshape(d, m, k)
+        return scale * (tb.T @ basis.reshape(-1, m * k)).reshape(d, m, k)

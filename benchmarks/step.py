@@ -1,0 +1,165 @@
+"""One full 7-DOF P-CMP control step at batch 1 (P-AFO + P-DMP + P-TP + FEL update + controller),
+in every execution path of pcmp_torch, beside the same step in plain NumPy and the peers' DMP-only steps
+(movement_primitives DMP.step with "euler" and "euler-cython", pydmps DMPs_rhythmic.step; 7 DOF, 25
+kernels), all measured in this one run.
+
+    bash benchmarks/setup && .venv-bench/bin/python benchmarks/step.py [--out runs/bench_step.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+import torch
+from _common import DT, N_DOF, N_KERNELS, per_call, setup, system, write
+
+
+class NumpyStep:
+    """The benchmarked step written in plain NumPy (float64), from the same module's parameters:
+    P-AFO with input normalisation (eqs 2-7), P-DMP (eqs 8-11), P-TP (eqs 16-18), eq 20, FEL (eq 21)."""
+
+    def __init__(self, skill, ctrl, fel) -> None:
+        osc, dmp, ptp = skill.oscillator, skill.dmp, skill.ptp
+        self.osc, self.dmp_cfg, self.ptp_cfg = osc, dmp, ptp
+        self.ci = osc.cos_index.numpy().copy()
+        self.si = osc.sin_index.numpy().copy()
+        self.dc, self.pc, self.fc = (t.numpy().copy() for t in (dmp.centres, ptp.phase_centres, ptp.freq_centres))
+        self.W = dmp.weight.detach().numpy().copy()
+        self.g = dmp.goal.detach().numpy().copy()
+        self.V = ptp.weight.detach().numpy().copy()
+        self.kp, self.kd = float(ctrl.kp), float(ctrl.kd)
+        self.rate = fel.rate
+
+    def reset(self, state) -> None:
+        o, d = state.osc, state.dmp
+        self.phase, self.omega = float(o.phase), float(o.omega)
+        self.a, self.b, self.scale = o.a.numpy().copy(), o.b.numpy().copy(), float(o.scale)
+        self.y, self.z = d.y.numpy().copy(), d.z.numpy().copy()
+
+    @staticmethod
+    def _softmax(x: np.ndarray) -> np.ndarray:
+        e = np.exp(x - x.max())
+        return e / e.sum()
+
+    def __call__(self, u: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        osc, dt = self.osc, DT
+        ct, st = np.cos(self.ci * self.phase), np.sin(self.si * self.phase)
+        eps = min(max(u / self.scale, -5.0), 5.0) - (self.a @ ct + self.b @ st)
+        coupling = osc.kappa * eps * math.sin(self.phase)
+        self.phase = (self.phase + dt * (self.omega - coupling)) % (2 * math.pi)
+        self.omega = max(self.omega - dt * coupling, osc.omega_min)
+        e = osc.eta * dt * eps
+        self.a, self.b = self.a + e * ct, self.b + e * st
+        r = 0.5 * self.scale * self.scale
+        r += dt / osc.scale_time * (u * u - r)
+        self.scale = max(math.sqrt(2.0 * r), 1e-9 * osc.input_scale)
+        ph, om, dmp = self.phase, self.omega, self.dmp_cfg
+        f = self.W @ self._softmax(dmp.width * (np.cos(ph - self.dc) - 1.0))
+        zd = om * (dmp.alpha_z * (dmp.beta_z * (self.g - self.y) - self.z) + f)
+        self.z = self.z + dt * zd
+        self.y = self.y + dt * om * self.z
+        ptp = self.ptp_cfg
+        basis = np.outer(self._softmax(ptp.phase_width * (np.cos(ph - self.pc) - 1.0)),
+                         self._softmax(-ptp.freq_width * (om - self.fc) ** 2))
+        tau_f = self.V.reshape(N_DOF, -1) @ basis.ravel()
+        tau_b = self.kp * (self.y - q) + self.kd * (om * self.z - qd)
+        self.V += (dt * self.rate) * tau_b[:, None, None] * basis
+        return tau_b + tau_f
+
+
+def _inputs(k: int) -> tuple[float, np.ndarray, np.ndarray]:
+    return math.cos(2 * math.pi * k * DT), 0.01 * np.sin(np.arange(N_DOF) + k * DT), np.zeros(N_DOF)
+
+
+def pcmp_paths(calls: int) -> dict[str, float]:
+    """Seconds per step of each pcmp_torch path (and the NumPy version, checked equal first)."""
+    from pcmp_torch.fast import FusedStep
+
+    res = {}
+    skill, ctrl, fel = system()
+    state0 = skill.initial_state(coef=0.1)
+    q_in = torch.tensor(1.0)
+    q, qd = (torch.from_numpy(v) for v in _inputs(0)[1:])
+    state = [state0]
+
+    @torch.no_grad()
+    def reference():
+        s, h = skill.step(state[0], q_in, DT)
+        tau_b = ctrl(h.p, h.pd, h.pdd, q, qd)
+        fel.step(h.phase, h.omega, tau_b, DT, basis=h.factors)
+        state[0] = s
+        return tau_b + h.tau_f
+
+    res["pcmp_torch reference (modules, eager)"] = per_call(reference, calls // 4)
+
+    # NumPy version: equal to the reference over 300 steps before it is timed
+    skill, ctrl, fel = system()
+    npstep = NumpyStep(skill, ctrl, fel)
+    npstep.reset(state0)
+    state = [state0]
+    for k in range(300):
+        u, qn, qdn = _inputs(k)
+        q_in, q, qd = torch.tensor(u), torch.from_numpy(qn), torch.from_numpy(qdn)
+        err = float(np.abs(npstep(u, qn, qdn) - reference().numpy()).max())
+        if err > 1e-12:
+            raise AssertionError(f"NumPy step differs from the reference by {err}")
+    u, qn, qdn = _inputs(0)
+    res["plain NumPy (same step)"] = per_call(lambda: npstep(u, qn, qdn), calls)
+
+    for backend in ("eager", "compile", "aoti"):
+        skill, ctrl, fel = system()
+        fs = FusedStep(skill, ctrl, DT, fel, backend=backend)
+        fs.reset(skill.initial_state(coef=0.1))
+        fs.meas[0], fs.meas[1 : 1 + N_DOF] = 1.0, torch.from_numpy(qn)
+        res[f"pcmp_torch fused, {backend}"] = per_call(fs.run, calls if backend == "aoti" else calls // 4)
+    return res
+
+
+def peer_paths(calls: int) -> dict[str, float]:
+    """Seconds per step of the peers' DMP-only steps, 7 DOF and 25 kernels, from a fitted demonstration."""
+    from movement_primitives.dmp import DMP
+    from pydmps.dmp_rhythmic import DMPs_rhythmic
+
+    T = np.linspace(0.0, 1.0, 1001)
+    Y = np.stack([np.sin(2 * np.pi * T + i) for i in range(N_DOF)], 1)
+    res = {}
+    for fn in ("euler", "euler-cython"):
+        dmp = DMP(n_dims=N_DOF, execution_time=1.0, dt=DT, n_weights_per_dim=N_KERNELS, int_dt=DT)
+        dmp.imitate(T, Y)
+        dmp.configure(start_y=Y[0], goal_y=Y[-1])
+        y, yd = Y[0].copy(), np.zeros(N_DOF)
+
+        def mp_step(dmp=dmp, fn=fn, y=y, yd=yd):
+            if dmp.t > 0.9:  # stay within the execution time
+                dmp.reset()
+            return dmp.step(y, yd, step_function=fn)
+
+        res[f"movement_primitives DMP.step ({fn}), DMP only"] = per_call(mp_step, calls)
+    rh = DMPs_rhythmic(n_dmps=N_DOF, n_bfs=N_KERNELS, dt=DT)
+    rh.imitate_path(Y.T)
+    res["pydmps DMPs_rhythmic.step, DMP only"] = per_call(rh.step, calls)
+    return res
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--calls", type=int, default=4000, help="calls per repeat (7 repeats, median)")
+    parser.add_argument("--out", default="runs/bench_step.json")
+    args = parser.parse_args(argv)
+    setup()
+    res = {**pcmp_paths(args.calls), **peer_paths(args.calls)}
+    base = res["movement_primitives DMP.step (euler), DMP only"]
+    print(f"{'path':58s} {'us/step':>9s} {'vs mp euler':>12s}")
+    for name, s in res.items():
+        print(f"{name:58s} {s * 1e6:9.2f} {s / base:12.2f}")
+    fastest = min(v for k, v in res.items() if k.startswith("pcmp_torch"))
+    print(f"fastest pcmp_torch full step / movement_primitives euler DMP-only step = {fastest / base:.2f} (target <= 1)")
+    write(args.out, {"seconds_per_step": res, "ratio_fastest_to_mp_euler": fastest / base,
+                     "ratios_to_mp_euler": {k: v / base for k, v in res.items()}})
+    return res
+
+
+if __name__ == "__main__":
+    main()

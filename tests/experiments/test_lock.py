@@ -1,0 +1,66 @@
+"""Oscillator lock over input amplitudes 0.1-10 (issue 7): the default P-AFO (input normalisation,
+Omega >= 0.2 Hz) locks onto +omega from every initial condition tried, the paper-faithful one does not."""
+
+import math
+
+import pytest
+import torch
+
+import pcmp_torch as pc
+from pcmp_torch.experiments.lock import lock_rates
+
+AMPS = (0.1, 1.0, 10.0)
+
+
+@pytest.fixture(scope="module")
+def rates():
+    kw = dict(amplitudes=AMPS, signals=("cosine", "harmonics"), n=16, seconds=60.0)
+    return {
+        "default": lock_rates(pc.PAFO(), **kw),
+        "paper": lock_rates(pc.PAFO(omega_min=None, normalize=False), **kw),
+    }
+
+
+def test_default_locks_at_every_amplitude(rates):
+    for sig, by_amp in rates["default"]["rates"].items():
+        for amp, rate in by_amp.items():
+            assert rate >= 0.99, (sig, amp, rate)
+
+
+def test_paper_configuration_fails_at_small_amplitude(rates):
+    """The reference's finding (DESIGN 3.1): with kappa 20 an input of amplitude 0.1 does not lock."""
+    print({k: v["rates"] for k, v in rates.items()})
+    assert rates["paper"]["rates"]["cosine"][0.1] < 0.5
+    assert rates["paper"]["by_signal"]["cosine"] < rates["default"]["by_signal"]["cosine"]
+
+
+def test_normalised_lock_keeps_phase_unique():
+    """With normalisation the P-AFO's phase offset to the input's fundamental is still the same from
+    every initial condition, at amplitude 0.1 and 10 alike (the property of the paper's P-AFO)."""
+    g = torch.Generator().manual_seed(3)
+    n, dt, w = 12, 1e-3, 2 * math.pi
+    osc = pc.PAFO()
+    for amp in (0.1, 10.0):
+        s = osc.initial_state((n,), torch.rand(n, generator=g) * 2 * math.pi, w * (0.6 + 0.8 * torch.rand(n, generator=g)),
+                              a=torch.rand(n, 5, generator=g) - 0.5, b=torch.rand(n, 3, generator=g) - 0.5)
+        steps = 60_000
+        for k in range(steps):
+            s = osc.step(s, torch.full((n,), amp * math.cos(w * k * dt)), dt)
+        offset = pc.kernels.wrap_phase(s.phase - w * steps * dt)
+        spread = torch.atan2(torch.sin(offset - offset[0]), torch.cos(offset - offset[0])).abs().max()
+        assert float(spread) < 1e-4  # still converging at 60 s (1e-10 after 100 s at unit amplitude)
+        assert float((s.scale - amp).abs().max()) < 0.05 * amp  # s tracks the amplitude
+        # the ripple of the running-RMS scale biases the lock slightly (documented): a few mrad at 1 Hz
+        assert float(torch.atan2(torch.sin(offset), torch.cos(offset)).abs().max()) < 0.01
+
+
+def test_silence_then_loud_input_stays_finite():
+    """A long silent input shrinks s to its floor; the clip on q/s keeps a sudden loud input harmless."""
+    osc = pc.PAFO()
+    s = osc.initial_state((), coef=0.1)
+    for _ in range(20_000):
+        s = osc.step(s, torch.tensor(0.0), 1e-3)
+    for k in range(20_000):
+        s = osc.step(s, torch.tensor(10.0 * math.cos(2 * math.pi * k * 1e-3)), 1e-3)
+    assert all(bool(torch.isfinite(t).all()) for t in s)
+    assert float(s.a.abs().max()) < 10.0
