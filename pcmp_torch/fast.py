@@ -159,13 +159,22 @@ def make_step(
     return step
 
 
-class _Exported(torch.nn.Module):
-    def __init__(self, fn: Callable[..., tuple[torch.Tensor, ...]]) -> None:
-        super().__init__()
-        self.fn = fn
+class _InPlace(torch.nn.Module):
+    """The pure step writing its results into its input buffers (state, P-TP weights, counters, out):
+    the compiled call then allocates and returns nothing (each output costs about a microsecond)."""
 
-    def forward(self, *args: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        return self.fn(*args)
+    def __init__(self, fn: Callable[..., tuple[torch.Tensor, ...]], learns: bool) -> None:
+        super().__init__()
+        self.fn, self.learns = fn, learns
+
+    def forward(self, state, ptp_weight, counters, dmp_weight, goal, meas, flags, out) -> tuple[()]:
+        new, w, c, o = self.fn(state, ptp_weight, counters, dmp_weight, goal, meas, flags)
+        state.copy_(new)
+        out.copy_(o)
+        if self.learns:
+            ptp_weight.copy_(w)
+            counters.copy_(c)
+        return ()
 
 
 class FusedStep:
@@ -182,8 +191,10 @@ class FusedStep:
         Where the ``"aoti"`` back end writes its ``.pt2`` package (default: a temporary directory).
 
     Use :meth:`reset` with a :class:`~pcmp_torch.PCMPState`, then :meth:`__call__` once per control
-    period (or fill :attr:`meas` and :attr:`flags` in place and call :meth:`run`, the lowest-overhead
-    form); :attr:`state` returns the current :class:`~pcmp_torch.PCMPState`.
+    period (or fill :attr:`meas` and :attr:`flags` in place, call :meth:`run` and read :attr:`out`, the
+    lowest-overhead form); :attr:`state` returns the current :class:`~pcmp_torch.PCMPState`. The step
+    writes its results in place: the packed state, the P-TP weights (the parameter's own storage), the
+    FEL counters (``fel.updates`` / ``fel.gated`` become views of one buffer) and :attr:`out`.
 
     The P-TP and P-DMP weights (through views taken at :meth:`reset`) and the FEL counters are read
     at every call, so in-place changes made to them between calls (``load_state_dict``, RLS, an
@@ -205,7 +216,7 @@ class FusedStep:
             raise ValueError(f"backend: expected one of {BACKENDS}, got {backend!r}")
         self.skill, self.fel, self.backend = skill, fel, backend
         self.layout = layout(skill)
-        self._fn = make_step(skill, controller, dt, fel, drive)
+        self._step = _InPlace(make_step(skill, controller, dt, fel, drive), fel is not None)
         self._package_path = package_path
         self._run: Callable | None = None
         self._state: torch.Tensor | None = None
@@ -213,14 +224,18 @@ class FusedStep:
         self.flags = torch.ones(1 + skill.n_dof, dtype=torch.bool, device=like.device)
         self._counters = torch.zeros(2, dtype=torch.int64, device=like.device)
         self._views: tuple[torch.Tensor | None, ...] = (None, None)  # the FEL counters as views of _counters
+        self._arglist: list[torch.Tensor] | None = None
 
     def reset(self, state: PCMPState) -> None:
-        """Start from ``state``; allocates :attr:`meas` ``[..., 1 + 2 n_dof]`` for its batch shape."""
-        skill = self.skill
+        """Start from ``state``; allocates :attr:`meas` ``[..., 1 + 2 n_dof]`` and :attr:`out`
+        ``[..., 4 n_dof]`` for its batch shape."""
+        skill, n = self.skill, self.layout.n_dof
         self._state = self.layout.pack(state, skill.oscillator.input_scale)
         self.meas = self._state.new_zeros(*self._state.shape[:-1], self.layout.meas)
+        self.out = self._state.new_zeros(*self._state.shape[:-1], 4 * n)
         # detached views share the parameters' storage (valid while they are updated in place)
         self._ptp_w, self._dmp_w, self._goal = (p.detach() for p in (skill.ptp.weight, skill.dmp.weight, skill.dmp.goal))
+        self._args()
         if self._run is None:
             self._run = self._compile()
 
@@ -234,41 +249,41 @@ class FusedStep:
     def _args(self) -> list[torch.Tensor]:
         fel = self.fel
         if fel is not None and not (fel.updates is self._views[0] and fel.gated is self._views[1]):
-            # (re)bind the FEL counters to views of one tensor that run() updates in place
+            # (re)bind the FEL counters to views of the one buffer the step updates in place
             self._counters = torch.stack([fel.updates, fel.gated])
             self._views = fel.updates, fel.gated = self._counters.unbind()
-        return [self._state, self._ptp_w, self._counters, self._dmp_w, self._goal, self.meas, self.flags]
+            self._arglist = None
+        if self._arglist is None or self._arglist[0] is not self._state:
+            self._arglist = [self._state, self._ptp_w, self._counters, self._dmp_w, self._goal, self.meas, self.flags,
+                             self.out]
+        return self._arglist
 
     def _compile(self) -> Callable:
         if self.backend == "aoti":
             path = Path(self._package_path) if self._package_path else Path(tempfile.mkdtemp(prefix="pcmp_aoti_")) / "step.pt2"
             try:
-                ep = torch.export.export(_Exported(self._fn), tuple(self._args()), strict=False)
+                example = [a.clone() for a in self._args()]
+                ep = torch.export.export(self._step, tuple(example), strict=False)
                 path = torch._inductor.aoti_compile_and_package(ep, package_path=str(path))
                 return torch._inductor.aoti_load_package(path).loader.run
             except Exception as exc:  # compiler missing or failing: say which back ends need none
                 raise RuntimeError(f"backend 'aoti': AOTInductor could not build the step ({type(exc).__name__}: {exc}); "
                                    "it needs a working C++ compiler; backend='eager' needs none") from exc
-        fn = self._fn if self.backend == "eager" else torch.compile(self._fn, fullgraph=True, dynamic=False)
+        fn = self._step if self.backend == "eager" else torch.compile(self._step, fullgraph=True, dynamic=False)
 
-        def run(args: list[torch.Tensor]) -> tuple[torch.Tensor, ...]:
+        def run(args: list[torch.Tensor]) -> tuple[()]:
             with torch.no_grad():
                 return fn(*args)
 
         return run
 
     def run(self) -> torch.Tensor:
-        """One control period from the current :attr:`meas` and :attr:`flags`; returns the packed
-        ``[tau_u, tau_b, tau_f, p_d]`` ``[..., 4 n_dof]`` (:meth:`__call__` splits it)."""
+        """One control period from the current :attr:`meas` and :attr:`flags`; returns :attr:`out`,
+        the packed ``[tau_u, tau_b, tau_f, p_d]`` ``[..., 4 n_dof]`` (:meth:`__call__` splits it)."""
         if self._run is None:
             raise RuntimeError("FusedStep: call reset(state) first")
-        state, w, counters, out = self._run(self._args())
-        self._state = state
-        fel = self.fel
-        if fel is not None:
-            self._ptp_w.copy_(w)
-            self._counters.copy_(counters)
-        return out
+        self._run(self._args())
+        return self.out
 
     def __call__(
         self,
@@ -293,4 +308,4 @@ class FusedStep:
         m[..., 1 + n :] = qd
         self.flags[0] = learning
         self.flags[1:] = True if active is None else active
-        return FusedOutput(*self.run().split(n, -1))
+        return FusedOutput(*self.run().clone().split(n, -1))

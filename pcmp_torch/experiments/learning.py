@@ -225,7 +225,8 @@ class Runner:
             self._fused = FusedStep(self.skill, self.ctrl, self.dt, self.fel,
                                     drive="omega" if self.commanded else "input", backend=self.backend)
         self._fused.reset(self.state)
-        self._meas, self._flags = self._fused.meas.numpy(), self._fused.flags.numpy()
+        f = self._fused
+        self._meas, self._flags, self._out, self._packed = f.meas.numpy(), f.flags.numpy(), f.out.numpy(), f._state.numpy()
 
     def _control_fused(self, omega: float, learning: bool, q: np.ndarray, qd: np.ndarray) -> tuple:
         """:meth:`_control_reference` through the fused step (buffers filled in place)."""
@@ -235,8 +236,8 @@ class Runner:
         m[1 + n :] = qd
         fl[0] = learning
         fl[1:] = ~self.plant.last_saturated
-        out = self._fused.run().numpy()
-        state = self._fused._state.numpy()
+        self._fused.run()
+        out, state = self._out, self._packed  # views of the step's in-place buffers
         return out[:n], out[3 * n :], out[n : 2 * n], out[2 * n : 3 * n], state[0], state[1]
 
     # ------------------------------------------------------------------ checkpointing
