@@ -1,10 +1,11 @@
 """Fused control step: P-CMP + compliant controller + FEL in one function, for 1 kHz loops (issue 6).
 
-:func:`make_step` builds a *pure* function of flat tensors (state, weights and measurements in; new
-state, new P-TP weights and torques out) from the modules' own step methods (``PCMP._step``,
+:func:`make_step` builds a *pure* function of a few packed tensors (state, weights and measurements in;
+new state, new P-TP weights and torques out) from the modules' own step methods (``PCMP._step``,
 ``CompliantController.feedback``, ``FEL.admits`` / ``FEL.increment``), so there is one source of truth
 for the math: the fused step is the reference modules minus input validation, autograd and Python
-dispatch between them. :class:`FusedStep` runs it with one of three back ends:
+dispatch between them. :class:`FusedStep` runs it, writing the results into its buffers in place,
+with one of three back ends:
 
 ``"eager"``
     the pure function in PyTorch eager mode (no validation, no autograd);
@@ -14,8 +15,8 @@ dispatch between them. :class:`FusedStep` runs it with one of three back ends:
 ``"aoti"``
     the function exported (``torch.export``) and compiled ahead of time by AOTInductor into a shared
     library, called through its C++ runner (``AOTIModelPackageLoader.run``): no guards, no Python in the
-    step. The ``.pt2`` package can also be loaded from C++ (``torch::inductor::AOTIModelPackageLoader``)
-    for a real-time control loop.
+    step. The package (:attr:`FusedStep.package`) is the kind PyTorch's C++ API loads
+    (``torch::inductor::AOTIModelPackageLoader``) for a real-time loop; that route is not exercised here.
 
 Kernel centres, widths and gains are constants of the compiled step; weights, the goal and all state
 are inputs, so on-line learning (FEL) and weight changes from elsewhere (RLS, gradient fitting,
@@ -218,6 +219,7 @@ class FusedStep:
         self.layout = layout(skill)
         self._step = _InPlace(make_step(skill, controller, dt, fel, drive), fel is not None)
         self._package_path = package_path
+        self.package: Path | None = None  # the AOTInductor .pt2, once built
         self._run: Callable | None = None
         self._state: torch.Tensor | None = None
         like = skill.ptp.weight.detach()
@@ -264,8 +266,8 @@ class FusedStep:
             try:
                 example = [a.clone() for a in self._args()]
                 ep = torch.export.export(self._step, tuple(example), strict=False)
-                path = torch._inductor.aoti_compile_and_package(ep, package_path=str(path))
-                return torch._inductor.aoti_load_package(path).loader.run
+                self.package = Path(torch._inductor.aoti_compile_and_package(ep, package_path=str(path)))
+                return torch._inductor.aoti_load_package(str(self.package)).loader.run
             except Exception as exc:  # compiler missing or failing: say which back ends need none
                 raise RuntimeError(f"backend 'aoti': AOTInductor could not build the step ({type(exc).__name__}: {exc}); "
                                    "it needs a working C++ compiler; backend='eager' needs none") from exc

@@ -67,6 +67,8 @@ def test_fused_equals_reference(backend, batch, tmp_path):
         torch.testing.assert_close(b, a, rtol=0, atol=1e-12)
     torch.testing.assert_close(fast[0].ptp.weight, ref[0].ptp.weight, rtol=0, atol=1e-12)
     assert int(fast[2].updates) == int(ref[2].updates) > 0
+    if backend == "aoti":
+        assert fs.package == tmp_path / "step.pt2" and fs.package.is_file()
     assert int(fast[2].gated) == int(ref[2].gated) > 0
 
 
