@@ -113,12 +113,12 @@ class PTP(nn.Module):
         return self.evaluate_factors(*self.factors(phase, omega))
 
     def evaluate_factors(self, p: torch.Tensor, f: torch.Tensor, weight: torch.Tensor | None = None) -> torch.Tensor:
-        """``tau_f`` from the basis factors of :meth:`factors`: ``sum_m p_m sum_k v_dmk f_k``, without
-        forming the ``M x K`` basis (a ``[.., K] x [K, n_dof M]`` product, then a weighted sum over M)."""
+        """``tau_f`` from the basis factors of :meth:`factors`: ``sum_k f_k sum_m p_m v_dmk``, without
+        forming the ``M x K`` basis (a ``[.., M] x [M, n_dof K]`` product, then a weighted sum over K)."""
         v = self.weight if weight is None else weight
         n, m, k = v.shape
-        g = (f.reshape(-1, k) @ v.permute(2, 0, 1).reshape(k, n * m)).reshape(*f.shape[:-1], n, m)
-        return (g * p.unsqueeze(-2)).sum(-1)
+        h = (p.reshape(-1, m) @ v.permute(1, 0, 2).reshape(m, n * k)).reshape(*p.shape[:-1], n, k)
+        return (h * f.unsqueeze(-2)).sum(-1)
 
     def evaluate(self, basis: torch.Tensor, weight: torch.Tensor | None = None) -> torch.Tensor:
         """``tau_f`` from a precomputed :meth:`basis` (lets a learner reuse the activations); ``weight``

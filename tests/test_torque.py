@@ -44,3 +44,17 @@ def test_controller_eq20():
     z = torch.zeros(2)
     tau = ctrl(torch.tensor([0.1, 0.2]), torch.tensor([1.0, 0.0]), torch.tensor([2.0, 0.0]), z, z, z)
     assert torch.allclose(tau, torch.tensor([50 * 0.1 + 2 * 1.0 + 0.1 * 2.0, 20 * 0.2]))
+
+
+def test_factorised_evaluation_equals_full_basis():
+    """tau_f from the basis factors (no M x K basis formed) equals the einsum over the full basis."""
+    torch.manual_seed(0)
+    ptp = pc.PTP(3, 10, 4, freq_range=(0.0, 8.0))
+    with torch.no_grad():
+        ptp.weight.normal_()
+    ph, om = torch.rand(5, 2) * 6.3, torch.rand(5, 2) * 10.0
+    p, f = ptp.factors(ph, om)
+    basis = ptp.basis(ph, om)
+    torch.testing.assert_close(p.unsqueeze(-1) * f.unsqueeze(-2), basis, rtol=0, atol=1e-15)
+    torch.testing.assert_close(ptp.evaluate_factors(p, f), ptp.evaluate(basis), rtol=1e-13, atol=1e-13)
+    torch.testing.assert_close(ptp(ph, om), ptp.evaluate(basis), rtol=1e-13, atol=1e-13)

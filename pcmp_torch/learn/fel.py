@@ -123,8 +123,8 @@ class FEL(OnlineLearner):
     ) -> torch.Tensor:
         """The weight change ``[n_dof, M, K]`` of one update of eq 21 (averaged over batch dims; no checks).
 
-        With the basis given as factors ``(p, f)`` the weighted rule is ``sum_b (tau_b p)^T f``, a
-        ``[n_dof M, B] x [B, K]`` product that never forms the ``[B, M, K]`` basis."""
+        With the basis given as factors ``(p, f)`` the weighted rule is ``sum_b p^T (tau_b f)``, an
+        ``[M, B] x [B, n_dof K]`` product that never forms the ``[B, M, K]`` basis."""
         d, m, k = self.ptp.weight.shape
         tb = tau_b.reshape(-1, d)
         scale = dt * self.rate / max(tb.shape[0], 1)
@@ -132,5 +132,6 @@ class FEL(OnlineLearner):
             return (scale * tb.sum(0))[:, None, None].expand(d, m, k)
         if isinstance(basis, tuple):
             p, f = basis
-            return scale * ((tb[:, :, None] * p.reshape(-1, 1, m)).reshape(-1, d * m).T @ f.reshape(-1, k)).reshape(d, m, k)
+            x = (tb[:, :, None] * f.reshape(-1, 1, k)).reshape(-1, d * k)
+            return scale * (p.reshape(-1, m).T @ x).reshape(m, d, k).permute(1, 0, 2)
         return scale * (tb.T @ basis.reshape(-1, m * k)).reshape(d, m, k)

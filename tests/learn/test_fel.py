@@ -74,3 +74,14 @@ def test_fel_state_dict_and_gate():
     assert int(fel2.updates) == 1 and int(fel2.gated) == 1
     with pytest.raises(ValueError, match="state_dict"):
         pc.learn.FEL(pc.PTP(2, 5, 3), rate=1.0).load_state_dict(sd)
+
+
+def test_factorised_update_equals_full_basis_update():
+    """FEL.step with the basis factors (PCMPOutput.factors) makes the same update as with the full basis."""
+    torch.manual_seed(1)
+    a, b = pc.PTP(3, 10, 4), pc.PTP(3, 10, 4)
+    ph, om, tau_b = torch.rand(6) * 6.3, 2.0 + torch.rand(6), torch.randn(6, 3)
+    pc.learn.FEL(a).step(ph, om, tau_b, 1e-3, basis=a.basis(ph, om))
+    pc.learn.FEL(b).step(ph, om, tau_b, 1e-3, basis=b.factors(ph, om))
+    torch.testing.assert_close(a.weight, b.weight, rtol=1e-13, atol=1e-15)
+    assert float(a.weight.abs().max()) > 0
