@@ -139,12 +139,14 @@ class PDMP(nn.Module):
         goal: torch.Tensor | None = None,
         amplitude: torch.Tensor | float = 1.0,
         weight: torch.Tensor | None = None,
+        basis: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """``(y_dot, z_dot)`` of eqs 8-9 at ``state``; ``phase, omega`` are ``[...]``; ``weight``
-        ``[n_dof, N]`` replaces ``self.weight`` (functional use)."""
+        ``[n_dof, N]`` replaces ``self.weight`` (functional use); ``basis`` is :meth:`basis` ``(phase)``
+        when already computed."""
         g = self.goal if goal is None else goal
         om = omega.unsqueeze(-1)
-        f = self.basis(phase) @ (self.weight if weight is None else weight).T
+        f = (self.basis(phase) if basis is None else basis) @ (self.weight if weight is None else weight).T
         zd = om * (self.alpha_z * (self.beta_z * (g - state.y) - state.z) + amplitude * f)
         return om * state.z, zd
 
@@ -189,9 +191,10 @@ class PDMP(nn.Module):
         goal: torch.Tensor | None,
         amplitude: torch.Tensor | float,
         weight: torch.Tensor | None = None,
+        basis: torch.Tensor | None = None,
     ) -> tuple[DMPState, torch.Tensor, torch.Tensor]:
         """Step and also return ``(yd, ydd)`` at the new state (used by :meth:`rollout` and PCMP)."""
-        _, zd = self.derivatives(state, phase, omega, goal, amplitude, weight)
+        _, zd = self.derivatives(state, phase, omega, goal, amplitude, weight, basis)
         z = state.z + dt * zd
         om = omega.unsqueeze(-1)
         y = state.y + dt * om * z

@@ -63,7 +63,9 @@ class PCMP(nn.Module):
     ptp : PTP
         The torque primitive; must have ``ptp.n_dof == dmp.n_dof``.
 
-    A learned skill is ``PCMP.state_dict()`` (all weights and kernel centres).
+    A learned skill is ``PCMP.state_dict()`` (all weights and kernel centres). When the P-DMP and the
+    P-TP have the same phase kernels (``N = M`` and the same width, as with the defaults), one
+    evaluation of the normalised phase basis (eqs 10, 16) serves both.
     """
 
     def __init__(self, oscillator: AdaptiveOscillator, dmp: PDMP, ptp: PTP) -> None:
@@ -79,6 +81,8 @@ class PCMP(nn.Module):
         self.oscillator = oscillator
         self.dmp = dmp
         self.ptp = ptp
+        # same phase kernels (N = M, same width: the centres depend on N only): one evaluation serves both
+        self._shared_phase_basis = dmp.n_kernels == ptp.n_phase and dmp.width == ptp.phase_width
 
     @property
     def n_dof(self) -> int:
@@ -145,7 +149,8 @@ class PCMP(nn.Module):
         else:
             osc = osc._replace(phase=wrap_phase(osc.phase + dt * omega), omega=omega)
         # the oscillator's outputs are finite whenever its inputs were: no second validation
-        dmp_state, pd, pdd = self.dmp._step(state.dmp, osc.phase, osc.omega, dt, goal, 1.0, dmp_weight)
         pb, fb = self.ptp._factors(osc.phase, osc.omega)
+        shared = pb if self._shared_phase_basis else None
+        dmp_state, pd, pdd = self.dmp._step(state.dmp, osc.phase, osc.omega, dt, goal, 1.0, dmp_weight, shared)
         tau_f = self.ptp.evaluate_factors(pb, fb, ptp_weight)
         return PCMPState(osc, dmp_state), PCMPOutput(dmp_state.y, pd, pdd, tau_f, osc.phase, osc.omega, pb, fb)
