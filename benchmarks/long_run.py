@@ -1,6 +1,6 @@
 """1,000,000 control steps (about 17 minutes of operation at 1 kHz) of P-AFO + P-DMP + on-line RLS + FEL.
 
-    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/long_run.py [--seconds 1000] [--out runs/long_run.json]
+    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/long_run.py [--seconds 1000] [--backend aoti] [--out runs/long_run.json]
 """
 
 from __future__ import annotations
@@ -19,12 +19,14 @@ from pcmp_torch.experiments import long_run
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=1000.0)
+    parser.add_argument("--backend", default="reference", choices=["reference", "eager", "compile", "aoti"])
     parser.add_argument("--out", default="runs/long_run.json")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     tic = time.perf_counter()
     with tqdm(total=int(args.seconds), unit="period") as bar:
-        stats = long_run.run(args.seconds, progress=bar.update)
+        stats = long_run.run(args.seconds, progress=bar.update, backend=args.backend)
+    stats["backend"] = args.backend
     stats["wall_s"] = time.perf_counter() - tic
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(stats, indent=2))

@@ -13,9 +13,10 @@ from .learning import Runner, make_skill
 from .tasks import swing_task
 
 
-def run(seconds: float, freq_hz: float = 1.0, progress=None) -> dict:
+def run(seconds: float, freq_hz: float = 1.0, progress=None, backend: str = "reference") -> dict:
+    """Run and summarise; ``backend`` selects the control-step path (:class:`Runner`)."""
     task = swing_task()
-    runner = Runner(task, make_skill(task, 2 * math.pi * freq_hz), rls=True)
+    runner = Runner(task, make_skill(task, 2 * math.pi * freq_hz), rls=True, backend=backend)
     recs = runner.execute(freq_hz, seconds=seconds, log_every=50, progress=progress)
     lg = runner.log
     sse = [r["sse"] for r in recs]
