@@ -269,6 +269,7 @@ class Runner:
                              f"not {self.task.robot!r}")
         if (sd["rls"] is None) != (self.rls is None):
             raise ValueError("state_dict: RLS on/off differs between the checkpoint and this runner")
+        self.plant.check_state_dict(sd["plant"])  # before anything is changed
         try:
             self.skill.load_state_dict(sd["skill"])
         except RuntimeError as exc:

@@ -223,12 +223,20 @@ class MujocoPlant:
             "steps": self.steps,
         }
 
-    def load_state_dict(self, sd: dict) -> None:
-        """Restore a :meth:`state_dict`; ``ValueError`` if it belongs to another model."""
+    def check_state_dict(self, sd: dict) -> None:
+        """Raise ``ValueError`` unless ``sd`` is a :meth:`state_dict` of this model (nothing is changed)."""
         spec = mujoco.mjtState.mjSTATE_INTEGRATION
         size = mujoco.mj_stateSize(self.model, spec)
+        missing = {"model", "nq", "mj_state", "saturation_count", "last_saturated", "qd_old", "steps"} - set(sd)
+        if missing:
+            raise ValueError(f"state_dict: plant state lacks {sorted(missing)} (written by another version?)")
         if sd.get("model") != (self.name or "") or sd.get("nq") != self.model.nq or sd["mj_state"].numel() != size:
             raise ValueError(f"state_dict: plant state of model {sd.get('model')!r} does not fit {self.name!r}")
+
+    def load_state_dict(self, sd: dict) -> None:
+        """Restore a :meth:`state_dict`; ``ValueError`` if it belongs to another model."""
+        self.check_state_dict(sd)
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
         mujoco.mj_setState(self.model, self.data, sd["mj_state"].numpy().astype(np.float64), spec)
         mujoco.mj_forward(self.model, self.data)
         self.saturation_count = sd["saturation_count"].numpy().copy()

@@ -59,6 +59,13 @@ def test_corrupted_and_mismatched_checkpoints_refused(tmp_path):
         _runner(task).load_state_dict(sd)
     with pytest.raises(ValueError, match="RLS"):
         _runner(task, rls=True).load_state_dict(checkpoint.load(path))
+    old = checkpoint.load(path)
+    del old["plant"]["qd_old"]  # a plant state from another version
+    fresh = _runner(task)
+    w0 = fresh.skill.ptp.weight.detach().clone()
+    with pytest.raises(ValueError, match="qd_old"):
+        fresh.load_state_dict(old)
+    assert torch.equal(fresh.skill.ptp.weight, w0)  # refused before anything was loaded
 
 
 def test_failed_save_keeps_previous_file(tmp_path):
