@@ -109,3 +109,15 @@ def test_fused_rejects_bad_configuration():
         FusedStep(skill, ctrl, 1e-3, backend="jit")
     with pytest.raises(RuntimeError, match="reset"):
         FusedStep(skill, ctrl, 1e-3).run()
+
+
+def test_keep_freed_memory_applies_on_glibc():
+    import platform
+
+    from pcmp_torch.fast import keep_freed_memory
+
+    applied = keep_freed_memory()
+    if platform.system() == "Linux" and platform.libc_ver()[0] == "glibc":
+        assert applied is True
+    else:
+        assert applied is False
