@@ -71,3 +71,19 @@ def system(seed: int = 0):
         skill.ptp.weight.copy_(torch.randn(skill.ptp.weight.shape, generator=gen))
     ctrl = pc.CompliantController(50.0, 5.0)
     return skill, ctrl, FEL(skill.ptp, rate=10.0)
+
+
+def reference_step(skill, ctrl, fel, state, u: torch.Tensor, q: torch.Tensor, qd: torch.Tensor):
+    """The step through the modules' public API (``PCMP.step``, controller, ``FEL.step``) as a callable
+    that advances its own copy of ``state`` and returns ``tau_u``; the inputs are read at each call."""
+    box = [state]
+
+    @torch.no_grad()
+    def step() -> torch.Tensor:
+        s, h = skill.step(box[0], u, DT)
+        tau_b = ctrl(h.p, h.pd, h.pdd, q, qd)
+        fel.step(h.phase, h.omega, tau_b, DT, basis=h.factors)
+        box[0] = s
+        return tau_b + h.tau_f
+
+    return step

@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 
 import torch
-from _common import DT, N_DOF, per_call, setup, system, write
+from _common import DT, N_DOF, per_call, reference_step, setup, system, write
 
 
 def measure(batch: int, path: str, calls: int, dtype: torch.dtype) -> float:
@@ -26,16 +26,7 @@ def measure(batch: int, path: str, calls: int, dtype: torch.dtype) -> float:
     qd = torch.zeros(batch, N_DOF, dtype=dtype)
     u = torch.cos(state.osc.phase)
     if path == "reference":
-        box = [state]
-
-        @torch.no_grad()
-        def step():
-            s, h = skill.step(box[0], u, DT)
-            tau_b = ctrl(h.p, h.pd, h.pdd, q, qd)
-            fel.step(h.phase, h.omega, tau_b, DT, basis=h.factors)
-            box[0] = s
-
-        return per_call(step, calls)
+        return per_call(reference_step(skill, ctrl, fel, state, u, q, qd), calls)
     fs = FusedStep(skill, ctrl, DT, fel, backend=path)
     fs.reset(state)
     fs.meas[:, 0], fs.meas[:, 1 : 1 + N_DOF] = u, q

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 import torch
-from _common import DT, N_DOF, N_KERNELS, per_call, setup, system, write
+from _common import DT, N_DOF, N_KERNELS, per_call, reference_step, setup, system, write
 
 
 class NumpyStep:
@@ -82,26 +82,18 @@ def pcmp_paths(calls: int) -> dict[str, float]:
     state0 = skill.initial_state(coef=0.1)
     q_in = torch.tensor(1.0)
     q, qd = (torch.from_numpy(v) for v in _inputs(0)[1:])
-    state = [state0]
+    res["pcmp_torch reference (modules, eager)"] = per_call(reference_step(skill, ctrl, fel, state0, q_in, q, qd), calls // 4)
 
-    @torch.no_grad()
-    def reference():
-        s, h = skill.step(state[0], q_in, DT)
-        tau_b = ctrl(h.p, h.pd, h.pdd, q, qd)
-        fel.step(h.phase, h.omega, tau_b, DT, basis=h.factors)
-        state[0] = s
-        return tau_b + h.tau_f
-
-    res["pcmp_torch reference (modules, eager)"] = per_call(reference, calls // 4)
-
-    # NumPy version: equal to the reference over 300 steps before it is timed
+    # NumPy version: equal to the reference over 300 steps before it is timed (inputs set in place)
     skill, ctrl, fel = system()
     npstep = NumpyStep(skill, ctrl, fel)
     npstep.reset(state0)
-    state = [state0]
+    reference = reference_step(skill, ctrl, fel, state0, q_in, q, qd)
     for k in range(300):
         u, qn, qdn = _inputs(k)
-        q_in, q, qd = torch.tensor(u), torch.from_numpy(qn), torch.from_numpy(qdn)
+        q_in.fill_(u)
+        q.copy_(torch.from_numpy(qn))
+        qd.copy_(torch.from_numpy(qdn))
         err = float(np.abs(npstep(u, qn, qdn) - reference().numpy()).max())
         if err > 1e-12:
             raise AssertionError(f"NumPy step differs from the reference by {err}")
