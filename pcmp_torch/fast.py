@@ -237,16 +237,21 @@ class FusedStep:
         self.out = self._state.new_zeros(*self._state.shape[:-1], 4 * n)
         # detached views share the parameters' storage (valid while they are updated in place)
         self._ptp_w, self._dmp_w, self._goal = (p.detach() for p in (skill.ptp.weight, skill.dmp.weight, skill.dmp.goal))
-        self._args()
+        self._arglist = None  # new buffers
         if self._run is None:
             self._run = self._compile()
 
     @property
     def state(self) -> PCMPState:
         """The current P-CMP state (a copy)."""
+        return self.layout.unpack(self.packed_state.clone())
+
+    @property
+    def packed_state(self) -> torch.Tensor:
+        """The packed state buffer ``[..., layout.state]`` the step updates in place (not a copy)."""
         if self._state is None:
             raise RuntimeError("FusedStep: call reset(state) first")
-        return self.layout.unpack(self._state.clone())
+        return self._state
 
     def _args(self) -> list[torch.Tensor]:
         fel = self.fel
@@ -255,7 +260,7 @@ class FusedStep:
             self._counters = torch.stack([fel.updates, fel.gated])
             self._views = fel.updates, fel.gated = self._counters.unbind()
             self._arglist = None
-        if self._arglist is None or self._arglist[0] is not self._state:
+        if self._arglist is None:
             self._arglist = [self._state, self._ptp_w, self._counters, self._dmp_w, self._goal, self.meas, self.flags,
                              self.out]
         return self._arglist

@@ -110,7 +110,11 @@ def phase_freq_basis(
 ) -> torch.Tensor:
     """Normalised product basis ``psi_i Psi_j / sum psi Psi``, shape ``[..., M, K]`` (eq 16): the outer
     product of :func:`phase_freq_factors`."""
-    p, f = phase_freq_factors(phase, omega, phase_c, phase_w, freq_c, freq_w)
+    return product_basis(*phase_freq_factors(phase, omega, phase_c, phase_w, freq_c, freq_w))
+
+
+def product_basis(p: torch.Tensor, f: torch.Tensor) -> torch.Tensor:
+    """The ``[..., M, K]`` basis of eq 16 from its factors ``p [..., M]`` and ``f [..., K]`` (outer product)."""
     return p.unsqueeze(-1) * f.unsqueeze(-2)
 
 

@@ -14,7 +14,7 @@ from torch import nn
 
 from ._checks import as_tensor, check_dt
 from .dmp import PDMP, DMPState
-from .kernels import wrap_phase
+from .kernels import product_basis, wrap_phase
 from .oscillator import AdaptiveOscillator, OscillatorState
 from .torque import PTP
 
@@ -43,7 +43,7 @@ class PCMPOutput(NamedTuple):
     @property
     def basis(self) -> torch.Tensor:
         """The P-TP's normalised activations ``[..., M, K]`` (eq 16)."""
-        return self.phase_basis.unsqueeze(-1) * self.freq_basis.unsqueeze(-2)
+        return product_basis(self.phase_basis, self.freq_basis)
 
     @property
     def factors(self) -> tuple[torch.Tensor, torch.Tensor]:

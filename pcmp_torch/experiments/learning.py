@@ -226,7 +226,7 @@ class Runner:
                                     drive="omega" if self.commanded else "input", backend=self.backend)
         self._fused.reset(self.state)
         f = self._fused
-        self._meas, self._flags, self._out, self._packed = f.meas.numpy(), f.flags.numpy(), f.out.numpy(), f._state.numpy()
+        self._meas, self._flags, self._out, self._packed = f.meas.numpy(), f.flags.numpy(), f.out.numpy(), f.packed_state.numpy()
 
     def _control_fused(self, omega: float, learning: bool, q: np.ndarray, qd: np.ndarray) -> tuple:
         """:meth:`_control_reference` through the fused step (buffers filled in place)."""
