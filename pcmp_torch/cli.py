@@ -9,6 +9,9 @@ import sys
 import time
 from pathlib import Path
 
+from .experiments.learning import LEARNERS
+from .torque import FREQ_BASES
+
 
 def _learn(args: argparse.Namespace) -> int:
     import torch
@@ -21,14 +24,14 @@ def _learn(args: argparse.Namespace) -> int:
     task = TASKS[args.robot]()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    skill = learning.make_skill(task, 2 * math.pi * args.freq[0])
+    skill = learning.make_skill(task, 2 * math.pi * args.freq[0], freq_basis=args.freq_basis)
     total = len(args.freq) * args.periods
     tic = time.perf_counter()
     if args.backend in ("compile", "aoti"):
         print(f"compiling the fused control step ({args.backend}) ...", file=sys.stderr)
     with tqdm(total=total, unit="period", desc=f"learning on {args.robot}", file=sys.stderr) as bar:
         log = learning.run(task, skill, args.freq, args.periods, rate=args.rate, progress=bar.update,
-                           backend=args.backend)
+                           backend=args.backend, learner=args.learner)
     wall = time.perf_counter() - tic
     print(f"{'freq [Hz]':>9} {'period':>6} {'learning':>8} {'SSE [rad^2]':>12} {'saturations':>11}")
     for r in log.periods:
@@ -42,6 +45,7 @@ def _learn(args: argparse.Namespace) -> int:
             metrics["sse_ratio"][str(f)] = base[-1] / rows[-1]["sse"]
     for f, ratio in metrics["sse_ratio"].items():
         print(f"{f} Hz: SSE without learning / after learning = {ratio:.1f}x")
+    _no_ff_and_validation(args, task, skill, log, metrics)
     print(f"simulated {log.t[-1]:.1f} s in {wall:.1f} s wall ({log.t[-1] / wall:.2f}x real time, "
           f"back end {args.backend}, compile included)")
     torch.save(skill.state_dict(), out / "skill.pt")
@@ -50,6 +54,32 @@ def _learn(args: argparse.Namespace) -> int:
         print(f"wrote {path}")
     print(f"wrote {out / 'skill.pt'} and {out / 'metrics.json'}")
     return 0
+
+
+def _no_ff_and_validation(args: argparse.Namespace, task, skill, log, metrics: dict) -> None:
+    """``metrics["sse_no_ff"]`` for every training and validation frequency, the last learning period's SSE
+    against it, and (``--validate``) the frozen skill's SSE at each validation frequency."""
+    from .experiments import learning
+
+    backend = "reference" if args.learner != "fel" else args.backend
+    freqs = list(dict.fromkeys([*args.freq, *args.validate]))
+    empty = learning.without_feedforward(skill)
+    metrics["sse_no_ff"] = {str(f): learning.frozen_sse(task, empty, f, backend=backend)["sse"] for f in freqs}
+    metrics["sse_learned_vs_no_ff"] = {}
+    for f in args.freq:
+        last = [r for r in log.periods if r["freq_hz"] == f][-1]["sse"]
+        metrics["sse_learned_vs_no_ff"][str(f)] = last / metrics["sse_no_ff"][str(f)]
+        print(f"{f} Hz: last learning period SSE / no feed-forward = {metrics['sse_learned_vs_no_ff'][str(f)]:.4f}")
+    if args.validate:
+        metrics["validation"] = []
+        for f in args.validate:
+            row = learning.frozen_sse(task, skill, f, backend=backend)
+            metrics["validation"].append({"freq_hz": f, "sse_frozen": row["sse"], "sse_no_ff": metrics["sse_no_ff"][str(f)],
+                                          "ratio_to_no_ff": row["sse"] / metrics["sse_no_ff"][str(f)],
+                                          "trained": f in args.freq, "settle_periods": 2, "eval_periods": 4,
+                                          "saturations": row["saturations"]})
+            print(f"validation {f} Hz (learning off): SSE {row['sse']:.4g} = "
+                  f"{metrics['validation'][-1]['ratio_to_no_ff']:.4f} of no feed-forward")
 
 
 EXPERIMENTS = ("afo", "swing", "phase-shift", "elbow")
@@ -149,7 +179,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robot", choices=("lwr4", "panda_elbow"), default="lwr4")
     p.add_argument("--freq", type=float, nargs="+", default=[0.5, 0.75, 1.0], help="motion frequencies in Hz")
     p.add_argument("--periods", type=int, default=12, help="periods per frequency (the first 2 without learning)")
-    p.add_argument("--rate", type=float, default=10.0, help="FEL learning rate iota (eq 21)")
+    p.add_argument("--rate", type=float, default=10.0, help="FEL learning rate iota (eq 21; --learner fel)")
+    p.add_argument("--learner", choices=LEARNERS, default="fel",
+                   help="P-TP learner: fel (eq 21, rate --rate per second) or memory (MemoryFEL: gain per period, "
+                        "frequency memory; runs on --backend reference)")
+    p.add_argument("--freq-basis", choices=FREQ_BASES, default=None,
+                   help="P-TP frequency structure (default: the P-TP's): poly (1, Omega, Omega^2) or gaussian (eq 18)")
+    p.add_argument("--validate", type=float, nargs="*", default=[], metavar="F",
+                   help="after learning, execute the frozen skill at these frequencies (Hz) and report SSE vs no feed-forward")
     p.add_argument("--out", default="runs/learn", help="output directory")
     p.add_argument("--backend", default="aoti", choices=["reference", "eager", "compile", "aoti"],
                    help="control-step path (pcmp_torch.fast; aoti needs a C++ compiler, reference needs none)")
@@ -174,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit("--periods: must be >= 3 (2 baseline periods, then learning)")
     if args.command == "replay" and args.periods < 1:
         raise SystemExit("--periods: must be >= 1")
-    freqs = args.freq if args.command == "learn" else [args.freq] if args.command == "replay" else []
+    freqs = [*args.freq, *args.validate] if args.command == "learn" else [args.freq] if args.command == "replay" else []
     if any(not (0 < f <= 5) for f in freqs):
         raise SystemExit("--freq: each frequency must be in (0, 5] Hz")
     return args.func(args)

@@ -136,6 +136,22 @@ def phase_freq_factors(
     return phase_basis(phase, phase_c, phase_w), f
 
 
+def poly_freq_features(omega: torch.Tensor, ref: float, n: int) -> torch.Tensor:
+    """Polynomial frequency features ``(Omega / Omega_r)^j``, ``j = 0..n-1``, shape ``[..., n]``.
+
+    The frequency factor of the P-TP's ``"poly"`` structure (an alternative to eq 18): the rigid-body
+    torque along a time-scaled periodic path ``q(t) = p(phi(t))``, ``phi_dot = Omega``, is exactly
+    ``a(phi) + Omega b(phi) + Omega^2 c(phi)`` (gravity and Coulomb friction in ``a``, viscous damping
+    in ``b``, inertial and Coriolis terms in ``c``), so ``n = 3`` represents it at every frequency.
+    ``ref`` scales ``Omega`` for conditioning.
+    """
+    x = omega / ref
+    feats = [torch.ones_like(x)]
+    for _ in range(n - 1):
+        feats.append(feats[-1] * x)  # repeated products: finite gradients at Omega = 0, unlike x**j
+    return torch.stack(feats, dim=-1)
+
+
 def check_width(name: str, width: float) -> float:
     """Kernel widths must be finite and positive."""
     check_positive(name, width)

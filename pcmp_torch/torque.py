@@ -3,6 +3,22 @@
 ``tau_f(Omega, phi) = sum_ij v_ij psi_i(phi) Psi_j(Omega) / sum_ij psi_i(phi) Psi_j(Omega)`` per DOF,
 with von Mises phase kernels (eq 17) and Gaussian frequency kernels (eq 18).
 
+Frequency structure (``freq_basis``)
+------------------------------------
+``"gaussian"`` (eq 18, paper-faithful)
+    K Gaussian kernels over Omega, normalised: a local interpolation between the trained frequencies.
+    Learned one frequency at a time, it holds what it learned at frequencies far from the current one,
+    but between and beyond trained frequencies it only blends them.
+``"poly"`` (default; a deviation from eq 18)
+    ``tau_f = sum_i psi_i(phi)/sum psi * (a_i + b_i x + c_i x^2)``, ``x = Omega / Omega_r``: the
+    frequency factor is ``(1, x, x^2)`` (:func:`~pcmp_torch.kernels.poly_freq_features`, ``n_freq``
+    terms). Reason: the rigid-body torque of a time-scaled periodic path is exactly of this form, so a
+    few trained frequencies determine it at every frequency, including beyond the trained range
+    (measured on the LWR-4: see docs and ``experiments.swing``). The support is global in Omega: a
+    gradient rule (FEL) learning one frequency at a time drifts at the others; pair it with a learner
+    that keeps information (:class:`~pcmp_torch.learn.RLSFEL`). ``Omega_r`` (``freq_ref``) defaults to
+    the middle of ``freq_range`` (which then only sets that scale).
+
 Numerical choices the paper leaves open (DESIGN 3.3)
 ----------------------------------------------------
 * Phase width ``h^phi = 2.5 M``; frequency width such that neighbouring kernels cross at 0.5,
@@ -26,11 +42,15 @@ from .kernels import (
     default_freq_width,
     default_phase_width,
     freq_centres,
+    phase_basis,
     phase_centres,
-    phase_freq_basis,
     phase_freq_factors,
+    poly_freq_features,
+    product_basis,
     validate_freq_range,
 )
+
+FREQ_BASES = ("poly", "gaussian")
 
 
 class PTP(nn.Module):
@@ -42,12 +62,17 @@ class PTP(nn.Module):
         Number of joints.
     n_phase : int
         M, phase kernels (eq 17).
-    n_freq : int
-        K, frequency kernels (eq 18).
+    n_freq : int, optional
+        K, frequency kernels (eq 18) or polynomial terms; default 6 (``"gaussian"``) or 3 (``"poly"``).
     freq_range : (float, float)
-        Interval of the frequency centres c_j^Omega, rad/s, ``lo < hi``.
+        Interval of the frequency centres c_j^Omega, rad/s, ``lo < hi`` (``"poly"``: the default
+        ``freq_ref`` is its middle).
     phase_width, freq_width : float, optional
-        h^phi and h^Omega; defaults in the module docstring.
+        h^phi and h^Omega; defaults in the module docstring (``freq_width``: ``"gaussian"`` only).
+    freq_basis : {"poly", "gaussian"}
+        Frequency structure, see the module docstring.
+    freq_ref : float, optional
+        Omega_r of the ``"poly"`` structure, rad/s, > 0.
 
     Attributes
     ----------
@@ -59,42 +84,60 @@ class PTP(nn.Module):
         self,
         n_dof: int,
         n_phase: int = 25,
-        n_freq: int = 6,
+        n_freq: int | None = None,
         freq_range: tuple[float, float] = (0.0, 4 * math.pi),
         phase_width: float | None = None,
         freq_width: float | None = None,
+        freq_basis: str = "gaussian",
+        freq_ref: float | None = None,
     ) -> None:
         super().__init__()
+        if freq_basis not in FREQ_BASES:
+            raise ValueError(f"freq_basis: expected one of {FREQ_BASES}, got {freq_basis!r}")
+        if n_freq is None:
+            n_freq = 3 if freq_basis == "poly" else 6
         check_count("n_dof", n_dof)
         check_count("n_phase", n_phase)
         check_count("n_freq", n_freq)
         self.freq_range = validate_freq_range(freq_range)
+        self.freq_basis = freq_basis
         self.n_dof, self.n_phase, self.n_freq = n_dof, n_phase, n_freq
         self.phase_width = check_width("phase_width", default_phase_width(n_phase) if phase_width is None else phase_width)
-        self.freq_width = check_width(
-            "freq_width", default_freq_width(self.freq_range, n_freq) if freq_width is None else freq_width
-        )
         self.weight = nn.Parameter(torch.zeros(n_dof, n_phase, n_freq))
         self.register_buffer("phase_centres", phase_centres(n_phase))
-        self.register_buffer("freq_centres", freq_centres(self.freq_range, n_freq))
+        if freq_basis == "gaussian":
+            if freq_ref is not None:
+                raise ValueError("freq_ref: only the 'poly' frequency structure has a reference frequency")
+            self.freq_width = check_width(
+                "freq_width", default_freq_width(self.freq_range, n_freq) if freq_width is None else freq_width
+            )
+            self.freq_ref = None
+            self.register_buffer("freq_centres", freq_centres(self.freq_range, n_freq))
+        else:
+            if freq_width is not None:
+                raise ValueError("freq_width: the 'poly' frequency structure has no kernel width")
+            lo, hi = self.freq_range
+            ref = 0.5 * (lo + hi) if freq_ref is None else freq_ref
+            self.freq_ref = check_width("freq_ref", ref)
+            self.freq_width = None
 
     def extra_repr(self) -> str:
+        freq = (f"freq_width={self.freq_width:.4g}" if self.freq_basis == "gaussian" else f"freq_ref={self.freq_ref:.4g}")
         return (
             f"n_dof={self.n_dof}, n_phase={self.n_phase}, n_freq={self.n_freq}, freq_range={self.freq_range}, "
-            f"phase_width={self.phase_width:.4g}, freq_width={self.freq_width:.4g}"
+            f"freq_basis={self.freq_basis!r}, phase_width={self.phase_width:.4g}, {freq}"
         )
 
     def basis(self, phase: torch.Tensor | float, omega: torch.Tensor | float) -> torch.Tensor:
-        """Normalised activations ``psi_i Psi_j / sum psi Psi``, ``[..., n_phase, n_freq]`` (eq 16)."""
+        """Activations ``[..., n_phase, n_freq]``: ``psi_i Psi_j / sum psi Psi`` (eq 16), or, with the
+        ``"poly"`` structure, ``psi_i / sum psi * x^j``."""
         phase = as_tensor("phase", phase, self.weight)
         omega = as_tensor("omega", omega, self.weight)
         phase, omega = torch.broadcast_tensors(phase, omega)
         return self._basis(phase, omega)
 
     def _basis(self, phase: torch.Tensor, omega: torch.Tensor) -> torch.Tensor:
-        return phase_freq_basis(
-            phase, omega, self.phase_centres, self.phase_width, self.freq_centres, self.freq_width
-        )
+        return product_basis(*self._factors(phase, omega))
 
     def factors(self, phase: torch.Tensor | float, omega: torch.Tensor | float) -> tuple[torch.Tensor, torch.Tensor]:
         """The basis as its two factors ``([..., n_phase], [..., n_freq])`` (``basis`` is their outer product)."""
@@ -104,6 +147,8 @@ class PTP(nn.Module):
         return self._factors(phase, omega)
 
     def _factors(self, phase: torch.Tensor, omega: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        if self.freq_basis == "poly":
+            return phase_basis(phase, self.phase_centres, self.phase_width), poly_freq_features(omega, self.freq_ref, self.n_freq)
         return phase_freq_factors(
             phase, omega, self.phase_centres, self.phase_width, self.freq_centres, self.freq_width
         )

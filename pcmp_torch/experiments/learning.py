@@ -21,6 +21,7 @@ Choices documented here
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -30,7 +31,7 @@ import torch
 
 from ..control import CompliantController
 from ..fast import BACKENDS, FusedStep
-from ..learn import FEL, RLS
+from ..learn import FEL, RLS, MemoryFEL
 from ..oscillator import PAFO, PAPER_OSCILLATOR, AdaptiveOscillator, OscillatorState
 from ..primitive import PCMP
 from ..sim import MujocoPlant
@@ -53,11 +54,28 @@ class Log:
     weights: list[torch.Tensor] = field(default_factory=list)
 
 
-def make_skill(task: Task, omega: float, oscillator: AdaptiveOscillator | None = None) -> PCMP:
-    """P-CMP for ``task``: P-AFO (:data:`PAPER_OSCILLATOR`), P-DMP fitted to the path, empty P-TP."""
+def make_skill(task: Task, omega: float, oscillator: AdaptiveOscillator | None = None,
+               freq_basis: str | None = None) -> PCMP:
+    """P-CMP for ``task``: P-AFO (:data:`PAPER_OSCILLATOR`), P-DMP fitted to the path, empty P-TP
+    (frequency structure ``freq_basis``, default the task's; ``n_freq`` the task's for the Gaussian
+    kernels of eq 18, the P-TP's default for ``"poly"``)."""
     osc = oscillator or PAFO(**PAPER_OSCILLATOR)
-    ptp = PTP(task.n, task.n_phase, task.n_freq, task.freq_range)
+    basis = freq_basis or task.freq_basis
+    ptp = PTP(task.n, task.n_phase, task.n_freq if basis == "gaussian" else None, task.freq_range, freq_basis=basis)
     return PCMP(osc, task.fit_dmp(omega), ptp).double()
+
+
+LEARNERS = ("fel", "memory")
+
+
+def make_learner(ptp: PTP, learner: str, rate: float = 10.0, gate: float | None = None) -> FEL | MemoryFEL:
+    """The P-TP's on-line learner: ``"fel"`` (eq 21, rate ``iota``) or ``"memory"`` (:class:`MemoryFEL`,
+    gain per period 1)."""
+    if learner == "fel":
+        return FEL(ptp, rate=rate, gate=gate)
+    if learner == "memory":
+        return MemoryFEL(ptp, gate=gate)
+    raise ValueError(f"learner: expected one of {LEARNERS}, got {learner!r}")
 
 
 class Runner:
@@ -68,7 +86,7 @@ class Runner:
     task : Task
     skill : PCMP
     rate : float
-        FEL learning rate iota (paper: 10).
+        FEL learning rate iota (paper: 10; ``learner="fel"`` only).
     dt : float
         Control period = plant step (1 ms).
     rls : bool
@@ -83,18 +101,24 @@ class Runner:
         ``FEL.step``). Otherwise the fused step of :mod:`pcmp_torch.fast` with that back end (same
         math, measured equal; ``"aoti"`` is the fastest, after a compile of ~10-30 s). With a fused
         back end ``runner.state`` is brought up to date at the end of each :meth:`execute`.
+    learner : {"fel", "memory"}
+        The P-TP's learner (:func:`make_learner`); ``"memory"`` runs on the ``"reference"`` back end only.
     """
 
     def __init__(self, task: Task, skill: PCMP, rate: float = 10.0, dt: float = 1e-3, rls: bool = False,
-                 gate: float | None = None, commanded: bool = False, backend: str = "reference") -> None:
+                 gate: float | None = None, commanded: bool = False, backend: str = "reference",
+                 learner: str = "fel") -> None:
         if backend not in ("reference", *BACKENDS):
             raise ValueError(f"backend: expected 'reference' or one of {BACKENDS}, got {backend!r}")
+        if learner != "fel" and backend != "reference":
+            raise ValueError(f"backend: the fused step supports the 'fel' learner only; use backend='reference' "
+                             f"with learner={learner!r}")
         self.task, self.skill, self.dt = task, skill, dt
         self.commanded = commanded
         self.backend = backend
         self.plant = MujocoPlant(task.robot, compensation=task.compensation, timestep=dt)
         self.ctrl = CompliantController(task.kp, task.kd()).double()
-        self.fel = FEL(skill.ptp, rate=rate, gate=gate)
+        self.fel = make_learner(skill.ptp, learner, rate, gate)
         self.rls = RLS(skill.dmp, forgetting=0.998, mode="global") if rls else None
         self.d1, self.d2 = task.derivatives()
         self.log = Log()
@@ -286,9 +310,47 @@ class Runner:
 
 def run(task: Task, skill: PCMP, freqs_hz: Sequence[float], periods: int, learn: bool = True,
         baseline_periods: int = 2, rate: float = 10.0, progress: Callable[[int], None] | None = None,
-        backend: str = "reference") -> Log:
+        backend: str = "reference", learner: str = "fel") -> Log:
     """The ``learn`` command: one plant, one P-TP shared across ``freqs_hz``, ``periods`` each."""
-    runner = Runner(task, skill, rate=rate, backend=backend)
+    runner = Runner(task, skill, rate=rate, backend=backend, learner=learner)
     for f in freqs_hz:
         runner.execute(f, periods=periods, learn=learn, baseline_periods=baseline_periods, progress=progress)
     return runner.log
+
+
+def without_feedforward(skill: PCMP) -> PCMP:
+    """A copy of ``skill`` with its P-TP weights zeroed: the same motion with ``tau_f = 0`` (no-FF)."""
+    empty = copy.deepcopy(skill)
+    with torch.no_grad():
+        empty.ptp.weight.zero_()
+    return empty
+
+
+def frozen_sse(task: Task, skill: PCMP, freq_hz: float, settle_periods: int = 2, eval_periods: int = 4,
+               backend: str = "reference", commanded: bool = False) -> dict:
+    """Execute ``skill`` with learning off at ``freq_hz`` from a fresh start (oscillator synchronised, robot
+    on the trajectory): ``settle_periods`` periods, then ``eval_periods`` evaluated. Returns ``{"sse":
+    mean SSE per evaluated period (rad^2), "saturations": torque-limited joint-steps}``."""
+    if settle_periods < 0 or eval_periods < 1:
+        raise ValueError(f"settle_periods/eval_periods: expected >= 0 and >= 1, got {settle_periods}, {eval_periods}")
+    recs = Runner(task, skill, backend=backend, commanded=commanded).execute(
+        freq_hz, periods=settle_periods + eval_periods, learn=False)
+    ev = recs[settle_periods:]
+    return {"sse": sum(r["sse"] for r in ev) / len(ev), "saturations": sum(r["saturations"] for r in recs)}
+
+
+def validate(task: Task, skill: PCMP, freqs_hz: Sequence[float], settle_periods: int = 2, eval_periods: int = 4,
+             backend: str = "reference", commanded: bool = False) -> list[dict]:
+    """Frozen reuse of a learned skill at each of ``freqs_hz`` (trained or not), against the same motion
+    without feed-forward. One record per frequency: ``freq_hz``, ``sse_frozen`` and ``sse_no_ff`` (mean
+    SSE per period over the evaluation periods, rad^2), ``ratio_to_no_ff``, saturations of both runs."""
+    empty = without_feedforward(skill)
+    rows = []
+    for f in freqs_hz:
+        frozen = frozen_sse(task, skill, f, settle_periods, eval_periods, backend, commanded)
+        base = frozen_sse(task, empty, f, settle_periods, eval_periods, backend, commanded)
+        rows.append({"freq_hz": float(f), "sse_frozen": frozen["sse"], "sse_no_ff": base["sse"],
+                     "ratio_to_no_ff": frozen["sse"] / base["sse"], "settle_periods": settle_periods,
+                     "eval_periods": eval_periods, "saturations_frozen": frozen["saturations"],
+                     "saturations_no_ff": base["saturations"]})
+    return rows

@@ -34,7 +34,9 @@ class Task:
     freq_range : (float, float)
         Frequency-kernel range of the task's P-TP, rad/s.
     n_phase, n_freq : int
-        P-TP kernel counts.
+        P-TP kernel counts (``n_freq``: the Gaussian frequency kernels of eq 18).
+    freq_basis : str
+        The P-TP's frequency structure (:class:`~pcmp_torch.PTP`).
     """
 
     robot: str
@@ -44,6 +46,7 @@ class Task:
     freq_range: tuple[float, float]
     n_phase: int = 25
     n_freq: int = 6
+    freq_basis: str = "gaussian"
 
     @property
     def n(self) -> int:

@@ -1,7 +1,8 @@
-"""Learning rules: on-line, optimizer-like (:class:`RLS`, :class:`FEL`), and gradient-based fits."""
+"""Learning rules: on-line, optimizer-like (:class:`RLS`, :class:`FEL`, :class:`MemoryFEL`), and gradient-based fits."""
 
 from .fel import FEL
 from .fit import closed_loop_loss, fit_dmp_rollout, fit_ptp
+from .memory_fel import MemoryFEL
 from .rls import RLS, forgetting_from_time_constant
 
-__all__ = ["FEL", "RLS", "closed_loop_loss", "fit_dmp_rollout", "fit_ptp", "forgetting_from_time_constant"]
+__all__ = ["FEL", "MemoryFEL", "RLS", "closed_loop_loss", "fit_dmp_rollout", "fit_ptp", "forgetting_from_time_constant"]

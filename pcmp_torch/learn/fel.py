@@ -84,39 +84,19 @@ class FEL(OnlineLearner):
         sample, ``True`` otherwise.
         """
         check_dt(dt)
-        ptp = self.ptp
-        w = ptp.weight
-        tau_b = as_tensor("tau_b", tau_b, w)
-        check_last_dim("tau_b", tau_b, ptp.n_dof)
-        if basis is None:
-            basis = ptp.factors(phase, omega)
-        if isinstance(basis, tuple):
-            if len(basis) != 2 or basis[0].shape[-1] != ptp.n_phase or basis[1].shape[-1] != ptp.n_freq:
-                raise ValueError(f"basis: expected factors of shapes [..., {ptp.n_phase}] and [..., {ptp.n_freq}]")
-            batch = basis[0].shape[:-1]
-        else:
-            if basis.shape[-2:] != (ptp.n_phase, ptp.n_freq):
-                raise ValueError(f"basis: expected shape [..., {ptp.n_phase}, {ptp.n_freq}], got {tuple(basis.shape)}")
-            batch = basis.shape[:-2]
-        if batch != tau_b.shape[:-1]:
-            raise ValueError(f"tau_b: batch shape {tuple(tau_b.shape[:-1])} differs from phase/omega's {tuple(batch)}")
+        tau_b, basis, active = check_step_inputs(self.ptp, phase, omega, tau_b, basis, active)
         if not bool(self.admits(tau_b)):
             self.gated += 1
             return False
         if active is not None:
-            active = torch.as_tensor(active, dtype=torch.bool, device=w.device)
-            if active.shape != (ptp.n_dof,):
-                raise ValueError(f"active: expected a boolean mask of shape [{ptp.n_dof}], got {tuple(active.shape)}")
             tau_b = tau_b * active.to(tau_b.dtype)
-        w.add_(self.increment(tau_b, basis, dt))
+        self.ptp.weight.add_(self.increment(tau_b, basis, dt))
         self.updates += 1
         return True
 
     def admits(self, tau_b: torch.Tensor) -> torch.Tensor:
         """The learning gate: boolean tensor, ``False`` when some ``|tau_b|`` exceeds ``gate``."""
-        if self.gate is None:
-            return torch.ones((), dtype=torch.bool, device=tau_b.device)
-        return (tau_b.abs() <= self.gate).all()
+        return gate_admits(self.gate, tau_b)
 
     def increment(
         self, tau_b: torch.Tensor, basis: torch.Tensor | tuple[torch.Tensor, torch.Tensor], dt: float
@@ -135,3 +115,43 @@ class FEL(OnlineLearner):
             x = (tb[:, :, None] * f.reshape(-1, 1, k)).reshape(-1, d * k)
             return scale * (p.reshape(-1, m).T @ x).reshape(m, d, k).permute(1, 0, 2)
         return scale * (tb.T @ basis.reshape(-1, m * k)).reshape(d, m, k)
+
+
+def gate_admits(gate: float | None, tau_b: torch.Tensor) -> torch.Tensor:
+    """The learning gate shared by the feedback-error learners: ``False`` when some ``|tau_b| > gate``."""
+    if gate is None:
+        return torch.ones((), dtype=torch.bool, device=tau_b.device)
+    return (tau_b.abs() <= gate).all()
+
+
+def check_step_inputs(
+    ptp: PTP,
+    phase: torch.Tensor | float,
+    omega: torch.Tensor | float,
+    tau_b: torch.Tensor,
+    basis: torch.Tensor | tuple[torch.Tensor, torch.Tensor] | None,
+    active: torch.Tensor | None,
+) -> tuple[torch.Tensor, torch.Tensor | tuple[torch.Tensor, torch.Tensor], torch.Tensor | None]:
+    """Validate the arguments of a feedback-error learner's ``step``; returns ``tau_b`` as a tensor, the
+    basis (computed from ``(phase, omega)`` when not given) and ``active`` as a boolean ``[n_dof]`` mask
+    (or ``None``)."""
+    w = ptp.weight
+    tau_b = as_tensor("tau_b", tau_b, w)
+    check_last_dim("tau_b", tau_b, ptp.n_dof)
+    if basis is None:
+        basis = ptp.factors(phase, omega)
+    if isinstance(basis, tuple):
+        if len(basis) != 2 or basis[0].shape[-1] != ptp.n_phase or basis[1].shape[-1] != ptp.n_freq:
+            raise ValueError(f"basis: expected factors of shapes [..., {ptp.n_phase}] and [..., {ptp.n_freq}]")
+        batch = basis[0].shape[:-1]
+    else:
+        if basis.shape[-2:] != (ptp.n_phase, ptp.n_freq):
+            raise ValueError(f"basis: expected shape [..., {ptp.n_phase}, {ptp.n_freq}], got {tuple(basis.shape)}")
+        batch = basis.shape[:-2]
+    if batch != tau_b.shape[:-1]:
+        raise ValueError(f"tau_b: batch shape {tuple(tau_b.shape[:-1])} differs from phase/omega's {tuple(batch)}")
+    if active is not None:
+        active = torch.as_tensor(active, dtype=torch.bool, device=w.device)
+        if active.shape != (ptp.n_dof,):
+            raise ValueError(f"active: expected a boolean mask of shape [{ptp.n_dof}], got {tuple(active.shape)}")
+    return tau_b, basis, active

@@ -1,0 +1,144 @@
+"""Feedback-error learning with a gain per period and a memory of the frequencies learned (beyond eq 21).
+
+The paper's rule (eq 21, :class:`~pcmp_torch.learn.FEL`, weighted form) moves every weight
+``v_ij`` in proportion to its activation ``psi_i Psi_j / sum psi Psi`` at a rate ``iota`` per *second*.
+Two consequences, both measured on the LWR-4 swing (docs: "Skill transfer"):
+
+* the correction per *period* grows with the period, so one ``iota`` learns in few periods at 0.5 Hz and
+  in many at 1 Hz;
+* a frequency structure with global support (``PTP(freq_basis="poly")``, which can represent the task
+  torque at every frequency) is dragged along at the frequencies not being executed: learning 1 Hz after
+  0.5 Hz undoes 0.5 Hz (frozen SSE there 3x that without feed-forward).
+
+:class:`MemoryFEL` keeps eq 21's phase part and changes its frequency part. With the P-TP's basis as
+the outer product ``p (x) f`` (phase factor ``p = psi / sum psi``, frequency factor ``f``, eq 16), one
+sample's update is::
+
+    g = C f / (f^T C f)                                   (frequency direction, f^T g = 1)
+    v_dmk <- v_dmk + dt * gain * M * |Omega| / (2 pi) * tau_b,d * p_m * g_k
+    C <- C + alpha (C f)(C f)^T,  alpha = (1 - lam)/(lam r) - 1/(lam (lam + r)),  r = f^T C f
+
+* **Gain per period.** Over one period the prediction at a phase moves by about
+  ``gain * T |Omega| / (2 pi) * tau_b = gain * tau_b`` for a smooth deficit (the normalised phase kernels
+  overlap by ``1/M`` on average), at every frequency: ``gain`` is the fraction of the feedback torque
+  learned per period (default 1).
+* **Frequency memory.** ``C`` (``[K, K]``) is the covariance of a recursive least-squares estimator over
+  the frequency factor with *directional* forgetting (Kulhavy 1987): it shrinks along the frequency
+  directions that have been executed and stays as it is along the others. The update direction ``g``
+  therefore changes ``tau_f`` at the current frequency by exactly the rate above (``f^T g = 1``) while
+  leaving it (nearly) unchanged at the frequencies learned before (``f_old^T g ~ 0``). With the
+  ``"poly"`` structure and three frequencies visited one after another, the P-TP holds all three and
+  interpolates and extrapolates between them. ``lam = 1 - |Omega| dt / (2 pi memory)`` per sample:
+  information along the current direction is discounted over ``memory`` periods; the directions of the
+  other frequencies are discounted only as far as the current one overlaps them. ``C(0) = I``.
+
+With the Gaussian kernels of eq 18 the same rule applies to the normalised kernel vector ``f``.
+
+Other choices: the learning gate and the anti-windup mask ``active`` are :class:`FEL`'s; with batched
+``tau_b`` the updates are averaged (one shared primitive) and ``C`` sees the samples in order. The fused
+step (:mod:`pcmp_torch.fast`) supports :class:`FEL` only; runs with this learner use the modules'
+reference API.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import torch
+
+from .._checks import check_dt, check_positive
+from ..torque import PTP
+from ._base import OnlineLearner
+from .fel import check_step_inputs, gate_admits
+
+
+class MemoryFEL(OnlineLearner):
+    """Feedback-error learning of a :class:`~pcmp_torch.PTP` with a gain per period and a frequency memory.
+
+    Parameters
+    ----------
+    ptp : PTP
+        The torque primitive trained in place.
+    gain : float
+        Fraction of the feedback torque learned per period, > 0 (default 1).
+    memory : float
+        Periods over which the frequency information along the current direction is discounted, > 0.
+    gate : float, optional
+        Learning gate on ``|tau_b|`` (Nm), as in :class:`~pcmp_torch.learn.FEL`.
+    """
+
+    _state_names = ("C", "updates", "gated")
+
+    def __init__(self, ptp: PTP, gain: float = 1.0, memory: float = 20.0, gate: float | None = None) -> None:
+        if not isinstance(ptp, PTP):
+            raise TypeError(f"ptp: expected a PTP, got {type(ptp).__name__}")
+        check_positive("gain", gain)
+        check_positive("memory", memory)
+        if gate is not None:
+            check_positive("gate", gate)
+        self.ptp = ptp
+        self.gain, self.memory = float(gain), float(memory)
+        self.gate = None if gate is None else float(gate)
+        w = ptp.weight.detach()
+        self.C = torch.eye(ptp.n_freq, dtype=w.dtype, device=w.device)
+        self.updates = torch.zeros((), dtype=torch.int64, device=w.device)
+        self.gated = torch.zeros((), dtype=torch.int64, device=w.device)
+
+    def _config(self) -> dict[str, Any]:
+        return {"gain": self.gain, "memory": self.memory, "gate": self.gate, "shape": tuple(self.ptp.weight.shape)}
+
+    @torch.no_grad()
+    def step(
+        self,
+        phase: torch.Tensor | float,
+        omega: torch.Tensor | float,
+        tau_b: torch.Tensor,
+        dt: float,
+        basis: torch.Tensor | tuple[torch.Tensor, torch.Tensor] | None = None,
+        active: torch.Tensor | None = None,
+    ) -> bool:
+        """One update with feedback torque ``tau_b [..., n_dof]`` at ``(phase, omega) [...]``.
+
+        Same arguments and return value as :meth:`FEL.step`; ``basis`` must be the factors
+        ``(p, f)`` (``PCMPOutput.factors``) or ``None`` (then computed from ``phase`` and ``omega``).
+        """
+        check_dt(dt)
+        if basis is not None and not isinstance(basis, tuple):
+            raise ValueError("basis: MemoryFEL needs the basis as its factors (p [..., M], f [..., K]) or None")
+        tau_b, (p, f), active = check_step_inputs(self.ptp, phase, omega, tau_b, basis, active)
+        if not bool(self.admits(tau_b)):
+            self.gated += 1
+            return False
+        w = self.ptp.weight
+        d, m, k = w.shape
+        omega = torch.as_tensor(omega, dtype=w.dtype, device=w.device).abs().expand(p.shape[:-1]).reshape(-1)
+        lam = 1.0 - omega * (dt / (2 * math.pi * self.memory))
+        if bool((lam <= 0).any()):
+            raise ValueError(f"omega: |Omega| dt / (2 pi memory) must be < 1, got |Omega| = {float(omega.max())}")
+        p, f = p.reshape(-1, m), f.reshape(-1, k)
+        g = torch.empty_like(f)
+        for i in range(f.shape[0]):
+            g[i], self.C = direction_update(self.C, f[i], lam[i])
+        tb = tau_b.reshape(-1, d)
+        if active is not None:
+            tb = tb * active.to(tb.dtype)
+        scale = (dt * self.gain * m / (2 * math.pi)) * omega / tb.shape[0]
+        x = ((scale[:, None] * tb)[:, :, None] * g[:, None, :]).reshape(-1, d * k)
+        w.add_((p.T @ x).reshape(m, d, k).permute(1, 0, 2))
+        self.updates += 1
+        return True
+
+    def admits(self, tau_b: torch.Tensor) -> torch.Tensor:
+        """The learning gate: boolean tensor, ``False`` when some ``|tau_b|`` exceeds ``gate``."""
+        return gate_admits(self.gate, tau_b)
+
+
+def direction_update(C: torch.Tensor, f: torch.Tensor, lam: torch.Tensor | float) -> tuple[torch.Tensor, torch.Tensor]:
+    """The update direction ``g = C f / (f^T C f)`` and the covariance after one directional-forgetting RLS
+    step at ``f`` (formulas in the module docstring; symmetrised)."""
+    Cf = C @ f
+    r = (f @ Cf).clamp(min=torch.finfo(C.dtype).tiny)
+    alpha = (1.0 - lam) / (lam * r) - 1.0 / (lam * (lam + r))
+    C = C + alpha * torch.outer(Cf, Cf)
+    return Cf / r, 0.5 * (C + C.T)
