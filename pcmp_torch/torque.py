@@ -88,7 +88,7 @@ class PTP(nn.Module):
         freq_range: tuple[float, float] = (0.0, 4 * math.pi),
         phase_width: float | None = None,
         freq_width: float | None = None,
-        freq_basis: str = "gaussian",
+        freq_basis: str = "poly",
         freq_ref: float | None = None,
     ) -> None:
         super().__init__()

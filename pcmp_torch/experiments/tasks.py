@@ -46,7 +46,7 @@ class Task:
     freq_range: tuple[float, float]
     n_phase: int = 25
     n_freq: int = 6
-    freq_basis: str = "gaussian"
+    freq_basis: str = "poly"
 
     @property
     def n(self) -> int:
