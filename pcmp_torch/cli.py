@@ -9,7 +9,7 @@ import sys
 import time
 from pathlib import Path
 
-from .experiments.learning import LEARNERS
+from .experiments.learning import LEARNERS, SIGNALS
 from .torque import FREQ_BASES
 
 
@@ -31,7 +31,7 @@ def _learn(args: argparse.Namespace) -> int:
         print(f"compiling the fused control step ({args.backend}) ...", file=sys.stderr)
     with tqdm(total=total, unit="period", desc=f"learning on {args.robot}", file=sys.stderr) as bar:
         log = learning.run(task, skill, args.freq, args.periods, rate=args.rate, progress=bar.update,
-                           backend=args.backend, learner=args.learner)
+                           backend=args.backend, learner=args.learner, signal=args.signal)
     wall = time.perf_counter() - tic
     print(f"{'freq [Hz]':>9} {'period':>6} {'learning':>8} {'SSE [rad^2]':>12} {'saturations':>11}")
     for r in log.periods:
@@ -58,13 +58,13 @@ def _learn(args: argparse.Namespace) -> int:
 
 def _no_ff_and_validation(args: argparse.Namespace, task, skill, log, metrics: dict) -> None:
     """``metrics["sse_no_ff"]`` for every training and validation frequency, the last learning period's SSE
-    against it, and (``--validate``) the frozen skill's SSE at each validation frequency."""
+    against it, and (``--validate``) the frozen skill's SSE at each validation frequency. These short frozen
+    runs use the reference back end (a fused back end would compile a step for each)."""
     from .experiments import learning
 
-    backend = "reference" if args.learner != "fel" else args.backend
     freqs = list(dict.fromkeys([*args.freq, *args.validate]))
     empty = learning.without_feedforward(skill)
-    metrics["sse_no_ff"] = {str(f): learning.frozen_sse(task, empty, f, backend=backend)["sse"] for f in freqs}
+    metrics["sse_no_ff"] = {str(f): learning.frozen_sse(task, empty, f)["sse"] for f in freqs}
     metrics["sse_learned_vs_no_ff"] = {}
     for f in args.freq:
         last = [r for r in log.periods if r["freq_hz"] == f][-1]["sse"]
@@ -73,7 +73,7 @@ def _no_ff_and_validation(args: argparse.Namespace, task, skill, log, metrics: d
     if args.validate:
         metrics["validation"] = []
         for f in args.validate:
-            row = learning.frozen_sse(task, skill, f, backend=backend)
+            row = learning.frozen_sse(task, skill, f)
             metrics["validation"].append({"freq_hz": f, "sse_frozen": row["sse"], "sse_no_ff": metrics["sse_no_ff"][str(f)],
                                           "ratio_to_no_ff": row["sse"] / metrics["sse_no_ff"][str(f)],
                                           "trained": f in args.freq, "settle_periods": 2, "eval_periods": 4,
@@ -180,16 +180,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--freq", type=float, nargs="+", default=[0.5, 0.75, 1.0], help="motion frequencies in Hz")
     p.add_argument("--periods", type=int, default=12, help="periods per frequency (the first 2 without learning)")
     p.add_argument("--rate", type=float, default=10.0, help="FEL learning rate iota (eq 21; --learner fel)")
-    p.add_argument("--learner", choices=LEARNERS, default="fel",
-                   help="P-TP learner: fel (eq 21, rate --rate per second) or memory (MemoryFEL: gain per period, "
-                        "frequency memory; runs on --backend reference)")
+    p.add_argument("--learner", choices=LEARNERS, default="memory",
+                   help="P-TP learner: memory (MemoryFEL: gain per period, frequency memory) or fel (eq 21, rate --rate "
+                        "per second, the paper's)")
+    p.add_argument("--signal", choices=SIGNALS, default="deficit",
+                   help="learning signal: deficit (tau_b + M(q)(pdd_d - qdd), the own model's inertia) or tau_b (eq 21)")
     p.add_argument("--freq-basis", choices=FREQ_BASES, default=None,
                    help="P-TP frequency structure (default: the P-TP's): poly (1, Omega, Omega^2) or gaussian (eq 18)")
     p.add_argument("--validate", type=float, nargs="*", default=[], metavar="F",
                    help="after learning, execute the frozen skill at these frequencies (Hz) and report SSE vs no feed-forward")
     p.add_argument("--out", default="runs/learn", help="output directory")
-    p.add_argument("--backend", default="aoti", choices=["reference", "eager", "compile", "aoti"],
-                   help="control-step path (pcmp_torch.fast; aoti needs a C++ compiler, reference needs none)")
+    p.add_argument("--backend", default=None, choices=["reference", "eager", "compile", "aoti"],
+                   help="control-step path (pcmp_torch.fast; aoti needs a C++ compiler, reference needs none); default: "
+                        "aoti for --learner fel --signal tau_b, else reference (the fused step runs eq 21 only)")
     p.set_defaults(func=_learn)
     p = sub.add_parser("reproduce", help="run the paper's experiments (section 4)")
     p.add_argument("experiment", choices=(*EXPERIMENTS, "all"))
@@ -207,6 +210,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.command == "learn" and args.backend is None:
+        args.backend = "aoti" if (args.learner, args.signal) == ("fel", "tau_b") else "reference"
     if args.command == "learn" and args.periods < 3:
         raise SystemExit("--periods: must be >= 3 (2 baseline periods, then learning)")
     if args.command == "replay" and args.periods < 1:

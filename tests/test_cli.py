@@ -21,7 +21,7 @@ def test_learn_command_writes_skill_metrics_plots(tmp_path, capsys):
     for name in ("trajectories.png", "torques.png", "sse.png", "weights.png"):
         assert (tmp_path / name).stat().st_size > 1000
     skill = torch.load(tmp_path / "skill.pt")
-    assert skill["ptp.weight"].shape == (7, 25, 6) and bool(skill["ptp.weight"].abs().sum() > 0)
+    assert skill["ptp.weight"].shape == (7, 25, 3) and bool(skill["ptp.weight"].abs().sum() > 0)
     # the exported skill is usable: replay it without learning
     assert main(["replay", str(tmp_path / "skill.pt"), "--robot", "lwr4", "--freq", "1.0", "--periods", "3"]) == 0
     out = capsys.readouterr().out
@@ -37,11 +37,29 @@ def test_replay_refuses_bad_skill(tmp_path):
         main(["replay", str(tmp_path / "other.pt")])
 
 
+def test_learn_validate_reports_frozen_skill_against_no_feedforward(tmp_path):
+    assert main(["learn", "--freq", "1.0", "--periods", "6", "--learner", "memory", "--backend", "reference",
+                 "--validate", "1.0", "0.9", "--out", str(tmp_path)]) == 0
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert set(m["sse_no_ff"]) == {"1.0", "0.9"} and set(m["sse_learned_vs_no_ff"]) == {"1.0"}
+    rows = {r["freq_hz"]: r for r in m["validation"]}
+    assert set(rows) == {1.0, 0.9} and rows[1.0]["trained"] and not rows[0.9]["trained"]
+    for r in rows.values():
+        assert r["sse_no_ff"] == m["sse_no_ff"][str(r["freq_hz"])]
+        assert r["ratio_to_no_ff"] == pytest.approx(r["sse_frozen"] / r["sse_no_ff"])
+    # measured: 0.104 at 1.0 Hz (4 learning periods) and 0.199 at 0.9 Hz (never executed, one trained frequency)
+    assert rows[1.0]["ratio_to_no_ff"] < 0.15 and rows[0.9]["ratio_to_no_ff"] < 0.3
+
+
 def test_bad_cli_arguments():
     with pytest.raises(SystemExit):
         main(["learn", "--periods", "1"])
     with pytest.raises(SystemExit):
         main(["learn", "--freq", "-1"])
+    with pytest.raises(SystemExit):
+        main(["learn", "--validate", "9"])
+    with pytest.raises(ValueError, match="backend"):
+        main(["learn", "--learner", "memory", "--backend", "eager", "--periods", "3", "--freq", "1.0"])
 
 
 def test_readme_code_examples_run(tmp_path, monkeypatch):

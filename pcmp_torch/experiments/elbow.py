@@ -31,15 +31,16 @@ def sweep(t0: float, duration: float) -> Callable[[float], float]:
     return f
 
 
-def run(out: Path, quick: bool = False) -> dict:
+def run(out: Path, quick: bool = False, learner: str = "memory", freq_basis: str | None = None,
+        signal: str = "deficit") -> dict:
     """Run the three stages; write figures into ``out``; return the metrics."""
     from . import plots
 
     task = elbow_task()
     sweep_s = 45.0 if quick else 200.0
     window = 5.0
-    skill = make_skill(task, 2 * math.pi * F_LO)
-    runner = Runner(task, skill, commanded=True)
+    skill = make_skill(task, 2 * math.pi * F_LO, freq_basis=freq_basis)
+    runner = Runner(task, skill, commanded=True, learner=learner, signal=signal)
     stage1 = runner.execute(sweep(0.0, sweep_s), seconds=sweep_s, learn=False, window=window)
     t1 = runner.t
     stage2 = runner.execute(sweep(t1, sweep_s), seconds=sweep_s, window=window, reset=False)
@@ -63,6 +64,11 @@ def run(out: Path, quick: bool = False) -> dict:
         "sse_first_learning_sweep": sum(r["sse"] for r in stage2[: len(stage2) // 2]) / (len(stage2) // 2),
         "sse_validation": validation,
         "validation_over_end_of_learning": validation / end_learning,
+        "validation_over_no_feedforward": validation / (sum(r["sse"] for r in stage1) / len(stage1)),
+        "learner": learner,
+        "signal": signal,
+        "freq_basis": freq_basis or task.freq_basis,
+        "saturations_per_stage": [sum(r["saturations"] for r in st) for st in (stage1, stage2, stage3)],
         "weights_rel_to_final_after_first_sweep": rel[first_sweep_end],
         "saturations": int(runner.plant.saturation_count.sum()),
         "paper_claim": ("one sweep already improves tracking significantly; weights at ~80% of final after the "

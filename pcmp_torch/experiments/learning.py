@@ -66,6 +66,7 @@ def make_skill(task: Task, omega: float, oscillator: AdaptiveOscillator | None =
 
 
 LEARNERS = ("fel", "memory")
+SIGNALS = ("tau_b", "deficit")
 
 
 def make_learner(ptp: PTP, learner: str, rate: float = 10.0, gate: float | None = None) -> FEL | MemoryFEL:
@@ -103,16 +104,35 @@ class Runner:
         back end ``runner.state`` is brought up to date at the end of each :meth:`execute`.
     learner : {"fel", "memory"}
         The P-TP's learner (:func:`make_learner`); ``"memory"`` runs on the ``"reference"`` back end only.
+    signal : {"tau_b", "deficit"}
+        What the learner learns from. ``"tau_b"``: the feedback torque (eq 21). ``"deficit"`` (beyond the
+        paper; ``"reference"`` back end): ``tau_b + M(q) (pdd_d - qdd)``, with ``M`` the robot's own-model
+        inertia (:meth:`MujocoPlant.own_mass_matrix`, what the vendor's controller reports) and ``qdd`` the
+        measured acceleration (backward difference of the velocity, low-passed at ``accel_cutoff_hz``).
+        Under the compliant loop ``M e_dd + Kd e_d + Kp e = torque deficit``, so this is the deficit itself,
+        where ``tau_b`` alone lags it and shrinks near and above the loop's bandwidth (on the LWR-4 at
+        Kp = 50: ~0.75 Hz), which is where FEL is slow.
+    accel_cutoff_hz : float
+        Cut-off of the first-order low-pass on the acceleration estimate (``signal="deficit"``).
     """
 
     def __init__(self, task: Task, skill: PCMP, rate: float = 10.0, dt: float = 1e-3, rls: bool = False,
                  gate: float | None = None, commanded: bool = False, backend: str = "reference",
-                 learner: str = "fel") -> None:
+                 learner: str = "fel", signal: str = "tau_b", accel_cutoff_hz: float = 50.0) -> None:
         if backend not in ("reference", *BACKENDS):
             raise ValueError(f"backend: expected 'reference' or one of {BACKENDS}, got {backend!r}")
         if learner != "fel" and backend != "reference":
             raise ValueError(f"backend: the fused step supports the 'fel' learner only; use backend='reference' "
                              f"with learner={learner!r}")
+        if signal not in SIGNALS:
+            raise ValueError(f"signal: expected one of {SIGNALS}, got {signal!r}")
+        if signal != "tau_b" and backend != "reference":
+            raise ValueError(f"backend: signal={signal!r} needs backend='reference'")
+        self.signal = signal
+        w = 2 * math.pi * accel_cutoff_hz * dt
+        self._accel_alpha = w / (1 + w)
+        self._qdd_est: np.ndarray | None = None
+        self._qd_prev: np.ndarray | None = None
         self.task, self.skill, self.dt = task, skill, dt
         self.commanded = commanded
         self.backend = backend
@@ -174,6 +194,7 @@ class Runner:
             z0 = self.d1[self._path_index(self.leader_phase)].clone()
             self.state = state._replace(osc=osc_state, dmp=state.dmp._replace(z=z0))
             self.q, self.qd = self.plant.reset(y0, yd0)  # the robot starts on the trajectory
+            self._qd_prev = self._qdd_est = None
         if seconds is None:
             if periods is None:
                 raise ValueError("periods/seconds: give one")
@@ -240,9 +261,17 @@ class Runner:
         else:
             self.state, h = skill.step(self.state, torch.tensor(math.cos(self.leader_phase), dtype=torch.float64), dt)
         tau_b = self.ctrl(h.p, h.pd, h.pdd, torch.from_numpy(q), torch.from_numpy(qd))
+        signal = tau_b if self.signal == "tau_b" else tau_b + self._inertial_deficit(h.pdd.numpy(), q, qd)
         if learning:
-            self.fel.step(h.phase, h.omega, tau_b, dt, basis=h.factors, active=torch.from_numpy(~self.plant.last_saturated))
+            self.fel.step(h.phase, h.omega, signal, dt, basis=h.factors, active=torch.from_numpy(~self.plant.last_saturated))
         return (tau_b + h.tau_f).numpy(), h.p.numpy(), tau_b.numpy(), h.tau_f.numpy(), h.phase, h.omega
+
+    def _inertial_deficit(self, pdd: np.ndarray, q: np.ndarray, qd: np.ndarray) -> torch.Tensor:
+        """``M(q) (pdd_d - qdd_est)`` of ``signal="deficit"`` (the acceleration estimate is updated here)."""
+        raw = np.zeros_like(qd) if self._qd_prev is None else (qd - self._qd_prev) / self.dt
+        self._qd_prev = qd.copy()
+        self._qdd_est = raw if self._qdd_est is None else self._qdd_est + self._accel_alpha * (raw - self._qdd_est)
+        return torch.from_numpy(self.plant.own_mass_matrix(q) @ (pdd - self._qdd_est))
 
     def _start_fused(self) -> None:
         if self._fused is None:
@@ -310,9 +339,9 @@ class Runner:
 
 def run(task: Task, skill: PCMP, freqs_hz: Sequence[float], periods: int, learn: bool = True,
         baseline_periods: int = 2, rate: float = 10.0, progress: Callable[[int], None] | None = None,
-        backend: str = "reference", learner: str = "fel") -> Log:
+        backend: str = "reference", learner: str = "fel", signal: str = "tau_b") -> Log:
     """The ``learn`` command: one plant, one P-TP shared across ``freqs_hz``, ``periods`` each."""
-    runner = Runner(task, skill, rate=rate, backend=backend, learner=learner)
+    runner = Runner(task, skill, rate=rate, backend=backend, learner=learner, signal=signal)
     for f in freqs_hz:
         runner.execute(f, periods=periods, learn=learn, baseline_periods=baseline_periods, progress=progress)
     return runner.log

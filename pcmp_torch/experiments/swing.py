@@ -21,7 +21,7 @@ from pathlib import Path
 import torch
 
 from ..oscillator import AFO, PAFO, PAPER_OSCILLATOR
-from .learning import Runner, make_skill
+from .learning import Runner, make_skill, validate
 from .tasks import swing_task
 
 FREQS = (0.5, 0.75, 1.0)
@@ -47,18 +47,21 @@ def torque_target(runner: Runner, omega: float, samples: int = 100) -> tuple[tor
     return phase, tau_id - comp
 
 
-def run(out: Path, quick: bool = False) -> tuple[dict, dict]:
-    """Figs 4-5. Returns ``(metrics, skills)`` with the learned skill per frequency."""
+def run(out: Path, quick: bool = False, learner: str = "memory", freq_basis: str | None = None,
+        signal: str = "deficit") -> tuple[dict, dict]:
+    """Figs 4-5, then skill transfer (:func:`run_transfer`). Returns ``(metrics, skills)`` with the
+    learned skill per frequency."""
     from . import plots
 
     task = swing_task()
     learn_seconds = 20.0 if quick else 40.0
-    metrics: dict = {"learn_seconds_per_freq": learn_seconds, "baseline_periods": BASELINE, "freqs": {}}
+    metrics: dict = {"learn_seconds_per_freq": learn_seconds, "baseline_periods": BASELINE, "learner": learner,
+                     "freq_basis": freq_basis or task.freq_basis, "signal": signal, "freqs": {}}
     curves, skills, profiles = {}, {}, {}
     for f in FREQS:
         omega = 2 * math.pi * f
-        skill = make_skill(task, omega)
-        runner = Runner(task, skill)
+        skill = make_skill(task, omega, freq_basis=freq_basis)
+        runner = Runner(task, skill, learner=learner, signal=signal)
         runner.execute(f, periods=BASELINE, learn=False)
         runner.execute(f, seconds=learn_seconds, reset=False)
         sse = [r["sse"] for r in runner.log.periods]
@@ -66,6 +69,7 @@ def run(out: Path, quick: bool = False) -> tuple[dict, dict]:
         final = sse[-1]
         reduction = [1 - s / base for s in sse[BASELINE:]]
         p90 = _first_at_least(reduction, 0.9 * (1 - final / base))
+        p10 = _first_at_least(reduction, 0.9)  # the baseline of a fresh P-CMP is the no-feed-forward SSE
         phase, target = torque_target(runner, omega)
         basis = skill.ptp.basis(phase, torch.full_like(phase, omega))
         prof = [torch.einsum("smk,dmk->sd", basis, w) for w in runner.log.weights[BASELINE:]]
@@ -79,6 +83,8 @@ def run(out: Path, quick: bool = False) -> tuple[dict, dict]:
             "sse_ratio": base / final,
             "periods_to_90pct_of_reduction": None if p90 is None else p90 + 1,
             "seconds_to_90pct_of_reduction": None if p90 is None else (p90 + 1) / f,
+            "learning_periods_to_10pct_of_no_ff": None if p10 is None else p10 + 1,
+            "sse_per_learning_period_vs_no_ff": [s_ / base for s_ in sse[BASELINE:BASELINE + 8]],
             "periods_until_torques_within_10pct_of_final": None if conv is None else conv + 1,
             "tau_f_vs_inverse_dynamics_rel_error": rel_target,
             "saturations": sum(r["saturations"] for r in runner.log.periods),
@@ -91,7 +97,32 @@ def run(out: Path, quick: bool = False) -> tuple[dict, dict]:
     metrics["paper_claim"] = ("tracking error significantly reduced at every frequency; torques converge after "
                               "about four periods; learning rate does not depend on frequency")
     metrics["figures"] = [str(p) for p in plots.swing_plots(task, curves, profiles, log_1hz, BASELINE, out)]
+    metrics["transfer"] = run_transfer(quick, learner, freq_basis, signal)
     return metrics, skills
+
+
+TRANSFER_VALIDATION = (0.4, 0.45, 0.5, 0.65, 0.75, 0.85, 1.0, 1.15, 1.2)
+
+
+def run_transfer(quick: bool = False, learner: str = "memory", freq_basis: str | None = None,
+                 signal: str = "deficit") -> dict:
+    """Skill reuse: one P-CMP learns at 0.5, 0.75 and 1 Hz one after another (equal seconds each), then,
+    with learning off, is executed at trained, intermediate and outside frequencies (:func:`validate`),
+    each against the same motion without feed-forward."""
+    task = swing_task()
+    seconds = 8.0 if quick else 20.0
+    skill = make_skill(task, 2 * math.pi * FREQS[0], freq_basis=freq_basis)
+    runner = Runner(task, skill, learner=learner, signal=signal)
+    learned = {}
+    for i, f in enumerate(FREQS):
+        recs = runner.execute(f, seconds=seconds, reset=i == 0)
+        learned[str(f)] = recs[-1]["sse"]
+    freqs = (0.65, 1.2) if quick else TRANSFER_VALIDATION
+    rows = validate(task, skill, freqs)
+    for r in rows:
+        r["trained"] = r["freq_hz"] in FREQS
+    return {"seconds_per_freq": seconds, "train_freqs_hz": list(FREQS), "sse_last_learning_period": learned,
+            "validation": rows, "claim": "a skill learned at some frequencies is reused, learning off, at others"}
 
 
 def run_phase_shift(out: Path, skill, freq_hz: float = 1.0, quick: bool = False) -> dict:

@@ -257,6 +257,18 @@ class MujocoPlant:
         mujoco.mj_inverse(m, d)
         return d.qfrc_inverse[self._own_dof_ix].copy()
 
+    def own_mass_matrix(self, q=None) -> np.ndarray:
+        """Joint-space inertia ``M(q) [n, n]`` of the robot's *own* model (the one ``compensation`` uses; what
+        a vendor's controller reports), at ``q`` (default: the current positions)."""
+        m, d = self._own, self._own_data
+        d.qpos[self._own_qpos_ix] = self.data.qpos[self._qpos_ix] if q is None else q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_crb(m, d)
+        M = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, M)
+        return M[np.ix_(self._own_dofs, self._own_dofs)]
+
     def step(self, tau, qdd_ref=None) -> tuple[torch.Tensor, torch.Tensor]:
         """Apply joint torque ``tau [n]`` (plus compensation) for one time step; return ``(q, qd)``.
 
