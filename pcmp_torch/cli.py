@@ -185,8 +185,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "per second, the paper's)")
     p.add_argument("--signal", choices=SIGNALS, default="deficit",
                    help="learning signal: deficit (tau_b + M(q)(pdd_d - qdd), the own model's inertia) or tau_b (eq 21)")
-    p.add_argument("--freq-basis", choices=FREQ_BASES, default=None,
-                   help="P-TP frequency structure (default: the P-TP's): poly (1, Omega, Omega^2) or gaussian (eq 18)")
+    p.add_argument("--freq-basis", choices=FREQ_BASES, default="poly",
+                   help="P-TP frequency structure: poly (1, Omega, Omega^2) or gaussian (eq 18, the paper's)")
     p.add_argument("--validate", type=float, nargs="*", default=[], metavar="F",
                    help="after learning, execute the frozen skill at these frequencies (Hz) and report SSE vs no feed-forward")
     p.add_argument("--out", default="runs/learn", help="output directory")

@@ -136,16 +136,18 @@ def phase_freq_factors(
     return phase_basis(phase, phase_c, phase_w), f
 
 
-def poly_freq_features(omega: torch.Tensor, ref: float, n: int) -> torch.Tensor:
-    """Polynomial frequency features ``(Omega / Omega_r)^j``, ``j = 0..n-1``, shape ``[..., n]``.
+def poly_freq_features(omega: torch.Tensor, ref: float, n: int, x_max: float) -> torch.Tensor:
+    """Polynomial frequency features ``x^j``, ``x = Omega / Omega_r`` held within ``[-x_max, x_max]``,
+    ``j = 0..n-1``, shape ``[..., n]``.
 
     The frequency factor of the P-TP's ``"poly"`` structure (an alternative to eq 18): the rigid-body
     torque along a time-scaled periodic path ``q(t) = p(phi(t))``, ``phi_dot = Omega``, is exactly
     ``a(phi) + Omega b(phi) + Omega^2 c(phi)`` (gravity and Coulomb friction in ``a``, viscous damping
     in ``b``, inertial and Coriolis terms in ``c``), so ``n = 3`` represents it at every frequency.
-    ``ref`` scales ``Omega`` for conditioning.
+    ``ref`` scales ``Omega`` for conditioning; holding ``|x| <= x_max`` keeps the features finite (and a
+    primitive's extrapolation bounded) at any input frequency, as the Gaussian kernels tend to their edge.
     """
-    x = omega / ref
+    x = (omega / ref).clamp(-x_max, x_max)
     feats = [torch.ones_like(x)]
     for _ in range(n - 1):
         feats.append(feats[-1] * x)  # repeated products: finite gradients at Omega = 0, unlike x**j

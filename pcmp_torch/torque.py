@@ -17,7 +17,9 @@ Frequency structure (``freq_basis``)
     (measured on the LWR-4: see docs and ``experiments.swing``). The support is global in Omega: a
     gradient rule (FEL) learning one frequency at a time drifts at the others; pair it with a learner
     that keeps information (:class:`~pcmp_torch.learn.RLSFEL`). ``Omega_r`` (``freq_ref``) defaults to
-    the middle of ``freq_range`` (which then only sets that scale).
+    half the largest ``|Omega|`` of ``freq_range`` (the middle of ``[0, hi]``). Beyond twice the largest
+    ``|Omega|`` of ``freq_range`` the frequency factor is held at its value there (finite at any input;
+    the Gaussian kernels likewise tend to their edge).
 
 Numerical choices the paper leaves open (DESIGN 3.3)
 ----------------------------------------------------
@@ -65,8 +67,8 @@ class PTP(nn.Module):
     n_freq : int, optional
         K, frequency kernels (eq 18) or polynomial terms; default 6 (``"gaussian"``) or 3 (``"poly"``).
     freq_range : (float, float)
-        Interval of the frequency centres c_j^Omega, rad/s, ``lo < hi`` (``"poly"``: the default
-        ``freq_ref`` is its middle).
+        Interval of the frequency centres c_j^Omega, rad/s, ``lo < hi`` (``"poly"``: sets the default
+        ``freq_ref``, ``max(|lo|, |hi|) / 2``).
     phase_width, freq_width : float, optional
         h^phi and h^Omega; defaults in the module docstring (``freq_width``: ``"gaussian"`` only).
     freq_basis : {"poly", "gaussian"}
@@ -117,9 +119,10 @@ class PTP(nn.Module):
             if freq_width is not None:
                 raise ValueError("freq_width: the 'poly' frequency structure has no kernel width")
             lo, hi = self.freq_range
-            ref = 0.5 * (lo + hi) if freq_ref is None else freq_ref
+            ref = 0.5 * max(abs(lo), abs(hi)) if freq_ref is None else freq_ref
             self.freq_ref = check_width("freq_ref", ref)
             self.freq_width = None
+            self.freq_hold = 2.0 * max(abs(lo), abs(hi)) / self.freq_ref  # |x| held beyond twice the range
 
     def extra_repr(self) -> str:
         freq = (f"freq_width={self.freq_width:.4g}" if self.freq_basis == "gaussian" else f"freq_ref={self.freq_ref:.4g}")
@@ -148,7 +151,8 @@ class PTP(nn.Module):
 
     def _factors(self, phase: torch.Tensor, omega: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         if self.freq_basis == "poly":
-            return phase_basis(phase, self.phase_centres, self.phase_width), poly_freq_features(omega, self.freq_ref, self.n_freq)
+            f = poly_freq_features(omega, self.freq_ref, self.n_freq, self.freq_hold)
+            return phase_basis(phase, self.phase_centres, self.phase_width), f
         return phase_freq_factors(
             phase, omega, self.phase_centres, self.phase_width, self.freq_centres, self.freq_width
         )

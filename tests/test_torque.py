@@ -7,7 +7,7 @@ import pcmp_torch as pc
 
 
 def test_shapes_and_normalisation():
-    ptp = pc.PTP(3, n_phase=10, n_freq=4, freq_range=(0.0, 4 * math.pi))
+    ptp = pc.PTP(3, n_phase=10, n_freq=4, freq_range=(0.0, 4 * math.pi), freq_basis="gaussian")
     ph = torch.rand(2, 5) * 6
     om = torch.rand(2, 5) * 12
     b = ptp.basis(ph, om)
@@ -21,7 +21,7 @@ def test_shapes_and_normalisation():
 
 
 def test_frequency_dependence():
-    ptp = pc.PTP(1, n_phase=8, n_freq=3, freq_range=(0.0, 2.0))
+    ptp = pc.PTP(1, n_phase=8, n_freq=3, freq_range=(0.0, 2.0), freq_basis="gaussian")
     with torch.no_grad():
         ptp.weight[0, :, 0] = 1.0
         ptp.weight[0, :, 2] = -1.0
@@ -70,6 +70,9 @@ def test_poly_structure_basis_and_arguments():
     assert torch.allclose(f, torch.stack([torch.ones(4), x, x**2], -1))
     assert torch.allclose(p.sum(-1), torch.ones(4))  # the phase factor stays eq 16's normalised basis
     assert torch.allclose(ptp.basis(ph, om), p[..., :, None] * f[..., None, :])
+    # held beyond twice the range's largest |Omega| (x = 4): finite, like eq 18's edge kernels
+    _, f_far = ptp.factors(0.0, 1e30)
+    assert torch.equal(f_far, torch.tensor([1.0, 4.0, 16.0]))
     assert pc.PTP(1, n_freq=6, freq_basis="gaussian").freq_centres.shape == (6,)
     assert pc.PTP(1, freq_basis="gaussian").n_freq == 6
     for kwargs, name in (({"freq_basis": "cubic"}, "freq_basis"), ({"freq_width": 1.0}, "freq_width"),

@@ -31,7 +31,7 @@ def sweep(t0: float, duration: float) -> Callable[[float], float]:
     return f
 
 
-def run(out: Path, quick: bool = False, learner: str = "memory", freq_basis: str | None = None,
+def run(out: Path, quick: bool = False, learner: str = "memory", freq_basis: str = "poly",
         signal: str = "deficit") -> dict:
     """Run the three stages; write figures into ``out``; return the metrics."""
     from . import plots
@@ -67,7 +67,7 @@ def run(out: Path, quick: bool = False, learner: str = "memory", freq_basis: str
         "validation_over_no_feedforward": validation / (sum(r["sse"] for r in stage1) / len(stage1)),
         "learner": learner,
         "signal": signal,
-        "freq_basis": freq_basis or task.freq_basis,
+        "freq_basis": freq_basis,
         "saturations_per_stage": [sum(r["saturations"] for r in st) for st in (stage1, stage2, stage3)],
         "weights_rel_to_final_after_first_sweep": rel[first_sweep_end],
         "saturations": int(runner.plant.saturation_count.sum()),

@@ -67,6 +67,11 @@ def make_skill(task: Task, omega: float, oscillator: AdaptiveOscillator | None =
 
 LEARNERS = ("fel", "memory")
 SIGNALS = ("tau_b", "deficit")
+PAPER = {"freq_basis": "gaussian", "learner": "fel", "signal": "tau_b"}
+"""The paper's configuration (eqs 18, 21): the defaults of :class:`Task`, :func:`make_skill` and :class:`Runner`."""
+RECOMMENDED = {"freq_basis": "poly", "learner": "memory", "signal": "deficit"}
+"""What the experiments and the ``learn`` command use, chosen from measurements on the LWR-4 swing
+(docs: "Skill transfer"): the ``"poly"`` P-TP, :class:`~pcmp_torch.learn.MemoryFEL`, the ``"deficit"`` signal."""
 
 
 def make_learner(ptp: PTP, learner: str, rate: float = 10.0, gate: float | None = None) -> FEL | MemoryFEL:

@@ -47,7 +47,7 @@ def torque_target(runner: Runner, omega: float, samples: int = 100) -> tuple[tor
     return phase, tau_id - comp
 
 
-def run(out: Path, quick: bool = False, learner: str = "memory", freq_basis: str | None = None,
+def run(out: Path, quick: bool = False, learner: str = "memory", freq_basis: str = "poly",
         signal: str = "deficit") -> tuple[dict, dict]:
     """Figs 4-5, then skill transfer (:func:`run_transfer`). Returns ``(metrics, skills)`` with the
     learned skill per frequency."""
@@ -56,7 +56,7 @@ def run(out: Path, quick: bool = False, learner: str = "memory", freq_basis: str
     task = swing_task()
     learn_seconds = 20.0 if quick else 40.0
     metrics: dict = {"learn_seconds_per_freq": learn_seconds, "baseline_periods": BASELINE, "learner": learner,
-                     "freq_basis": freq_basis or task.freq_basis, "signal": signal, "freqs": {}}
+                     "freq_basis": freq_basis, "signal": signal, "freqs": {}}
     curves, skills, profiles = {}, {}, {}
     for f in FREQS:
         omega = 2 * math.pi * f
@@ -104,7 +104,7 @@ def run(out: Path, quick: bool = False, learner: str = "memory", freq_basis: str
 TRANSFER_VALIDATION = (0.4, 0.45, 0.5, 0.65, 0.75, 0.85, 1.0, 1.15, 1.2)
 
 
-def run_transfer(quick: bool = False, learner: str = "memory", freq_basis: str | None = None,
+def run_transfer(quick: bool = False, learner: str = "memory", freq_basis: str = "poly",
                  signal: str = "deficit") -> dict:
     """Skill reuse: one P-CMP learns at 0.5, 0.75 and 1 Hz one after another (equal seconds each), then,
     with learning off, is executed at trained, intermediate and outside frequencies (:func:`validate`),

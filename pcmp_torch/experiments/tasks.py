@@ -36,7 +36,9 @@ class Task:
     n_phase, n_freq : int
         P-TP kernel counts (``n_freq``: the Gaussian frequency kernels of eq 18).
     freq_basis : str
-        The P-TP's frequency structure (:class:`~pcmp_torch.PTP`).
+        The P-TP's frequency structure (:class:`~pcmp_torch.PTP`); default the paper's Gaussian kernels (eq 18),
+        the configuration of :class:`~pcmp_torch.experiments.learning.Runner`'s defaults. The experiments and
+        the CLI use :data:`~pcmp_torch.experiments.learning.RECOMMENDED` instead.
     """
 
     robot: str
@@ -46,7 +48,7 @@ class Task:
     freq_range: tuple[float, float]
     n_phase: int = 25
     n_freq: int = 6
-    freq_basis: str = "poly"
+    freq_basis: str = "gaussian"
 
     @property
     def n(self) -> int:

@@ -20,8 +20,11 @@ sample's update is::
 
 * **Gain per period.** Over one period the prediction at a phase moves by about
   ``gain * T |Omega| / (2 pi) * tau_b = gain * tau_b`` for a smooth deficit (the normalised phase kernels
-  overlap by ``1/M`` on average), at every frequency: ``gain`` is the fraction of the feedback torque
-  learned per period (default 1).
+  overlap by ``1/M`` on average), at every frequency. Since the update acts during the period, one period
+  at ``gain = 1`` removes about half of a deficit (measured, open loop: 0.46 left at 0.5 and 1 Hz alike).
+  Default ``gain = 2``: measured on the LWR-4 swing at 1 Hz (deficit signal), the SSE per period falls
+  to 0.3% of no feed-forward after 3 learning periods (gain 1: 3.7%; gain 3: 1%); on the Panda elbow at
+  0.25 Hz, 6 periods, 0.01 / 0.00 / 7.7 rad^2 at gains 2 / 3 / 1, with fewer saturated steps at 2.
 * **Frequency memory.** ``C`` (``[K, K]``) is the covariance of a recursive least-squares estimator over
   the frequency factor with *directional* forgetting (Kulhavy 1987): it shrinks along the frequency
   directions that have been executed and stays as it is along the others. The update direction ``g``
@@ -61,7 +64,7 @@ class MemoryFEL(OnlineLearner):
     ptp : PTP
         The torque primitive trained in place.
     gain : float
-        Fraction of the feedback torque learned per period, > 0 (default 1).
+        Per-period gain on the feedback torque, > 0 (default 2, see the module docstring).
     memory : float
         Periods over which the frequency information along the current direction is discounted, > 0.
     gate : float, optional
@@ -70,7 +73,7 @@ class MemoryFEL(OnlineLearner):
 
     _state_names = ("C", "updates", "gated")
 
-    def __init__(self, ptp: PTP, gain: float = 1.0, memory: float = 20.0, gate: float | None = None) -> None:
+    def __init__(self, ptp: PTP, gain: float = 2.0, memory: float = 20.0, gate: float | None = None) -> None:
         if not isinstance(ptp, PTP):
             raise TypeError(f"ptp: expected a PTP, got {type(ptp).__name__}")
         check_positive("gain", gain)

@@ -48,6 +48,22 @@ def test_swing_learning_reduces_sse_tenfold_at_every_frequency(results):
         assert m["saturations"] == 0
 
 
+def test_swing_learns_within_four_periods_and_learns_the_task_torque(results):
+    """Defaults (poly P-TP, MemoryFEL, deficit signal): <= 10% of the no-feed-forward SSE within 4 learning
+    periods at every frequency, and tau_f within 10% of inverse dynamics minus compensation."""
+    for f, m in results["swing"]["freqs"].items():
+        assert m["learning_periods_to_10pct_of_no_ff"] is not None and m["learning_periods_to_10pct_of_no_ff"] <= 4, f
+        assert m["tau_f_vs_inverse_dynamics_rel_error"] <= 0.1, f
+
+
+def test_swing_skill_transfers_with_learning_off(results):
+    """Frozen after 0.5, 0.75, 1 Hz: <= 5% of no-FF at 0.65 Hz (between), <= 10% at 1.2 Hz (20% beyond)."""
+    rows = {r["freq_hz"]: r for r in results["swing"]["transfer"]["validation"]}
+    assert not rows[0.65]["trained"] and not rows[1.2]["trained"]
+    assert rows[0.65]["ratio_to_no_ff"] <= 0.05
+    assert rows[1.2]["ratio_to_no_ff"] <= 0.10
+
+
 def test_reused_skill_tracks_worse_with_afo(results):
     m = results["phase-shift"]
     assert m["AFO_mean_sse"] > 1.5 * m["PAFO_mean_sse"]

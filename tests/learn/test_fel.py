@@ -15,7 +15,7 @@ DT = 1e-3
 
 
 def _pendulum_learning(f_hz: float, rule: str, periods: int = 10, learn: bool = True, ptp=None):
-    ptp = ptp or pc.PTP(1, 25, 6, (0.0, 4 * math.pi))
+    ptp = ptp or pc.PTP(1, 25, 6, (0.0, 4 * math.pi), freq_basis="gaussian")  # the paper's P-TP
     fel = pc.learn.FEL(ptp, rate=10.0, rule=rule)
     ctrl = pc.CompliantController(KP, KD)
     W = 2 * math.pi * f_hz
