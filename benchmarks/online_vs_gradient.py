@@ -20,7 +20,7 @@ def table(results: dict) -> str:
     rows = ["| task | method | periods executed | periods to 10% SSE | final SSE / no-FF | unseen-freq SSE / no-FF | compute [s] |",
             "|---|---|---|---|---|---|---|"]
     for task, res in results.items():
-        for name in ("online", "supervised", "gradient", "model"):
+        for name in compare.METHODS:
             if name not in res:
                 continue
             m = res[name]
@@ -38,7 +38,7 @@ def plot(results: dict, path: Path) -> None:
 
     fig, axes = plt.subplots(1, len(results), figsize=(6 * len(results), 4), squeeze=False)
     for ax, (task, res) in zip(axes[0], results.items(), strict=True):
-        for name in ("online", "supervised", "gradient"):
+        for name in compare.METHODS:
             if name in res and res[name]["curve"]:
                 ax.semilogy([s for _, s in res[name]["curve"]], "o-", ms=3, label=name)
         ax.set_title(f"{task} ({', '.join(map(str, res['freqs_hz']))} Hz alternating)")

@@ -2,7 +2,10 @@
 
 Methods, each learning one P-TP shared by the training frequencies:
 
-``online``      FEL (eq 21) during execution, one period at a time, alternating frequencies.
+``online``      FEL (eq 21) during execution, one period at a time, alternating frequencies (the paper's
+                P-TP with Gaussian frequency kernels, eq 18).
+``memory``      the same schedule with :data:`~pcmp_torch.experiments.learning.RECOMMENDED`: the
+                ``"poly"`` P-TP, :class:`~pcmp_torch.learn.MemoryFEL`, the ``"deficit"`` signal.
 ``supervised``  iterative supervised fitting: execute one period with the current P-TP frozen, log
                 ``(phase, Omega, tau_u = tau_b + tau_f)``, fit the P-TP to all logs so far
                 (:func:`~pcmp_torch.learn.fit_ptp`, L-BFGS); repeat.
@@ -28,7 +31,7 @@ import torch
 from ..control import CompliantController
 from ..learn import closed_loop_loss, fit_ptp
 from ..sim import DifferentiableStep
-from .learning import Runner, make_skill
+from .learning import RECOMMENDED, Runner, make_skill
 from .swing import torque_target
 from .tasks import Task, elbow_task, swing_task
 
@@ -43,9 +46,9 @@ def _no_ff(task: Task, freqs) -> dict[float, float]:
     return {f: _episode(task, make_skill(task, 2 * math.pi * f), f)[0]["sse"] for f in freqs}
 
 
-def _online(task, skill, freqs, iters):
+def _online(task, skill, freqs, iters, **runner_kwargs):
     curve = []
-    runners = {f: Runner(task, skill) for f in freqs}
+    runners = {f: Runner(task, skill, **runner_kwargs) for f in freqs}
     for it in range(iters):
         for f in freqs:
             rec = runners[f].execute(f, periods=1, reset=it == 0)[0]
@@ -104,16 +107,23 @@ def _model(task, skill, freqs):
     return []
 
 
+METHODS = ("online", "memory", "supervised", "gradient", "model")
+
+
 def compare_task(task: Task, freqs, unseen: float, iters: int, methods) -> dict:
     """Run every method on ``task``; return a dict of results per method."""
     base = _no_ff(task, (*freqs, unseen))
     target = {f: 0.1 * base[f] for f in freqs}
     out = {"freqs_hz": list(freqs), "unseen_hz": unseen, "sse_no_feedforward": {str(k): v for k, v in base.items()}}
     for name in methods:
-        skill = make_skill(task, 2 * math.pi * freqs[0])
+        skill = make_skill(task, 2 * math.pi * freqs[0], freq_basis="poly" if name == "memory" else None)
         tic = time.perf_counter()
-        curve = {"online": _online, "supervised": _supervised, "gradient": _gradient}[name](task, skill, freqs, iters) \
-            if name != "model" else _model(task, skill, freqs)
+        if name == "model":
+            curve = _model(task, skill, freqs)
+        elif name == "memory":
+            curve = _online(task, skill, freqs, iters, learner=RECOMMENDED["learner"], signal=RECOMMENDED["signal"])
+        else:
+            curve = {"online": _online, "supervised": _supervised, "gradient": _gradient}[name](task, skill, freqs, iters)
         wall = time.perf_counter() - tic
         reached = next((i + 1 for i in range(len(curve))
                         if {g for g, s in curve[: i + 1] if s <= target[g]} == set(freqs)), None)
@@ -132,9 +142,10 @@ def compare_task(task: Task, freqs, unseen: float, iters: int, methods) -> dict:
 def run(quick: bool = False) -> dict:
     """Both tasks. ``quick``: a few iterations (CI)."""
     iters = 2 if quick else 12
-    results = {"lwr4": compare_task(swing_task(), (0.5, 1.0), 0.75, iters, ("online", "supervised", "gradient", "model"))}
+    results = {"lwr4": compare_task(swing_task(), (0.5, 1.0), 0.75, iters,
+                                    ("online", "memory", "supervised", "gradient", "model"))}
     if not quick:
         # no "gradient" (the closed chain's state is not the robot's alone) and no "model": mj_inverse of the
         # closed chain with the forearm held at its current state is not the torque the task needs
-        results["panda_elbow"] = compare_task(elbow_task(), (0.2, 0.4), 0.3, iters, ("online", "supervised"))
+        results["panda_elbow"] = compare_task(elbow_task(), (0.2, 0.4), 0.3, iters, ("online", "memory", "supervised"))
     return results
