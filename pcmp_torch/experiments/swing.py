@@ -114,8 +114,8 @@ def run_transfer(quick: bool = False, learner: str = "memory", freq_basis: str =
     skill = make_skill(task, 2 * math.pi * FREQS[0], freq_basis=freq_basis)
     runner = Runner(task, skill, learner=learner, signal=signal)
     learned = {}
-    for i, f in enumerate(FREQS):
-        recs = runner.execute(f, seconds=seconds, reset=i == 0)
+    for f in FREQS:
+        recs = runner.execute(f, seconds=seconds)  # each frequency starts on the trajectory
         learned[str(f)] = recs[-1]["sse"]
     freqs = (0.65, 1.2) if quick else TRANSFER_VALIDATION
     rows = validate(task, skill, freqs)
