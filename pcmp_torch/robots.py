@@ -86,10 +86,39 @@ def _patch_pk_joint_map() -> None:
         pk_mjcf.JOINT_TYPE_MAP = _IntKeyJointMap({int(k): v for k, v in pk_mjcf.JOINT_TYPE_MAP.items()})
 
 
+def _chain_spec(name_or_path: str | Path, m: mujoco.MjModel) -> tuple[str, tuple[str, ...]]:
+    """Root body and robot joints of a model: from :data:`ROBOTS` for a name or a path to one of the
+    installed files, otherwise the actuated hinges (in actuator order, as :class:`~pcmp_torch.sim.MujocoPlant`
+    takes them) and the parent body of the first one's body."""
+    if isinstance(name_or_path, str) and name_or_path in ROBOTS:
+        spec = ROBOTS[name_or_path]
+        return spec.root, spec.joints
+    resolved = Path(name_or_path).resolve()
+    for spec in ROBOTS.values():
+        if (MODELS_DIR / spec.file).resolve() == resolved:
+            return spec.root, spec.joints
+    if m.nu == 0:
+        raise ValueError(f"name_or_path: {str(name_or_path)!r} has no actuators, so its robot joints are unknown")
+    joints = tuple(m.joint(int(m.actuator_trnid[i, 0])).name for i in range(m.nu))
+    root = m.body(int(m.body_parentid[m.jnt_bodyid[m.actuator_trnid[0, 0]]])).name
+    return root, joints
+
+
 def kinematic_chain(
-    name: str, dtype: torch.dtype = torch.float64, device: str | torch.device = "cpu", end: str = "flange"
+    name_or_path: str | Path, dtype: torch.dtype = torch.float64, device: str | torch.device = "cpu", end: str = "flange"
 ):
     """A ``pytorch_kinematics.SerialChain`` from the robot's root body to the site ``end``.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        "lwr4", "panda", "panda_elbow" or an MJCF file, as :class:`~pcmp_torch.sim.MujocoPlant` accepts.
+        For a file that is not one of the installed models, the robot joints are its actuated joints (in
+        actuator order) and the root is the parent body of the first one.
+    dtype, device
+        Of the chain's tensors.
+    end : str
+        Name of the end site.
 
     Built from the same MJCF as the plant; joint order equals the model's robot joints.
     """
@@ -98,18 +127,22 @@ def kinematic_chain(
     from pytorch_kinematics import frame
     from pytorch_kinematics import transforms as tf
 
-    spec = _spec(name)
+    if not isinstance(name_or_path, str | Path):
+        raise TypeError(f"name_or_path: expected a model name or an MJCF path, got {type(name_or_path).__name__}")
     _patch_pk_joint_map()
-    m = load_model(name)
-    root = m.body(spec.root)
+    m = load_model(name_or_path)
+    root_name, joints = _chain_spec(name_or_path, m)
+    if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, end) < 0:
+        raise ValueError(f"end: the model has no site {end!r}")
+    root = m.body(root_name)
     root_frame = frame.Frame(
         root.name, link=frame.Link(root.name, offset=tf.Transform3d(rot=root.quat, pos=root.pos)), joint=frame.Joint()
     )
     pk_mjcf._build_chain_recurse(m, root_frame, root)
     chain = pk.SerialChain(pk.Chain(root_frame), end, root.name)
     names = tuple(chain.get_joint_parameter_names())
-    if names != spec.joints:
-        raise RuntimeError(f"chain joints {names} differ from the model's robot joints {spec.joints}")
+    if names != joints:
+        raise RuntimeError(f"chain joints {names} differ from the model's robot joints {joints}")
     return chain.to(dtype=dtype, device=device)
 
 

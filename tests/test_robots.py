@@ -197,3 +197,31 @@ def test_unknown_model_name():
         robots.model_path("ur5")
     with pytest.raises(TypeError, match="name"):
         robots.model_path(3)
+
+
+def test_kinematic_chain_accepts_model_paths(tmp_path):
+    """A model path (installed file, or a copy elsewhere whose joints come from its actuators) gives the
+    same chain as the name, as MujocoPlant accepts both."""
+    import shutil
+
+    from pcmp_torch.sim import MujocoPlant
+
+    copy_lwr4 = tmp_path / "my_lwr4.xml"
+    shutil.copy(robots.model_path("lwr4"), copy_lwr4)
+    copy_panda = tmp_path / "panda"
+    shutil.copytree(robots.model_path("panda").parent, copy_panda)
+    q = torch.from_numpy(_random_q(robots.load_model("lwr4"), 20, np.random.default_rng(3)))
+    for name, paths in (("lwr4", [robots.model_path("lwr4"), str(copy_lwr4)]), ("panda", [copy_panda / "panda.xml"])):
+        ref = robots.kinematic_chain(name)
+        for path in paths:
+            chain = robots.kinematic_chain(path)
+            assert tuple(chain.get_joint_parameter_names()) == robots.robot_spec(name).joints
+            assert torch.allclose(chain.forward_kinematics(q).get_matrix(), ref.forward_kinematics(q).get_matrix(),
+                                  atol=1e-14)
+            assert MujocoPlant(path).n == len(chain.get_joint_parameter_names())
+    with pytest.raises(ValueError, match="end"):
+        robots.kinematic_chain(copy_lwr4, end="no_such_site")
+    with pytest.raises(ValueError, match="name_or_path"):
+        robots.kinematic_chain(tmp_path / "missing.xml")
+    with pytest.raises(TypeError, match="name_or_path"):
+        robots.kinematic_chain(3)
