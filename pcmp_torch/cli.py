@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import sys
@@ -143,27 +144,38 @@ def _replay(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .experiments.tasks import TASKS
+
+    robots = tuple(TASKS)
     parser = argparse.ArgumentParser(prog="python -m pcmp_torch", description="P-CMP experiments on MuJoCo robots")
-    sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("learn", help="learn a P-CMP on-line on a simulated robot")
-    p.add_argument("--robot", choices=("lwr4", "panda_elbow"), default="lwr4")
+    # every subcommand's --help shows the defaults of its options
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=functools.partial(
+        argparse.ArgumentParser, formatter_class=argparse.ArgumentDefaultsHelpFormatter))
+    p = sub.add_parser("learn", help="learn a P-CMP on-line on a simulated robot",
+                       description="Learn a P-CMP on-line (FEL, eq 21) on a simulated robot. The control step runs "
+                       "through the fused path compiled ahead of time by AOTInductor by default (--backend aoti: "
+                       "~7 s to compile, needs a C++ compiler).")
+    p.add_argument("--robot", choices=robots, default="lwr4", help="robot and its task")
     p.add_argument("--freq", type=float, nargs="+", default=[0.5, 0.75, 1.0], help="motion frequencies in Hz")
     p.add_argument("--periods", type=int, default=12, help="periods per frequency (the first 2 without learning)")
     p.add_argument("--rate", type=float, default=10.0, help="FEL learning rate iota (eq 21)")
     p.add_argument("--out", default="runs/learn", help="output directory")
     p.add_argument("--backend", default="aoti", choices=["reference", "eager", "compile", "aoti"],
-                   help="control-step path (pcmp_torch.fast; aoti needs a C++ compiler, reference needs none)")
+                   help="control-step path (pcmp_torch.fast): aoti compiles the fused step with AOTInductor (needs a "
+                   "C++ compiler, ~7 s, then ~20x real time); compile uses torch.compile; eager runs the fused step "
+                   "uncompiled; reference runs the modules' public API (no compilation and no C++ compiler, ~3x real "
+                   "time, same numbers)")
     p.set_defaults(func=_learn)
     p = sub.add_parser("reproduce", help="run the paper's experiments (section 4)")
-    p.add_argument("experiment", choices=(*EXPERIMENTS, "all"))
+    p.add_argument("experiment", choices=(*EXPERIMENTS, "all"), help="experiment to run")
     p.add_argument("--quick", action="store_true", help="reduced version (CI, notebooks)")
     p.add_argument("--out", default="runs/reproduce", help="output directory")
     p.set_defaults(func=_reproduce)
     p = sub.add_parser("replay", help="execute a saved skill (no learning) and report tracking error")
     p.add_argument("skill", help="a skill.pt written by learn or reproduce")
-    p.add_argument("--robot", choices=("lwr4", "panda_elbow"), default="lwr4")
+    p.add_argument("--robot", choices=robots, default="lwr4", help="robot and task the skill was learned for")
     p.add_argument("--freq", type=float, default=1.0, help="frequency in Hz")
-    p.add_argument("--periods", type=int, default=4)
+    p.add_argument("--periods", type=int, default=4, help="periods to execute")
     p.set_defaults(func=_replay)
     return parser
 

@@ -55,3 +55,31 @@ def test_readme_code_examples_run(tmp_path, monkeypatch):
         namespaces.append(namespace)
     assert (tmp_path / "skill.pt").exists()
     assert isinstance(namespaces[0]["cmp"], pc.PCMP)
+
+
+def _help(argv, capsys) -> str:
+    with pytest.raises(SystemExit):
+        main([*argv, "--help"])
+    return " ".join(capsys.readouterr().out.split())
+
+
+def test_every_help_shows_the_defaults_and_every_robot(capsys, monkeypatch):
+    from pcmp_torch import robots
+    from pcmp_torch.experiments.tasks import TASKS
+
+    monkeypatch.setenv("COLUMNS", "250")
+    models = {d.name for d in robots.MODELS_DIR.iterdir() if any(d.glob("*.xml"))}
+    assert set(TASKS) == set(robots.ROBOTS) == models == {"lwr4", "panda", "panda_elbow"}
+    commands = re.search(r"\{([a-z,-]+)\}", _help([], capsys)).group(1).split(",")
+    assert {"learn", "reproduce", "replay"} <= set(commands)
+    for cmd in commands:
+        text = _help([cmd], capsys)
+        options = re.findall(r"\[(--[a-z-]+)", text.split(" options: ")[0])
+        assert options, cmd
+        for opt in options:  # each option's help entry (from its name to the next option) names its default
+            entry = text.split(" options: ")[1].split(f" {opt} ", 1)[1].split(" --", 1)[0]
+            assert "(default: " in entry, f"{cmd} {opt}: {entry}"
+        if "--robot" in options:
+            assert "{" + ",".join(TASKS) + "}" in text
+    learn = _help(["learn"], capsys)
+    assert "AOTInductor" in learn and "(default: aoti)" in learn and "no C++ compiler" in learn

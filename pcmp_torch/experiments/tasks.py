@@ -81,17 +81,33 @@ class Task:
         return 2 * 0.7 * torch.sqrt(self.kp * M.diagonal())
 
 
+def _swing_path(samples: int, centre: list[float], amp: list[float]) -> torch.Tensor:
+    """A swing about ``centre``: joint ``j`` follows ``amp_j sin(phi + j / 2)``, with a 0.1 rad second
+    harmonic on joints 2 and 4 (shoulder and elbow), ``[samples, 7]``."""
+    phi = torch.arange(samples, dtype=torch.float64) * (2 * math.pi / samples)
+    lag = 0.5 * torch.arange(len(centre), dtype=torch.float64)
+    path = torch.tensor(centre, dtype=torch.float64) + torch.tensor(amp, dtype=torch.float64) * torch.sin(phi[:, None] + lag)
+    path[:, 1] += 0.1 * torch.sin(2 * phi)
+    path[:, 3] += 0.1 * torch.cos(2 * phi)
+    return path
+
+
 def swing_task(samples: int = 200) -> Task:
     """LWR-4 swinging: every joint oscillates about a bent pose, with a second harmonic on the
     shoulder and elbow; amplitudes stay well inside the joint limits (robot_params.md 1.2)."""
-    phi = torch.arange(samples, dtype=torch.float64) * (2 * math.pi / samples)
-    centre = torch.tensor([0.0, 0.6, 0.0, -0.9, 0.0, 0.6, 0.0], dtype=torch.float64)
-    amp = torch.tensor([0.5, 0.35, 0.3, 0.45, 0.4, 0.35, 0.5], dtype=torch.float64)
-    lag = torch.tensor([0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0], dtype=torch.float64)
-    path = centre + amp * torch.sin(phi[:, None] + lag)
-    path[:, 1] += 0.1 * torch.sin(2 * phi)
-    path[:, 3] += 0.1 * torch.cos(2 * phi)
+    path = _swing_path(samples, [0.0, 0.6, 0.0, -0.9, 0.0, 0.6, 0.0], [0.5, 0.35, 0.3, 0.45, 0.4, 0.35, 0.5])
     return Task("lwr4", "full", 50.0, path, (0.0, 4 * math.pi))
+
+
+def panda_task(samples: int = 200) -> Task:
+    """Franka Panda swinging: the same kind of rhythmic motion as :func:`swing_task` about the Panda's
+    home pose, with the Panda's own interface (gravity compensation only, as the Franka controller adds
+    ``g(q)``; inertial torques and friction are left to learn) and the gains of the paper's Panda
+    experiment (Kp = 20 Nm/rad, section 4.3). Amplitudes keep every joint more than 1 rad inside its
+    limits (``models/README.md``); frequency kernels on ``[0, 4 pi]`` rad/s (motions up to 2 Hz)."""
+    home = list(robots.robot_spec("panda").home)
+    path = _swing_path(samples, home, [0.4, 0.3, 0.3, 0.35, 0.4, 0.35, 0.5])
+    return Task("panda", "gravity", 20.0, path, (0.0, 4 * math.pi))
 
 
 def elbow_task(samples: int = 120, flex_centre: float = 1.05, flex_amp: float = 0.5) -> Task:
@@ -108,4 +124,4 @@ def elbow_task(samples: int = 120, flex_centre: float = 1.05, flex_amp: float = 
     return Task("panda_elbow", "gravity", 20.0, path, (0.0, math.pi))
 
 
-TASKS = {"lwr4": swing_task, "panda_elbow": elbow_task}
+TASKS = {"lwr4": swing_task, "panda": panda_task, "panda_elbow": elbow_task}
