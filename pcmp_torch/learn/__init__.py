@@ -1,7 +1,18 @@
-"""Learning rules: on-line, optimizer-like (:class:`RLS`, :class:`FEL`), and gradient-based fits."""
+"""Learning rules: on-line, optimizer-like (:class:`RLS`, :class:`FEL`), gradient-based fits, and a P-DMP from a
+recorded demonstration (:func:`fit_demonstration`)."""
 
+from .demo import DemoEstimate, fit_demonstration
 from .fel import FEL
 from .fit import closed_loop_loss, fit_dmp_rollout, fit_ptp
 from .rls import RLS, forgetting_from_time_constant
 
-__all__ = ["FEL", "RLS", "closed_loop_loss", "fit_dmp_rollout", "fit_ptp", "forgetting_from_time_constant"]
+__all__ = [
+    "FEL",
+    "RLS",
+    "DemoEstimate",
+    "closed_loop_loss",
+    "fit_demonstration",
+    "fit_dmp_rollout",
+    "fit_ptp",
+    "forgetting_from_time_constant",
+]
