@@ -30,7 +30,12 @@ def _lbfgs(params):
                              line_search_fn="strong_wolfe")
 
 
-def _run(optimizer: torch.optim.Optimizer, loss_fn: Callable[[], torch.Tensor], iters: int) -> list[float]:
+def _run(
+    optimizer: torch.optim.Optimizer,
+    loss_fn: Callable[[], torch.Tensor],
+    iters: int,
+    progress: Callable[[int, float], None] | None = None,
+) -> list[float]:
     history = []
 
     def closure():
@@ -39,8 +44,10 @@ def _run(optimizer: torch.optim.Optimizer, loss_fn: Callable[[], torch.Tensor], 
         loss.backward()
         return loss
 
-    for _ in range(iters):
+    for i in range(iters):
         history.append(float(optimizer.step(closure).detach()))
+        if progress is not None:
+            progress(i, history[-1])
     return history
 
 
@@ -54,21 +61,114 @@ def fit_dmp_rollout(
     iters: int = 10,
     optimizer: OptimizerFactory = _lbfgs,
     skip: int = 0,
+    *,
+    yd: torch.Tensor | None = None,
+    ydd: torch.Tensor | None = None,
+    warm_start: bool = True,
+    progress: bool | Callable[[int, float], None] = False,
 ) -> list[float]:
-    """Fit ``dmp.weight`` and ``dmp.goal`` so that ``dmp.rollout(phase, omega, dt, state).y`` matches
-    ``y [T, n_dof]`` (mean squared error over steps ``skip:``). Returns the loss per iteration.
+    """Fit ``dmp.weight`` and ``dmp.goal`` so that the integrated P-DMP (eqs 8-9) reproduces a demonstration.
 
-    Weights and goal are identifiable only up to ``w_i + alpha_z beta_z g`` (eq 8 with a normalised
-    basis that sums to 1): adding ``c`` to every ``w_i`` equals moving ``g`` by ``c / (alpha_z beta_z)``.
-    Default optimizer: L-BFGS with strong-Wolfe line search and tight tolerances."""
+    ``y[k]`` is the demonstrated position at ``phase[k]``, the samples ``dt`` apart. The rollout starts at
+    sample 0 from ``state`` and ``dmp.rollout(phase[:-1], omega, dt, state).y`` is compared with ``y[1:]``
+    (mean squared error over the rollout steps ``skip:``).
+
+    Parameters
+    ----------
+    dmp : PDMP
+        Its ``weight`` and ``goal`` are fitted in place.
+    phase : Tensor ``[T]``
+        Phase phi of each sample.
+    omega : Tensor ``[T]`` or float
+        Frequency Omega (rad/s) of each sample.
+    y : Tensor ``[T, n_dof]``
+        Demonstrated positions.
+    dt : float
+        Sample spacing, seconds.
+    state : DMPState, optional
+        State at sample 0. Default: the data's, ``y0 = y[0]``, ``z0 = yd[0] / Omega`` (eq 9), so that the
+        rollout has no start-up transient and ``skip`` is not needed.
+    iters : int
+        Optimizer steps (for L-BFGS: outer iterations).
+    optimizer : callable
+        ``params -> torch.optim.Optimizer``; default L-BFGS with strong-Wolfe line search and tight
+        tolerances (up to 20 rollouts per iteration, plus line-search evaluations).
+    skip : int
+        Rollout steps left out of the loss.
+    yd, ydd : Tensor ``[T, n_dof]``, optional
+        Demonstrated velocity and acceleration, for ``state`` and the warm start. Default: second-order
+        finite differences of ``y`` (``torch.gradient``, one-sided at the ends), which suit smooth data;
+        for noisy data compute them with :func:`pcmp_torch.learn.fit_demonstration`.
+    warm_start : bool
+        Start from the batch regression :meth:`PDMP.fit` (eq 12) to ``y, yd, ydd`` (default); ``False``
+        starts from the current ``dmp.weight`` and ``dmp.goal``.
+    progress : bool or callable
+        ``True`` shows a tqdm bar (loss, rollouts so far); a callable is called as
+        ``progress(iteration, loss)`` after each optimizer step. Default: silent.
+
+    Returns
+    -------
+    list of float
+        The loss at the start of each optimizer step.
+
+    Notes
+    -----
+    Weights and goal are identifiable only up to ``w_i + alpha_z beta_z g`` (eq 8 with a normalised basis
+    that sums to 1): adding ``c`` to every ``w_i`` equals moving ``g`` by ``c / (alpha_z beta_z)``.
+
+    Cost: every loss evaluation is one rollout of ``T - 1`` steps plus its backward pass (about 0.1 s per
+    1000 steps for 2 DOF on this project's machine). For the README's 2 s demonstration (2000 samples), the
+    former defaults (zero weights, ``z0 = 0``, no warm start) took 10 L-BFGS iterations of about 23
+    rollouts each; the warm start from the regression begins near the optimum (see the README's
+    "Gradient-based learning" section for the measured figures).
+    """
     check_dt(dt)
     check_count("iters", iters)
+    check_count("skip", skip, minimum=0)
     y = as_tensor("y", y, dmp.weight)
-    if y.dim() != 2 or y.shape != (phase.shape[0], dmp.n_dof):
-        raise ValueError(f"y: expected shape [{phase.shape[0]}, {dmp.n_dof}], got {tuple(y.shape)}")
-    state = state or dmp.initial_state(y[0])
+    phase = as_tensor("phase", phase, dmp.weight)
+    if phase.dim() != 1 or phase.shape[0] < 2:
+        raise ValueError(f"phase: expected shape [T] with T >= 2, got {tuple(phase.shape)}")
+    T = phase.shape[0]
+    if y.shape != (T, dmp.n_dof):
+        raise ValueError(f"y: expected shape [{T}, {dmp.n_dof}], got {tuple(y.shape)}")
+    if skip >= T - 1:
+        raise ValueError(f"skip: must be < T - 1 = {T - 1} (the rollout has T - 1 steps), got {skip}")
+    omega = as_tensor("omega", omega, dmp.weight).expand(T)
+    if yd is None:
+        yd = torch.gradient(y, spacing=dt, dim=0, edge_order=2)[0]
+    if ydd is None:
+        ydd = torch.gradient(yd, spacing=dt, dim=0, edge_order=2)[0]
+    for name, v in (("yd", yd), ("ydd", ydd)):
+        if tuple(v.shape) != (T, dmp.n_dof):
+            raise ValueError(f"{name}: expected shape [{T}, {dmp.n_dof}], got {tuple(v.shape)}")
+    yd = as_tensor("yd", yd, dmp.weight)
+    if warm_start:
+        dmp.fit(phase, omega, y, yd, ydd)
+    if state is None:
+        state = dmp.initial_state(y[0], yd[0] / omega[0])
+    target = y[1:][skip:]
+    rollouts = 0
+
+    def loss():
+        nonlocal rollouts
+        rollouts += 1
+        return (dmp.rollout(phase[:-1], omega[:-1], dt, state).y[skip:] - target).pow(2).mean()
+
     opt = optimizer([dmp.weight, dmp.goal])
-    return _run(opt, lambda: (dmp.rollout(phase, omega, dt, state).y[skip:] - y[skip:]).pow(2).mean(), iters)
+    if progress is not True:
+        return _run(opt, loss, iters, progress or None)
+    try:
+        from tqdm.auto import tqdm
+    except ImportError as exc:
+        raise ImportError("progress=True needs tqdm (pip install 'pcmp-torch[experiments]')") from exc
+    with tqdm(total=iters, desc="fit_dmp_rollout", unit="iter") as bar:
+
+        def show(_i: int, value: float) -> None:
+            bar.set_postfix(loss=f"{value:.3g}", rollouts=rollouts)
+            bar.update()
+
+        return _run(opt, loss, iters, show)
 
 
 def fit_ptp(

@@ -1,5 +1,6 @@
 import math
 
+import pytest
 import torch
 
 import pcmp_torch as pc
@@ -31,7 +32,8 @@ def test_fit_dmp_rollout_recovers_known_weights():
         truth.goal.copy_(torch.tensor([0.3, -0.2]))
     phase = wrap_phase(omega * torch.arange(300) * dt)
     y0 = torch.tensor([0.1, 0.1])
-    y = truth.rollout(phase, omega, dt, truth.initial_state(y0)).y.detach()
+    # y[k] at phase[k]: the state at sample 0, then the rollout over phase[:-1]
+    y = torch.cat([y0[None], truth.rollout(phase[:-1], omega, dt, truth.initial_state(y0)).y.detach()])
     model = pc.PDMP(2, n_kernels=6, width=4.0)
     losses = pc.learn.fit_dmp_rollout(model, phase, omega, y, dt, model.initial_state(y0), iters=40)
     assert losses[-1] < 1e-10 < losses[0]
@@ -47,6 +49,48 @@ def test_fit_dmp_rollout_recovers_known_weights():
         model.goal.copy_(truth.goal)
         model.weight.copy_(eff - ab * truth.goal[:, None])
     assert torch.allclose(model.weight, truth.weight, atol=1e-5)
+
+
+def _quick_start_demo(T):
+    """The README Quick start's motion at 1 kHz, ``T`` samples."""
+    dt, omega = 1e-3, 2 * math.pi
+    phase = torch.arange(T) * dt * omega
+    return dt, omega, wrap_phase(phase), torch.stack([0.5 * torch.sin(phase), 0.3 * torch.cos(2 * phase)], -1)
+
+
+def test_fit_dmp_rollout_defaults_start_from_the_data():
+    """With the defaults (no ``state``, no ``skip``) the fit starts from the data's state and the regression
+    (eq 12): the first loss is already small, and the rollout reproduces the demonstration."""
+    dt, omega, phase, y = _quick_start_demo(300)
+    dmp = pc.PDMP(2, n_kernels=25)
+    calls = []
+    losses = pc.learn.fit_dmp_rollout(dmp, phase, omega, y, dt, iters=1, progress=lambda i, v: calls.append((i, v)))
+    assert calls == [(0, losses[0])]
+    rms = y.pow(2).mean().sqrt()
+    # measured: relative RMS 2.3e-3 after the warm start (the first loss), 2.7e-4 after one L-BFGS iteration
+    assert losses[0] ** 0.5 / rms < 5e-3
+    state = dmp.initial_state(y[0], torch.tensor([0.5 * omega, 0.0]) / omega)
+    with torch.no_grad():
+        out = dmp.rollout(phase[:-1], omega, dt, state).y
+    rel = float((out - y[1:]).pow(2).mean().sqrt() / rms)
+    print(f"fit_dmp_rollout defaults: losses {losses}, relative RMS {rel:.2e}")
+    assert rel < 1e-3
+    # without the data's state and the warm start (the former defaults) the first loss is far larger
+    cold = pc.PDMP(2, n_kernels=25)
+    first = pc.learn.fit_dmp_rollout(cold, phase, omega, y, dt, cold.initial_state(y[0]), iters=1, warm_start=False)
+    assert first[0] > 1e3 * losses[0]
+
+
+def test_fit_dmp_rollout_progress_bar_and_bad_input(capsys):
+    dt, omega, phase, y = _quick_start_demo(50)
+    pc.learn.fit_dmp_rollout(pc.PDMP(2, n_kernels=5), phase, omega, y, dt, iters=1, progress=True)
+    assert "fit_dmp_rollout" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="skip"):
+        pc.learn.fit_dmp_rollout(pc.PDMP(2), phase, omega, y, dt, skip=49)
+    with pytest.raises(ValueError, match="yd: expected shape"):
+        pc.learn.fit_dmp_rollout(pc.PDMP(2), phase, omega, y, dt, yd=y[:-1])
+    with pytest.raises(ValueError, match="phase"):
+        pc.learn.fit_dmp_rollout(pc.PDMP(2), phase[:1], omega, y[:1], dt)
 
 
 def test_closed_loop_gradient_lowers_tracking_loss_on_lwr4():
