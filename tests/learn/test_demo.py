@@ -87,3 +87,21 @@ def test_bad_input():
     bad[3, 1] = float("nan")
     with pytest.raises(ValueError, match="q: contains NaN"):
         pc.learn.fit_demonstration(t, bad)
+
+
+@pytest.mark.slow
+def test_phase_is_the_one_a_pafo_locks_to():
+    """Fed the reference DOF, a P-AFO (eqs 2-7) converges to the estimated phase: the fitted primitive can
+    be driven by an oscillator synchronised to that signal."""
+    t, q = _demo()
+    _, est = pc.learn.fit_demonstration(t, q)
+    dt, steps = 2e-3, 30000  # 60 s
+    osc = pc.PAFO(order=4, kappa=20.0, eta=2.0)
+    state = osc.initial_state((), omega=4.0)
+    for k in range(steps):
+        state = osc.step(state, _motion(torch.tensor(k * dt))[est.reference], dt)
+    expected = wrap_phase(est.phase[0] + est.omega * (steps * dt - t[0]))
+    offset = float(wrap_phase(state.phase - expected + math.pi) - math.pi)
+    print(f"P-AFO phase - estimated phase after 60 s: {offset:.2e} rad, Omega {float(state.omega):.4f} vs {est.omega:.4f}")
+    assert abs(offset) < 0.05  # measured 2.2e-2 (half of it the 3.8e-5 frequency error over 60 s)
+    assert abs(float(state.omega) - est.omega) / est.omega < 0.01  # measured 4e-5
