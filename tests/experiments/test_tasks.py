@@ -20,14 +20,15 @@ def test_task_paths_stay_inside_the_joint_limits(name):
     assert bool((task.kd() > 0).all())
 
 
+@pytest.mark.slow
 def test_panda_task_uses_the_panda_interface_and_learns():
     """The plain Panda: gravity-compensating interface, Kp = 20 (the paper's Panda gains); on-line FEL
-    at 1 Hz lowers the tracking error after the baseline periods."""
+    at 0.5 Hz lowers the tracking error after the baseline periods."""
     task = panda_task()
     assert (task.robot, task.compensation, task.kp) == ("panda", "gravity", 20.0)
-    runner = Runner(task, make_skill(task, 2 * math.pi))
-    recs = runner.execute(1.0, periods=5, baseline_periods=2)
+    runner = Runner(task, make_skill(task, math.pi), backend="eager")
+    recs = runner.execute(0.5, periods=5, baseline_periods=2)
     sse = [r["sse"] for r in recs]
-    print("Panda SSE per period at 1 Hz (2 baseline, then FEL):", [f"{s:.3g}" for s in sse])
-    assert sse[-1] < 0.5 * sse[1]
+    print("Panda SSE per period at 0.5 Hz (2 baseline, then FEL):", [f"{s:.3g}" for s in sse])
+    assert sse[-1] < 0.3 * sse[1]  # measured 232 -> 37 (6.2x) after 3 periods with learning (learn --robot panda)
     assert sum(r["saturations"] for r in recs) == 0
