@@ -1,7 +1,8 @@
 """The README Quick start, measured: its control loop written by hand (``cmp.step`` + controller +
 ``fel.step``) vs the same step through :class:`pcmp_torch.fast.FusedStep` (side by side in one run), and
 the cost of :func:`pcmp_torch.learn.fit_dmp_rollout` on its motion over 2 s at 1 kHz (2000 samples, 2 DOF,
-25 kernels) with the defaults and with the former defaults (zero weights, ``z0 = 0``, no warm start).
+25 kernels) with the defaults and with the former defaults (zero weights, ``z0 = 0``, no warm start, 10
+L-BFGS iterations).
 
 ``python benchmarks/quickstart.py [--part loop|fit|all] [--out runs/bench_quickstart.json]``
 """
@@ -88,7 +89,7 @@ def fit(seconds: float) -> dict:
     for name in ("defaults", "defaults, iters=1", "former defaults"):
         dmp = pc.PDMP(2, n_kernels=25)
         kw = {"defaults": {}, "defaults, iters=1": {"iters": 1},
-              "former defaults": {"warm_start": False, "state": dmp.initial_state(y[0])}}[name]
+              "former defaults": {"warm_start": False, "state": dmp.initial_state(y[0]), "iters": 10}}[name]
         rollouts = [0]
 
         def counted(*a, rollout=dmp.rollout, rollouts=rollouts, **k):

@@ -5,11 +5,13 @@ import os
 from pathlib import Path
 
 import nbformat
+import pytest
 from nbclient import NotebookClient
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.slow
 def test_online_vs_gradient_quick(tmp_path, monkeypatch):
     monkeypatch.setenv("PCMP_NOTEBOOK_OUT", str(tmp_path))
     monkeypatch.setenv("PCMP_ROOT", str(ROOT))

@@ -11,6 +11,7 @@ from pcmp_torch.cli import main
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.slow
 def test_learn_command_writes_skill_metrics_plots(tmp_path, capsys):
     assert main(["learn", "--robot", "lwr4", "--freq", "1.0", "--periods", "4", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
@@ -44,6 +45,7 @@ def test_bad_cli_arguments():
         main(["learn", "--freq", "-1"])
 
 
+@pytest.mark.slow
 def test_readme_code_examples_run(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     blocks = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), re.S)

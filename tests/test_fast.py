@@ -45,7 +45,8 @@ def _reference(skill, ctrl, fel, state, k, batch, drive):
     return state, tau_b + h.tau_f
 
 
-@pytest.mark.parametrize("backend", ["eager", "compile", "aoti"])
+@pytest.mark.parametrize("backend", ["eager", pytest.param("compile", marks=pytest.mark.slow),
+                                     pytest.param("aoti", marks=pytest.mark.slow)])
 @pytest.mark.parametrize("batch", [(), (3,)])
 def test_fused_equals_reference(backend, batch, tmp_path):
     """200 steps with learning, anti-windup masks and learning pauses: state, P-TP weights, torques

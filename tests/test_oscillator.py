@@ -60,6 +60,7 @@ def afo_run():
     return _run(pc.AFO, 100.0)
 
 
+@pytest.mark.slow
 def test_pafo_phase_is_unambiguous(pafo_run):
     s, offset = pafo_run
     for k in range(2):  # both inputs
@@ -70,12 +71,14 @@ def test_pafo_phase_is_unambiguous(pafo_run):
         assert float((wrap_phase(offset[k] + math.pi) - math.pi).abs().max()) < 0.05
 
 
+@pytest.mark.slow
 def test_pafo_frequency_converges(pafo_run):
     s, _ = pafo_run
     rel = (s.omega - W).abs() / W
     assert float(rel.max()) < 0.01
 
 
+@pytest.mark.slow
 def test_afo_phase_depends_on_initial_conditions(afo_run):
     """The AFO locks only where |B_1(0) + (eta/kappa)(Omega(0) - omega)| < a_1 (DESIGN 3.1), and
     where it locks, the offset depends on the initial conditions."""
@@ -109,6 +112,7 @@ def test_afo_invariant_predicts_locked_offset():
     assert torch.allclose(offset, predicted, atol=2e-3)
 
 
+@pytest.mark.slow
 def test_negative_frequency_guard():
     """From coefficients of the wrong sign the paper-faithful P-AFO can lock onto -omega; the default
     guard (omega_min = 0.2 Hz) never does on the same grid."""

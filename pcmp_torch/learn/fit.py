@@ -58,7 +58,7 @@ def fit_dmp_rollout(
     y: torch.Tensor,
     dt: float,
     state: DMPState | None = None,
-    iters: int = 10,
+    iters: int = 2,
     optimizer: OptimizerFactory = _lbfgs,
     skip: int = 0,
     *,

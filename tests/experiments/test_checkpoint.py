@@ -16,6 +16,7 @@ def _runner(task, rls=False):
     return Runner(task, make_skill(task, 2 * math.pi), rls=rls)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("rls", [False, True])
 def test_resume_is_bit_identical(tmp_path, rls):
     task = swing_task()

@@ -5,10 +5,13 @@ the limits and every saturation is counted."""
 import math
 
 import numpy as np
+import pytest
 import torch
 
 from pcmp_torch.experiments.learning import Runner, make_skill
 from pcmp_torch.experiments.tasks import swing_task
+
+pytestmark = pytest.mark.slow  # long tests (pytest --durations=0): not in the inner loop
 
 F = 0.5  # Hz
 

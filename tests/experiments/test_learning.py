@@ -9,6 +9,8 @@ import torch
 from pcmp_torch.experiments.learning import Runner, make_skill
 from pcmp_torch.experiments.tasks import swing_task
 
+pytestmark = pytest.mark.slow  # long tests (pytest --durations=0): not in the inner loop
+
 
 @pytest.fixture(scope="module")
 def task():

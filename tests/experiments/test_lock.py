@@ -9,6 +9,8 @@ import torch
 import pcmp_torch as pc
 from pcmp_torch.experiments.lock import lock_rates
 
+pytestmark = pytest.mark.slow  # long tests (pytest --durations=0): not in the inner loop
+
 AMPS = (0.1, 1.0, 10.0)
 
 

@@ -2,7 +2,11 @@
 
 import math
 
+import pytest
+
 from pcmp_torch.experiments import long_run
+
+pytestmark = pytest.mark.slow  # long tests (pytest --durations=0): not in the inner loop
 
 
 def test_everything_stays_bounded_and_tracking_stays_learned():

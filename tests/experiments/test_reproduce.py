@@ -10,6 +10,8 @@ import nbformat
 import pytest
 from nbclient import NotebookClient
 
+pytestmark = pytest.mark.slow  # long tests (pytest --durations=0): not in the inner loop
+
 ROOT = Path(__file__).resolve().parents[2]
 ORDER = ("afo", "swing", "phase_shift", "elbow")
 

@@ -44,7 +44,7 @@ def _pendulum_learning(f_hz: float, rule: str, periods: int = 10, learn: bool = 
     return sse, ptp
 
 
-@pytest.mark.parametrize("f_hz", [0.5, 1.0, 2.0])
+@pytest.mark.parametrize("f_hz", [pytest.param(0.5, marks=pytest.mark.slow), pytest.param(1.0, marks=pytest.mark.slow), 2.0])
 def test_weighted_fel_reduces_tracking_error(f_hz):
     sse, _ = _pendulum_learning(f_hz, "weighted")
     reduction = 1 - sse[-1] / sse[0]
@@ -53,6 +53,7 @@ def test_weighted_fel_reduces_tracking_error(f_hz):
     assert reduction >= 0.9
 
 
+@pytest.mark.slow
 def test_literal_rule_does_worse():
     weighted, ptp_w = _pendulum_learning(1.0, "weighted")
     literal, ptp_l = _pendulum_learning(1.0, "literal")

@@ -35,7 +35,7 @@ def test_fit_dmp_rollout_recovers_known_weights():
     # y[k] at phase[k]: the state at sample 0, then the rollout over phase[:-1]
     y = torch.cat([y0[None], truth.rollout(phase[:-1], omega, dt, truth.initial_state(y0)).y.detach()])
     model = pc.PDMP(2, n_kernels=6, width=4.0)
-    losses = pc.learn.fit_dmp_rollout(model, phase, omega, y, dt, model.initial_state(y0), iters=40)
+    losses = pc.learn.fit_dmp_rollout(model, phase, omega, y, dt, model.initial_state(y0), iters=6)  # converged after 4
     assert losses[-1] < 1e-10 < losses[0]
     # weights and goal are identifiable only up to w_i + alpha_z beta_z g (the normalised basis sums to 1)
     ab = truth.alpha_z * truth.beta_z

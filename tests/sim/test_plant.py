@@ -116,6 +116,7 @@ def test_batched_plant_equals_single():
     assert torch.equal(qb[2], qs)
 
 
+@pytest.mark.slow
 def test_elbow_follows_robot_along_arc():
     """Moving the robot along the elbow arc (IK with pytorch-kinematics) flexes the elbow through the
     stretching range, with the cuff constraint held to < 1 mm."""
