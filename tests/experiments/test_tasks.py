@@ -10,7 +10,8 @@ from pcmp_torch.experiments.learning import Runner, make_skill
 from pcmp_torch.experiments.tasks import TASKS, panda_task
 
 
-@pytest.mark.parametrize("name", sorted(TASKS))
+# the elbow task's IK takes seconds
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "panda_elbow" else n for n in sorted(TASKS)])
 def test_task_paths_stay_inside_the_joint_limits(name):
     task = TASKS[name]()
     m = robots.load_model(task.robot)
