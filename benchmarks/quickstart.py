@@ -86,9 +86,9 @@ def fit(seconds: float) -> dict:
     phase = wrap_phase(phase)
     yd0 = torch.tensor([0.5 * OMEGA, 0.0])
     result: dict = {"samples": len(phase)}
-    for name in ("defaults", "defaults, iters=1", "former defaults"):
+    for name in ("defaults", "iters=2", "former defaults"):
         dmp = pc.PDMP(2, n_kernels=25)
-        kw = {"defaults": {}, "defaults, iters=1": {"iters": 1},
+        kw = {"defaults": {}, "iters=2": {"iters": 2},
               "former defaults": {"warm_start": False, "state": dmp.initial_state(y[0]), "iters": 10}}[name]
         rollouts = [0]
 

@@ -58,7 +58,7 @@ def fit_dmp_rollout(
     y: torch.Tensor,
     dt: float,
     state: DMPState | None = None,
-    iters: int = 2,
+    iters: int = 1,
     optimizer: OptimizerFactory = _lbfgs,
     skip: int = 0,
     *,
@@ -89,7 +89,7 @@ def fit_dmp_rollout(
         State at sample 0. Default: the data's, ``y0 = y[0]``, ``z0 = yd[0] / Omega`` (eq 9), so that the
         rollout has no start-up transient and ``skip`` is not needed.
     iters : int
-        Optimizer steps (for L-BFGS: outer iterations).
+        Optimizer steps (for L-BFGS: outer iterations). One suffices after the warm start (see Cost).
     optimizer : callable
         ``params -> torch.optim.Optimizer``; default L-BFGS with strong-Wolfe line search and tight
         tolerances (up to 20 rollouts per iteration, plus line-search evaluations).
@@ -116,11 +116,13 @@ def fit_dmp_rollout(
     Weights and goal are identifiable only up to ``w_i + alpha_z beta_z g`` (eq 8 with a normalised basis
     that sums to 1): adding ``c`` to every ``w_i`` equals moving ``g`` by ``c / (alpha_z beta_z)``.
 
-    Cost: every loss evaluation is one rollout of ``T - 1`` steps plus its backward pass (about 0.1 s per
-    1000 steps for 2 DOF on this project's machine). For the README's 2 s demonstration (2000 samples), the
-    former defaults (zero weights, ``z0 = 0``, no warm start) took 10 L-BFGS iterations of about 23
-    rollouts each; the warm start from the regression begins near the optimum (see the README's
-    "Gradient-based learning" section for the measured figures).
+    Cost: every loss evaluation is one rollout of ``T - 1`` steps plus its backward pass (about 1 s for
+    2000 steps of 2 DOF, measured on this project's 2-core machine while other jobs shared it); one L-BFGS
+    iteration takes up to 20 of them plus line-search evaluations. Measured on the README Quick
+    start's motion over 2 s (2000 samples, 25 kernels; ``benchmarks/quickstart.py --part fit``): the defaults
+    take 26 rollouts (27 s) to a relative RMS error of 2.1e-4; ``iters=2`` takes 52 rollouts for the same
+    2.1e-4; the former defaults (zero weights, ``z0 = 0``, no warm start, 10 iterations) took 233 rollouts
+    (282 s) and reached only 1.4e-2.
     """
     check_dt(dt)
     check_count("iters", iters)

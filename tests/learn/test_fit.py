@@ -64,7 +64,7 @@ def test_fit_dmp_rollout_defaults_start_from_the_data():
     dt, omega, phase, y = _quick_start_demo(300)
     dmp = pc.PDMP(2, n_kernels=25)
     calls = []
-    losses = pc.learn.fit_dmp_rollout(dmp, phase, omega, y, dt, iters=1, progress=lambda i, v: calls.append((i, v)))
+    losses = pc.learn.fit_dmp_rollout(dmp, phase, omega, y, dt, progress=lambda i, v: calls.append((i, v)))
     assert calls == [(0, losses[0])]
     rms = y.pow(2).mean().sqrt()
     # measured: relative RMS 2.3e-3 after the warm start (the first loss), 2.7e-4 after one L-BFGS iteration
