@@ -2,16 +2,20 @@
 
 Methods, each learning one P-TP shared by the training frequencies:
 
-``online``      FEL (eq 21) during execution, one period at a time, alternating frequencies.
-``supervised``  iterative supervised fitting: execute one period with the current P-TP frozen, log
-                ``(phase, Omega, tau_u = tau_b + tau_f)``, fit the P-TP to all logs so far
-                (:func:`~pcmp_torch.learn.fit_ptp`, L-BFGS); repeat.
-``gradient``    episodic gradient descent: the tracking SSE of one period of controller + P-TP + plant
-                is back-propagated through :class:`~pcmp_torch.sim.DifferentiableStep` (MuJoCo transition
-                derivatives) to the P-TP weights (Adam); each iteration executes one period. Needs a
-                model whose state is the robot's only, so it is not run on the closed-chain elbow.
-``model``       (reference, LWR-4 only) P-TP fitted to MuJoCo inverse dynamics minus compensation: no
-                execution.
+``online``
+    FEL (eq 21) during execution, one period at a time, alternating frequencies.
+``supervised``
+    iterative supervised fitting: execute one period with the current P-TP frozen, log
+    ``(phase, Omega, tau_u = tau_b + tau_f)``, fit the P-TP to all logs so far
+    (:func:`~pcmp_torch.learn.fit_ptp`, L-BFGS); repeat.
+``gradient``
+    episodic gradient descent: the tracking SSE of one period of controller + P-TP + plant
+    is back-propagated through :class:`~pcmp_torch.sim.DifferentiableStep` (MuJoCo transition
+    derivatives) to the P-TP weights (Adam); each iteration executes one period. Needs a
+    model whose state is the robot's only, so it is not run on the closed-chain elbow.
+``model``
+    (reference, LWR-4 only) P-TP fitted to MuJoCo inverse dynamics minus compensation: no
+    execution.
 
 Reported per method: SSE per executed period, periods to reach the target (10% of the no-feed-forward
 SSE), final SSE, wall-clock compute, and SSE at an unseen frequency afterwards (all as ratios to the
