@@ -11,11 +11,11 @@ from ..helpers import OMEGA, amplitude, demo_3dof
 DT = 1e-3
 
 
-def _learn(mode: str, periods: int = 10):
+def _learn(mode: str, periods: int = 10, width: float | None = None):
     n = int(periods * 2 * math.pi / OMEGA / DT)
     ph = wrap_phase(OMEGA * torch.arange(n) * DT)
     y, yd, ydd = demo_3dof(ph)
-    dmp = pc.PDMP(3)
+    dmp = pc.PDMP(3, width=width)
     with torch.no_grad():
         dmp.goal.copy_(y.mean(0))
     rls = pc.learn.RLS(dmp, forgetting=0.995, mode=mode)
@@ -40,6 +40,15 @@ def test_local_rls_paper_rule_converges():
     print("local RLS relative RMS", rel.tolist())
     assert float(rel.max()) < 0.05
     assert bool((rls.P <= rls.max_covariance).all())
+
+
+def test_local_rls_narrow_kernels_less_accurate():
+    """Why the default phase width is h = 2.5 N (docs/design.md, section 'P-DMP kernel widths'): with the
+    per-kernel rule, h = N is measurably less accurate (measured: 7.5% vs 3.6% relative RMS, worst DOF)."""
+    _, _, narrow = _learn("local", width=25.0)
+    _, _, default = _learn("local")
+    print("local RLS relative RMS, h = N:", narrow.tolist(), "h = 2.5 N:", default.tolist())
+    assert float(narrow.max()) > 1.5 * float(default.max())
 
 
 def test_printed_zero_start_never_moves():
