@@ -14,7 +14,7 @@ Gams et al. 2009). The target of learning is (12)::
 
 Numerical choices the paper leaves open
 ---------------------------------------
-* Kernel width ``h = 2.5 N`` by default (DESIGN 3.2), centres ``c_i = 2 pi i / N``.
+* Kernel width ``h = 2.5 N`` by default (docs/design.md, section 'P-DMP kernel widths'), centres ``c_i = 2 pi i / N``.
 * Integration: semi-implicit Euler, ``z`` first and ``y`` with the new ``z``; it is stable for the
   stiff ``alpha_z Omega`` at ``dt = 1e-3``.
 * Reported velocity and acceleration are ``yd = Omega z`` and ``ydd = Omega z_dot`` (eqs 8-9 with

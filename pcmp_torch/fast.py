@@ -1,4 +1,4 @@
-"""Fused control step: P-CMP + compliant controller + FEL in one function, for 1 kHz loops (issue 6).
+"""Fused control step: P-CMP + compliant controller + FEL in one function, for 1 kHz loops (docs/performance.md).
 
 :func:`make_step` builds a *pure* function of a few packed tensors (state, weights and measurements in;
 new state, new P-TP weights and torques out) from the modules' own step methods (``PCMP._step``,

@@ -9,7 +9,7 @@ One implementation serves both primitives:
 * normalised bases ``psi_i / sum(psi)`` (eq 10) and ``psi_i Psi_j / sum(psi Psi)`` (eq 16).
 
 Normalised bases never underflow to ``0/0``: with frequency centres on ``[0, pi]`` every ``Psi_j`` at
-``Omega = 2 pi`` is below ``1e-30`` and the naive ratio is NaN above about 13.4 rad/s (DESIGN 3.3).
+``Omega = 2 pi`` is below ``1e-30`` and the naive ratio is NaN above about 13.4 rad/s (docs/design.md, section 'Log-space bases').
 Frequency bases are therefore a softmax of log-activations (maximum subtracted). Phase kernels are
 bounded: ``log psi_i <= 0`` and the nearest centre is at most ``pi/N`` away, so
 ``max_i log psi_i >= -h (1 - cos(pi/N))``; when that bound is above ``-50`` (always for the default
@@ -31,12 +31,13 @@ TWO_PI = 2.0 * math.pi
 
 
 def default_phase_width(n_kernels: int) -> float:
-    """Default phase-kernel width ``h = 2.5 N`` (DESIGN 3.2; the paper gives none)."""
+    """Default phase-kernel width ``h = 2.5 N`` (eqs 11, 17; the paper gives none: docs/design.md,
+    section 'P-DMP kernel widths')."""
     return 2.5 * n_kernels
 
 
 def default_freq_width(freq_range: tuple[float, float], n_kernels: int) -> float:
-    """Width ``h^Omega`` at which neighbouring frequency kernels cross at 0.5 (DESIGN 3.3).
+    """Width ``h^Omega`` at which neighbouring frequency kernels cross at 0.5 (eq 18; docs/design.md, section 'P-TP widths').
 
     With spacing ``d``, ``exp(-h (d/2)^2) = 0.5`` gives ``h = 4 ln 2 / d^2``. A single kernel
     (``K = 1``) makes the frequency dependence constant; its width is then set from the range.
@@ -143,7 +144,7 @@ def check_width(name: str, width: float) -> float:
 
 
 def wrap_phase(phase: torch.Tensor) -> torch.Tensor:
-    """Wrap to ``[0, 2 pi)`` (DESIGN 1).
+    """Wrap to ``[0, 2 pi)`` (docs/design.md, section 'Wrapped phases').
 
     ``remainder`` of a tiny negative number rounds to exactly ``2 pi``; that value is mapped to 0.
     """

@@ -12,25 +12,26 @@ with ``s = 1`` for the AFO and ``s = 2`` for the P-AFO. Without the ``B_1 sin(ph
 fundamental of ``q`` can only be represented by ``A_1 cos(phi)``, so the P-AFO phase locks to the
 input's fundamental *cosine* whatever the initial conditions. The AFO has the invariant
 ``B_1 + (eta/kappa) Omega = const`` (eqs 3 and 7), so its locked offset depends on the initial
-parameters (DESIGN 3.1).
+parameters (docs/design.md, section 'AFO invariant').
 
 Numerical choices the paper leaves open
 ---------------------------------------
 * Integration: explicit Euler on all of (2)-(7) from the same old state, ``dt`` as given.
 * ``Omega(0)`` is an argument of :meth:`initial_state` (default ``2 pi`` rad/s, i.e. 1 Hz).
-* The paper's "mu = 2" is ``eta`` (DESIGN 3.1).
-* Negative-frequency guard ``omega_min``: eqs 2-7 are invariant under
-  ``(phi, Omega, B) -> (-phi, -Omega, -B)``, so a run can lock onto ``-omega`` and a P-CMP driven by it
-  would replay backwards. With ``omega_min`` set, ``Omega`` is clamped from below after each step.
-  Default ``0.2 Hz = 0.4 pi rad/s`` (DESIGN 3.1: fixed every case tried). ``omega_min=None`` gives
-  the paper-faithful system. Measured (P-AFO, kappa 20, eta 2, m 4, Euler dt 1-2 ms, 1 Hz cosine
-  input, random phase, Omega(0) in [pi, 3 pi], coefficients uniform in [-1, 1]): paper-faithful, 11 of
-  60 runs (and 34 of 200 on a second grid, 17%) locked onto -omega; with the default guard none of them
-  did, and all 200 runs locked onto +omega with phase-offset spread 1e-5 rad after 120 s (runs that
-  sat on the bound for a while take up to ~90 s to converge). See tests/test_oscillator.py.
+* The paper's "mu = 2" is ``eta`` (docs/design.md, section 'Learning rate mu').
+* Negative-frequency guard ``omega_min``: eqs 2-7 are invariant under ``(phi, Omega, B) -> (-phi, -Omega,
+  -B)``, so a run can lock onto ``-omega`` and a P-CMP driven by it would replay backwards. With
+  ``omega_min`` set, ``Omega`` is clamped from below after each step. Default ``0.2 Hz = 0.4 pi rad/s``
+  (it fixed every case tried; docs/design.md, section 'Negative frequency guard'). ``omega_min=None``
+  gives the paper-faithful system. Measured (P-AFO, kappa 20, eta 2, m 4, Euler dt 1-2 ms, 1 Hz cosine
+  input, random phase, Omega(0) in [pi, 3 pi], coefficients uniform in [-1, 1]): paper-faithful, 11 of 60
+  runs (and 34 of 200 on a second grid, 17%) locked onto -omega; with the default guard none of them did,
+  and all 200 runs locked onto +omega with phase-offset spread 1e-5 rad after 120 s (runs that sat on the
+  bound for a while take up to ~90 s to converge). See tests/test_oscillator.py.
 * Amplitude: only ``kappa * amplitude`` and ``A(0)/amplitude`` matter (exact scaling invariance): with
   kappa 20 an input of amplitude 0.1 does not lock within 100 s and one of amplitude 10 ripples
-  (DESIGN 3.1). The input therefore enters (4) as ``q / s`` and ``q_hat`` is reported as ``s q_hat``.
+  (docs/design.md, section 'Input normalisation'). The input therefore enters (4) as ``q / s`` and
+  ``q_hat`` is reported as ``s q_hat``.
   ``normalize=True`` (default) makes ``s`` (a state variable, ``OscillatorState.scale``) track the
   amplitude of a cosine with the input's running RMS::
 

@@ -3,8 +3,10 @@
 ``tau_f(Omega, phi) = sum_ij v_ij psi_i(phi) Psi_j(Omega) / sum_ij psi_i(phi) Psi_j(Omega)`` per DOF,
 with von Mises phase kernels (eq 17) and Gaussian frequency kernels (eq 18).
 
-Numerical choices the paper leaves open (DESIGN 3.3)
-----------------------------------------------------
+Numerical choices the paper leaves open
+---------------------------------------
+See docs/design.md, sections 'P-TP widths' and 'Log-space bases'.
+
 * Phase width ``h^phi = 2.5 M``; frequency width such that neighbouring kernels cross at 0.5,
   ``h^Omega = 4 ln 2 / d^2`` with ``d`` the centre spacing.
 * Frequency centres equally spaced on ``freq_range`` including both ends (paper: ``[0, 4 pi]``,

@@ -6,7 +6,7 @@ import pytest  # noqa: E402
 import torch  # noqa: E402
 
 torch.set_num_threads(1)
-# Simulation loops run in float64 (DESIGN: prefer float64); float32 is tested explicitly.
+# Simulation loops run in float64 (docs/design.md, section 'Validation, dtype and device'); float32 is tested explicitly.
 torch.set_default_dtype(torch.float64)
 
 

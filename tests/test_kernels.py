@@ -18,7 +18,8 @@ def test_phase_basis_normalised_and_periodic():
 
 
 def test_freq_basis_never_nan_far_outside_range():
-    """Centres on [0, pi] (Panda experiment): the naive ratio is 0/0 above ~13.4 rad/s (DESIGN 3.3)."""
+    """Centres on [0, pi] (Panda experiment): the naive ratio is 0/0 above ~13.4 rad/s (docs/design.md,
+    section 'Log-space bases')."""
     pc_ = K.phase_centres(25)
     fc = K.freq_centres((0.0, math.pi), 6)
     fw = K.default_freq_width((0.0, math.pi), 6)

@@ -77,7 +77,7 @@ def test_pafo_frequency_converges(pafo_run):
 
 
 def test_afo_phase_depends_on_initial_conditions(afo_run):
-    """The AFO locks only where |B_1(0) + (eta/kappa)(Omega(0) - omega)| < a_1 (DESIGN 3.1), and
+    """The AFO locks only where |B_1(0) + (eta/kappa)(Omega(0) - omega)| < a_1 (docs/design.md, section 'AFO invariant'), and
     where it locks, the offset depends on the initial conditions."""
     s, offset = afo_run
     locked = (s.omega - W).abs() / W < 0.01
@@ -91,7 +91,7 @@ def test_afo_phase_depends_on_initial_conditions(afo_run):
 
 def test_afo_invariant_predicts_locked_offset():
     """B_1 + (eta/kappa) Omega is conserved (eqs 3, 7), so the locked offset is
-    asin((B_1(0) + (eta/kappa)(Omega(0) - omega)) / a_1)  (DESIGN 3.1)."""
+    asin((B_1(0) + (eta/kappa)(Omega(0) - omega)) / a_1)  (docs/design.md, section 'AFO invariant')."""
     n = 7
     b1 = torch.linspace(-0.6, 0.6, n)
     om0 = torch.full((n,), 1.2 * W)

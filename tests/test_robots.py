@@ -9,10 +9,10 @@ import torch
 
 from pcmp_torch import robots
 
-# Standard DH of the LWR-4 (robot_params.md 1.1): (a, alpha, d) per joint, theta = q
+# Standard DH of the LWR-4 (docs/robots.md, KUKA LWR-4, 'Kinematics'): (a, alpha, d) per joint, theta = q
 LWR_DH = [(0, math.pi / 2, 0.3105), (0, -math.pi / 2, 0), (0, -math.pi / 2, 0.40), (0, math.pi / 2, 0),
           (0, math.pi / 2, 0.39), (0, -math.pi / 2, 0), (0, 0, 0.078)]
-# Craig modified DH of the Panda (robot_params.md 2.1): (a_{i-1}, d_i, alpha_{i-1}); flange d = 0.107
+# Craig modified DH of the Panda (docs/robots.md, Franka Emika Panda, 'Kinematics'): (a_{i-1}, d_i, alpha_{i-1}); flange d = 0.107
 PANDA_MDH = [(0, 0.333, 0), (0, 0, -math.pi / 2), (0, 0.316, math.pi / 2), (0.0825, 0, math.pi / 2),
              (-0.0825, 0.384, -math.pi / 2), (0, 0, math.pi / 2), (0.088, 0, math.pi / 2), (0, 0.107, 0)]
 GAZ = {  # Gaz et al. 2019 p-hat: mass, COM (c1z from franka_ros)

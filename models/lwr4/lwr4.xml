@@ -1,6 +1,7 @@
 <!-- KUKA LWR-4 (7 DOF). Kinematics: CentroEPiaggio kuka-lwr URDF joint origins/axes (= the standard DH
-     table of robot_params.md 1.1; flange 1.1785 m above the base at q = 0). Limits: robot_params.md 1.2.
-     Inertials: FloBaRoID kuka_lwr4.urdf (option B of robot_params.md 1.3), used as published. See README.md. -->
+     table of docs/robots.md, KUKA LWR-4 'Kinematics'; flange 1.1785 m above the base at q = 0). Limits: docs/robots.md,
+     KUKA LWR-4 'Limits'. Inertials: FloBaRoID kuka_lwr4.urdf, used as published (docs/robots.md, KUKA LWR-4 'Inertial
+     parameters'). See README.md. -->
 <mujoco model="lwr4">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.001" integrator="Euler" gravity="0 0 -9.81">

@@ -1,4 +1,4 @@
-<!-- Torque motors with the Panda's torque limits (robot_params.md 2.2). -->
+<!-- Torque motors with the Panda's torque limits (docs/robots.md, Panda 'Limits'). -->
 <mujoco>
   <motor name="joint1" joint="joint1" ctrlrange="-87 87"/>
   <motor name="joint2" joint="joint2" ctrlrange="-87 87"/>

@@ -1,7 +1,7 @@
 <!-- Franka Emika Panda arm body tree (included by panda.xml and panda_elbow.xml).
-     Kinematics: franka_description joint origins (= Craig DH of the Franka docs, robot_params.md 2.1).
-     Inertials links 1-7: Gaz et al. 2019 feasible set p-hat (robot_params.md 2.3), c1z = -0.04762
-     (franka_ros); link0: franka_ros. Limits: robot_params.md 2.2. -->
+     Kinematics: franka_description joint origins (= Craig DH of the Franka docs; docs/robots.md, Panda 'Kinematics').
+     Inertials links 1-7: Gaz et al. 2019 feasible set p-hat (docs/robots.md, Panda 'Inertial parameters'), c1z = -0.04762
+     (franka_ros); link0: franka_ros. Limits: docs/robots.md, Panda 'Limits'. -->
 <mujoco>
   <body name="link0">
     <inertial pos="-0.041018 -0.00014 0.049974" mass="0.629769" fullinertia="0.00315 0.00388 0.004285 8.2904e-7 0.00015 8.2299e-6"/>

@@ -1,4 +1,4 @@
-<!-- Options, defaults (menagerie's armature 0.1 and damping 1, robot_params.md 2.4) shared by the Panda models. -->
+<!-- Options, defaults (menagerie's armature 0.1 and damping 1; docs/robots.md, 'Choices common to all models') shared by the Panda models. -->
 <mujoco>
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.001" integrator="Euler" gravity="0 0 -9.81">

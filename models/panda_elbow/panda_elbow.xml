@@ -1,9 +1,9 @@
 <!-- Franka Emika Panda holding the wrist of an adult forearm+hand (rehabilitation stretching).
-     Body: male, 75 kg, 1.75 m (robot_params.md 3.3, de Leva 1996 ratios, Winter lengths): forearm 0.2555 m,
+     Body: male, 75 kg, 1.75 m (docs/robots.md, 'Body segment parameters': de Leva 1996 ratios, Winter lengths): forearm 0.2555 m,
      forearm+hand 1.672 kg, COM 0.1735 m from the elbow, I_COM = 0.0217 (flexion), 0.0207 (transverse),
      0.0017 (longitudinal) kg m^2. Elbow: hinge at a fixed point (upper arm resting on a support), flexion
-     0..2.53 rad (robot_params.md 3.4), passive stiffness 1 Nm/rad about 1.31 rad (75 deg) and damping
-     0.25 Nms/rad (robot_params.md 3.5, "healthy relaxed"). The elbow is placed so that at the Panda home pose
+     0..2.53 rad (docs/robots.md, 'Elbow joint'), passive stiffness 1 Nm/rad about 1.31 rad (75 deg) and damping
+     0.25 Nms/rad (docs/robots.md, 'Elbow joint': a relaxed healthy elbow). The elbow is placed so that at the Panda home pose
      q = (0, 0.2, 0, -2.0, 0, 2.2, 0.785) the flange is at the wrist with the elbow flexed 1 rad.
      The flange holds the wrist through a ball-joint cuff: a `connect` equality constraint. -->
 <mujoco model="panda_elbow">

@@ -1,4 +1,4 @@
-"""On-line vs gradient learning of the P-TP on the same tasks (issue: gradient-based learning).
+"""On-line vs gradient learning of the P-TP on the same tasks (docs/learning.md).
 
 Methods, each learning one P-TP shared by the training frequencies:
 

@@ -1,4 +1,4 @@
-"""Oscillator lock rates over input amplitudes and initial conditions (issue 7, DESIGN 3.1).
+"""Oscillator lock rates over input amplitudes and initial conditions (docs/design.md, section 'Input normalisation').
 
 A run *locks* when, over the last ``window`` seconds, ``Omega`` stays within ``tolerance`` (relative) of
 the input's fundamental ``omega`` (right frequency, right sign). The grid: input amplitudes (default

@@ -2,10 +2,11 @@
 
 ``run`` (Figs 4-5): for each frequency a fresh P-CMP executes the swinging task (Kp = 50 Nm/rad,
 iota = 10, the robot's own rigid-body model compensated as by the KUKA controller): baseline periods
-without learning, then FEL for an equal *time* at every frequency (eq 21 is a rate per second, DESIGN
-3.4). Reported: SSE per period without / with learning, periods and seconds to 90% of the reduction,
-periods until the torque profile is within 10% of its final shape, and the learned ``tau_f`` against
-what it should learn, ``ID(q_d, qd_d, qdd_d) - compensation(q_d, qd_d)`` from MuJoCo inverse dynamics.
+without learning, then FEL for an equal *time* at every frequency (eq 21 is a rate per second;
+docs/design.md, section 'FEL learning rate per second'). Reported: SSE per period without / with
+learning, periods and seconds to 90% of the reduction, periods until the torque profile is within 10% of
+its final shape, and the learned ``tau_f`` against what it should learn, ``ID(q_d, qd_d, qdd_d) -
+compensation(q_d, qd_d)`` from MuJoCo inverse dynamics.
 
 ``run_phase_shift`` (Fig 6): the skill learned at one frequency is reused (P-TP frozen) with an AFO or a
 P-AFO started from several initial conditions; the P-DMP is kept anchored to the demonstrated motion

@@ -83,7 +83,7 @@ class Task:
 
 def swing_task(samples: int = 200) -> Task:
     """LWR-4 swinging: every joint oscillates about a bent pose, with a second harmonic on the
-    shoulder and elbow; amplitudes stay well inside the joint limits (robot_params.md 1.2)."""
+    shoulder and elbow; amplitudes stay well inside the joint limits (docs/robots.md, KUKA LWR-4, 'Limits')."""
     phi = torch.arange(samples, dtype=torch.float64) * (2 * math.pi / samples)
     centre = torch.tensor([0.0, 0.6, 0.0, -0.9, 0.0, 0.6, 0.0], dtype=torch.float64)
     amp = torch.tensor([0.5, 0.35, 0.3, 0.45, 0.4, 0.35, 0.5], dtype=torch.float64)

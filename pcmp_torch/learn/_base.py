@@ -1,4 +1,4 @@
-"""Optimizer-like base for the on-line learning rules (DESIGN 1).
+"""Optimizer-like base for the on-line learning rules (docs/design.md, section 'Optimizer-like learners').
 
 A learner holds a reference to the module it trains, owns its own state tensors and updates the
 module's weights in place under ``torch.no_grad()``. ``state_dict()`` stores the learner's state and

@@ -3,7 +3,7 @@
 The feedback torque ``tau_b`` of the compliant controller (eq 20) is the learning signal: whatever
 the feedback has to supply, the feed-forward P-TP should supply instead.
 
-``rule="weighted"`` (default, DESIGN 3.4)
+``rule="weighted"`` (default; docs/design.md, section 'Weighted FEL rule')
     ``v_ij <- v_ij + dt * iota * tau_b * psi_i Psi_j / sum(psi Psi)``: each kernel learns in
     proportion to its normalised activation, so ``tau_f`` learns the *shape* of the torque profile.
 ``rule="literal"``

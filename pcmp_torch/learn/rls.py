@@ -11,14 +11,14 @@ Two variants, selected by ``mode``:
 
     The right-hand form is algebraically identical and never divides by ``psi_i`` (which underflows
     far from the centre). The printed start ``P_i = 0`` never moves the weights (P stays 0), so the
-    start is ``p0 = 1`` (Gams et al. 2009; DESIGN 3.2).
+    start is ``p0 = 1`` (Gams et al. 2009; docs/design.md, section 'RLS initial covariance').
 ``"global"``
     Ordinary full-covariance RLS over the normalised basis (shared by all DOFs, since they share the
     phase); converges to the global least-squares fit of eq 10 and is far more accurate for wide
     kernels.
 
 Forgetting factor: applied per sample, so the memory time constant is ``dt / (1 - lambda)``
-(``lambda = 0.995`` at 1 kHz forgets within ~0.2 s; DESIGN 3.3). :func:`forgetting_from_time_constant`
+(``lambda = 0.995`` at 1 kHz forgets within ~0.2 s; docs/design.md, section 'RLS forgetting'). :func:`forgetting_from_time_constant`
 converts. Wind-up guard: with ``lambda < 1`` an unexcited direction grows ``P`` by ``1/lambda`` every
 step; ``max_covariance`` caps ``P_i`` (local) or the mean diagonal of ``P`` (global, by scaling).
 """

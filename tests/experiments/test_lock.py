@@ -1,5 +1,6 @@
-"""Oscillator lock over input amplitudes 0.1-10 (issue 7): the default P-AFO (input normalisation,
-Omega >= 0.2 Hz) locks onto +omega from every initial condition tried, the paper-faithful one does not."""
+"""Oscillator lock over input amplitudes 0.1-10 (docs/design.md, section 'Input normalisation'): the
+default P-AFO (input normalisation, Omega >= 0.2 Hz) locks onto +omega from every initial condition
+tried, the paper-faithful one does not."""
 
 import math
 
@@ -28,7 +29,7 @@ def test_default_locks_at_every_amplitude(rates):
 
 
 def test_paper_configuration_fails_at_small_amplitude(rates):
-    """The reference's finding (DESIGN 3.1): with kappa 20 an input of amplitude 0.1 does not lock."""
+    """As measured for docs/design.md, section 'Input normalisation': with kappa 20 an input of amplitude 0.1 does not lock."""
     print({k: v["rates"] for k, v in rates.items()})
     assert rates["paper"]["rates"]["cosine"][0.1] < 0.5
     assert rates["paper"]["by_signal"]["cosine"] < rates["default"]["by_signal"]["cosine"]

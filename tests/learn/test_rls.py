@@ -34,7 +34,7 @@ def test_global_rls_reaches_fit_accuracy_within_10_periods():
 
 
 def test_local_rls_paper_rule_converges():
-    """The paper's per-kernel rule (eqs 13-15) is biased for wide kernels (DESIGN 3.2): measured
+    """The paper's per-kernel rule (eqs 13-15) is biased for wide kernels (docs/design.md, section 'Local vs global RLS'): measured
     ~3% relative RMS here, vs ~0.6% for the global variant."""
     _, rls, rel = _learn("local")
     print("local RLS relative RMS", rel.tolist())
