@@ -16,13 +16,15 @@ Frequency structure (``freq_basis``)
     few trained frequencies determine it at every frequency, including beyond the trained range
     (measured on the LWR-4: see docs and ``experiments.swing``). The support is global in Omega: a
     gradient rule (FEL) learning one frequency at a time drifts at the others; pair it with a learner
-    that keeps information (:class:`~pcmp_torch.learn.RLSFEL`). ``Omega_r`` (``freq_ref``) defaults to
+    that keeps information (:class:`~pcmp_torch.learn.MemoryFEL`). ``Omega_r`` (``freq_ref``) defaults to
     half the largest ``|Omega|`` of ``freq_range`` (the middle of ``[0, hi]``). Beyond twice the largest
     ``|Omega|`` of ``freq_range`` the frequency factor is held at its value there (finite at any input;
     the Gaussian kernels likewise tend to their edge).
 
-Numerical choices the paper leaves open (DESIGN 3.3)
-----------------------------------------------------
+Numerical choices the paper leaves open
+---------------------------------------
+See docs/design.md, sections 'P-TP widths' and 'Log-space bases'.
+
 * Phase width ``h^phi = 2.5 M``; frequency width such that neighbouring kernels cross at 0.5,
   ``h^Omega = 4 ln 2 / d^2`` with ``d`` the centre spacing.
 * Frequency centres equally spaced on ``freq_range`` including both ends (paper: ``[0, 4 pi]``,

@@ -99,7 +99,7 @@ def _swing_path(samples: int, centre: list[float], amp: list[float]) -> torch.Te
 
 def swing_task(samples: int = 200) -> Task:
     """LWR-4 swinging: every joint oscillates about a bent pose, with a second harmonic on the
-    shoulder and elbow; amplitudes stay well inside the joint limits (robot_params.md 1.2)."""
+    shoulder and elbow; amplitudes stay well inside the joint limits (docs/robots.md, KUKA LWR-4, 'Limits')."""
     path = _swing_path(samples, [0.0, 0.6, 0.0, -0.9, 0.0, 0.6, 0.0], [0.5, 0.35, 0.3, 0.45, 0.4, 0.35, 0.5])
     return Task("lwr4", "full", 50.0, path, (0.0, 4 * math.pi))
 
