@@ -44,7 +44,7 @@ def _learn(args: argparse.Namespace) -> int:
         print(f"{f} Hz: SSE without learning / after learning = {ratio:.1f}x")
     print(f"simulated {log.t[-1]:.1f} s in {wall:.1f} s wall ({log.t[-1] / wall:.2f}x real time, "
           f"back end {args.backend}, compile included)")
-    torch.save(skill.state_dict(), out / "skill.pt")
+    skill.save(out / "skill.pt")
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     for path in plots.learning_plots(log, out):
         print(f"wrote {path}")
@@ -75,7 +75,7 @@ def _reproduce(args: argparse.Namespace) -> int:
         elif name == "swing":
             m, skills = swing.run(sub, quick=args.quick)
             for f, skill in skills.items():
-                torch.save(skill.state_dict(), sub / f"skill_{f}hz.pt")
+                skill.save(sub / f"skill_{f}hz.pt")
         elif name == "phase-shift":
             m = swing.run_phase_shift(sub, _swing_skill(out, skills, args.quick), 1.0, quick=args.quick)
         else:
@@ -93,22 +93,18 @@ def _reproduce(args: argparse.Namespace) -> int:
 def _swing_skill(out: Path, skills: dict | None, quick: bool):
     """The 1 Hz skill of the swing experiment: from this run, from ``out/swing/skill_1.0hz.pt`` of an
     earlier one, or learned now."""
-    import torch
-
-    from .experiments import learning, swing
-    from .experiments.tasks import swing_task
+    from .experiments import swing
+    from .primitive import PCMP
 
     if skills is not None:
         return skills[1.0]
     path = out / "swing" / "skill_1.0hz.pt"
     if path.exists():
-        skill = learning.make_skill(swing_task(), 2 * math.pi)
-        skill.load_state_dict(torch.load(path, weights_only=True))
         print(f"reusing {path}")
-        return skill
+        return PCMP.load(path)
     (out / "swing").mkdir(parents=True, exist_ok=True)
     _, skills = swing.run(out / "swing", quick=quick)
-    torch.save(skills[1.0].state_dict(), path)
+    skills[1.0].save(path)
     return skills[1.0]
 
 
@@ -119,16 +115,8 @@ def _replay(args: argparse.Namespace) -> int:
     from .experiments.tasks import TASKS
 
     torch.set_num_threads(1)
-    try:
-        state = torch.load(args.skill, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch.load raises many types (struct.error, UnpicklingError, ...) on junk
-        raise SystemExit(f"SKILL: cannot read {args.skill}: {exc}") from exc
     task = TASKS[args.robot]()
-    skill = learning.make_skill(task, 2 * math.pi * args.freq)
-    try:
-        skill.load_state_dict(state)
-    except (RuntimeError, KeyError) as exc:
-        raise SystemExit(f"SKILL: {args.skill} is not a {args.robot} skill: {exc}") from exc
+    skill = _read_skill(args.skill, task.n)
     runner = learning.Runner(task, skill)
     recs = runner.execute(args.freq, periods=args.periods, learn=False)
     print(f"{'period':>6} {'SSE [rad^2]':>12} {'saturations':>11}")
@@ -140,6 +128,19 @@ def _replay(args: argparse.Namespace) -> int:
     print(f"replayed skill: last-period SSE {recs[-1]['sse']:.4g} vs {base[-1]['sse']:.4g} without feed-forward "
           f"({ratio:.1f}x better)")
     return 0
+
+
+def _read_skill(path: str, n_dof: int):
+    """A :meth:`PCMP.save` file (the whole skill rebuilt from it) for a robot with ``n_dof`` joints."""
+    from .primitive import PCMP
+
+    try:
+        skill = PCMP.load(path)
+    except (ValueError, FileNotFoundError) as exc:
+        raise SystemExit(f"SKILL: cannot read {path}: {exc}") from exc
+    if skill.n_dof != n_dof:
+        raise SystemExit(f"SKILL: {path} is a {skill.n_dof}-joint skill, the robot has {n_dof} joints")
+    return skill
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
-from ._checks import as_tensor, check_positive
+from ._checks import as_tensor, check_finite, check_positive
 
 Gain = float | Sequence[float] | torch.Tensor
 
@@ -48,8 +48,13 @@ class CompliantController(nn.Module):
     ) -> torch.Tensor:
         """``tau_b = Kp (p_d - p) + Kd (pd_d - pd) + Ki (pdd_d - pdd)``, shape ``[..., n_dof]``.
 
-        ``pdd`` may be omitted when ``ki == 0`` (no acceleration measurement needed).
+        ``pdd`` may be omitted when ``ki == 0`` (no acceleration measurement needed). A non-finite
+        measurement (``p``, ``pd``, ``pdd``) raises ``ValueError`` naming it; the real-time path that
+        must not raise is the safe fused step (:mod:`pcmp_torch.safety`).
         """
+        for name, value in (("p", p), ("pd", pd), ("pdd", pdd)):
+            if value is not None:
+                check_finite(name, value)
         tau = self.feedback(p_d, pd_d, p, pd)
         if pdd is not None:
             tau = tau + self.ki * (pdd_d - pdd)

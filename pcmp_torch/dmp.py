@@ -32,6 +32,7 @@ import torch
 from torch import nn
 
 from ._checks import as_tensor, check_count, check_dt, check_finite, check_last_dim, check_positive
+from ._config import Configurable
 from .kernels import check_width, default_phase_width, phase_basis, phase_centres
 
 
@@ -51,7 +52,7 @@ class DMPTrace(NamedTuple):
     state: DMPState
 
 
-class PDMP(nn.Module):
+class PDMP(Configurable, nn.Module):
     """Periodic DMP for ``n_dof`` degrees of freedom sharing one phase (eqs 8-11).
 
     Parameters
@@ -94,6 +95,11 @@ class PDMP(nn.Module):
         self.weight = nn.Parameter(torch.zeros(n_dof, n_kernels))
         self.goal = nn.Parameter(torch.zeros(n_dof))
         self.register_buffer("centres", phase_centres(n_kernels))
+
+    def config(self) -> dict:
+        """Constructor arguments (width resolved); saved in the ``state_dict`` and checked on load."""
+        return {"n_dof": self.n_dof, "n_kernels": self.n_kernels, "alpha_z": self.alpha_z, "beta_z": self.beta_z,
+                "width": self.width}
 
     def extra_repr(self) -> str:
         return f"n_dof={self.n_dof}, n_kernels={self.n_kernels}, alpha_z={self.alpha_z}, beta_z={self.beta_z}, width={self.width}"

@@ -45,6 +45,7 @@ from .dmp import DMPState
 from .learn.fel import FEL
 from .oscillator import OscillatorState
 from .primitive import PCMP, PCMPState
+from .safety import Limits, hold_torque, limit_torque, measurement_ok
 
 BACKENDS = ("eager", "compile", "aoti")
 DRIVES = ("input", "omega")
@@ -115,7 +116,12 @@ class FusedOutput(NamedTuple):
 
 
 def make_step(
-    skill: PCMP, controller: CompliantController, dt: float, fel: FEL | None = None, drive: str = "input"
+    skill: PCMP,
+    controller: CompliantController,
+    dt: float,
+    fel: FEL | None = None,
+    drive: str = "input",
+    limits: Limits | None = None,
 ) -> Callable[..., tuple[torch.Tensor, ...]]:
     """The pure fused step on packed tensors (few inputs and outputs: each costs the compiled call
     about a microsecond).
@@ -130,6 +136,10 @@ def make_step(
     frequency (``drive="omega"``), ``q, qd`` the measured joint state. ``flags = [learning, active_1 ..
     active_n]``: apply FEL this step, and the per-joint anti-windup mask of :meth:`FEL.step`.
     ``counters = [updates, gated]`` of the FEL. ``out = [tau_u, tau_b, tau_f, p_d]``.
+
+    With ``limits`` (:mod:`pcmp_torch.safety`) the step is the safe one of :func:`guard`: one more input
+    and output ``tau_prev [..., n]`` (the last applied torque), ``counters`` of length
+    :data:`N_COUNTERS` and ``out [..., 4 n + 2]``.
     """
     check_dt(dt)
     if drive not in DRIVES:
@@ -157,24 +167,70 @@ def make_step(
         out = torch.cat([tau_b + h.tau_f, tau_b, h.tau_f, h.p], -1)
         return lay.pack(new, skill.oscillator.input_scale), ptp_weight, counters, out
 
-    return step
+    return step if limits is None else guard(step, lay, limits.to(skill.ptp.weight.detach()), dt)
+
+
+N_COUNTERS = 5
+"""Counters of the safe step: ``[updates, gated, invalid, rate_limited, torque_limited]``."""
+
+
+def guard(
+    step: Callable[..., tuple[torch.Tensor, ...]], lay: Layout, lim: Limits, dt: float
+) -> Callable[..., tuple[torch.Tensor, ...]]:
+    """The safe form of a :func:`make_step` step (:mod:`pcmp_torch.safety`).
+
+    Signature: ``step(state, ptp_weight, counters [5], dmp_weight, goal, meas, flags, tau_prev)
+    -> (state, ptp_weight, counters, out [..., 4 n + 2], tau_prev)``.
+
+    A sample whose measurement is invalid (:func:`~pcmp_torch.safety.measurement_ok`), or whose step
+    would give a non-finite state or output, keeps its state and outputs the hold torque; the P-TP
+    weights and FEL counters are updated only when every sample of the batch is valid (the update is
+    one average over the batch). ``tau_u`` is then rate- and torque-limited
+    (:func:`~pcmp_torch.safety.limit_torque`). On an invalid sample ``tau_b = tau_f = 0`` and ``p_d``
+    is the held P-DMP position. ``out``'s last two columns are 1.0 where the sample was invalid and
+    where ``tau_u`` was limited; ``counters[2:]`` add up the invalid, rate-limited and torque-limited
+    samples. Every selection is a ``torch.where`` (no Python branching: it exports and compiles).
+    """
+    n, y = lay.n_dof, slice(lay.state - 2 * lay.n_dof, lay.state - lay.n_dof)
+
+    def safe(state, ptp_weight, counters, dmp_weight, goal, meas, flags, tau_prev):
+        ok = measurement_ok(meas[..., 0], meas[..., 1 : 1 + n], meas[..., 1 + n :], lim)
+        new, w, c, out = step(state, ptp_weight, counters[:2], dmp_weight, goal, meas, flags)
+        ok = ok & torch.isfinite(new).all(-1) & torch.isfinite(out).all(-1)
+        every = ok.all() & torch.isfinite(w).all()
+        w, c = torch.where(every, w, ptp_weight), torch.where(every, c, counters[:2])
+        okc = ok[..., None]
+        new = torch.where(okc, new, state)
+        tau = torch.where(okc, out[..., :n], hold_torque(tau_prev, lim, dt))
+        tau, rate_hit, torque_hit = limit_torque(tau, tau_prev, lim, dt)
+        parts = torch.where(okc, out[..., n : 3 * n], torch.zeros_like(out[..., n : 3 * n]))
+        p_d = torch.where(okc, out[..., 3 * n :], new[..., y])
+        events = torch.stack([(~ok).sum(), rate_hit.sum(), torque_hit.sum()]).to(counters.dtype)
+        flags_out = torch.stack([~ok, rate_hit | torque_hit], -1).to(out.dtype)
+        return new, w, torch.cat([c, counters[2:] + events]), torch.cat([tau, parts, p_d, flags_out], -1), tau
+
+    return safe
 
 
 class _InPlace(torch.nn.Module):
     """The pure step writing its results into its input buffers (state, P-TP weights, counters, out):
     the compiled call then allocates and returns nothing (each output costs about a microsecond)."""
 
-    def __init__(self, fn: Callable[..., tuple[torch.Tensor, ...]], learns: bool) -> None:
+    def __init__(self, fn: Callable[..., tuple[torch.Tensor, ...]], learns: bool, guarded: bool) -> None:
         super().__init__()
-        self.fn, self.learns = fn, learns
+        self.fn, self.learns, self.guarded = fn, learns, guarded
 
-    def forward(self, state, ptp_weight, counters, dmp_weight, goal, meas, flags, out) -> tuple[()]:
-        new, w, c, o = self.fn(state, ptp_weight, counters, dmp_weight, goal, meas, flags)
+    def forward(self, state, ptp_weight, counters, dmp_weight, goal, meas, flags, out, tau_prev=None) -> tuple[()]:
+        extra = (tau_prev,) if self.guarded else ()
+        new, w, c, o, *held = self.fn(state, ptp_weight, counters, dmp_weight, goal, meas, flags, *extra)
         state.copy_(new)
         out.copy_(o)
         if self.learns:
             ptp_weight.copy_(w)
+        if self.learns or self.guarded:
             counters.copy_(c)
+        if self.guarded:
+            tau_prev.copy_(held[0])
         return ()
 
 
@@ -190,6 +246,11 @@ class FusedStep:
         See the module docstring. ``"compile"`` and ``"aoti"`` compile on the first step (seconds).
     package_path : str or Path, optional
         Where the ``"aoti"`` back end writes its ``.pt2`` package (default: a temporary directory).
+    limits : Limits, optional
+        Run the safe step of :func:`guard` (:mod:`pcmp_torch.safety`): invalid samples give the hold
+        torque and change nothing, ``tau_u`` is rate- and torque-limited; :attr:`events` counts both,
+        :attr:`tau_prev` is the last applied torque (zero after :meth:`reset` unless ``tau0`` is given)
+        and :attr:`out` has two more columns (invalid, limited). ``None`` (default): the plain step.
 
     Use :meth:`reset` with a :class:`~pcmp_torch.PCMPState`, then :meth:`__call__` once per control
     period (or fill :attr:`meas` and :attr:`flags` in place, call :meth:`run` and read :attr:`out`, the
@@ -212,29 +273,36 @@ class FusedStep:
         drive: str = "input",
         backend: str = "eager",
         package_path: str | Path | None = None,
+        limits: Limits | None = None,
     ) -> None:
         if backend not in BACKENDS:
             raise ValueError(f"backend: expected one of {BACKENDS}, got {backend!r}")
         self.skill, self.fel, self.backend = skill, fel, backend
         self.layout = layout(skill)
-        self._step = _InPlace(make_step(skill, controller, dt, fel, drive), fel is not None)
+        self.limits = limits
+        self._step = _InPlace(make_step(skill, controller, dt, fel, drive, limits), fel is not None, limits is not None)
         self._package_path = package_path
         self.package: Path | None = None  # the AOTInductor .pt2, once built
         self._run: Callable | None = None
         self._state: torch.Tensor | None = None
         like = skill.ptp.weight.detach()
         self.flags = torch.ones(1 + skill.n_dof, dtype=torch.bool, device=like.device)
-        self._counters = torch.zeros(2, dtype=torch.int64, device=like.device)
+        self._counters = torch.zeros(2 if limits is None else N_COUNTERS, dtype=torch.int64, device=like.device)
         self._views: tuple[torch.Tensor | None, ...] = (None, None)  # the FEL counters as views of _counters
         self._arglist: list[torch.Tensor] | None = None
 
-    def reset(self, state: PCMPState) -> None:
+    def reset(self, state: PCMPState, tau0: torch.Tensor | None = None) -> None:
         """Start from ``state``; allocates :attr:`meas` ``[..., 1 + 2 n_dof]`` and :attr:`out`
-        ``[..., 4 n_dof]`` for its batch shape."""
+        ``[..., 4 n_dof]`` (``+ 2`` with limits) for its batch shape. ``tau0``: the torque applied
+        before the first step (rate-limit start, default 0; with limits only)."""
         skill, n = self.skill, self.layout.n_dof
         self._state = self.layout.pack(state, skill.oscillator.input_scale)
-        self.meas = self._state.new_zeros(*self._state.shape[:-1], self.layout.meas)
-        self.out = self._state.new_zeros(*self._state.shape[:-1], 4 * n)
+        batch = self._state.shape[:-1]
+        self.meas = self._state.new_zeros(*batch, self.layout.meas)
+        self.out = self._state.new_zeros(*batch, 4 * n + (0 if self.limits is None else 2))
+        self.tau_prev = self._state.new_zeros(*batch, n)
+        if tau0 is not None:
+            self.tau_prev.copy_(tau0)
         # detached views share the parameters' storage (valid while they are updated in place)
         self._ptp_w, self._dmp_w, self._goal = (p.detach() for p in (skill.ptp.weight, skill.dmp.weight, skill.dmp.goal))
         self._arglist = None  # new buffers
@@ -257,13 +325,21 @@ class FusedStep:
         fel = self.fel
         if fel is not None and not (fel.updates is self._views[0] and fel.gated is self._views[1]):
             # (re)bind the FEL counters to views of the one buffer the step updates in place
-            self._counters = torch.stack([fel.updates, fel.gated])
-            self._views = fel.updates, fel.gated = self._counters.unbind()
+            self._counters = torch.cat([torch.stack([fel.updates, fel.gated]), self._counters[2:]])
+            self._views = fel.updates, fel.gated = self._counters[:2].unbind()
             self._arglist = None
         if self._arglist is None:
             self._arglist = [self._state, self._ptp_w, self._counters, self._dmp_w, self._goal, self.meas, self.flags,
-                             self.out]
+                             self.out] + ([] if self.limits is None else [self.tau_prev])
         return self._arglist
+
+    @property
+    def events(self) -> dict[str, int]:
+        """Safe-step event counts since construction: ``invalid`` samples (hold torque, nothing learned
+        or updated), ``rate_limited`` and ``torque_limited`` samples (empty without limits)."""
+        if self.limits is None:
+            return {}
+        return dict(zip(("invalid", "rate_limited", "torque_limited"), self._counters[2:].tolist(), strict=True))
 
     def _compile(self) -> Callable:
         if self.backend == "aoti":
@@ -315,4 +391,4 @@ class FusedStep:
         m[..., 1 + n :] = qd
         self.flags[0] = learning
         self.flags[1:] = True if active is None else active
-        return FusedOutput(*self.run().clone().split(n, -1))
+        return FusedOutput(*self.run()[..., : 4 * n].clone().split(n, -1))

@@ -53,6 +53,7 @@ import torch
 from torch import nn
 
 from ._checks import as_tensor, check_count, check_dt, check_finite, check_positive
+from ._config import Configurable
 from .kernels import TWO_PI, wrap_phase
 
 PAPER_OSCILLATOR = {"order": 4, "kappa": 20.0, "eta": 2.0, "normalize": False}
@@ -95,7 +96,7 @@ class OscillatorTrace(NamedTuple):
     state: OscillatorState
 
 
-class AdaptiveOscillator(nn.Module):
+class AdaptiveOscillator(Configurable, nn.Module):
     """Common implementation of :class:`AFO` and :class:`PAFO`; the class attribute ``sine_start``
     (index of the first sine term: 1 for AFO, 2 for P-AFO) is all that differs.
 
@@ -151,6 +152,11 @@ class AdaptiveOscillator(nn.Module):
         self.register_buffer("sin_index", torch.arange(sine_start, order + 1, dtype=torch.get_default_dtype()))
 
     sine_start: int = 2
+
+    def config(self) -> dict:
+        """Constructor arguments; saved in the ``state_dict`` and checked on load."""
+        return {"order": self.order, "kappa": self.kappa, "eta": self.eta, "omega_min": self.omega_min,
+                "normalize": self.normalize, "input_scale": self.input_scale, "scale_time": self.scale_time}
 
     def extra_repr(self) -> str:
         return (

@@ -7,15 +7,17 @@ into the desired trajectory and the P-TP into the feed-forward torque.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import NamedTuple
 
 import torch
 from torch import nn
 
 from ._checks import as_tensor, check_dt
+from ._config import VERSION, check_before_load
 from .dmp import PDMP, DMPState
 from .kernels import product_basis, wrap_phase
-from .oscillator import AdaptiveOscillator, OscillatorState
+from .oscillator import AFO, PAFO, AdaptiveOscillator, OscillatorState
 from .torque import PTP
 
 
@@ -63,7 +65,8 @@ class PCMP(nn.Module):
     ptp : PTP
         The torque primitive; must have ``ptp.n_dof == dmp.n_dof``.
 
-    A learned skill is ``PCMP.state_dict()`` (all weights and kernel centres). When the P-DMP and the
+    A learned skill is ``PCMP.state_dict()`` (all weights, kernel centres and each part's configuration,
+    checked field by field on load) or, self-contained, the file of :meth:`save` / :meth:`load`. When the P-DMP and the
     P-TP have the same phase kernels (``N = M`` and the same width, as with the defaults), one
     evaluation of the normalised phase basis (eqs 10, 16) serves both.
     """
@@ -81,12 +84,46 @@ class PCMP(nn.Module):
         self.oscillator = oscillator
         self.dmp = dmp
         self.ptp = ptp
+        self.register_load_state_dict_pre_hook(check_before_load)  # all parts' configurations before any copy
         # same phase kernels (N = M, same width: the centres depend on N only): one evaluation serves both
         self._shared_phase_basis = dmp.n_kernels == ptp.n_phase and dmp.width == ptp.phase_width
 
     @property
     def n_dof(self) -> int:
         return self.dmp.n_dof
+
+    def save(self, path: str | Path) -> Path:
+        """Write the whole skill to ``path``: the parts' classes and configurations, the ``state_dict``
+        (weights in their dtype) and the format version; :meth:`load` rebuilds it from the file alone,
+        and ``torch.load(path, weights_only=True)`` reads it (a dict of plain values and tensors)."""
+        path = Path(path)
+        parts = {name: {"class": type(m).__name__, "config": m.config()}
+                 for name, m in (("oscillator", self.oscillator), ("dmp", self.dmp), ("ptp", self.ptp))}
+        torch.save({"format": SKILL_FORMAT, "version": VERSION, "parts": parts, "state_dict": self.state_dict()}, path)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path, map_location: str | torch.device = "cpu") -> PCMP:
+        """Rebuild a skill written by :meth:`save` (same outputs bit for bit); ``ValueError`` if ``path`` is
+        not such a file or its version is unknown."""
+        try:
+            blob = torch.load(path, map_location=map_location, weights_only=True)
+        except FileNotFoundError:
+            raise
+        except Exception as exc:  # torch.load raises many types on junk
+            raise ValueError(f"path: {path} is not a readable skill file ({type(exc).__name__}: {exc})") from exc
+        if not isinstance(blob, dict) or blob.get("format") != SKILL_FORMAT:
+            raise ValueError(f"path: {path} is not a {SKILL_FORMAT} file (PCMP.save)")
+        if blob.get("version") != VERSION:
+            raise ValueError(f"path: {path} has format version {blob.get('version')!r}, this version reads {VERSION}")
+        parts, sd = blob["parts"], blob["state_dict"]
+        osc_cls = _OSCILLATORS.get(parts["oscillator"]["class"])
+        if osc_cls is None:
+            raise ValueError(f"path: unknown oscillator class {parts['oscillator']['class']!r}")
+        skill = cls(osc_cls(**parts["oscillator"]["config"]), PDMP(**parts["dmp"]["config"]), PTP(**parts["ptp"]["config"]))
+        skill.to(sd["ptp.weight"])  # dtype and device of the saved weights, before copying them in
+        skill.load_state_dict(sd)
+        return skill
 
     def initial_state(
         self,
@@ -154,3 +191,9 @@ class PCMP(nn.Module):
         dmp_state, pd, pdd = self.dmp._step(state.dmp, osc.phase, osc.omega, dt, goal, 1.0, dmp_weight, shared)
         tau_f = self.ptp.evaluate_factors(pb, fb, ptp_weight)
         return PCMPState(osc, dmp_state), PCMPOutput(dmp_state.y, pd, pdd, tau_f, osc.phase, osc.omega, pb, fb)
+
+
+SKILL_FORMAT = "pcmp_torch-skill"
+"""The ``format`` entry of a :meth:`PCMP.save` file."""
+
+_OSCILLATORS = {"PAFO": PAFO, "AFO": AFO}

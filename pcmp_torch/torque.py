@@ -21,6 +21,7 @@ import torch
 from torch import nn
 
 from ._checks import as_tensor, check_count
+from ._config import Configurable
 from .kernels import (
     check_width,
     default_freq_width,
@@ -33,7 +34,7 @@ from .kernels import (
 )
 
 
-class PTP(nn.Module):
+class PTP(Configurable, nn.Module):
     """Phase- and frequency-dependent torque primitive (eqs 16-18).
 
     Parameters
@@ -77,6 +78,11 @@ class PTP(nn.Module):
         self.weight = nn.Parameter(torch.zeros(n_dof, n_phase, n_freq))
         self.register_buffer("phase_centres", phase_centres(n_phase))
         self.register_buffer("freq_centres", freq_centres(self.freq_range, n_freq))
+
+    def config(self) -> dict:
+        """Constructor arguments (widths resolved); saved in the ``state_dict`` and checked on load."""
+        return {"n_dof": self.n_dof, "n_phase": self.n_phase, "n_freq": self.n_freq, "freq_range": self.freq_range,
+                "phase_width": self.phase_width, "freq_width": self.freq_width}
 
     def extra_repr(self) -> str:
         return (

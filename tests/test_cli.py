@@ -20,7 +20,7 @@ def test_learn_command_writes_skill_metrics_plots(tmp_path, capsys):
     assert len(sse) == 4 and sse[-1] < sse[1]  # learning (from period 2) lowers the error
     for name in ("trajectories.png", "torques.png", "sse.png", "weights.png"):
         assert (tmp_path / name).stat().st_size > 1000
-    skill = torch.load(tmp_path / "skill.pt")
+    skill = torch.load(tmp_path / "skill.pt", weights_only=True)["state_dict"]  # a PCMP.save file
     assert skill["ptp.weight"].shape == (7, 25, 6) and bool(skill["ptp.weight"].abs().sum() > 0)
     # the exported skill is usable: replay it without learning
     assert main(["replay", str(tmp_path / "skill.pt"), "--robot", "lwr4", "--freq", "1.0", "--periods", "3"]) == 0

@@ -1,3 +1,4 @@
+import copy
 import math
 
 import pytest
@@ -66,7 +67,7 @@ def test_state_dict_round_trip(mode):
     dmp = pc.PDMP(3)
     rls = pc.learn.RLS(dmp, mode=mode)
     rls.step(ph[:150], OMEGA, y[:150], yd[:150], ydd[:150])
-    saved_rls, saved_dmp = rls.state_dict(), {k: v.clone() for k, v in dmp.state_dict().items()}
+    saved_rls, saved_dmp = rls.state_dict(), copy.deepcopy(dmp.state_dict())
     rls.step(ph[150:], OMEGA, y[150:], yd[150:], ydd[150:])
     w_direct = dmp.weight.detach().clone()
     dmp2 = pc.PDMP(3)

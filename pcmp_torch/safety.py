@@ -1,0 +1,171 @@
+"""Safety of the real-time control path: measurement validation and torque / torque-rate limits.
+
+A real robot's 1 kHz loop must never raise and never send a non-finite or unbounded torque. This module
+holds the pieces, written once and used by the fused step (:mod:`pcmp_torch.fast`, ``limits=...``) and
+by the C++ loop (which runs the exported fused step):
+
+* :class:`Limits`: per-joint bounds on the measurement (``q`` in ``[q_min, q_max]``, ``|qd| <= qd_max``),
+  on the oscillator input or commanded frequency ``u`` (``[u_min, u_max]``), and on the commanded torque
+  ``tau_u`` of eq 19 (``[tau_min, tau_max]`` and ``|d tau_u / dt| <= rate_max``).
+  :func:`robot_limits` takes them from a robot model: torque limits from the actuators' ``ctrlrange``
+  (the published joint torque limits), position bounds from the joint ranges widened by a margin, and
+  the torque-rate limit 1000 Nm/s (Franka's published limit on the commanded joint-torque rate,
+  used for the LWR-4 as well, whose FRI publishes none).
+* :func:`measurement_ok`: a sample is *valid* when ``u``, ``q`` and ``qd`` are finite and in range.
+* :func:`limit_torque`: the rate limit ``|tau - tau_prev| <= rate_max dt``, then the torque limit; since
+  ``tau_prev`` is itself within the torque limits, the result satisfies both.
+* :func:`hold_torque`: the safe torque of an invalid step (below).
+
+Behaviour on an invalid step (the choice this library makes; the paper has no such case)
+---------------------------------------------------------------------------------------
+The step outputs the *last applied torque decayed*, ``tau_safe = exp(-dt / hold_time) tau_prev``
+(default ``hold_time`` 0.05 s), rate- and torque-limited like every command: it needs no measurement
+(the measurement is what is broken), it is continuous (no torque step into the robot), and over a
+lasting fault it fades to zero, leaving the robot under its own controller's gravity / model
+compensation. The P-CMP state, the P-TP weights and the FEL counters are left as they were (no learning,
+no state update from a bad sample), and the event is counted. A stuck sensor with plausible values
+cannot be told from a still robot by one sample; the limits then bound what reaches the robot.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import torch
+
+from ._checks import as_tensor, check_positive
+
+RATE_LIMIT = 1000.0
+"""Default torque-rate limit, Nm/s (Franka FCI's published limit on the commanded torque derivative)."""
+
+
+class Limits(NamedTuple):
+    """Bounds of the safe control path; every field is a tensor (``[n_dof]`` or a scalar)."""
+
+    tau_min: torch.Tensor
+    tau_max: torch.Tensor
+    rate_max: torch.Tensor
+    q_min: torch.Tensor
+    q_max: torch.Tensor
+    qd_max: torch.Tensor
+    u_min: torch.Tensor
+    u_max: torch.Tensor
+    hold_time: float
+
+    def to(self, like: torch.Tensor) -> Limits:
+        """The same limits as tensors of ``like``'s dtype and device."""
+        return Limits(*(t.to(like) for t in self[:-1]), self.hold_time)
+
+    def check(self, u: torch.Tensor, q: torch.Tensor, qd: torch.Tensor) -> None:
+        """The validated form of :func:`measurement_ok`: ``ValueError`` naming the first argument that is
+        non-finite or out of range."""
+        for name, value, lo, hi in (("u", u, self.u_min, self.u_max), ("q", q, self.q_min, self.q_max),
+                                    ("qd", qd, -self.qd_max, self.qd_max)):
+            t = as_tensor(name, value, self.tau_max)
+            bad = (t < lo) | (t > hi)
+            if bool(bad.any()):
+                raise ValueError(f"{name}: outside [{lo.tolist()}, {hi.tolist()}] at indices {bad.nonzero().tolist()}")
+
+
+def _vector(name: str, value: float | Sequence[float] | torch.Tensor, n: int) -> torch.Tensor:
+    t = as_tensor(name, value).to(torch.float64)
+    if t.dim() > 1 or (t.dim() == 1 and t.shape[0] != n):
+        raise ValueError(f"{name}: expected a scalar or a [{n}] vector, got shape {tuple(t.shape)}")
+    return t.expand(n).clone()
+
+
+def limits(
+    tau_min: float | Sequence[float] | torch.Tensor,
+    tau_max: float | Sequence[float] | torch.Tensor,
+    q_min: float | Sequence[float] | torch.Tensor,
+    q_max: float | Sequence[float] | torch.Tensor,
+    *,
+    n_dof: int,
+    rate_max: float | Sequence[float] | torch.Tensor = RATE_LIMIT,
+    qd_max: float | Sequence[float] | torch.Tensor = 10.0,
+    u_range: tuple[float, float] = (-1e3, 1e3),
+    hold_time: float = 0.05,
+) -> Limits:
+    """Build and check :class:`Limits` (float64; :meth:`Limits.to` converts).
+
+    Parameters
+    ----------
+    tau_min, tau_max : float or ``[n_dof]``
+        Torque limits on ``tau_u`` (Nm), ``tau_min <= 0 <= tau_max`` (zero torque must be admissible).
+    q_min, q_max : float or ``[n_dof]``
+        Plausible measured positions (rad), ``q_min < q_max``.
+    n_dof : int
+        Number of joints.
+    rate_max : float or ``[n_dof]``
+        Torque-rate limit (Nm/s), > 0.
+    qd_max : float or ``[n_dof]``
+        Plausible measured speed (rad/s), > 0 (default 10 rad/s, several times the LWR-4's and the
+        Panda's published joint speed limits of 1.7-2.6 rad/s).
+    u_range : (float, float)
+        Plausible oscillator input (or commanded frequency in rad/s), ``lo < hi``.
+    hold_time : float
+        Decay time constant (s) of the safe torque of an invalid step (module docstring), > 0.
+    """
+    lo, hi = _vector("tau_min", tau_min, n_dof), _vector("tau_max", tau_max, n_dof)
+    if bool((lo > 0).any()) or bool((hi < 0).any()):
+        raise ValueError(f"tau_min/tau_max: need tau_min <= 0 <= tau_max, got {lo.tolist()} / {hi.tolist()}")
+    qlo, qhi = _vector("q_min", q_min, n_dof), _vector("q_max", q_max, n_dof)
+    if bool((qlo >= qhi).any()):
+        raise ValueError(f"q_min/q_max: need q_min < q_max, got {qlo.tolist()} / {qhi.tolist()}")
+    rate, qd = _vector("rate_max", rate_max, n_dof), _vector("qd_max", qd_max, n_dof)
+    check_positive("rate_max", rate)
+    check_positive("qd_max", qd)
+    ulo, uhi = (float(v) for v in u_range)
+    if not (math.isfinite(ulo) and math.isfinite(uhi)) or ulo >= uhi:
+        raise ValueError(f"u_range: expected finite lo < hi, got {u_range!r}")
+    check_positive("hold_time", hold_time)
+    f64 = torch.float64
+    return Limits(lo, hi, rate, qlo, qhi, qd, torch.tensor(ulo, dtype=f64), torch.tensor(uhi, dtype=f64), float(hold_time))
+
+
+def robot_limits(name: str, *, q_margin: float = 0.1, **kwargs) -> Limits:
+    """:func:`limits` of a model in ``models/`` ("lwr4", "panda", "panda_elbow"): torque limits from the
+    actuators' ``ctrlrange``, position bounds from the actuated joints' ranges widened by ``q_margin`` rad;
+    ``kwargs`` as :func:`limits` (``rate_max`` default 1000 Nm/s)."""
+    from .robots import load_model
+
+    m = load_model(name)
+    joints = m.actuator_trnid[:, 0]
+    rng = torch.from_numpy(m.jnt_range[joints].copy())
+    limited = torch.from_numpy(m.jnt_limited[joints].astype(bool))
+    inf = torch.full((m.nu,), 4 * math.pi, dtype=torch.float64)  # unlimited joints: any plausible angle
+    q_lo = torch.where(limited, rng[:, 0] - q_margin, -inf)
+    q_hi = torch.where(limited, rng[:, 1] + q_margin, inf)
+    ctrl = torch.from_numpy(m.actuator_ctrlrange.copy())
+    return limits(ctrl[:, 0], ctrl[:, 1], q_lo, q_hi, n_dof=m.nu, **kwargs)
+
+
+def measurement_ok(u: torch.Tensor, q: torch.Tensor, qd: torch.Tensor, lim: Limits) -> torch.Tensor:
+    """``True`` per sample (batch shape ``[...]``) where ``u [...]``, ``q, qd [..., n]`` are finite and in
+    range (NaN compares false, so it fails every bound; no Python branching: compiles and exports)."""
+    u_ok = (u >= lim.u_min) & (u <= lim.u_max)
+    q_ok = ((q >= lim.q_min) & (q <= lim.q_max)).all(-1)
+    qd_ok = (qd.abs() <= lim.qd_max).all(-1)
+    return u_ok & q_ok & qd_ok
+
+
+def hold_torque(tau_prev: torch.Tensor, lim: Limits, dt: float) -> torch.Tensor:
+    """The safe torque of an invalid step: ``exp(-dt / hold_time) tau_prev`` (module docstring)."""
+    return math.exp(-dt / lim.hold_time) * tau_prev
+
+
+def limit_torque(
+    tau: torch.Tensor, tau_prev: torch.Tensor, lim: Limits, dt: float
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Rate limit then torque limit of ``tau [..., n]`` after ``tau_prev`` (itself within the limits).
+
+    Returns ``(tau_limited, rate_limited [...], torque_limited [...])``, the flags ``True`` where some
+    joint was limited. Clamping into ``[tau_min, tau_max]`` moves a value towards ``tau_prev``'s interval,
+    so the rate bound still holds afterwards.
+    """
+    step = lim.rate_max * dt
+    r = torch.minimum(torch.maximum(tau, tau_prev - step), tau_prev + step)
+    out = torch.minimum(torch.maximum(r, lim.tau_min), lim.tau_max)
+    return out, (r != tau).any(-1), (out != r).any(-1)
