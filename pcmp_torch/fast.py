@@ -321,6 +321,14 @@ class FusedStep:
             raise RuntimeError("FusedStep: call reset(state) first")
         return self._state
 
+    def arguments(self) -> list[torch.Tensor]:
+        """The step's tensor arguments in call order (``state, ptp_weight, counters, dmp_weight, goal,
+        meas, flags, out`` and, with limits, ``tau_prev``): the in-place buffers a C++ caller of
+        :attr:`package` passes to ``AOTIModelPackageLoader::run`` (see ``deploy/``)."""
+        if self._state is None:
+            raise RuntimeError("FusedStep: call reset(state) first")
+        return self._args()
+
     def _args(self) -> list[torch.Tensor]:
         fel = self.fel
         if fel is not None and not (fel.updates is self._views[0] and fel.gated is self._views[1]):

@@ -148,13 +148,16 @@ def fuzz(steps: int, backend: str = "eager", seed: int = 0, package_path=None) -
     meas, out = fs.meas.numpy(), fs.out.numpy()
     taus = np.empty((steps, N))
     bad_state = bad_w = injected = true_invalid = expected = 0
+    first_true_invalid = None
+    lo, hi, qd_max = (np.concatenate([[lim.u_min.item()], a.numpy()]) for a in (lim.q_min, lim.q_max, lim.qd_max))
     stuck = None
     for k in range(steps):
         u = math.cos(2 * math.pi * k * DT)
         m = np.concatenate([[u], q, qd])
         c = int(code[k])
-        true_bad = not bool(safety.measurement_ok(torch.tensor(u), torch.from_numpy(q), torch.from_numpy(qd), lim))
-        true_invalid += true_bad
+        true_invalid += not bool(safety.measurement_ok(torch.tensor(u), torch.from_numpy(q), torch.from_numpy(qd), lim))
+        if true_invalid and first_true_invalid is None:
+            first_true_invalid = k
         if c in (1, 2, 3):
             m[where[k]] = (math.nan, math.inf, 1e6)[c - 1]
             injected += 1
@@ -166,7 +169,11 @@ def fuzz(steps: int, backend: str = "eager", seed: int = 0, package_path=None) -
             injected += 1
         if c != 4:
             stuck = None
-        expected += c in (1, 2, 3, 5) or (c != 4 and true_bad)
+        # what the step must call invalid, by the documented rule written out here in NumPy
+        hi[0] = lim.u_max.item()
+        with np.errstate(invalid="ignore"):
+            expected += not (np.isfinite(m).all() and (m[: 1 + N] >= lo).all() and (m[: 1 + N] <= hi).all()
+                             and (np.abs(m[1 + N :]) <= qd_max[1:]).all())
         meas[:] = m
         fs.run()
         taus[k] = out[:N]
@@ -181,7 +188,7 @@ def fuzz(steps: int, backend: str = "eager", seed: int = 0, package_path=None) -
         "non_finite_state_checks": bad_state, "non_finite_weight_checks": bad_w,
         "max_tau_over_limit": float(np.max(np.abs(taus) / lim.tau_max.numpy())),
         "max_rate_nm_s": float(rate.max()), "updates": int(fel.updates),
-        "stuck_steps": int((code == 4).sum()), "q_final_finite": bool(np.isfinite(q).all()),
+        "stuck_steps": int((code == 4).sum()), "first_true_invalid": first_true_invalid, "q_final_finite": bool(np.isfinite(q).all()),
     }
 
 

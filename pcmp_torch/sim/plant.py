@@ -36,6 +36,11 @@ _F64 = torch.zeros((), dtype=torch.float64)  # dtype/device template for input c
 _OWN_MODEL = {"lwr4": "lwr4", "panda": "panda", "panda_elbow": "panda"}
 
 
+def own_model(name: str) -> str:
+    """The model whose rigid-body dynamics the robot's own controller compensates for ``name``."""
+    return _OWN_MODEL[name]
+
+
 def _index(adr: np.ndarray) -> slice | np.ndarray:
     """``adr`` as a slice when it is a contiguous increasing range, else unchanged."""
     if len(adr) and np.array_equal(adr, np.arange(adr[0], adr[0] + len(adr))):

@@ -1,0 +1,207 @@
+// Closed loop of a P-CMP skill in C++: the AOTInductor package of pcmp_torch's safe fused control step
+// (P-AFO + P-DMP + P-TP + compliant controller + FEL + torque/rate limits, one call per period) against
+// a MuJoCo plant through MuJoCo's C API, with the plant-side own-model compensation and actuator clipping
+// of pcmp_torch.sim.MujocoPlant. Every buffer is allocated before the loop.
+//
+//   pcmp_deploy INIT_FILE OUT_DIR
+//
+// INIT_FILE (written by pcmp_torch.deploy) holds, one entry per line, "key value..." with numbers in
+// round-trip decimal: package, model, own_model, compensation, dt, steps, omega, leader_phase,
+// learning, qpos, qvel, and "arg I DTYPE NDIM SHAPE... VALUES..." for each tensor argument of the step.
+// OUT_DIR receives q.bin (steps x n float64, the joint positions after each step), step_ns.bin and
+// iter_ns.bin (int64 wall-clock of the step call and of the whole loop iteration) and events.txt.
+//
+// This is also the shape of a real-time callback: fill meas (u, q, qd) and flags, call the package,
+// read tau_u from out (see README, "Deployment").
+
+#include <mujoco/mujoco.h>
+#include <torch/csrc/inductor/aoti_package/model_package_loader.h>
+#include <torch/torch.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace {
+
+struct Init {
+  std::map<std::string, std::vector<std::string>> fields;
+  std::vector<torch::Tensor> args;
+};
+
+Init read_init(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error("cannot open " + path);
+  Init init;
+  std::string line;
+  while (std::getline(in, line)) {
+    std::istringstream ss(line);
+    std::string key;
+    if (!(ss >> key)) continue;
+    if (key == "arg") {
+      size_t index, ndim;
+      std::string dtype;
+      ss >> index >> dtype >> ndim;
+      std::vector<int64_t> shape(ndim);
+      for (auto& s : shape) ss >> s;
+      auto dt = dtype == "f64" ? torch::kFloat64 : dtype == "i64" ? torch::kInt64 : torch::kBool;
+      torch::Tensor t = torch::empty(shape, torch::TensorOptions().dtype(dt));
+      int64_t n = t.numel();
+      for (int64_t i = 0; i < n; ++i) {
+        std::string v;
+        ss >> v;
+        if (dt == torch::kFloat64) t.data_ptr<double>()[i] = std::stod(v);
+        else if (dt == torch::kInt64) t.data_ptr<int64_t>()[i] = std::stoll(v);
+        else t.data_ptr<bool>()[i] = v == "1";
+      }
+      if (!ss) throw std::runtime_error("malformed arg line " + std::to_string(index));
+      if (index != init.args.size()) throw std::runtime_error("args out of order");
+      init.args.push_back(t);
+    } else {
+      std::string v;
+      while (ss >> v) init.fields[key].push_back(v);
+    }
+  }
+  return init;
+}
+
+const std::vector<std::string>& field(const Init& init, const std::string& key) {
+  auto it = init.fields.find(key);
+  if (it == init.fields.end()) throw std::runtime_error("init file lacks " + key);
+  return it->second;
+}
+
+mjModel* load(const std::string& path) {
+  char err[1000] = "";
+  mjModel* m = mj_loadXML(path.c_str(), nullptr, err, sizeof(err));
+  if (!m) throw std::runtime_error("MuJoCo: " + std::string(err));
+  return m;
+}
+
+template <typename T>
+void write_bin(const std::string& path, const std::vector<T>& v) {
+  std::ofstream out(path, std::ios::binary);
+  out.write(reinterpret_cast<const char*>(v.data()), static_cast<std::streamsize>(v.size() * sizeof(T)));
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc != 3) {
+    std::cerr << "usage: pcmp_deploy INIT_FILE OUT_DIR\n";
+    return 2;
+  }
+  try {
+    at::set_num_threads(1);
+    Init init = read_init(argv[1]);
+    const std::string out_dir = argv[2];
+    const double dt = std::stod(field(init, "dt")[0]);
+    const int64_t steps = std::stoll(field(init, "steps")[0]);
+    const double omega = std::stod(field(init, "omega")[0]);
+    double leader_phase = std::stod(field(init, "leader_phase")[0]);
+    const bool learning = field(init, "learning")[0] == "1";
+    const std::string comp = field(init, "compensation")[0];
+
+    // plant and the robot's own model (no joint damping or friction: a vendor's rigid-body model)
+    mjModel* m = load(field(init, "model")[0]);
+    m->opt.timestep = dt;
+    m->opt.enableflags |= mjENBL_INVDISCRETE;
+    mjData* d = mj_makeData(m);
+    mjModel* own = load(field(init, "own_model")[0]);
+    for (int i = 0; i < own->nv; ++i) own->dof_damping[i] = own->dof_frictionloss[i] = 0.0;
+    own->opt.timestep = dt;
+    mjData* od = mj_makeData(own);
+    const int n = m->nu;
+    std::vector<int> qadr(n), vadr(n), oqadr(n), ovadr(n);
+    for (int i = 0; i < n; ++i) {
+      qadr[i] = m->jnt_qposadr[m->actuator_trnid[2 * i]];
+      vadr[i] = m->jnt_dofadr[m->actuator_trnid[2 * i]];
+      oqadr[i] = own->jnt_qposadr[own->actuator_trnid[2 * i]];
+      ovadr[i] = own->jnt_dofadr[own->actuator_trnid[2 * i]];
+    }
+    const auto& qpos = field(init, "qpos");
+    const auto& qvel = field(init, "qvel");
+    if (static_cast<int>(qpos.size()) != m->nq || static_cast<int>(qvel.size()) != m->nv)
+      throw std::runtime_error("qpos/qvel sizes differ from the model's");
+    mj_resetData(m, d);
+    for (int i = 0; i < m->nq; ++i) d->qpos[i] = std::stod(qpos[i]);
+    for (int i = 0; i < m->nv; ++i) d->qvel[i] = std::stod(qvel[i]);
+    mj_forward(m, d);
+
+    // the step's tensor arguments, in call order: state, ptp_weight, counters, dmp_weight, goal, meas,
+    // flags, out, tau_prev (written in place by the package)
+    std::vector<torch::Tensor>& args = init.args;
+    if (args.size() != 9) throw std::runtime_error("expected the 9 arguments of the safe fused step");
+    double* meas = args[5].data_ptr<double>();
+    bool* flags = args[6].data_ptr<bool>();
+    const double* out = args[7].data_ptr<double>();
+    torch::inductor::AOTIModelPackageLoader loader(field(init, "package")[0], "model", /*run_single_threaded=*/true);
+
+    std::vector<double> q_log(static_cast<size_t>(steps) * n), tau(n), total(n);
+    std::vector<int64_t> step_ns(steps), iter_ns(steps);
+    std::vector<bool> saturated(n, false);
+    int64_t saturations = 0;
+    const double two_pi = 2.0 * M_PI;
+    using clock = std::chrono::steady_clock;
+    for (int64_t k = 0; k < steps; ++k) {
+      const auto t0 = clock::now();
+      leader_phase = std::fmod(leader_phase + omega * dt, two_pi);
+      meas[0] = std::cos(leader_phase);
+      for (int i = 0; i < n; ++i) {
+        meas[1 + i] = d->qpos[qadr[i]];
+        meas[1 + n + i] = d->qvel[vadr[i]];
+        flags[1 + i] = !saturated[i];
+      }
+      flags[0] = learning;
+      const auto t1 = clock::now();
+      loader.run(args);
+      const auto t2 = clock::now();
+      // own-model compensation (pcmp_torch.sim.MujocoPlant.compensation_torque), then actuator clipping
+      for (int i = 0; i < n; ++i) total[i] = out[i];
+      if (comp != "none") {
+        const bool full = comp == "full";
+        for (int i = 0; i < n; ++i) {
+          od->qpos[oqadr[i]] = d->qpos[qadr[i]];
+          od->qvel[ovadr[i]] = full ? d->qvel[vadr[i]] : 0.0;
+          od->qacc[ovadr[i]] = 0.0;
+        }
+        mj_inverse(own, od);
+        for (int i = 0; i < n; ++i) total[i] = out[i] + od->qfrc_inverse[ovadr[i]];
+      }
+      for (int i = 0; i < n; ++i) {
+        const double lo = m->actuator_ctrlrange[2 * i], hi = m->actuator_ctrlrange[2 * i + 1];
+        const double c = std::min(std::max(total[i], lo), hi);
+        saturated[i] = c != total[i];
+        saturations += saturated[i];
+        d->ctrl[i] = c;
+      }
+      mj_step(m, d);
+      for (int i = 0; i < n; ++i) q_log[static_cast<size_t>(k) * n + i] = d->qpos[qadr[i]];
+      const auto t3 = clock::now();
+      step_ns[k] = std::chrono::duration_cast<std::chrono::nanoseconds>(t2 - t1).count();
+      iter_ns[k] = std::chrono::duration_cast<std::chrono::nanoseconds>(t3 - t0).count();
+    }
+    write_bin(out_dir + "/q.bin", q_log);
+    write_bin(out_dir + "/step_ns.bin", step_ns);
+    write_bin(out_dir + "/iter_ns.bin", iter_ns);
+    std::ofstream ev(out_dir + "/events.txt");
+    const int64_t* counters = args[2].data_ptr<int64_t>();
+    ev << "updates " << counters[0] << "\ngated " << counters[1] << "\ninvalid " << counters[2] << "\nrate_limited "
+       << counters[3] << "\ntorque_limited " << counters[4] << "\nsaturations " << saturations << "\n";
+    mj_deleteData(od);
+    mj_deleteModel(own);
+    mj_deleteData(d);
+    mj_deleteModel(m);
+  } catch (const std::exception& e) {
+    std::cerr << "pcmp_deploy: " << e.what() << "\n";
+    return 1;
+  }
+  return 0;
+}

@@ -1,0 +1,173 @@
+"""The C++ route: a skill's safe fused step exported by AOTInductor and run in a C++ loop against MuJoCo.
+
+:func:`deploy` (``python -m pcmp_torch deploy``) does everything:
+
+1. exports the safe fused control step of the skill (:class:`~pcmp_torch.fast.FusedStep` with
+   :func:`~pcmp_torch.safety.robot_limits`, FEL on) as an AOTInductor package ``DIR/step.pt2`` and
+   writes its initial arguments, the plant's initial state and the loop's settings to ``DIR/init.txt``;
+2. builds the CMake project ``deploy/`` against the libtorch of the installed torch wheel
+   (``torch/share/cmake/Torch``) and the ``libmujoco`` and headers of the installed mujoco wheel (nothing
+   downloaded; the build directory is kept and reused while the sources and versions are unchanged);
+3. runs ``steps`` control periods in C++ (``pcmp_deploy``: the package through
+   ``torch::inductor::AOTIModelPackageLoader``, MuJoCo through its C API, with the same model file,
+   own-model compensation and clipping as :class:`~pcmp_torch.sim.MujocoPlant`) and the same periods
+   in Python (the same safe fused step in eager mode, i.e. the modules' own methods, against
+   :class:`~pcmp_torch.sim.MujocoPlant`);
+4. writes ``DIR/latency.json``: percentiles of the C++ step call and loop iteration and the largest
+   joint-position difference between the C++ and the Python trajectories.
+
+The loop is the one of :class:`pcmp_torch.experiments.learning.Runner` (leader input
+``cos(phi_leader)``, the robot starting on the task path, oscillator synchronised), with the safe step.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .control import CompliantController
+from .fast import FusedStep
+from .learn import FEL
+from .primitive import PCMP, PCMPState
+from .robots import model_path
+from .safety import robot_limits
+from .sim import MujocoPlant
+from .sim.plant import own_model
+
+SOURCE_DIR = Path(__file__).resolve().parents[1] / "deploy"
+"""The CMake project (in the source tree; not part of an installed wheel)."""
+
+
+def _start(skill: PCMP, task, omega: float) -> tuple[PCMPState, np.ndarray, np.ndarray]:
+    """The initial P-CMP state and robot state of the loop (as :class:`~pcmp_torch.experiments.learning.Runner`)."""
+    d1 = task.derivatives()[0]
+    y0 = task.path[0]
+    state = skill.initial_state((), phase=0.0, omega=omega, coef=0.0, y0=y0)
+    a = state.osc.a.clone()
+    a[1] = 1.0
+    state = PCMPState(state.osc._replace(a=a), state.dmp._replace(z=d1[0].clone()))
+    return state, y0.numpy(), (omega * d1[0]).numpy()
+
+
+def _fused(skill: PCMP, task, dt: float, backend: str, package: Path | None = None) -> FusedStep:
+    ctrl = CompliantController(task.kp, task.kd()).double()
+    return FusedStep(skill, ctrl, dt, FEL(skill.ptp, rate=10.0), backend=backend, package_path=package,
+                     limits=robot_limits(task.robot))
+
+
+def _fmt(t: torch.Tensor) -> str:
+    flat = t.detach().reshape(-1).tolist()
+    return " ".join(repr(float(v)) if t.is_floating_point() else str(int(v)) for v in flat)
+
+
+def export(skill_path: str | Path, task, freq_hz: float, steps: int, out: Path, dt: float = 1e-3) -> Path:
+    """Step 1 of the module docstring; returns the path of ``init.txt``."""
+    skill = PCMP.load(skill_path)
+    omega = 2 * math.pi * freq_hz
+    fs = _fused(skill, task, dt, "aoti", out / "step.pt2")
+    state, q0, qd0 = _start(skill, task, omega)
+    fs.reset(state)  # compiles the package
+    plant = MujocoPlant(task.robot, compensation=task.compensation, timestep=dt)
+    plant.reset(q0, qd0)
+    codes = {torch.float64: "f64", torch.int64: "i64", torch.bool: "bool"}
+    lines = [f"package {fs.package}", f"model {model_path(task.robot)}", f"own_model {model_path(own_model(task.robot))}",
+             f"compensation {task.compensation}", f"dt {dt!r}", f"steps {steps}", f"omega {omega!r}", "leader_phase 0.0",
+             "learning 1", f"qpos {_fmt(torch.from_numpy(plant.data.qpos))}", f"qvel {_fmt(torch.from_numpy(plant.data.qvel))}"]
+    for i, a in enumerate(fs.arguments()):
+        lines.append(f"arg {i} {codes[a.dtype]} {a.dim()} {' '.join(map(str, a.shape))} {_fmt(a)}")
+    path = out / "init.txt"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def python_loop(skill_path: str | Path, task, freq_hz: float, steps: int, dt: float = 1e-3) -> np.ndarray:
+    """Step 3's Python run: joint positions after each step, ``[steps, n]``."""
+    skill = PCMP.load(skill_path)
+    omega = 2 * math.pi * freq_hz
+    fs = _fused(skill, task, dt, "eager")
+    state, q0, qd0 = _start(skill, task, omega)
+    fs.reset(state)
+    plant = MujocoPlant(task.robot, compensation=task.compensation, timestep=dt)
+    q, qd = (t.numpy() for t in plant.reset(q0, qd0))
+    n, meas, flags, out = plant.n, fs.meas.numpy(), fs.flags.numpy(), fs.out.numpy()
+    qs = np.empty((steps, n))
+    phase = 0.0
+    for k in range(steps):
+        phase = (phase + omega * dt) % (2 * math.pi)
+        meas[0] = math.cos(phase)
+        meas[1 : 1 + n] = q
+        meas[1 + n :] = qd
+        flags[0] = True
+        flags[1:] = ~plant.last_saturated
+        fs.run()
+        q, qd = plant.step_array(out[:n].copy())
+        qs[k] = q
+    return qs
+
+
+def build(build_dir: Path) -> Path:
+    """Step 2: configure and build ``deploy/`` in ``build_dir`` (reused when the sources, the torch and
+    mujoco versions and the interpreter are unchanged); returns the executable."""
+    import mujoco
+
+    if not (SOURCE_DIR / "CMakeLists.txt").is_file():
+        raise FileNotFoundError(f"the C++ project {SOURCE_DIR} is missing (it ships with the source tree, not the wheel)")
+    key = hashlib.sha256()
+    for f in sorted(SOURCE_DIR.iterdir()):
+        if f.is_file():
+            key.update(f.name.encode() + f.read_bytes())
+    key.update(f"{torch.__version__} {mujoco.__version__} {torch.__file__}".encode())
+    stamp, exe = build_dir / "pcmp-source.sha256", build_dir / "pcmp_deploy"
+    if exe.is_file() and stamp.is_file() and stamp.read_text() == key.hexdigest():
+        return exe
+    build_dir.mkdir(parents=True, exist_ok=True)
+    gen = ["-G", "Ninja"] if shutil.which("ninja") else []
+    cmake = ["cmake", "-S", str(SOURCE_DIR), "-B", str(build_dir), *gen, "-DCMAKE_BUILD_TYPE=Release",
+             f"-DTorch_DIR={Path(torch.__file__).parent / 'share' / 'cmake' / 'Torch'}",
+             f"-DMUJOCO_ROOT={Path(mujoco.__file__).parent}"]
+    for cmd in (cmake, ["cmake", "--build", str(build_dir), "-j", "2"]):
+        r = subprocess.run(cmd, capture_output=True, text=True)
+        if r.returncode:
+            raise RuntimeError(f"C++ build failed: {' '.join(cmd)}\n{r.stdout[-4000:]}\n{r.stderr[-4000:]}")
+    stamp.write_text(key.hexdigest())
+    return exe
+
+
+def _percentiles(ns: np.ndarray) -> dict[str, float]:
+    us = ns / 1e3
+    return {"p50_us": float(np.percentile(us, 50)), "p99_us": float(np.percentile(us, 99)), "max_us": float(us.max())}
+
+
+def deploy(robot: str, skill_path: str | Path, freq_hz: float, steps: int, out: str | Path,
+           build_dir: str | Path | None = None) -> dict:
+    """Steps 1-4 of the module docstring; returns (and writes to ``out/latency.json``) the figures."""
+    from .experiments.tasks import TASKS
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    task = TASKS[robot]()
+    init = export(skill_path, task, freq_hz, steps, out)
+    exe = build(Path(build_dir) if build_dir else out / "build")
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    r = subprocess.run([str(exe), str(init), str(out)], capture_output=True, text=True, env=env)
+    if r.returncode:
+        raise RuntimeError(f"pcmp_deploy failed ({r.returncode}): {r.stderr[-4000:]}")
+    n = task.n
+    q_cpp = np.fromfile(out / "q.bin", dtype=np.float64).reshape(steps, n)
+    q_py = python_loop(skill_path, task, freq_hz, steps)
+    step, it = (np.fromfile(out / f"{name}_ns.bin", dtype=np.int64) for name in ("step", "iter"))
+    events = dict(line.split() for line in (out / "events.txt").read_text().splitlines())
+    result = {"robot": robot, "freq_hz": freq_hz, "steps": steps, **_percentiles(step),
+              **{f"iter_{k}": v for k, v in _percentiles(it).items()},
+              "max_abs_q_diff": float(np.abs(q_cpp - q_py).max()), "events": {k: int(v) for k, v in events.items()},
+              "python_side": "FusedStep eager (the modules' own methods) + MujocoPlant", "torch": torch.__version__}
+    (out / "latency.json").write_text(json.dumps(result, indent=2))
+    return result
