@@ -143,6 +143,27 @@ def _read_skill(path: str, n_dof: int):
     return skill
 
 
+def _deploy(args: argparse.Namespace) -> int:
+    import torch
+
+    from .deploy import deploy
+
+    torch.set_num_threads(1)
+    _read_skill(args.skill, _robot_dof(args.robot))  # a readable skill for this robot, or exit
+    r = deploy(args.robot, args.skill, args.freq, args.steps, args.out, build_dir=args.build_dir)
+    print(f"C++ P-CMP step: p50 {r['p50_us']:.1f} us, p99 {r['p99_us']:.1f} us, max {r['max_us']:.1f} us; "
+          f"loop iteration: p50 {r['iter_p50_us']:.1f} us, p99 {r['iter_p99_us']:.1f} us, max {r['iter_max_us']:.1f} us")
+    print(f"max |q_cpp - q_python| = {r['max_abs_q_diff']:.3g} rad over {r['steps']} steps; events {r['events']}")
+    print(f"wrote {Path(args.out) / 'latency.json'}")
+    return 0
+
+
+def _robot_dof(robot: str) -> int:
+    from .experiments.tasks import TASKS
+
+    return TASKS[robot]().n
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m pcmp_torch", description="P-CMP experiments on MuJoCo robots")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -166,6 +187,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--freq", type=float, default=1.0, help="frequency in Hz")
     p.add_argument("--periods", type=int, default=4)
     p.set_defaults(func=_replay)
+    p = sub.add_parser("deploy", help="export a skill, build the C++ loop (deploy/), run it and the same loop in Python")
+    p.add_argument("--robot", choices=("lwr4", "panda_elbow"), default="lwr4")
+    p.add_argument("--skill", required=True, help="a skill.pt written by learn (PCMP.save)")
+    p.add_argument("--freq", type=float, default=1.0, help="frequency in Hz")
+    p.add_argument("--steps", type=int, default=10000, help="control periods (1 ms each)")
+    p.add_argument("--out", default="runs/deploy", help="output directory (latency.json, step.pt2, build/)")
+    p.add_argument("--build-dir", default=None, help="C++ build directory, reused while unchanged (default OUT/build)")
+    p.set_defaults(func=_deploy)
     return parser
 
 
@@ -175,7 +204,9 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit("--periods: must be >= 3 (2 baseline periods, then learning)")
     if args.command == "replay" and args.periods < 1:
         raise SystemExit("--periods: must be >= 1")
-    freqs = args.freq if args.command == "learn" else [args.freq] if args.command == "replay" else []
+    if args.command == "deploy" and args.steps < 1:
+        raise SystemExit("--steps: must be >= 1")
+    freqs = args.freq if args.command == "learn" else [args.freq] if args.command in ("replay", "deploy") else []
     if any(not (0 < f <= 5) for f in freqs):
         raise SystemExit("--freq: each frequency must be in (0, 5] Hz")
     return args.func(args)

@@ -149,7 +149,9 @@ def fuzz(steps: int, backend: str = "eager", seed: int = 0, package_path=None) -
     taus = np.empty((steps, N))
     bad_state = bad_w = injected = true_invalid = expected = 0
     first_true_invalid = None
-    lo, hi, qd_max = (np.concatenate([[lim.u_min.item()], a.numpy()]) for a in (lim.q_min, lim.q_max, lim.qd_max))
+    lo = np.concatenate([[lim.u_min.item()], lim.q_min.numpy()])
+    hi = np.concatenate([[lim.u_max.item()], lim.q_max.numpy()])
+    qd_max = lim.qd_max.numpy()
     stuck = None
     for k in range(steps):
         u = math.cos(2 * math.pi * k * DT)
@@ -170,10 +172,9 @@ def fuzz(steps: int, backend: str = "eager", seed: int = 0, package_path=None) -
         if c != 4:
             stuck = None
         # what the step must call invalid, by the documented rule written out here in NumPy
-        hi[0] = lim.u_max.item()
         with np.errstate(invalid="ignore"):
             expected += not (np.isfinite(m).all() and (m[: 1 + N] >= lo).all() and (m[: 1 + N] <= hi).all()
-                             and (np.abs(m[1 + N :]) <= qd_max[1:]).all())
+                             and (np.abs(m[1 + N :]) <= qd_max).all())
         meas[:] = m
         fs.run()
         taus[k] = out[:N]
@@ -188,7 +189,8 @@ def fuzz(steps: int, backend: str = "eager", seed: int = 0, package_path=None) -
         "non_finite_state_checks": bad_state, "non_finite_weight_checks": bad_w,
         "max_tau_over_limit": float(np.max(np.abs(taus) / lim.tau_max.numpy())),
         "max_rate_nm_s": float(rate.max()), "updates": int(fel.updates),
-        "stuck_steps": int((code == 4).sum()), "first_true_invalid": first_true_invalid, "q_final_finite": bool(np.isfinite(q).all()),
+        "stuck_steps": int((code == 4).sum()), "first_true_invalid": first_true_invalid,
+        "q_final_finite": bool(np.isfinite(q).all()),
     }
 
 

@@ -1,0 +1,47 @@
+"""C++ deployment latency: 1e5 control periods of the exported safe P-CMP step in C++ against MuJoCo.
+
+    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/deploy.py [--steps 100000] [--out runs/deploy]
+
+Learns a skill on the LWR-4 first (``learn``'s task at 1 Hz, 6 periods, reference path), saves it with
+``PCMP.save``, then runs ``python -m pcmp_torch deploy`` on it and checks the targets: C++ step
+p50 <= 10 us, p99 <= 25 us, max |q_cpp - q_python| <= 1e-9 rad (stretch: p50 <= 5 us).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import torch
+from _common import machine
+
+from pcmp_torch.deploy import deploy
+from pcmp_torch.experiments import learning
+from pcmp_torch.experiments.tasks import swing_task
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=100_000)
+    parser.add_argument("--out", default="runs/deploy")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    task = swing_task()
+    skill = learning.make_skill(task, 2 * math.pi)
+    learning.run(task, skill, [1.0], periods=6)
+    skill.save(out / "skill.pt")
+    r = deploy("lwr4", out / "skill.pt", 1.0, args.steps, out, build_dir=out / "build")
+    r["targets"] = {"p50_us <= 10": r["p50_us"] <= 10, "p99_us <= 25": r["p99_us"] <= 25,
+                    "max_abs_q_diff <= 1e-9": r["max_abs_q_diff"] <= 1e-9, "stretch p50_us <= 5": r["p50_us"] <= 5}
+    r["machine"] = machine()
+    (out / "latency.json").write_text(json.dumps(r, indent=2))
+    print(json.dumps(r, indent=2))
+    return r
+
+
+if __name__ == "__main__":
+    main()

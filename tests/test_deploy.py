@@ -1,0 +1,41 @@
+"""The C++ route (pcmp_torch.deploy, deploy/): build against the installed wheels, run, agree with Python."""
+
+import json
+import math
+
+import pytest
+
+from pcmp_torch.cli import main
+from pcmp_torch.deploy import build
+from pcmp_torch.experiments import learning
+from pcmp_torch.experiments.tasks import swing_task
+
+
+@pytest.mark.slow
+def test_deploy_builds_runs_and_agrees_with_python(tmp_path, capsys):
+    """``python -m pcmp_torch deploy`` on the LWR-4 (500 steps, FEL on): the C++ loop's joint trajectory
+    equals the Python one to 1e-9 rad, latency.json holds the documented figures, and a second build
+    reuses the first (~1.5 min: AOTInductor compile and the C++ build)."""
+    skill = learning.make_skill(swing_task(), 2 * math.pi)
+    skill.save(tmp_path / "skill.pt")
+    out, build_dir = tmp_path / "out", tmp_path / "build"
+    assert main(["deploy", "--robot", "lwr4", "--skill", str(tmp_path / "skill.pt"), "--freq", "1.0", "--steps", "500",
+                 "--out", str(out), "--build-dir", str(build_dir)]) == 0
+    assert "max |q_cpp - q_python|" in capsys.readouterr().out
+    r = json.loads((out / "latency.json").read_text())
+    assert r["steps"] == 500 and r["max_abs_q_diff"] <= 1e-9
+    for key in ("p50_us", "p99_us", "max_us", "iter_p50_us", "iter_p99_us", "iter_max_us"):
+        assert 0 < r[key] < 1e6, key
+    assert r["p50_us"] <= r["p99_us"] <= r["max_us"] and r["p50_us"] <= r["iter_p50_us"]
+    assert r["events"]["updates"] == 500 and r["events"]["invalid"] == 0  # the step learned at every period
+    exe = build_dir / "pcmp_deploy"
+    mtime = exe.stat().st_mtime_ns
+    assert build(build_dir) == exe and exe.stat().st_mtime_ns == mtime  # cached
+
+
+def test_deploy_refuses_a_skill_of_another_robot(tmp_path):
+    import pcmp_torch as pc
+
+    pc.PCMP(pc.PAFO(), pc.PDMP(3), pc.PTP(3)).save(tmp_path / "three.pt")
+    with pytest.raises(SystemExit, match="3-joint skill"):
+        main(["deploy", "--robot", "lwr4", "--skill", str(tmp_path / "three.pt"), "--out", str(tmp_path / "o")])
