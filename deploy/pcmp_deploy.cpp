@@ -9,27 +9,82 @@
 // round-trip decimal: package, model, own_model, compensation, dt, steps, omega, leader_phase,
 // learning, qpos, qvel, and "arg I DTYPE NDIM SHAPE... VALUES..." for each tensor argument of the step.
 // OUT_DIR receives q.bin (steps x n float64, the joint positions after each step), step_ns.bin and
-// iter_ns.bin (int64 wall-clock of the step call and of the whole loop iteration) and events.txt.
+// iter_ns.bin (int64 wall-clock of the step call and of the whole loop iteration), step_cpu_ns.bin
+// (the calling thread's CPU time in the step call: the cost without time spent descheduled on a loaded
+// machine) and events.txt.
 //
 // This is also the shape of a real-time callback: fill meas (u, q, qd) and flags, call the package,
 // read tau_u from out (see README, "Deployment").
 
+#include <c10/core/CPUAllocator.h>
 #include <mujoco/mujoco.h>
 #include <torch/csrc/inductor/aoti_package/model_package_loader.h>
 #include <torch/torch.h>
+
+#include <time.h>
 
 #include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <fstream>
 #include <iostream>
+#include <cstdlib>
+#include <cstring>
 #include <map>
+#include <mutex>
+#include <unordered_map>
 #include <sstream>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
 namespace {
+
+// CPU allocator that recycles freed blocks by size. The compiled step allocates the same intermediates
+// at every call; after the first call they all come from the pool, so the loop does no heap allocation
+// for tensor data (glibc's aligned allocation path otherwise costs several microseconds per step).
+class PoolAllocator final : public c10::Allocator {
+ public:
+  static constexpr size_t kHeader = 64;  // keeps the 64-byte alignment of c10's own CPU allocator
+
+  c10::DataPtr allocate(size_t n) override {
+    void* base = nullptr;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      auto& blocks = free_[n];
+      if (!blocks.empty()) {
+        base = blocks.back();
+        blocks.pop_back();
+      }
+    }
+    if (base == nullptr) {
+      base = std::aligned_alloc(kHeader, kHeader + ((n + kHeader - 1) / kHeader) * kHeader);
+      if (base == nullptr) throw std::bad_alloc();
+      *static_cast<size_t*>(base) = n;
+    }
+    void* data = static_cast<char*>(base) + kHeader;
+    return {data, base, &release, c10::Device(c10::DeviceType::CPU)};
+  }
+
+  c10::DeleterFnPtr raw_deleter() const override { return &release; }
+
+  void copy_data(void* dest, const void* src, std::size_t count) const override { std::memcpy(dest, src, count); }
+
+  static PoolAllocator& instance() {
+    static PoolAllocator pool;
+    return pool;
+  }
+
+ private:
+  static void release(void* base) {
+    PoolAllocator& pool = instance();
+    std::lock_guard<std::mutex> lock(pool.mutex_);
+    pool.free_[*static_cast<size_t*>(base)].push_back(base);
+  }
+
+  std::mutex mutex_;
+  std::unordered_map<size_t, std::vector<void*>> free_;
+};
 
 struct Init {
   std::map<std::string, std::vector<std::string>> fields;
@@ -100,6 +155,7 @@ int main(int argc, char** argv) {
   }
   try {
     at::set_num_threads(1);
+    c10::SetCPUAllocator(&PoolAllocator::instance(), /*priority=*/100);
     Init init = read_init(argv[1]);
     const std::string out_dir = argv[2];
     const double dt = std::stod(field(init, "dt")[0]);
@@ -143,9 +199,15 @@ int main(int argc, char** argv) {
     bool* flags = args[6].data_ptr<bool>();
     const double* out = args[7].data_ptr<double>();
     torch::inductor::AOTIModelPackageLoader loader(field(init, "package")[0], "model", /*run_single_threaded=*/true);
+    {  // warm-up on copies (first-call initialisation, pool filling); the loop's buffers are untouched
+      std::vector<torch::Tensor> scratch;
+      for (const auto& a : args) scratch.push_back(a.clone());
+      for (int i = 0; i < 10; ++i) loader.run(scratch);
+    }
 
     std::vector<double> q_log(static_cast<size_t>(steps) * n), tau(n), total(n);
-    std::vector<int64_t> step_ns(steps), iter_ns(steps);
+    std::vector<int64_t> step_ns(steps), iter_ns(steps), step_cpu_ns(steps);
+    timespec c1{}, c2{};
     std::vector<bool> saturated(n, false);
     int64_t saturations = 0;
     const double two_pi = 2.0 * M_PI;
@@ -160,9 +222,11 @@ int main(int argc, char** argv) {
         flags[1 + i] = !saturated[i];
       }
       flags[0] = learning;
+      clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c1);
       const auto t1 = clock::now();
       loader.run(args);
       const auto t2 = clock::now();
+      clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c2);
       // own-model compensation (pcmp_torch.sim.MujocoPlant.compensation_torque), then actuator clipping
       for (int i = 0; i < n; ++i) total[i] = out[i];
       if (comp != "none") {
@@ -187,10 +251,12 @@ int main(int argc, char** argv) {
       const auto t3 = clock::now();
       step_ns[k] = std::chrono::duration_cast<std::chrono::nanoseconds>(t2 - t1).count();
       iter_ns[k] = std::chrono::duration_cast<std::chrono::nanoseconds>(t3 - t0).count();
+      step_cpu_ns[k] = (c2.tv_sec - c1.tv_sec) * 1000000000LL + (c2.tv_nsec - c1.tv_nsec);
     }
     write_bin(out_dir + "/q.bin", q_log);
     write_bin(out_dir + "/step_ns.bin", step_ns);
     write_bin(out_dir + "/iter_ns.bin", iter_ns);
+    write_bin(out_dir + "/step_cpu_ns.bin", step_cpu_ns);
     std::ofstream ev(out_dir + "/events.txt");
     const int64_t* counters = args[2].data_ptr<int64_t>();
     ev << "updates " << counters[0] << "\ngated " << counters[1] << "\ninvalid " << counters[2] << "\nrate_limited "

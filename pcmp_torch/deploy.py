@@ -42,6 +42,12 @@ from .safety import robot_limits
 from .sim import MujocoPlant
 from .sim.plant import own_model
 
+INDUCTOR_CONFIGS: dict = {"post_grad_fusion_options": {"decompose_mm_pass": {}}, "memory_planning": True}
+"""Inductor options of the exported package: single-row matrix products decomposed into the fused loops
+(no GEMM calls through the ATen dispatcher) and the intermediates planned into one pooled buffer. Measured
+on the LWR-4 step (20000 steps, this project's loaded 2-core machine): p50 12.1 us with the defaults,
+10.6 us with the decomposition, 9.6 us with both (README, "Deployment")."""
+
 SOURCE_DIR = Path(__file__).resolve().parents[1] / "deploy"
 """The CMake project (in the source tree; not part of an installed wheel)."""
 
@@ -57,10 +63,11 @@ def _start(skill: PCMP, task, omega: float) -> tuple[PCMPState, np.ndarray, np.n
     return state, y0.numpy(), (omega * d1[0]).numpy()
 
 
-def _fused(skill: PCMP, task, dt: float, backend: str, package: Path | None = None) -> FusedStep:
+def _fused(skill: PCMP, task, dt: float, backend: str, package: Path | None = None,
+           inductor_configs: dict | None = None) -> FusedStep:
     ctrl = CompliantController(task.kp, task.kd()).double()
     return FusedStep(skill, ctrl, dt, FEL(skill.ptp, rate=10.0), backend=backend, package_path=package,
-                     limits=robot_limits(task.robot))
+                     limits=robot_limits(task.robot), inductor_configs=inductor_configs)
 
 
 def _fmt(t: torch.Tensor) -> str:
@@ -68,11 +75,12 @@ def _fmt(t: torch.Tensor) -> str:
     return " ".join(repr(float(v)) if t.is_floating_point() else str(int(v)) for v in flat)
 
 
-def export(skill_path: str | Path, task, freq_hz: float, steps: int, out: Path, dt: float = 1e-3) -> Path:
+def export(skill_path: str | Path, task, freq_hz: float, steps: int, out: Path, dt: float = 1e-3,
+           inductor_configs: dict | None = None) -> Path:
     """Step 1 of the module docstring; returns the path of ``init.txt``."""
     skill = PCMP.load(skill_path)
     omega = 2 * math.pi * freq_hz
-    fs = _fused(skill, task, dt, "aoti", out / "step.pt2")
+    fs = _fused(skill, task, dt, "aoti", out / "step.pt2", INDUCTOR_CONFIGS if inductor_configs is None else inductor_configs)
     state, q0, qd0 = _start(skill, task, omega)
     fs.reset(state)  # compiles the package
     plant = MujocoPlant(task.robot, compensation=task.compensation, timestep=dt)
@@ -147,14 +155,14 @@ def _percentiles(ns: np.ndarray) -> dict[str, float]:
 
 
 def deploy(robot: str, skill_path: str | Path, freq_hz: float, steps: int, out: str | Path,
-           build_dir: str | Path | None = None) -> dict:
+           build_dir: str | Path | None = None, inductor_configs: dict | None = None) -> dict:
     """Steps 1-4 of the module docstring; returns (and writes to ``out/latency.json``) the figures."""
     from .experiments.tasks import TASKS
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     task = TASKS[robot]()
-    init = export(skill_path, task, freq_hz, steps, out)
+    init = export(skill_path, task, freq_hz, steps, out, inductor_configs=inductor_configs)
     exe = build(Path(build_dir) if build_dir else out / "build")
     env = dict(os.environ, OMP_NUM_THREADS="1")
     r = subprocess.run([str(exe), str(init), str(out)], capture_output=True, text=True, env=env)
@@ -163,10 +171,11 @@ def deploy(robot: str, skill_path: str | Path, freq_hz: float, steps: int, out: 
     n = task.n
     q_cpp = np.fromfile(out / "q.bin", dtype=np.float64).reshape(steps, n)
     q_py = python_loop(skill_path, task, freq_hz, steps)
-    step, it = (np.fromfile(out / f"{name}_ns.bin", dtype=np.int64) for name in ("step", "iter"))
+    step, it, cpu = (np.fromfile(out / f"{name}_ns.bin", dtype=np.int64) for name in ("step", "iter", "step_cpu"))
     events = dict(line.split() for line in (out / "events.txt").read_text().splitlines())
     result = {"robot": robot, "freq_hz": freq_hz, "steps": steps, **_percentiles(step),
               **{f"iter_{k}": v for k, v in _percentiles(it).items()},
+              **{f"step_cpu_{k}": v for k, v in _percentiles(cpu).items()},
               "max_abs_q_diff": float(np.abs(q_cpp - q_py).max()), "events": {k: int(v) for k, v in events.items()},
               "python_side": "FusedStep eager (the modules' own methods) + MujocoPlant", "torch": torch.__version__}
     (out / "latency.json").write_text(json.dumps(result, indent=2))

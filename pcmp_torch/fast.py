@@ -251,6 +251,8 @@ class FusedStep:
         torque and change nothing, ``tau_u`` is rate- and torque-limited; :attr:`events` counts both,
         :attr:`tau_prev` is the last applied torque (zero after :meth:`reset` unless ``tau0`` is given)
         and :attr:`out` has two more columns (invalid, limited). ``None`` (default): the plain step.
+    inductor_configs : dict, optional
+        Inductor options of the ``"aoti"`` build (``torch._inductor.aoti_compile_and_package``).
 
     Use :meth:`reset` with a :class:`~pcmp_torch.PCMPState`, then :meth:`__call__` once per control
     period (or fill :attr:`meas` and :attr:`flags` in place, call :meth:`run` and read :attr:`out`, the
@@ -274,6 +276,7 @@ class FusedStep:
         backend: str = "eager",
         package_path: str | Path | None = None,
         limits: Limits | None = None,
+        inductor_configs: dict | None = None,
     ) -> None:
         if backend not in BACKENDS:
             raise ValueError(f"backend: expected one of {BACKENDS}, got {backend!r}")
@@ -281,7 +284,7 @@ class FusedStep:
         self.layout = layout(skill)
         self.limits = limits
         self._step = _InPlace(make_step(skill, controller, dt, fel, drive, limits), fel is not None, limits is not None)
-        self._package_path = package_path
+        self._package_path, self._inductor_configs = package_path, inductor_configs
         self.package: Path | None = None  # the AOTInductor .pt2, once built
         self._run: Callable | None = None
         self._state: torch.Tensor | None = None
@@ -355,7 +358,8 @@ class FusedStep:
             try:
                 example = [a.clone() for a in self._args()]
                 ep = torch.export.export(self._step, tuple(example), strict=False)
-                self.package = Path(torch._inductor.aoti_compile_and_package(ep, package_path=str(path)))
+                self.package = Path(torch._inductor.aoti_compile_and_package(ep, package_path=str(path),
+                                                                             inductor_configs=self._inductor_configs))
                 return torch._inductor.aoti_load_package(str(self.package)).loader.run
             except Exception as exc:  # compiler missing or failing: say which back ends need none
                 raise RuntimeError(f"backend 'aoti': AOTInductor could not build the step ({type(exc).__name__}: {exc}); "

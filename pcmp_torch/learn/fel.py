@@ -124,7 +124,9 @@ class FEL(OnlineLearner):
         """The weight change ``[n_dof, M, K]`` of one update of eq 21 (averaged over batch dims; no checks).
 
         With the basis given as factors ``(p, f)`` the weighted rule is ``sum_b p^T (tau_b f)``, an
-        ``[M, B] x [B, n_dof K]`` product that never forms the ``[B, M, K]`` basis."""
+        ``[M, B] x [B, n_dof K]`` product that never forms the ``[B, M, K]`` basis; for one sample
+        (``B = 1``) it is an outer product, computed elementwise (the same products, no sum), which a
+        compiler fuses into its own loops instead of calling a GEMM."""
         d, m, k = self.ptp.weight.shape
         tb = tau_b.reshape(-1, d)
         scale = dt * self.rate / max(tb.shape[0], 1)
@@ -133,5 +135,6 @@ class FEL(OnlineLearner):
         if isinstance(basis, tuple):
             p, f = basis
             x = (tb[:, :, None] * f.reshape(-1, 1, k)).reshape(-1, d * k)
-            return scale * (p.reshape(-1, m).T @ x).reshape(m, d, k).permute(1, 0, 2)
+            outer = p.reshape(m, 1) * x if x.shape[0] == 1 else p.reshape(-1, m).T @ x
+            return scale * outer.reshape(m, d, k).permute(1, 0, 2)
         return scale * (tb.T @ basis.reshape(-1, m * k)).reshape(d, m, k)
