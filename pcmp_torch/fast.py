@@ -16,7 +16,12 @@ with one of three back ends:
     the function exported (``torch.export``) and compiled ahead of time by AOTInductor into a shared
     library, called through its C++ runner (``AOTIModelPackageLoader.run``): no guards, no Python in the
     step. The package (:attr:`FusedStep.package`) is the kind PyTorch's C++ API loads
-    (``torch::inductor::AOTIModelPackageLoader``) for a real-time loop; that route is not exercised here.
+    (``torch::inductor::AOTIModelPackageLoader``) for a real-time loop: :mod:`pcmp_torch.deploy` and
+    ``deploy/`` run it in a C++ loop against MuJoCo.
+
+``limits=`` (:mod:`pcmp_torch.safety`) makes the step the safe one of :func:`guard`, for a real robot:
+an invalid measurement or input gives a defined hold torque and changes no state or weight, and
+``tau_u`` is rate- and torque-limited.
 
 Kernel centres, widths and gains are constants of the compiled step; weights, the goal and all state
 are inputs, so on-line learning (FEL) and weight changes from elsewhere (RLS, gradient fitting,
@@ -186,7 +191,12 @@ def guard(
     would give a non-finite state or output, keeps its state and outputs the hold torque; the P-TP
     weights and FEL counters are updated only when every sample of the batch is valid (the update is
     one average over the batch). ``tau_u`` is then rate- and torque-limited
-    (:func:`~pcmp_torch.safety.limit_torque`). On an invalid sample ``tau_b = tau_f = 0`` and ``p_d``
+    (:func:`~pcmp_torch.safety.limit_torque`), and a joint whose torque was limited (in any sample)
+    keeps its P-TP weights this step: anti-windup, as for actuator saturation in :meth:`FEL.step`
+    (each joint's weights learn from that joint's ``tau_b`` only, so this is exactly "the joint did not
+    learn from this sample"; without it FEL integrates the error the limit causes and winds up - seen on
+    the LWR-4's shoulder joint, whose learned torque asks for up to 3000 Nm/s after ~45 s at 1 Hz).
+    On an invalid sample ``tau_b = tau_f = 0`` and ``p_d``
     is the held P-DMP position. ``out``'s last two columns are 1.0 where the sample was invalid and
     where ``tau_u`` was limited; ``counters[2:]`` add up the invalid, rate-limited and torque-limited
     samples. Every selection is a ``torch.where`` (no Python branching: it exports and compiles).
@@ -203,10 +213,14 @@ def guard(
         new = torch.where(okc, new, state)
         tau = torch.where(okc, out[..., :n], hold_torque(tau_prev, lim, dt))
         tau, rate_hit, torque_hit = limit_torque(tau, tau_prev, lim, dt)
+        hit = rate_hit | torque_hit
+        held = hit.reshape(-1, n).any(0)[:, None, None]  # [n, 1, 1]: joints limited in some sample
+        w = torch.where(held, ptp_weight, w)
+        rate_hit, torque_hit = rate_hit.any(-1), torque_hit.any(-1)
         parts = torch.where(okc, out[..., n : 3 * n], torch.zeros_like(out[..., n : 3 * n]))
         p_d = torch.where(okc, out[..., 3 * n :], new[..., y])
         events = torch.stack([(~ok).sum(), rate_hit.sum(), torque_hit.sum()]).to(counters.dtype)
-        flags_out = torch.stack([~ok, rate_hit | torque_hit], -1).to(out.dtype)
+        flags_out = torch.stack([~ok, hit.any(-1)], -1).to(out.dtype)
         return new, w, torch.cat([c, counters[2:] + events]), torch.cat([tau, parts, p_d, flags_out], -1), tau
 
     return safe

@@ -161,11 +161,11 @@ def limit_torque(
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Rate limit then torque limit of ``tau [..., n]`` after ``tau_prev`` (itself within the limits).
 
-    Returns ``(tau_limited, rate_limited [...], torque_limited [...])``, the flags ``True`` where some
-    joint was limited. Clamping into ``[tau_min, tau_max]`` moves a value towards ``tau_prev``'s interval,
+    Returns ``(tau_limited, rate_limited [..., n], torque_limited [..., n])``, the flags ``True`` per
+    joint that was limited. Clamping into ``[tau_min, tau_max]`` moves a value towards ``tau_prev``'s interval,
     so the rate bound still holds afterwards.
     """
     step = lim.rate_max * dt
     r = torch.minimum(torch.maximum(tau, tau_prev - step), tau_prev + step)
     out = torch.minimum(torch.maximum(r, lim.tau_min), lim.tau_max)
-    return out, (r != tau).any(-1), (out != r).any(-1)
+    return out, r != tau, out != r

@@ -74,9 +74,9 @@ def test_limit_torque_bounds_rate_and_magnitude():
     lim = safety.limits(-10.0, 10.0, -1, 1, n_dof=2, rate_max=1000.0)
     prev = torch.tensor([9.5, 0.0], dtype=torch.float64)
     out, rate_hit, torque_hit = safety.limit_torque(torch.tensor([10.3, -0.5], dtype=torch.float64), prev, lim, DT)
-    assert out.tolist() == [10.0, -0.5] and bool(torque_hit) and not bool(rate_hit)
+    assert out.tolist() == [10.0, -0.5] and torque_hit.tolist() == [True, False] and not bool(rate_hit.any())
     out, rate_hit, _ = safety.limit_torque(torch.tensor([-50.0, 3.0], dtype=torch.float64), prev, lim, DT)
-    assert out.tolist() == [8.5, 1.0] and bool(rate_hit)
+    assert out.tolist() == [8.5, 1.0] and rate_hit.tolist() == [True, True]
 
 
 def test_safe_step_equals_plain_step_on_valid_unlimited_input():
@@ -115,6 +115,20 @@ def test_invalid_sample_holds_state_and_weights(bad):
     assert torch.equal(fs.packed_state, state) and torch.equal(skill.ptp.weight, w) and int(fel.updates) == updates
     torch.testing.assert_close(fs.tau_prev, math.exp(-DT / 0.05) * prev, rtol=0, atol=1e-15)
     assert fs.out[-2].item() == 1.0 and fs.events["invalid"] == 1
+
+
+def test_limited_joint_does_not_learn():
+    """Anti-windup: the weights of a joint whose torque is limited stay; the other joints learn."""
+    skill, ctrl, fel = _system()
+    tight = torch.full((N,), 1e3, dtype=torch.float64)
+    tight[0] = 1e-6
+    fs = FusedStep(skill, ctrl, DT, fel, limits=safety.limits(-tight, tight, -10.0, 10.0, n_dof=N))
+    fs.reset(skill.initial_state())
+    w0 = skill.ptp.weight.detach().clone()
+    for k in range(50):
+        fs(math.cos(6 * k * DT), torch.full((N,), 0.2), torch.zeros(N))
+    assert torch.equal(skill.ptp.weight[0], w0[0]) and bool((skill.ptp.weight[1:] != w0[1:]).any())
+    assert fs.events["torque_limited"] == 50 and int(fel.updates) == 50
 
 
 def _faulty(steps, seed):
