@@ -49,7 +49,7 @@ def _learn(args: argparse.Namespace) -> int:
     _no_ff_and_validation(args, task, skill, log, metrics)
     print(f"simulated {log.t[-1]:.1f} s in {wall:.1f} s wall ({log.t[-1] / wall:.2f}x real time, "
           f"back end {args.backend}, compile included)")
-    torch.save(skill.state_dict(), out / "skill.pt")
+    skill.save(out / "skill.pt")
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     for path in plots.learning_plots(log, out):
         print(f"wrote {path}")
@@ -106,7 +106,7 @@ def _reproduce(args: argparse.Namespace) -> int:
         elif name == "swing":
             m, skills = swing.run(sub, quick=args.quick)
             for f, skill in skills.items():
-                torch.save(skill.state_dict(), sub / f"skill_{f}hz.pt")
+                skill.save(sub / f"skill_{f}hz.pt")
         elif name == "phase-shift":
             m = swing.run_phase_shift(sub, _swing_skill(out, skills, args.quick), 1.0, quick=args.quick)
         else:
@@ -124,22 +124,18 @@ def _reproduce(args: argparse.Namespace) -> int:
 def _swing_skill(out: Path, skills: dict | None, quick: bool):
     """The 1 Hz skill of the swing experiment: from this run, from ``out/swing/skill_1.0hz.pt`` of an
     earlier one, or learned now."""
-    import torch
-
-    from .experiments import learning, swing
-    from .experiments.tasks import swing_task
+    from .experiments import swing
+    from .primitive import PCMP
 
     if skills is not None:
         return skills[1.0]
     path = out / "swing" / "skill_1.0hz.pt"
     if path.exists():
-        skill = learning.make_skill(swing_task(), 2 * math.pi)
-        skill.load_state_dict(torch.load(path, weights_only=True))
         print(f"reusing {path}")
-        return skill
+        return PCMP.load(path)
     (out / "swing").mkdir(parents=True, exist_ok=True)
     _, skills = swing.run(out / "swing", quick=quick)
-    torch.save(skills[1.0].state_dict(), path)
+    skills[1.0].save(path)
     return skills[1.0]
 
 
@@ -150,16 +146,8 @@ def _replay(args: argparse.Namespace) -> int:
     from .experiments.tasks import TASKS
 
     torch.set_num_threads(1)
-    try:
-        state = torch.load(args.skill, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch.load raises many types (struct.error, UnpicklingError, ...) on junk
-        raise SystemExit(f"SKILL: cannot read {args.skill}: {exc}") from exc
     task = TASKS[args.robot]()
-    skill = learning.make_skill(task, 2 * math.pi * args.freq)
-    try:
-        skill.load_state_dict(state)
-    except (RuntimeError, KeyError) as exc:
-        raise SystemExit(f"SKILL: {args.skill} is not a {args.robot} skill: {exc}") from exc
+    skill = _read_skill(args.skill, task.n)
     runner = learning.Runner(task, skill)
     recs = runner.execute(args.freq, periods=args.periods, learn=False)
     print(f"{'period':>6} {'SSE [rad^2]':>12} {'saturations':>11}")
@@ -171,6 +159,40 @@ def _replay(args: argparse.Namespace) -> int:
     print(f"replayed skill: last-period SSE {recs[-1]['sse']:.4g} vs {base[-1]['sse']:.4g} without feed-forward "
           f"({ratio:.1f}x better)")
     return 0
+
+
+def _read_skill(path: str, n_dof: int):
+    """A :meth:`PCMP.save` file (the whole skill rebuilt from it) for a robot with ``n_dof`` joints."""
+    from .primitive import PCMP
+
+    try:
+        skill = PCMP.load(path)
+    except (ValueError, FileNotFoundError) as exc:
+        raise SystemExit(f"SKILL: cannot read {path}: {exc}") from exc
+    if skill.n_dof != n_dof:
+        raise SystemExit(f"SKILL: {path} is a {skill.n_dof}-joint skill, the robot has {n_dof} joints")
+    return skill
+
+
+def _deploy(args: argparse.Namespace) -> int:
+    import torch
+
+    from .deploy import deploy
+
+    torch.set_num_threads(1)
+    _read_skill(args.skill, _robot_dof(args.robot))  # a readable skill for this robot, or exit
+    r = deploy(args.robot, args.skill, args.freq, args.steps, args.out, build_dir=args.build_dir)
+    print(f"C++ P-CMP step: p50 {r['p50_us']:.1f} us, p99 {r['p99_us']:.1f} us, max {r['max_us']:.1f} us; "
+          f"loop iteration: p50 {r['iter_p50_us']:.1f} us, p99 {r['iter_p99_us']:.1f} us, max {r['iter_max_us']:.1f} us")
+    print(f"max |q_cpp - q_python| = {r['max_abs_q_diff']:.3g} rad over {r['steps']} steps; events {r['events']}")
+    print(f"wrote {Path(args.out) / 'latency.json'}")
+    return 0
+
+
+def _robot_dof(robot: str) -> int:
+    from .experiments.tasks import TASKS
+
+    return TASKS[robot]().n
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -218,6 +240,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--freq", type=float, default=1.0, help="frequency in Hz")
     p.add_argument("--periods", type=int, default=4, help="periods to execute")
     p.set_defaults(func=_replay)
+    p = sub.add_parser("deploy", help="export a skill, build the C++ loop (deploy/), run it and the same loop in Python")
+    p.add_argument("--robot", choices=("lwr4", "panda_elbow"), default="lwr4")
+    p.add_argument("--skill", required=True, help="a skill.pt written by learn (PCMP.save)")
+    p.add_argument("--freq", type=float, default=1.0, help="frequency in Hz")
+    p.add_argument("--steps", type=int, default=10000, help="control periods (1 ms each)")
+    p.add_argument("--out", default="runs/deploy", help="output directory (latency.json, step.pt2, build/)")
+    p.add_argument("--build-dir", default=None, help="C++ build directory, reused while unchanged (default OUT/build)")
+    p.set_defaults(func=_deploy)
     return parser
 
 
@@ -229,7 +259,10 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit("--periods: must be >= 3 (2 baseline periods, then learning)")
     if args.command == "replay" and args.periods < 1:
         raise SystemExit("--periods: must be >= 1")
-    freqs = [*args.freq, *args.validate] if args.command == "learn" else [args.freq] if args.command == "replay" else []
+    if args.command == "deploy" and args.steps < 1:
+        raise SystemExit("--steps: must be >= 1")
+    freqs = ([*args.freq, *args.validate] if args.command == "learn"
+             else [args.freq] if args.command in ("replay", "deploy") else [])
     if any(not (0 < f <= 5) for f in freqs):
         raise SystemExit("--freq: each frequency must be in (0, 5] Hz")
     return args.func(args)

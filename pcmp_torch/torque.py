@@ -41,6 +41,7 @@ import torch
 from torch import nn
 
 from ._checks import as_tensor, check_count
+from ._config import Configurable
 from .kernels import (
     check_width,
     default_freq_width,
@@ -57,7 +58,7 @@ from .kernels import (
 FREQ_BASES = ("poly", "gaussian")
 
 
-class PTP(nn.Module):
+class PTP(Configurable, nn.Module):
     """Phase- and frequency-dependent torque primitive (eqs 16-18).
 
     Parameters
@@ -125,6 +126,12 @@ class PTP(nn.Module):
             self.freq_ref = check_width("freq_ref", ref)
             self.freq_width = None
             self.freq_hold = 2.0 * max(abs(lo), abs(hi)) / self.freq_ref  # |x| held beyond twice the range
+
+    def config(self) -> dict:
+        """Constructor arguments (widths resolved); saved in the ``state_dict`` and checked on load."""
+        return {"n_dof": self.n_dof, "n_phase": self.n_phase, "n_freq": self.n_freq, "freq_range": self.freq_range,
+                "phase_width": self.phase_width, "freq_width": self.freq_width, "freq_basis": self.freq_basis,
+                "freq_ref": self.freq_ref}
 
     def extra_repr(self) -> str:
         freq = (f"freq_width={self.freq_width:.4g}" if self.freq_basis == "gaussian" else f"freq_ref={self.freq_ref:.4g}")
