@@ -73,15 +73,17 @@ class MemoryFEL(OnlineLearner):
 
     _state_names = ("C", "updates", "gated")
 
-    def __init__(self, ptp: PTP, gain: float = 2.0, memory: float = 20.0, gate: float | None = None) -> None:
+    def __init__(self, ptp: PTP, gain: float = 2.0, memory: float = 20.0, resolution: float = 1e-3,
+                 gate: float | None = None) -> None:
         if not isinstance(ptp, PTP):
             raise TypeError(f"ptp: expected a PTP, got {type(ptp).__name__}")
         check_positive("gain", gain)
         check_positive("memory", memory)
+        check_positive("resolution", resolution)
         if gate is not None:
             check_positive("gate", gate)
         self.ptp = ptp
-        self.gain, self.memory = float(gain), float(memory)
+        self.gain, self.memory, self.resolution = float(gain), float(memory), float(resolution)
         self.gate = None if gate is None else float(gate)
         w = ptp.weight.detach()
         self.C = torch.eye(ptp.n_freq, dtype=w.dtype, device=w.device)
@@ -89,7 +91,8 @@ class MemoryFEL(OnlineLearner):
         self.gated = torch.zeros((), dtype=torch.int64, device=w.device)
 
     def _config(self) -> dict[str, Any]:
-        return {"gain": self.gain, "memory": self.memory, "gate": self.gate, "shape": tuple(self.ptp.weight.shape)}
+        return {"gain": self.gain, "memory": self.memory, "resolution": self.resolution, "gate": self.gate,
+                "shape": tuple(self.ptp.weight.shape)}
 
     @torch.no_grad()
     def step(
@@ -122,7 +125,7 @@ class MemoryFEL(OnlineLearner):
         p, f = p.reshape(-1, m), f.reshape(-1, k)
         g = torch.empty_like(f)
         for i in range(f.shape[0]):
-            g[i], self.C = direction_update(self.C, f[i], lam[i])
+            g[i], self.C = direction_update(self.C, f[i], lam[i], self.resolution)
         tb = tau_b.reshape(-1, d)
         if active is not None:
             tb = tb * active.to(tb.dtype)
@@ -137,11 +140,16 @@ class MemoryFEL(OnlineLearner):
         return gate_admits(self.gate, tau_b)
 
 
-def direction_update(C: torch.Tensor, f: torch.Tensor, lam: torch.Tensor | float) -> tuple[torch.Tensor, torch.Tensor]:
-    """The update direction ``g = C f / (f^T C f)`` and the covariance after one directional-forgetting RLS
-    step at ``f`` (formulas in the module docstring; symmetrised)."""
+def direction_update(
+    C: torch.Tensor, f: torch.Tensor, lam: torch.Tensor | float, resolution: float = 0.0
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The update direction ``g = (C + rho I) f / (f^T (C + rho I) f)`` (``rho = resolution``) and the
+    covariance after one directional-forgetting RLS step at ``f`` (formulas in the module docstring;
+    symmetrised)."""
     Cf = C @ f
     r = (f @ Cf).clamp(min=torch.finfo(C.dtype).tiny)
     alpha = (1.0 - lam) / (lam * r) - 1.0 / (lam * (lam + r))
+    g = Cf + resolution * f
+    g = g / (f @ g)
     C = C + alpha * torch.outer(Cf, Cf)
-    return Cf / r, 0.5 * (C + C.T)
+    return g, 0.5 * (C + C.T)
