@@ -153,7 +153,7 @@ def _replay(args: argparse.Namespace) -> int:
     print(f"{'period':>6} {'SSE [rad^2]':>12} {'saturations':>11}")
     for r in recs:
         print(f"{r['period']:>6d} {r['sse']:>12.4g} {r['saturations']:>11d}")
-    empty = learning.make_skill(task, 2 * math.pi * args.freq)
+    empty = learning.without_feedforward(skill)  # the same motion with tau_f = 0
     base = learning.Runner(task, empty).execute(args.freq, periods=args.periods, learn=False)
     ratio = base[-1]["sse"] / recs[-1]["sse"]
     print(f"replayed skill: last-period SSE {recs[-1]['sse']:.4g} vs {base[-1]['sse']:.4g} without feed-forward "

@@ -40,7 +40,9 @@ def run(out: Path, quick: bool = False, learner: str = "memory", freq_basis: str
     sweep_s = 45.0 if quick else 200.0
     window = 5.0
     skill = make_skill(task, 2 * math.pi * F_LO, freq_basis=freq_basis)
-    runner = Runner(task, skill, commanded=True, learner=learner, signal=signal)
+    # a continuous sweep: MemoryFEL updates nearby frequencies together (its docstring, 'Resolution')
+    options = {"resolution": 1e-2} if learner == "memory" else None
+    runner = Runner(task, skill, commanded=True, learner=learner, signal=signal, learner_options=options)
     stage1 = runner.execute(sweep(0.0, sweep_s), seconds=sweep_s, learn=False, window=window)
     t1 = runner.t
     stage2 = runner.execute(sweep(t1, sweep_s), seconds=sweep_s, window=window, reset=False)

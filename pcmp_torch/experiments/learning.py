@@ -74,13 +74,13 @@ RECOMMENDED = {"freq_basis": "poly", "learner": "memory", "signal": "deficit"}
 (docs: "Skill transfer"): the ``"poly"`` P-TP, :class:`~pcmp_torch.learn.MemoryFEL`, the ``"deficit"`` signal."""
 
 
-def make_learner(ptp: PTP, learner: str, rate: float = 10.0, gate: float | None = None) -> FEL | MemoryFEL:
-    """The P-TP's on-line learner: ``"fel"`` (eq 21, rate ``iota``) or ``"memory"`` (:class:`MemoryFEL`,
-    gain per period 1)."""
+def make_learner(ptp: PTP, learner: str, rate: float = 10.0, gate: float | None = None, **options) -> FEL | MemoryFEL:
+    """The P-TP's on-line learner: ``"fel"`` (eq 21, rate ``iota``) or ``"memory"`` (:class:`MemoryFEL`, its
+    defaults; ``options`` are further keyword arguments of the learner's constructor)."""
     if learner == "fel":
-        return FEL(ptp, rate=rate, gate=gate)
+        return FEL(ptp, rate=rate, gate=gate, **options)
     if learner == "memory":
-        return MemoryFEL(ptp, gate=gate)
+        return MemoryFEL(ptp, gate=gate, **options)
     raise ValueError(f"learner: expected one of {LEARNERS}, got {learner!r}")
 
 
@@ -119,11 +119,14 @@ class Runner:
         Kp = 50: ~0.75 Hz), which is where FEL is slow.
     accel_cutoff_hz : float
         Cut-off of the first-order low-pass on the acceleration estimate (``signal="deficit"``).
+    learner_options : dict, optional
+        Further keyword arguments of the learner (e.g. ``{"resolution": 1e-2}`` for :class:`MemoryFEL`).
     """
 
     def __init__(self, task: Task, skill: PCMP, rate: float = 10.0, dt: float = 1e-3, rls: bool = False,
                  gate: float | None = None, commanded: bool = False, backend: str = "reference",
-                 learner: str = "fel", signal: str = "tau_b", accel_cutoff_hz: float = 50.0) -> None:
+                 learner: str = "fel", signal: str = "tau_b", accel_cutoff_hz: float = 50.0,
+                 learner_options: dict | None = None) -> None:
         if backend not in ("reference", *BACKENDS):
             raise ValueError(f"backend: expected 'reference' or one of {BACKENDS}, got {backend!r}")
         if learner != "fel" and backend != "reference":
@@ -143,7 +146,7 @@ class Runner:
         self.backend = backend
         self.plant = MujocoPlant(task.robot, compensation=task.compensation, timestep=dt)
         self.ctrl = CompliantController(task.kp, task.kd()).double()
-        self.fel = make_learner(skill.ptp, learner, rate, gate)
+        self.fel = make_learner(skill.ptp, learner, rate, gate, **(learner_options or {}))
         self.rls = RLS(skill.dmp, forgetting=0.998, mode="global") if rls else None
         self.d1, self.d2 = task.derivatives()
         self.log = Log()

@@ -138,7 +138,7 @@ def run_phase_shift(out: Path, skill, freq_hz: float = 1.0, quick: bool = False)
     traces = {}
     for cls in (AFO, PAFO):
         for c in inits:
-            reused = make_skill(task, omega, cls(**PAPER_OSCILLATOR))
+            reused = make_skill(task, omega, cls(**PAPER_OSCILLATOR), freq_basis=skill.ptp.freq_basis)
             reused.ptp.load_state_dict(skill.ptp.state_dict())
             runner = Runner(task, reused, rls=True)
             osc0 = reused.oscillator.initial_state((), phase=0.0, omega=omega, coef=c)

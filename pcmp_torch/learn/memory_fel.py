@@ -35,6 +35,17 @@ sample's update is::
   information along the current direction is discounted over ``memory`` periods; the directions of the
   other frequencies are discounted only as far as the current one overlaps them. ``C(0) = I``.
 
+**Resolution.** The direction actually used is ``g = (C + rho I) f / (f^T (C + rho I) f)``
+(``resolution = rho``; still ``f^T g = 1``). When the frequency drifts slowly (a sweep), the new factor
+differs from the learned ones by a small ``delta``, and with ``rho = 0`` the update that changes
+``tau_f`` there but not at the learned frequencies grows like ``1/|delta|`` (large opposing weights):
+measured on the Panda elbow sweep, the SSE per 5 s rose to 1255 (4x the first window) with 2792
+saturated steps at ``rho = 1e-3``, and settled at 0-1 rad^2 from the second sweep on at ``rho = 1e-2``.
+Factors closer than ``~sqrt(rho) |f|`` are then updated together, like eq 21. The price is retention
+between nearby discrete frequencies: learning 0.5, 0.75, 1 Hz one after another on the LWR-4, the
+frozen SSE at 0.5 Hz afterwards was 0.94 / 0.43 of no-FF at ``rho = 1e-2 / 1e-3``, 0.0006 at ``rho = 0``.
+Default 0; the elbow experiment uses ``1e-2``.
+
 With the Gaussian kernels of eq 18 the same rule applies to the normalised kernel vector ``f``.
 
 Other choices: the learning gate and the anti-windup mask ``active`` are :class:`FEL`'s; with batched
@@ -67,19 +78,22 @@ class MemoryFEL(OnlineLearner):
         Per-period gain on the feedback torque, > 0 (default 2, see the module docstring).
     memory : float
         Periods over which the frequency information along the current direction is discounted, > 0.
+    resolution : float
+        rho >= 0 of the update direction (module docstring): how different two frequency factors must be
+        to be kept apart; 0 for frequencies visited one after another, ~1e-2 for a continuous sweep.
     gate : float, optional
         Learning gate on ``|tau_b|`` (Nm), as in :class:`~pcmp_torch.learn.FEL`.
     """
 
     _state_names = ("C", "updates", "gated")
 
-    def __init__(self, ptp: PTP, gain: float = 2.0, memory: float = 20.0, resolution: float = 1e-3,
+    def __init__(self, ptp: PTP, gain: float = 2.0, memory: float = 20.0, resolution: float = 0.0,
                  gate: float | None = None) -> None:
         if not isinstance(ptp, PTP):
             raise TypeError(f"ptp: expected a PTP, got {type(ptp).__name__}")
         check_positive("gain", gain)
         check_positive("memory", memory)
-        check_positive("resolution", resolution)
+        check_positive("resolution", resolution, allow_zero=True)
         if gate is not None:
             check_positive("gate", gate)
         self.ptp = ptp
