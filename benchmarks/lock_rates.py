@@ -1,7 +1,9 @@
-"""Oscillator lock rates over input amplitudes 0.1-10 and random initial conditions: the default P-AFO
-(input normalisation, Omega >= 0.2 Hz) beside the paper-faithful one (neither).
+"""Oscillator lock rates over input amplitudes 0.1-10 and random initial conditions, on a cosine, a signal
+with weak harmonics, inputs whose 2nd harmonic is 2.5 times the fundamental and the knee flexion profile
+(1 % noise): the default P-AFO (kappa 8, subharmonic detector, input normalisation, Omega >= 0.2 Hz) beside
+the previous default (kappa 20, no detector), kappa 8 without the detector, and the paper-faithful one.
 
-    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/lock_rates.py [--n 100] [--seconds 100] [--out runs/lock_rates.json]
+    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/lock_rates.py [--n 20] [--seconds 100] [--out runs/lock_rates.json]
 """
 
 from __future__ import annotations
@@ -15,24 +17,28 @@ import torch
 
 import pcmp_torch as pc
 from pcmp_torch.experiments.lock import lock_rates
+from pcmp_torch.oscillator import PAPER_OSCILLATOR
 
 CONFIGS = {
     "default": {},
-    "paper": {"omega_min": None, "normalize": False},
+    "previous_default": {"kappa": 20.0, "subharmonic": False},
+    "kappa8_no_detector": {"subharmonic": False},
+    "paper": {**PAPER_OSCILLATOR, "omega_min": None},
 }
 
 
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--n", type=int, default=100, help="initial conditions per amplitude and input")
+    parser.add_argument("--n", type=int, default=20, help="initial conditions per amplitude and input")
     parser.add_argument("--seconds", type=float, default=100.0)
+    parser.add_argument("--configs", nargs="*", default=list(CONFIGS))
     parser.add_argument("--out", default="runs/lock_rates.json")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     out = {}
-    for name, kw in CONFIGS.items():
+    for name in args.configs:
         tic = time.perf_counter()
-        osc = pc.PAFO(order=4, kappa=20.0, eta=2.0, **kw).double()
+        osc = pc.PAFO(**CONFIGS[name]).double()
         out[name] = lock_rates(osc, n=args.n, seconds=args.seconds)
         out[name]["config"] = osc.extra_repr()
         out[name]["wall_s"] = time.perf_counter() - tic

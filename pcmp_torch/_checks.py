@@ -47,6 +47,12 @@ def check_finite(name: str, t: torch.Tensor) -> None:
         raise ValueError(f"{name}: contains NaN or infinite values")
 
 
+def is_traced(t: torch.Tensor) -> bool:
+    """True while ``t`` is being compiled, exported or transformed by torch.func (no data-dependent
+    Python control flow allowed)."""
+    return torch.compiler.is_compiling() or _is_functorch_wrapped(t)
+
+
 def _is_functorch_wrapped(t: torch.Tensor) -> bool:
     # Under torch.func.vmap/grad, data-dependent Python control flow is not allowed.
     return torch._C._functorch.is_functorch_wrapped_tensor(t)

@@ -75,11 +75,13 @@ class Layout(NamedTuple):
     n_dof: int
     n_cos: int
     n_sin: int
+    n_sub: int = 0
 
     @property
     def state(self) -> int:
-        """``[phase, omega, A_0..A_m, B_s..B_m, scale, y (n_dof), z (n_dof)]``."""
-        return 3 + self.n_cos + self.n_sin + 2 * self.n_dof
+        """``[phase, omega, A_0..A_m, B_s..B_m, scale, y (n_dof), z (n_dof), sub (n_sub)]``; ``n_sub`` is 6
+        with the oscillator's subharmonic detector on, else 0."""
+        return 3 + self.n_cos + self.n_sin + 2 * self.n_dof + self.n_sub
 
     @property
     def meas(self) -> int:
@@ -90,19 +92,26 @@ class Layout(NamedTuple):
         """A :class:`~pcmp_torch.PCMPState` as one ``[..., state]`` tensor."""
         o = state.osc
         scale = o.scale if o.scale is not None else torch.full_like(o.phase, input_scale)
-        return torch.cat([o.phase[..., None], o.omega[..., None], o.a, o.b, scale[..., None], state.dmp.y, state.dmp.z], -1)
+        parts = [o.phase[..., None], o.omega[..., None], o.a, o.b, scale[..., None], state.dmp.y, state.dmp.z]
+        if self.n_sub:
+            fresh = torch.nn.functional.pad(0.5 * o.phase[..., None], (0, self.n_sub - 1))  # psi = phi / 2, filters 0
+            parts.append(o.sub if o.sub is not None else fresh)
+        return torch.cat(parts, -1)
 
     def unpack(self, x: torch.Tensor) -> PCMPState:
         """Inverse of :meth:`pack` (views into ``x``)."""
         n, c, s = self.n_dof, self.n_cos, self.n_sin
         i = 2 + c + s
-        osc = OscillatorState(x[..., 0], x[..., 1], x[..., 2 : 2 + c], x[..., 2 + c : i], x[..., i])
-        return PCMPState(osc, DMPState(x[..., i + 1 : i + 1 + n], x[..., i + 1 + n : i + 1 + 2 * n]))
+        j = i + 1 + 2 * n
+        sub = x[..., j : j + self.n_sub] if self.n_sub else None
+        osc = OscillatorState(x[..., 0], x[..., 1], x[..., 2 : 2 + c], x[..., 2 + c : i], x[..., i], sub)
+        return PCMPState(osc, DMPState(x[..., i + 1 : i + 1 + n], x[..., i + 1 + n : j]))
 
 
 def layout(skill: PCMP) -> Layout:
     """The packed layout of ``skill``'s fused step."""
-    return Layout(skill.n_dof, skill.oscillator.order + 1, skill.oscillator.n_sine)
+    osc = skill.oscillator
+    return Layout(skill.n_dof, osc.order + 1, osc.n_sine, 6 if osc.subharmonic else 0)
 
 
 class FusedOutput(NamedTuple):

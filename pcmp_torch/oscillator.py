@@ -32,16 +32,61 @@ Numerical choices the paper leaves open
   kappa 20 an input of amplitude 0.1 does not lock within 100 s and one of amplitude 10 ripples
   (DESIGN 3.1). The input therefore enters (4) as ``q / s`` and ``q_hat`` is reported as ``s q_hat``.
   ``normalize=True`` (default) makes ``s`` (a state variable, ``OscillatorState.scale``) track the
-  amplitude of a cosine with the input's running RMS::
+  amplitude of a cosine with the input's running power, estimated as the power the series represents
+  plus the power of the residual (both in input units, ``q_hat`` normalised)::
 
-      r_dot = (q^2 - r) / scale_time,     s = sqrt(2 r)    (explicit Euler; s(0) = input_scale)
+      P = s^2 (A_0^2 + sum_{i>=1} (A_i^2 + B_i^2) / 2) + (q - s q_hat)^2
+      r_dot = (P - r) / scale_time,     s = sqrt(2 r)    (explicit Euler; s(0) = input_scale)
 
   and clips the normalised input ``q / s`` to ``[-clip, clip]`` (``clip = 5``), so that an input that
-  appears after a long silence (``s`` small) cannot blow the coefficients up. The filter leaves a
-  ripple at twice the input frequency of relative size ``~ 1 / (4 omega scale_time)`` on ``s``
-  (0.4% at 1 Hz with the default 5 s), which is why the experiments of section 4 (unit-amplitude
-  inputs) use ``normalize=False``: it keeps ``s = input_scale`` fixed, and with ``input_scale=1`` that
+  appears after a long silence (``s`` small) cannot blow the coefficients up. Before the series has
+  converged ``P`` is mostly the residual's, i.e. ``q^2``; at the lock the residual is the noise and
+  ``P`` carries no ripple. (The plain running mean of ``q^2`` that this replaces rippled at the
+  input's harmonics by ``~ 1 / (omega scale_time)``; on knee-flexion leaders of random gain and
+  offset it scattered the locked phase by 0.008-0.024 rad within one frequency, against 0.001-0.002
+  rad now; ``benchmarks/phase_offset.py``. Leaving ``A_0`` out of ``P``, so that ``s`` measures the
+  variation only, was tried: it doubles the normalised noise on offset signals and the frequency
+  estimate then wanders by 5-15 % at 0.7 Hz.) The experiments of
+  section 4 (unit-amplitude inputs) use ``normalize=False``: it keeps ``s = input_scale`` fixed, and
+  with ``input_scale=1`` that
   is the paper-faithful system. Measured lock rates: :mod:`pcmp_torch.experiments.lock`.
+
+Deviation from eqs 2-7: the subharmonic detector (``subharmonic=True``, default)
+-------------------------------------------------------------------------------
+Eqs 2-3 can lock onto any component of ``q``: at ``Omega = 2 omega`` the series represents the input's
+even harmonics, the coupling ``eps sin(phi)`` cannot see the odd ones (they average out against every
+function of ``phi``), and that harmonic lock is as stable as the fundamental one. Where the second
+harmonic dominates the fundamental (knee flexion in gait comes close) most starts end there. No
+coupling that is a function of ``phi`` alone can remove that fixed point, so the oscillator watches its
+residual at *half* its frequency: a half-rate phase ``psi`` (``psi_dot = phi_dot / 2``, wrapped) and
+two cascaded first-order low-pass filters (time constant ``detect_time`` each, explicit Euler)::
+
+    c_1_dot = (eps cos(psi) - c_1) / detect_time,   c_dot = (c_1 - c) / detect_time   (d: sin(psi))
+
+and the residual's power ``p`` (``p_dot = (eps^2 - p) / detect_time``). If ``|A_1| > detect_min`` (the
+oscillator has locked onto *something*), the half-rate amplitude ``r = 2 sqrt(c^2 + d^2)`` exceeds
+``detect_ratio |A_1|`` and ``detect_min``, and its power ``r^2 / 2`` is at least half of ``p`` (the
+residual *is* that component, not a mixture leaking through the filters), the input has a steady
+component at ``Omega / 2``: the oscillator was locked onto its second harmonic, and the
+state is replaced, in one step, by the one at ``Omega / 2`` that reproduces the same ``q_hat`` plus the
+detected component as its fundamental cosine (:meth:`AdaptiveOscillator._halve`). That lands on the
+P-AFO's own lock (phase offset 0 to the fundamental cosine, ``A_1 > 0``), so the unique phase is kept;
+eqs 2-7 are unchanged between such events. At the fundamental lock the residual has no component at
+``omega / 2`` (no input has one) and the detector stays silent.
+
+The detector needs the fundamental lock to be stable, and with eqs 2-3 it is not when the second
+harmonic dominates and kappa is large: the coupling's ripple (``kappa eps sin(phi)`` carries the
+harmonics of ``eps`` at ``kappa`` times their amplitude, against an averaged restoring rate of only
+``kappa a_1 / 2``) drives the phase off. Measured (normalised input ``0.4 cos x + cos(2 x + 0.5)``,
+1 % noise, started exactly on the fundamental lock): kappa 4 and 8 hold it for 40 s, kappa 12 drifts
+to 0.96-0.97 omega, kappa 20 ends at 2.05 omega. The default is therefore ``kappa = 8`` (normalised
+units: the input's amplitude is ~1); with it and the detector, lock rates over amplitudes 0.1-10 and
+the phase-offset spreads are in :mod:`pcmp_torch.experiments.lock` and ``docs/lock_rates.json``.
+A coupling along the gradient of the reconstruction error (``-d q_hat / d phi``, so that every
+harmonic of the series pulls the phase) was tried first and rejected: it holds the fundamental lock
+but makes *every* harmonic lock of the series stable (``Omega = omega / k`` reconstructs the input
+too), with random starts ending at 0.2-0.5 omega, and it makes the P-AFO's wrong-sign lock
+(``A_1 < 0``, offset pi) stable, i.e. it loses the unique phase.
 """
 
 from __future__ import annotations
@@ -52,14 +97,15 @@ from typing import NamedTuple
 import torch
 from torch import nn
 
-from ._checks import as_tensor, check_count, check_dt, check_finite, check_positive
+from ._checks import as_tensor, check_count, check_dt, check_finite, check_positive, is_traced
 from .kernels import TWO_PI, wrap_phase
 
-PAPER_OSCILLATOR = {"order": 4, "kappa": 20.0, "eta": 2.0, "normalize": False}
+PAPER_OSCILLATOR = {"order": 4, "kappa": 20.0, "eta": 2.0, "normalize": False, "subharmonic": False}
 """Section 4's settings (m 4, kappa 20, eta 2, unit-amplitude inputs, no normalisation): ``PAFO(**PAPER_OSCILLATOR)``."""
 
 _CLIP = 5.0  # bound on the normalised input |q / s| (normalize=True)
 _MIN_SCALE = 1e-9  # floor of s relative to input_scale: no 0/0 after a silent input
+_COHERENCE = 0.5  # subharmonic detector: least share of the residual's power at Omega / 2
 
 
 class OscillatorState(NamedTuple):
@@ -77,6 +123,10 @@ class OscillatorState(NamedTuple):
         B_s .. B_m (sine coefficients; ``s = 2`` for P-AFO, ``1`` for AFO).
     scale : Tensor ``[...]`` or None
         Input normalisation ``s`` (module docstring); ``None`` means the oscillator's ``input_scale``.
+    sub : Tensor ``[..., 6]`` or None
+        Subharmonic detector ``(psi, c_1, d_1, c, d, p)``: the half-rate phase, the two filter stages
+        of the residual's components at it and the residual's filtered power (module docstring);
+        ``None`` with the detector off, or a fresh detector.
     """
 
     phase: torch.Tensor
@@ -84,6 +134,7 @@ class OscillatorState(NamedTuple):
     a: torch.Tensor
     b: torch.Tensor
     scale: torch.Tensor | None = None
+    sub: torch.Tensor | None = None
 
 
 class OscillatorTrace(NamedTuple):
@@ -104,7 +155,8 @@ class AdaptiveOscillator(nn.Module):
     order : int
         m, the number of harmonics of the adaptive Fourier series (eq 5). P-AFO needs ``m >= 2``.
     kappa : float
-        Coupling strength kappa (eqs 2-3), > 0.
+        Coupling strength kappa (eqs 2-3), > 0. Default 8, the paper's experiments use 20
+        (``PAPER_OSCILLATOR``); see the module docstring.
     eta : float
         Learning rate eta of the Fourier coefficients (eqs 6-7), > 0 (the paper's "mu").
     omega_min : float or None
@@ -116,18 +168,33 @@ class AdaptiveOscillator(nn.Module):
         ``s`` (fixed, ``normalize=False``) or its initial value (``normalize=True``), > 0.
     scale_time : float
         Time constant of the scale adaptation, seconds, > 0.
+    subharmonic : bool
+        Run the subharmonic detector (module docstring): when the residual holds a steady component
+        at half the oscillator's frequency, the oscillator was locked onto a harmonic and is moved
+        to half the frequency. ``False`` is paper-faithful.
+    detect_time : float
+        Time constant of the detector's low-pass filters, seconds, > 0.
+    detect_ratio : float
+        The detector fires when the half-rate amplitude exceeds ``detect_ratio |A_1|`` ...
+    detect_min : float
+        ... and ``detect_min``, and ``|A_1| > detect_min`` (units of the normalised input ``q / s``),
+        > 0 (module docstring has the full rule).
     """
 
     def __init__(
         self,
         order: int = 4,
-        kappa: float = 20.0,
+        kappa: float = 8.0,
         eta: float = 2.0,
         *,
         omega_min: float | None = 0.4 * math.pi,
         normalize: bool = True,
         input_scale: float = 1.0,
         scale_time: float = 5.0,
+        subharmonic: bool = True,
+        detect_time: float = 3.0,
+        detect_ratio: float = 0.25,
+        detect_min: float = 0.1,
     ) -> None:
         super().__init__()
         sine_start = self.sine_start
@@ -136,8 +203,12 @@ class AdaptiveOscillator(nn.Module):
         check_positive("eta", eta)
         check_positive("input_scale", input_scale)
         check_positive("scale_time", scale_time)
-        if not isinstance(normalize, bool):
-            raise TypeError(f"normalize: expected a bool, got {type(normalize).__name__}")
+        check_positive("detect_time", detect_time)
+        check_positive("detect_ratio", detect_ratio)
+        check_positive("detect_min", detect_min)
+        for name, flag in (("normalize", normalize), ("subharmonic", subharmonic)):
+            if not isinstance(flag, bool):
+                raise TypeError(f"{name}: expected a bool, got {type(flag).__name__}")
         if omega_min is not None and not math.isfinite(omega_min):
             raise ValueError(f"omega_min: must be finite or None, got {omega_min}")
         self.order = order
@@ -147,6 +218,10 @@ class AdaptiveOscillator(nn.Module):
         self.normalize = normalize
         self.input_scale = float(input_scale)
         self.scale_time = float(scale_time)
+        self.subharmonic = subharmonic
+        self.detect_time = float(detect_time)
+        self.detect_ratio = float(detect_ratio)
+        self.detect_min = float(detect_min)
         self.register_buffer("cos_index", torch.arange(0, order + 1, dtype=torch.get_default_dtype()))
         self.register_buffer("sin_index", torch.arange(sine_start, order + 1, dtype=torch.get_default_dtype()))
 
@@ -155,7 +230,9 @@ class AdaptiveOscillator(nn.Module):
     def extra_repr(self) -> str:
         return (
             f"order={self.order}, kappa={self.kappa}, eta={self.eta}, omega_min={self.omega_min}, "
-            f"normalize={self.normalize}, input_scale={self.input_scale}, scale_time={self.scale_time}"
+            f"normalize={self.normalize}, input_scale={self.input_scale}, scale_time={self.scale_time}, "
+            f"subharmonic={self.subharmonic}, detect_time={self.detect_time}, detect_ratio={self.detect_ratio}, "
+            f"detect_min={self.detect_min}"
         )
 
     @property
@@ -178,7 +255,7 @@ class AdaptiveOscillator(nn.Module):
         ``phase``, ``omega`` and ``coef`` broadcast to ``batch_shape``; ``coef`` sets every A_i and
         B_j (the paper's experiments use 0.5; they are coefficients of the *normalised* input
         ``q / s``). ``a`` ``[..., m+1]`` and ``b`` ``[..., n_sine]`` override ``coef`` when given. The
-        scale starts at ``input_scale``.
+        scale starts at ``input_scale``, the subharmonic detector (if on) at ``psi = phi / 2``, ``c = d = 0``.
         """
         like = self.cos_index
         shape = torch.Size(batch_shape)
@@ -193,7 +270,13 @@ class AdaptiveOscillator(nn.Module):
             raise ValueError(f"a: expected shape {(*shape, self.order + 1)}, got {tuple(av.shape)}")
         if bv.shape != (*shape, self.n_sine):
             raise ValueError(f"b: expected shape {(*shape, self.n_sine)}, got {tuple(bv.shape)}")
-        return OscillatorState(ph, om, av, bv, torch.full_like(ph, self.input_scale))
+        return OscillatorState(ph, om, av, bv, torch.full_like(ph, self.input_scale), self._fresh_sub(ph))
+
+    def _fresh_sub(self, phase: torch.Tensor) -> torch.Tensor | None:
+        if not self.subharmonic:
+            return None
+        zero = torch.zeros_like(phase)
+        return torch.stack([0.5 * phase, zero, zero, zero, zero, zero], -1)
 
     def estimate(self, state: OscillatorState) -> torch.Tensor:
         """``q_hat`` of eq 5 (in input units), shape ``[...]``."""
@@ -235,17 +318,72 @@ class AdaptiveOscillator(nn.Module):
             q_n = q_n.clamp(-_CLIP, _CLIP)
         eps = q_n - q_hat
         coupling = self.kappa * eps * torch.sin(state.phase)
-        phase = wrap_phase(state.phase + dt * (state.omega - coupling))
+        dphase = dt * (state.omega - coupling)
+        phase = wrap_phase(state.phase + dphase)
         omega = state.omega - dt * coupling
         if self.omega_min is not None:
             omega = omega.clamp(min=self.omega_min)
         e = (self.eta * dt) * eps.unsqueeze(-1)
         a, b = state.a + e * cos_t, state.b + e * sin_t
-        return OscillatorState(phase, omega, a, b, self._next_scale(scale, q, dt) if self.normalize else state.scale)
+        new = OscillatorState(phase, omega, a, b, self._next_scale(state, scale, q, q_hat, dt) if self.normalize else state.scale)
+        return self._detect(state, new, eps, dphase, dt) if self.subharmonic else new
 
-    def _next_scale(self, scale: torch.Tensor | float, q: torch.Tensor, dt: float) -> torch.Tensor:
+    def _detect(self, old: OscillatorState, new: OscillatorState, eps: torch.Tensor, dphase: torch.Tensor,
+                dt: float) -> OscillatorState:
+        """Subharmonic detector (module docstring): filter the residual ``eps`` at the half-rate phase
+        ``psi`` and, where its amplitude passes the thresholds, replace the state by :meth:`_halve`'s."""
+        sub = old.sub if old.sub is not None else self._fresh_sub(old.phase)
+        psi, z1, z, p = sub[..., 0], sub[..., 1:3], sub[..., 3:5], sub[..., 5]
+        w = dt / self.detect_time
+        z1 = z1 + w * (eps.unsqueeze(-1) * torch.stack([torch.cos(psi), torch.sin(psi)], -1) - z1)  # (c_1, d_1)
+        z = z + w * (z1 - z)  # (c, d)
+        p = p + w * (eps * eps - p)
+        psi = wrap_phase(psi + 0.5 * dphase)
+        amp2 = 4.0 * (z * z).sum(-1)
+        a1 = new.a[..., 1].abs()
+        bound = torch.maximum((self.detect_ratio * a1).clamp(min=self.detect_min) ** 2, (2.0 * _COHERENCE) * p)
+        fire = (amp2 > bound) & (a1 > self.detect_min)
+        kept = new._replace(sub=torch.cat([psi.unsqueeze(-1), z1, z, p.unsqueeze(-1)], -1))
+        if not is_traced(fire) and not bool(fire.any()):
+            return kept  # eager fast path: the halving below would select nothing
+        half = self._halve(new, psi, z[..., 0], z[..., 1], torch.sqrt(amp2))
+        f = fire.unsqueeze(-1)
+        return OscillatorState(
+            torch.where(fire, half.phase, kept.phase), torch.where(fire, half.omega, kept.omega),
+            torch.where(f, half.a, kept.a), torch.where(f, half.b, kept.b), kept.scale, torch.where(f, half.sub, kept.sub),
+        )
+
+    def _halve(self, state: OscillatorState, psi: torch.Tensor, c: torch.Tensor, d: torch.Tensor,
+               amp: torch.Tensor) -> OscillatorState:
+        """The state at half the frequency that reproduces the same ``q_hat`` plus the detected half-rate
+        component ``amp cos(psi - alpha)``, ``alpha = atan2(d, c)``, as its fundamental *cosine*: new phase
+        ``psi - alpha``, ``Omega / 2``, ``A_1 = amp``; old harmonic ``i`` becomes harmonic ``2 i``
+        (rotated by ``2 i alpha``); harmonics above ``m`` are dropped, the other odd ones start at 0."""
+        alpha = torch.atan2(d, c)
+        phase = wrap_phase(psi - alpha)
+        m, s = self.order, self.sine_start
+        n_even = m // 2
+        zeros = torch.zeros_like(state.a[..., :1])
+        b_full = torch.cat([zeros.expand(*zeros.shape[:-1], s), state.b], -1)  # B_0 .. B_m
+        i = self.cos_index[1 : n_even + 1]
+        beta = 2.0 * i * alpha.unsqueeze(-1)
+        a_old, b_old = state.a[..., 1 : n_even + 1], b_full[..., 1 : n_even + 1]
+        cb, sb = torch.cos(beta), torch.sin(beta)
+        a_even = a_old * cb + b_old * sb
+        b_even = b_old * cb - a_old * sb
+        z = zeros.expand_as(a_even)
+        tail = m - 1  # harmonics 2 .. m, as (even, odd) pairs
+        a_new = torch.cat([state.a[..., :1], amp.unsqueeze(-1), torch.stack([a_even, z], -1).flatten(-2)[..., :tail]], -1)
+        b_new = torch.cat([zeros, zeros, torch.stack([b_even, z], -1).flatten(-2)[..., :tail]], -1)[..., s:]
+        return OscillatorState(phase, 0.5 * state.omega, a_new, b_new, state.scale, self._fresh_sub(phase))
+
+    def _next_scale(self, state: OscillatorState, scale: torch.Tensor | float, q: torch.Tensor, q_hat: torch.Tensor,
+                    dt: float) -> torch.Tensor:
+        # input power = represented power + residual power (module docstring): no ripple at the lock
+        represented = state.a[..., 0] ** 2 + 0.5 * ((state.a[..., 1:] ** 2).sum(-1) + (state.b**2).sum(-1))
+        power = scale * scale * represented + (q - scale * q_hat) ** 2
         r = 0.5 * scale * scale
-        r = r + (dt / self.scale_time) * (q * q - r)
+        r = r + (dt / self.scale_time) * (power - r)
         return torch.sqrt(2.0 * r).clamp(min=_MIN_SCALE * self.input_scale)
 
     def forward(self, q_seq: torch.Tensor, dt: float, state: OscillatorState | None = None) -> OscillatorTrace:

@@ -136,3 +136,70 @@ def test_sequence_forward_matches_steps():
     assert tr.phase.shape == tr.omega.shape == tr.q_hat.shape == (500,)
     assert float(tr.phase.min()) >= 0 and float(tr.phase.max()) < 2 * math.pi
     assert torch.allclose(tr.q_hat[-1], osc.estimate(s))
+
+
+def _dominant(x: torch.Tensor, theta: torch.Tensor) -> torch.Tensor:
+    """Second harmonic 2.5 times the fundamental, at relative phase ``theta``."""
+    return 0.4 * torch.cos(x) + torch.cos(2 * x + theta)
+
+
+def _exact_lock(osc, theta: torch.Tensor, harmonic: int):
+    """State locked onto ``_dominant``'s fundamental (harmonic 1) or its second harmonic (2), scale settled."""
+    n = theta.numel()
+    s = math.sqrt(2 * 0.58)  # sqrt(2 mean(q^2))
+    a, b = torch.zeros(n, 5), torch.zeros(n, 3)
+    if harmonic == 1:  # phi = x: 0.4 cos(phi) + cos(2 phi + theta)
+        a[:, 1], a[:, 2], b[:, 0] = 0.4 / s, torch.cos(theta) / s, -torch.sin(theta) / s
+        phase, omega = torch.zeros(n), torch.full((n,), W)
+    else:  # phi = 2 x + theta: cos(phi) represents the 2nd harmonic, the fundamental is left out
+        a[:, 1] = 1.0 / s
+        phase, omega = theta.clone(), torch.full((n,), 2 * W)
+    st = osc.initial_state((n,), phase, omega, a=a, b=b)
+    return st._replace(scale=torch.full((n,), s))
+
+
+def test_subharmonic_detector_moves_a_harmonic_lock_to_the_fundamental():
+    """Started exactly on the second-harmonic lock (a fixed point of eqs 2-7), the default P-AFO detects
+    the half-rate residual, halves once, and ends on the P-AFO's own lock of the fundamental (offset 0).
+    The paper-faithful oscillator stays near 2 omega (within a few %: that lock wanders)."""
+    theta = torch.linspace(0, 2 * math.pi, 7)[:-1]
+    dt = 1e-3
+    for osc, target in ((pc.PAFO(), W), (pc.PAFO(**pc.oscillator.PAPER_OSCILLATOR), 2 * W)):
+        st = _exact_lock(osc, theta, 2)
+        jumps = 0
+        for k in range(40_000):
+            q = _dominant(torch.tensor(W * k * dt), theta)
+            new = osc.step(st, q, dt)
+            jumped = new.omega < 0.75 * st.omega
+            jumps += int(jumped.sum())
+            st = new
+        assert float(((st.omega - target).abs() / target).max()) < (0.01 if target == W else 0.1)
+        if target == W:
+            assert jumps == theta.numel()  # once each
+            offset = wrap_phase(st.phase - W * 40_000 * dt + math.pi) - math.pi
+            assert float(offset.abs().max()) < 0.1  # converging onto 0 (1e-9 where the jump came early)
+
+
+def test_subharmonic_detector_is_silent_on_the_fundamental_lock():
+    """On the fundamental lock of a dominant-2nd input the detector never fires and the lock holds
+    (eqs 2-3 with kappa 20 leave it within 60 s; the default kappa 8 keeps it)."""
+    theta = torch.linspace(0, 2 * math.pi, 7)[:-1]
+    osc, dt = pc.PAFO(), 1e-3
+    st = _exact_lock(osc, theta, 1)
+    g = torch.Generator().manual_seed(0)
+    for k in range(30_000):
+        q = _dominant(torch.tensor(W * k * dt), theta) + 0.01 * torch.randn(6, generator=g)
+        new = osc.step(st, q, dt)
+        assert not bool((new.omega < 0.75 * st.omega).any())
+        st = new
+    rel = ((st.omega - W).abs() / W).max()
+    offset = wrap_phase(st.phase - W * 30_000 * dt + math.pi) - math.pi
+    print("frequency error", float(rel), "offsets", offset.tolist())
+    assert float(rel) < 0.01
+    assert float(offset.abs().max()) < 0.05
+
+
+def test_paper_configuration_has_no_detector():
+    osc = pc.PAFO(**pc.oscillator.PAPER_OSCILLATOR)
+    assert not osc.subharmonic and osc.initial_state((3,)).sub is None
+    assert pc.PAFO().initial_state((3,)).sub.shape == (3, 6)

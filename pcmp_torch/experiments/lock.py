@@ -2,11 +2,13 @@
 
 A run *locks* when, over the last ``window`` seconds, ``Omega`` stays within ``tolerance`` (relative) of
 the input's fundamental ``omega`` (right frequency, right sign). The grid: input amplitudes (default
-0.1 .. 10), three periodic inputs with fundamental ``omega`` (a cosine; a signal with weaker harmonics and
-an offset; one whose second harmonic dominates), and ``n`` random initial conditions per amplitude and
-input (phase uniform on ``[0, 2 pi)``, ``Omega(0)`` uniform on ``[omega/2, 3 omega/2]``, Fourier
-coefficients uniform on ``[-0.5, 0.5]``, input switched on at a random time in ``[0, 2]`` s). All runs
-are one batch of the oscillator (explicit Euler, ``dt``).
+0.1 .. 10), periodic inputs with fundamental ``omega`` (:data:`SIGNALS`: a cosine; a signal with weaker
+harmonics and an offset; one whose second harmonic is 2.5 times its fundamental, at a relative phase drawn
+per run; the knee flexion profile of :mod:`pcmp_torch.signals`), white noise of RMS ``noise`` times the
+amplitude, and ``n`` random initial conditions per amplitude and input (phase uniform on ``[0, 2 pi)``,
+``Omega(0)`` uniform on ``[omega/2, 3 omega/2]``, Fourier coefficients uniform on ``[-0.5, 0.5]``, input
+switched on at a random time in ``[0, 2]`` s). All runs are one batch of the oscillator (explicit Euler,
+``dt``).
 """
 
 from __future__ import annotations
@@ -17,25 +19,31 @@ from collections.abc import Callable, Sequence
 import torch
 
 from ..oscillator import AdaptiveOscillator
+from ..signals import KNEE_FLEXION, fourier_profile, leader_signal
 
-SIGNALS: dict[str, Callable[[torch.Tensor], torch.Tensor]] = {
-    "cosine": torch.cos,
-    "harmonics": lambda x: 0.8 * torch.cos(x) + 0.3 * torch.sin(2 * x) + 0.2 * torch.cos(3 * x) - 0.1,
-    "dominant_2nd": lambda x: 0.4 * torch.cos(x) + torch.cos(2 * x + 0.5),
+SIGNALS: dict[str, Callable[[torch.Tensor, torch.Tensor], torch.Tensor]] = {
+    "cosine": lambda x, u: torch.cos(x).expand_as(u),
+    "harmonics": lambda x, u: (0.8 * torch.cos(x) + 0.3 * torch.sin(2 * x) + 0.2 * torch.cos(3 * x) - 0.1).expand_as(u),
+    "dominant_2nd": lambda x, u: 0.4 * torch.cos(x) + torch.cos(2 * x + 2 * math.pi * u),
+    "knee": lambda x, u: (fourier_profile(x, KNEE_FLEXION) / 20.0).expand_as(u),
 }
+"""Inputs of :func:`lock_rates` as functions of the fundamental's phase ``x`` and a per-run uniform draw ``u``
+(the relative phase of ``dominant_2nd``'s harmonic). ``knee``: the knee flexion profile in units of 20 deg
+(fundamental 1.0, second harmonic 0.79, mean 1.1)."""
 
 
 @torch.no_grad()
 def lock_rates(
     oscillator: AdaptiveOscillator,
     amplitudes: Sequence[float] = (0.1, 0.3, 1.0, 3.0, 10.0),
-    signals: Sequence[str] = ("cosine", "harmonics", "dominant_2nd"),
+    signals: Sequence[str] = ("cosine", "harmonics", "dominant_2nd", "knee"),
     n: int = 40,
     seconds: float = 100.0,
     freq_hz: float = 1.0,
     dt: float = 1e-3,
     window: float = 10.0,
     tolerance: float = 0.02,
+    noise: float = 0.01,
     seed: int = 0,
 ) -> dict:
     """Fraction of locked runs per ``(signal, amplitude)`` and per signal, for one oscillator configuration.
@@ -52,6 +60,7 @@ def lock_rates(
     a = torch.rand(*shape, oscillator.order + 1, generator=g, dtype=like.dtype) - 0.5
     b = torch.rand(*shape, oscillator.n_sine, generator=g, dtype=like.dtype) - 0.5
     t0 = 2.0 * torch.rand(shape, generator=g, dtype=like.dtype)
+    u = torch.rand(shape, generator=g, dtype=like.dtype)
     amp = torch.tensor(amplitudes, dtype=like.dtype).view(1, n_amp, 1)
     state = oscillator.initial_state(shape, phase, omega0, a=a, b=b)
     steps = round(seconds / dt)
@@ -60,7 +69,8 @@ def lock_rates(
     for k in range(steps):
         t = k * dt
         x = torch.full((), w * t, dtype=like.dtype)
-        q = torch.stack([SIGNALS[s](x) for s in signals]).view(n_sig, 1, 1) * amp * (t >= t0)
+        clean = torch.stack([SIGNALS[s](x, u[i]) for i, s in enumerate(signals)])
+        q = (clean + noise * torch.randn(shape, generator=g, dtype=like.dtype)) * amp * (t >= t0)
         state = oscillator.step(state, q, dt)
         if k >= tail:
             worst = torch.maximum(worst, (state.omega - w).abs() / w)
@@ -74,5 +84,80 @@ def lock_rates(
         "dt": dt,
         "window": window,
         "tolerance": tolerance,
+        "noise": noise,
         "final_omega_hz": {s: [float(v) for v in state.omega[i].median(-1).values / (2 * math.pi)] for i, s in enumerate(signals)},
+        "unlocked_final_hz": {s: [round(float(v), 4) for v in state.omega[i][~locked[i]] / (2 * math.pi)]
+                              for i, s in enumerate(signals)},
+    }
+
+
+def circular_mean(x: torch.Tensor, dim: int = -1) -> torch.Tensor:
+    """Circular mean of angles ``x`` along ``dim``, in ``(-pi, pi]``."""
+    return torch.atan2(torch.sin(x).mean(dim), torch.cos(x).mean(dim))
+
+
+@torch.no_grad()
+def offset_spread(
+    oscillator: AdaptiveOscillator,
+    freqs_hz: Sequence[float] = (0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3),
+    n: int = 8,
+    seconds: float = 60.0,
+    average_periods: int = 10,
+    dt: float = 1e-3,
+    omega_error: float = 0.3,
+    noise_deg: float = 0.5,
+    seed: int = 0,
+) -> dict:
+    """Converged phase offset of ``oscillator`` to a knee-flexion leader's own phase, over stride
+    frequencies and initial conditions.
+
+    Each of ``len(freqs_hz) x n`` runs gets its own leader (:func:`pcmp_torch.signals.leader_signal`:
+    knee profile, random gain, offset and start phase, ``noise_deg`` sensor noise) and a random
+    oscillator start (phase uniform, ``Omega(0)`` off by up to ``omega_error`` relative, zero
+    coefficients). The offset ``phi - theta`` is circular-averaged over the last ``average_periods``
+    whole periods of each run. Returns the offsets (``[len(freqs_hz), n]``, rad, relative to their
+    circular mean), ``spread`` (max - min), the final frequencies and the lock fraction (2 %).
+    """
+    like = oscillator.cos_index
+    g = torch.Generator().manual_seed(seed)
+    n_f = len(freqs_hz)
+    shape = (n_f, n)
+    steps = round(seconds / dt)
+    t = torch.arange(steps, dtype=like.dtype) * dt
+    q = torch.empty(steps, *shape, dtype=like.dtype)
+    theta = torch.empty_like(q)
+    for i, f in enumerate(freqs_hz):
+        for j in range(n):
+            sig = leader_signal(t, freqs_hz=(f,), noise_deg=noise_deg, seed=seed * 100_003 + i * n + j)
+            q[:, i, j], theta[:, i, j] = sig.q, sig.theta
+    w = 2 * math.pi * torch.tensor(freqs_hz, dtype=like.dtype).view(n_f, 1)
+    omega0 = w * (1.0 + omega_error * (2.0 * torch.rand(shape, generator=g, dtype=like.dtype) - 1.0))
+    phase0 = 2 * math.pi * torch.rand(shape, generator=g, dtype=like.dtype)
+    state = oscillator.initial_state(shape, phase0, omega0)
+    # each run averages over its own last whole periods
+    first = steps - torch.round(average_periods / (w / (2 * math.pi)) / dt).long().expand(shape)
+    first_min = int(first.min())
+    sin_sum = torch.zeros(shape, dtype=like.dtype)
+    cos_sum = torch.zeros(shape, dtype=like.dtype)
+    for k in range(steps):
+        state = oscillator.step(state, q[k], dt)
+        if k >= first_min:
+            d, on = state.phase - theta[k], (k >= first).to(like.dtype)
+            sin_sum = sin_sum + torch.sin(d) * on
+            cos_sum = cos_sum + torch.cos(d) * on
+    offset = torch.atan2(sin_sum, cos_sum)
+    centred = torch.remainder(offset - circular_mean(offset.flatten()) + math.pi, 2 * math.pi) - math.pi
+    locked = (state.omega - w).abs() / w < 0.02
+    return {
+        "offset_mean": float(circular_mean(offset.flatten())),
+        "offsets": centred.tolist(),
+        "spread": float(centred.max() - centred.min()),
+        "spread_per_freq": [float(r.max() - r.min()) for r in centred],
+        "mean_per_freq": [float(circular_mean(r)) for r in centred],
+        "locked": float(locked.double().mean()),
+        "final_omega_hz": (state.omega / (2 * math.pi)).tolist(),
+        "freqs_hz": list(freqs_hz),
+        "runs": n_f * n,
+        "seconds": seconds,
+        "dt": dt,
     }

@@ -7,7 +7,8 @@ import pytest
 import torch
 
 import pcmp_torch as pc
-from pcmp_torch.experiments.lock import lock_rates
+from pcmp_torch.experiments.lock import lock_rates, offset_spread
+from pcmp_torch.signals import fundamental_phase
 
 AMPS = (0.1, 1.0, 10.0)
 
@@ -64,3 +65,36 @@ def test_silence_then_loud_input_stays_finite():
         s = osc.step(s, torch.tensor(10.0 * math.cos(2 * math.pi * k * 1e-3)), 1e-3)
     assert all(bool(torch.isfinite(t).all()) for t in s)
     assert float(s.a.abs().max()) < 10.0
+
+
+@pytest.fixture(scope="module")
+def harmonic_rates():
+    """Inputs whose 2nd harmonic is 2.5 times the fundamental (relative phase drawn per run) and the knee
+    flexion profile, 1 % noise, amplitudes 0.1-10, 12 random starts each."""
+    kw = dict(amplitudes=AMPS, signals=("dominant_2nd", "knee"), n=12, seconds=80.0, seed=2)
+    return {
+        "default": lock_rates(pc.PAFO(), **kw),
+        "paper": lock_rates(pc.PAFO(**pc.oscillator.PAPER_OSCILLATOR), **kw),
+    }
+
+
+@pytest.mark.slow
+def test_default_locks_onto_the_fundamental_when_a_harmonic_dominates(harmonic_rates):
+    print({k: (v["rates"], v["unlocked_final_hz"]) for k, v in harmonic_rates.items()})
+    for sig, by_amp in harmonic_rates["default"]["rates"].items():
+        for amp, rate in by_amp.items():
+            assert rate >= 0.99, (sig, amp, rate, harmonic_rates["default"]["unlocked_final_hz"])
+    # eqs 2-3 alone (paper-faithful) mostly lock onto the dominant harmonic
+    assert harmonic_rates["paper"]["by_signal"]["dominant_2nd"] < 0.5
+
+
+@pytest.mark.slow
+def test_phase_offset_is_the_same_at_every_stride_frequency():
+    """Knee-flexion leaders (0.5 deg noise, random gain/offset) at 0.7, 1.0 and 1.3 Hz, random starts:
+    the converged offset to the leader's own phase, averaged over 10 whole periods, is one number."""
+    r = offset_spread(pc.PAFO(), freqs_hz=(0.7, 1.0, 1.3), n=3, seconds=60.0, seed=1)
+    print("spread", r["spread"], r["spread_per_freq"], r["mean_per_freq"])
+    assert r["locked"] == 1.0
+    assert r["spread"] < 0.02
+    # the P-AFO locks onto the fundamental cosine: offset = -theta_1 of the profile
+    assert abs(math.remainder(r["offset_mean"] + fundamental_phase(), 2 * math.pi)) < 0.05
