@@ -32,23 +32,17 @@ Numerical choices the paper leaves open
   kappa 20 an input of amplitude 0.1 does not lock within 100 s and one of amplitude 10 ripples
   (DESIGN 3.1). The input therefore enters (4) as ``q / s`` and ``q_hat`` is reported as ``s q_hat``.
   ``normalize=True`` (default) makes ``s`` (a state variable, ``OscillatorState.scale``) track the
-  amplitude of a cosine with the input's running power, estimated as the power the series represents
-  plus the power of the residual (both in input units, ``q_hat`` normalised)::
+  amplitude of a cosine with the input's running RMS::
 
-      P = s^2 (A_0^2 + sum_{i>=1} (A_i^2 + B_i^2) / 2) + (q - s q_hat)^2
-      r_dot = (P - r) / scale_time,     s = sqrt(2 r)    (explicit Euler; s(0) = input_scale)
+      r_dot = (q^2 - r) / scale_time,     s = sqrt(2 r)    (explicit Euler; s(0) = input_scale)
 
   and clips the normalised input ``q / s`` to ``[-clip, clip]`` (``clip = 5``), so that an input that
-  appears after a long silence (``s`` small) cannot blow the coefficients up. Before the series has
-  converged ``P`` is mostly the residual's, i.e. ``q^2``; at the lock the residual is the noise and
-  ``P`` carries no ripple. (The plain running mean of ``q^2`` that this replaces rippled at the
-  input's harmonics by ``~ 1 / (omega scale_time)``; on knee-flexion leaders of random gain and
-  offset it scattered the locked phase by 0.008-0.024 rad within one frequency, against 0.001-0.002
-  rad now; ``benchmarks/phase_offset.py``. Leaving ``A_0`` out of ``P``, so that ``s`` measures the
-  variation only, was tried: it doubles the normalised noise on offset signals and the frequency
-  estimate then wanders by 5-15 % at 0.7 Hz.) The experiments of
-  section 4 (unit-amplitude inputs) use ``normalize=False``: it keeps ``s = input_scale`` fixed, and
-  with ``input_scale=1`` that
+  appears after a long silence (``s`` small) cannot blow the coefficients up. The filter leaves a
+  ripple at twice the input frequency of relative size ``~ 1 / (4 omega scale_time)`` on ``s``
+  (0.4% at 1 Hz with the default 5 s; on inputs with a mean and harmonics also at the input frequency
+  itself: on knee-flexion leaders of random gain and offset it scatters the locked phase by up to
+  0.02 rad, ``benchmarks/phase_offset.py``), which is why the experiments of section 4 (unit-amplitude
+  inputs) use ``normalize=False``: it keeps ``s = input_scale`` fixed, and with ``input_scale=1`` that
   is the paper-faithful system. Measured lock rates: :mod:`pcmp_torch.experiments.lock`.
 
 Deviation from eqs 2-7: the subharmonic detector (``subharmonic=True``, default)
@@ -325,7 +319,7 @@ class AdaptiveOscillator(nn.Module):
             omega = omega.clamp(min=self.omega_min)
         e = (self.eta * dt) * eps.unsqueeze(-1)
         a, b = state.a + e * cos_t, state.b + e * sin_t
-        new = OscillatorState(phase, omega, a, b, self._next_scale(state, scale, q, q_hat, dt) if self.normalize else state.scale)
+        new = OscillatorState(phase, omega, a, b, self._next_scale(scale, q, dt) if self.normalize else state.scale)
         return self._detect(state, new, eps, dphase, dt) if self.subharmonic else new
 
     def _detect(self, old: OscillatorState, new: OscillatorState, eps: torch.Tensor, dphase: torch.Tensor,
@@ -377,13 +371,9 @@ class AdaptiveOscillator(nn.Module):
         b_new = torch.cat([zeros, zeros, torch.stack([b_even, z], -1).flatten(-2)[..., :tail]], -1)[..., s:]
         return OscillatorState(phase, 0.5 * state.omega, a_new, b_new, state.scale, self._fresh_sub(phase))
 
-    def _next_scale(self, state: OscillatorState, scale: torch.Tensor | float, q: torch.Tensor, q_hat: torch.Tensor,
-                    dt: float) -> torch.Tensor:
-        # input power = represented power + residual power (module docstring): no ripple at the lock
-        represented = state.a[..., 0] ** 2 + 0.5 * ((state.a[..., 1:] ** 2).sum(-1) + (state.b**2).sum(-1))
-        power = scale * scale * represented + (q - scale * q_hat) ** 2
+    def _next_scale(self, scale: torch.Tensor | float, q: torch.Tensor, dt: float) -> torch.Tensor:
         r = 0.5 * scale * scale
-        r = r + (dt / self.scale_time) * (power - r)
+        r = r + (dt / self.scale_time) * (q * q - r)
         return torch.sqrt(2.0 * r).clamp(min=_MIN_SCALE * self.input_scale)
 
     def forward(self, q_seq: torch.Tensor, dt: float, state: OscillatorState | None = None) -> OscillatorTrace:

@@ -30,9 +30,10 @@ The oscillator's phase is trusted (``synced``) when, with exponential running av
 constant ``window``: the frequency estimate ``Omega`` stays within ``freq_tol`` (relative, mean
 absolute deviation from its running mean) and the reconstruction error ``q - q_hat`` has an RMS below
 ``error_tol`` times the RMS of the input's variation, and at least ``window`` seconds have passed.
-Defaults (5 s, 1 %, 0.2): measured in ``tests/test_signals.py``, the default P-AFO on the knee leader
-(0.5 deg noise, random start, Omega(0) off by up to 30 %) meets them within ~20 s, and once met its
-phase offset is within ~0.05 rad of the converged one.
+Defaults (5 s, 1 %, 0.2), measured in ``tests/test_signals.py``: the default P-AFO on knee leaders
+at 0.8-1.25 Hz (0.5 deg noise, random gain, offset and start, Omega(0) off by up to 30 %, zero
+coefficients) meets them after 26-32 s, and from then on its phase offset to the leader stays within
+0.1 rad of the offset at 60 s.
 """
 
 from __future__ import annotations

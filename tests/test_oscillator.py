@@ -36,9 +36,9 @@ def _inputs(t: float, t0: torch.Tensor, theta: float):
     return torch.stack([on * sine, on * rich])
 
 
-def _run(cls, seconds: float, n: int = 60, theta: float = 0.4):
+def _run(cls, seconds: float, n: int = 60, theta: float = 0.4, kappa: float = 20.0):
     grid = _grid(n)
-    osc = cls(order=4, kappa=20.0, eta=2.0)
+    osc = cls(order=4, kappa=kappa, eta=2.0)
     ns = osc.n_sine
     s = osc.initial_state(
         (2, n), grid["phase"], grid["omega"], a=grid["coef"].expand(2, n, 5), b=grid["coef"][:, :ns].expand(2, n, ns)
@@ -68,6 +68,18 @@ def test_pafo_phase_is_unambiguous(pafo_run):
         assert spread < 0.05
         # locked to the fundamental cosine itself: offset ~ 0
         assert float((wrap_phase(offset[k] + math.pi) - math.pi).abs().max()) < 0.05
+
+
+@pytest.mark.slow
+def test_default_pafo_phase_is_unambiguous():
+    """The same grid with the library default (kappa 8, subharmonic detector): one offset from every
+    initial condition, and every run on +omega."""
+    s, offset = _run(pc.PAFO, 100.0, kappa=pc.PAFO().kappa)
+    assert float(((s.omega - W).abs() / W).max()) < 0.01
+    for k in range(2):
+        spread = _circ_spread(offset[k])
+        print(f"default P-AFO input {k}: offset spread {spread:.2e} rad")
+        assert spread < 0.01
 
 
 def test_pafo_frequency_converges(pafo_run):

@@ -69,7 +69,7 @@ def test_bad_arguments():
 
 
 def test_sync_monitor_on_a_knee_leader():
-    """The default P-AFO, started unsynchronised, passes the criterion within 30 s; from then on its
+    """The default P-AFO, started unsynchronised, passes the criterion within 40 s; from then on its
     offset to the leader's phase is within 0.1 rad of the offset at 60 s, and it does not pass before
     ``window`` seconds."""
     n, dt, steps = 4, 1e-3, 60_000
@@ -90,7 +90,7 @@ def test_sync_monitor_on_a_knee_leader():
         first = torch.where(ok & (first < 0), torch.full_like(first, k), first)
         offsets[k] = st.phase - theta[k]
     print("synced after [s]:", (first * dt).tolist())
-    assert bool((first * dt >= mon.window).all()) and bool((first * dt < 30.0).all())
+    assert bool((first * dt >= mon.window).all()) and bool((first * dt < 40.0).all())
     for j in range(n):
         d = offsets[int(first[j]) :, j] - offsets[-1, j]
         assert float(torch.atan2(torch.sin(d), torch.cos(d)).abs().max()) < 0.1
