@@ -63,7 +63,7 @@ oscillator has locked onto *something*), the half-rate amplitude ``r = 2 sqrt(c^
 residual *is* that component, not a mixture leaking through the filters), the input has a steady
 component at ``Omega / 2``: the oscillator was locked onto its second harmonic, and the
 state is replaced, in one step, by the one at ``Omega / 2`` that reproduces the same ``q_hat`` plus the
-detected component as its fundamental cosine (:meth:`AdaptiveOscillator._halve`). That lands on the
+detected component as its fundamental cosine (``_halve``). That lands on the
 P-AFO's own lock (phase offset 0 to the fundamental cosine, ``A_1 > 0``), so the unique phase is kept;
 eqs 2-7 are unchanged between such events. At the fundamental lock the residual has no component at
 ``omega / 2`` (no input has one) and the detector stays silent.
@@ -74,13 +74,17 @@ harmonics of ``eps`` at ``kappa`` times their amplitude, against an averaged res
 ``kappa a_1 / 2``) drives the phase off. Measured (normalised input ``0.4 cos x + cos(2 x + 0.5)``,
 1 % noise, started exactly on the fundamental lock): kappa 4 and 8 hold it for 40 s, kappa 12 drifts
 to 0.96-0.97 omega, kappa 20 ends at 2.05 omega. The default is therefore ``kappa = 8`` (normalised
-units: the input's amplitude is ~1); with it and the detector, lock rates over amplitudes 0.1-10 and
-the phase-offset spreads are in :mod:`pcmp_torch.experiments.lock` and ``docs/lock_rates.json``.
-A coupling along the gradient of the reconstruction error (``-d q_hat / d phi``, so that every
+units: the input's amplitude is ~1). Measured with it and the detector (``benchmarks/lock_rates.py``,
+``docs/lock_rates.json``: 10 random starts x 5 amplitudes 0.1-10 per input, 1 % noise, 100 s): 50 of
+50 runs on +omega for a cosine, for weak harmonics and for a second harmonic 2.5 times the fundamental
+at a random relative phase (kappa 20 without the detector: 0 of 50; kappa 8 without it: 25 of 50);
+the offset to the fundamental stays unique (``tests/test_oscillator.py``). The coupling
+``sin(phi) - d q_hat / d phi`` (eq 2 plus the gradient of the reconstruction error, so that every
 harmonic of the series pulls the phase) was tried first and rejected: it holds the fundamental lock
-but makes *every* harmonic lock of the series stable (``Omega = omega / k`` reconstructs the input
-too), with random starts ending at 0.2-0.5 omega, and it makes the P-AFO's wrong-sign lock
-(``A_1 < 0``, offset pi) stable, i.e. it loses the unique phase.
+but also makes the series' own subharmonic locks (``Omega = omega / k`` reconstructs the input too)
+attracting, and random starts ended at 0.2-0.5 omega; by linearisation it would also stabilise the
+P-AFO's wrong-sign lock (``A_1 < 0``, offset pi) once ``sum_{i>=2} i^2 a_i^2 > a_1``, losing the
+unique phase.
 """
 
 from __future__ import annotations
