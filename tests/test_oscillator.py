@@ -170,6 +170,7 @@ def _exact_lock(osc, theta: torch.Tensor, harmonic: int):
     return st._replace(scale=torch.full((n,), s))
 
 
+@pytest.mark.slow
 def test_subharmonic_detector_moves_a_harmonic_lock_to_the_fundamental():
     """Started exactly on the second-harmonic lock (a fixed point of eqs 2-7), the default P-AFO detects
     the half-rate residual, halves once, and ends on the P-AFO's own lock of the fundamental (offset 0).
@@ -192,6 +193,7 @@ def test_subharmonic_detector_moves_a_harmonic_lock_to_the_fundamental():
             assert float(offset.abs().max()) < 0.1  # converging onto 0 (1e-9 where the jump came early)
 
 
+@pytest.mark.slow
 def test_subharmonic_detector_is_silent_on_the_fundamental_lock():
     """On the fundamental lock of a dominant-2nd input the detector never fires and the lock holds
     (eqs 2-3 with kappa 20 leave it within 60 s; the default kappa 8 keeps it)."""

@@ -68,6 +68,7 @@ def test_bad_arguments():
         SyncMonitor(error_tol=0.0)
 
 
+@pytest.mark.slow
 def test_sync_monitor_on_a_knee_leader():
     """The default P-AFO, started unsynchronised, passes the criterion within 40 s; from then on its
     offset to the leader's phase is within 0.1 rad of the offset at 60 s, and it does not pass before
