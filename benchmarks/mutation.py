@@ -175,8 +175,7 @@ def enumerate_mutants(modules: list[str]) -> list[Mutant]:
     out = []
     for mod in modules:
         tree = ast.parse((ROOT / mod).read_text())
-        for i, (node, kind, line) in enumerate(_sites(tree)):
-            out.append(Mutant(mod, i, line, f"{kind}"))
+        out.extend(Mutant(mod, i, line, kind) for i, (_, kind, line) in enumerate(_sites(tree)))
     return out
 
 

@@ -183,11 +183,11 @@ def test_fel_gate_equals_reference():
     admitted = 0
     for _ in range(40):
         ph, om = 6.0 * torch.rand(4, generator=g), 2.0 + 8.0 * torch.rand(4, generator=g)
-        tau_b = 0.45 * torch.randn(4, 3, generator=g)
+        tau_b = 0.6 * torch.randn(4, 3, generator=g)
         ok = bool(tau_b.abs().max() <= 1.0)
         assert fel.step(ph, om, tau_b, 1e-3) is ok
         admitted += ok
         v = _fel_reference(v, ph.numpy(), om.numpy(), tau_b.numpy(), 1e-3, 10.0, "weighted", ptp, gate=1.0)
-    assert 5 < admitted < 35  # measured 15 of 40 admitted
+    assert 8 <= admitted <= 24  # measured 14 of 40 admitted (both branches taken often)
     assert int(fel.updates) == admitted and int(fel.gated) == 40 - admitted
     np.testing.assert_allclose(ptp.weight.detach().numpy(), v, rtol=1e-12, atol=1e-15)
