@@ -1,0 +1,90 @@
+"""P-AFO and AFO (eqs 2-7) against a hand-written explicit-Euler reference in plain Python floats, with
+and without input normalisation (the running-RMS scale and the clip of the normalised input) and with
+the negative-frequency guard active."""
+
+import math
+
+import pytest
+import torch
+
+import pcmp_torch as pc
+
+
+def _reference(q_seq, order, sine_start, kappa, eta, phase, omega, a, b, normalize, omega_min, s0=1.0, tau=5.0,
+               dt=1e-3):
+    """Eqs 2-7, explicit Euler from the old state; returns the (phase, omega, q_hat, a, b, s) history."""
+    a, b, s = list(a), list(b), s0
+    out = []
+    for q in q_seq:
+        q_hat = sum(a[i] * math.cos(i * phase) for i in range(order + 1)) + sum(
+            b[j - sine_start] * math.sin(j * phase) for j in range(sine_start, order + 1))
+        qn = q / s
+        if normalize:
+            qn = max(-5.0, min(5.0, qn))
+        eps = qn - q_hat  # eq 4
+        c = kappa * eps * math.sin(phase)
+        new_phase = (phase + dt * (omega - c)) % (2 * math.pi)  # eq 2
+        omega = omega - dt * c  # eq 3
+        if omega_min is not None:
+            omega = max(omega, omega_min)
+        a = [a[i] + dt * eta * eps * math.cos(i * phase) for i in range(order + 1)]  # eq 6
+        b = [b[j - sine_start] + dt * eta * eps * math.sin(j * phase) for j in range(sine_start, order + 1)]  # eq 7
+        if normalize:
+            r = 0.5 * s * s
+            r += dt / tau * (q * q - r)
+            s = math.sqrt(2 * r)
+        phase = new_phase
+        q_hat_new = sum(a[i] * math.cos(i * phase) for i in range(order + 1)) + sum(
+            b[j - sine_start] * math.sin(j * phase) for j in range(sine_start, order + 1))
+        out.append((phase, omega, q_hat_new * s, list(a), list(b), s))
+    return out
+
+
+CASES = {
+    # name: (class, order, normalize, omega_min, input amplitude, start omega)
+    "pafo": (pc.PAFO, 4, False, None, 1.0, 5.0),
+    "afo": (pc.AFO, 3, False, None, 1.0, 5.0),
+    "pafo_normalised_clipped": (pc.PAFO, 4, True, None, 30.0, 7.0),  # |q / s| up to 30: the clip is active
+    "pafo_guard": (pc.PAFO, 2, False, 3.0, 4.0, 3.05),  # Omega pushed below 3 rad/s: the guard is active
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_oscillator_equals_reference(case):
+    """400 steps of a two-harmonic input: phase, Omega, q_hat and the Fourier coefficients to 1e-10."""
+    cls, order, normalize, omega_min, amp, om0 = CASES[case]
+    osc = cls(order, kappa=15.0, eta=3.0, omega_min=omega_min, normalize=normalize, scale_time=0.5)
+    t = torch.arange(400) * 1e-3
+    q = amp * (torch.cos(2 * math.pi * 1.3 * t + 0.4) + 0.3 * torch.sin(4 * math.pi * 1.3 * t))
+    a0 = torch.linspace(0.1, 0.5, order + 1)
+    b0 = torch.linspace(-0.2, 0.3, osc.n_sine)
+    state = osc.initial_state((), phase=1.0, omega=om0, a=a0, b=b0)
+    tr = osc(q, 1e-3, state)
+    ref = _reference(q.tolist(), order, cls.sine_start, 15.0, 3.0, 1.0, om0, a0.tolist(), b0.tolist(), normalize,
+                     omega_min, tau=0.5)
+    torch.testing.assert_close(tr.phase, torch.tensor([r[0] for r in ref]), rtol=0, atol=1e-10)
+    torch.testing.assert_close(tr.omega, torch.tensor([r[1] for r in ref]), rtol=0, atol=1e-10)
+    torch.testing.assert_close(tr.q_hat, torch.tensor([r[2] for r in ref]), rtol=0, atol=1e-10)
+    torch.testing.assert_close(tr.state.a, torch.tensor(ref[-1][3]), rtol=0, atol=1e-10)
+    torch.testing.assert_close(tr.state.b, torch.tensor(ref[-1][4]), rtol=0, atol=1e-10)
+    torch.testing.assert_close(tr.state.scale, torch.tensor(ref[-1][5] if normalize else 1.0), rtol=0, atol=1e-12)
+    if normalize:
+        scales = [1.0] + [r[5] for r in ref[:-1]]
+        assert sum(abs(qk) / sk > 5.0 for qk, sk in zip(q.tolist(), scales, strict=True)) > 50  # the clip was active
+    if omega_min is not None:
+        assert sum(r[1] == omega_min for r in ref) > 10  # the guard held Omega on many steps
+        assert float(tr.omega.min()) == omega_min
+    # the same through step() one sample at a time
+    s = state
+    for k in range(400):
+        s = osc.step(s, q[k], 1e-3)
+    torch.testing.assert_close(s.phase, tr.state.phase, rtol=0, atol=1e-12)
+    torch.testing.assert_close(s.omega, tr.state.omega, rtol=0, atol=1e-12)
+
+
+def test_scale_floor_after_silence():
+    """A silent input decays the scale to its floor (1e-9 of input_scale), never to 0."""
+    osc = pc.PAFO(normalize=True, scale_time=0.01, input_scale=2.0)
+    tr = osc(torch.zeros(3000), 1e-3)
+    assert float(tr.state.scale) == pytest.approx(2e-9, rel=1e-12)
+    assert bool(torch.isfinite(tr.q_hat).all())
