@@ -9,7 +9,8 @@ statements (their messages), docstrings, and ``extra_repr`` (display only).
 
 The package and tests are copied to a temporary directory; for every mutant the mutated module is
 written there and the module's own test files (:data:`TESTS`) run with
-``pytest -x -q -p no:cacheprovider -m "not slow"`` (compile/AOTI back ends deselected) in a child
+``pytest -x -q -p no:cacheprovider -m "not slow"`` (compile/AOTI back ends and the long convergence
+runs of :data:`DESELECT` left out) in a child
 forked from a parent that has already imported torch, NumPy, MuJoCo and pytest, so a mutant costs
 its tests' run time, not the imports. A mutant is *killed* when the selection fails, errors or
 exceeds the per-mutant timeout, and *survives* when it passes.
@@ -41,25 +42,45 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 
-# module (relative to the repository) -> the test files that exercise it
+# module (relative to the repository) -> the test files that exercise it, fastest-failing first
 TESTS: dict[str, list[str]] = {
-    "pcmp_torch/oscillator.py": ["tests/test_oscillator.py", "tests/test_primitive.py"],
-    "pcmp_torch/dmp.py": ["tests/test_dmp.py", "tests/learn/test_rls.py", "tests/test_primitive.py"],
-    "pcmp_torch/kernels.py": ["tests/test_kernels.py", "tests/test_torque.py", "tests/test_dmp.py"],
-    "pcmp_torch/torque.py": ["tests/test_torque.py", "tests/learn/test_fel.py"],
-    "pcmp_torch/control.py": ["tests/test_fast.py", "tests/learn/test_fel.py", "tests/test_validation.py"],
-    "pcmp_torch/primitive.py": ["tests/test_primitive.py", "tests/test_fast.py"],
-    "pcmp_torch/learn/rls.py": ["tests/learn/test_rls.py"],
-    "pcmp_torch/learn/fel.py": ["tests/learn/test_fel.py", "tests/test_fast.py"],
+    "pcmp_torch/oscillator.py": ["tests/test_oscillator_reference.py", "tests/test_primitive.py", "tests/test_oscillator.py",
+                                 "tests/test_validation.py"],
+    "pcmp_torch/dmp.py": ["tests/test_fast_reference.py", "tests/learn/test_reference.py", "tests/test_dmp.py",
+                          "tests/test_validation.py"],
+    "pcmp_torch/kernels.py": ["tests/test_kernels_reference.py", "tests/test_kernels.py", "tests/test_validation.py"],
+    "pcmp_torch/torque.py": ["tests/test_kernels_reference.py", "tests/test_torque.py", "tests/learn/test_reference.py",
+                             "tests/test_validation.py"],
+    "pcmp_torch/control.py": ["tests/test_fast_reference.py", "tests/test_validation.py"],
+    "pcmp_torch/primitive.py": ["tests/test_fast_reference.py", "tests/test_primitive.py", "tests/test_validation.py"],
+    "pcmp_torch/learn/rls.py": ["tests/learn/test_reference.py", "tests/learn/test_rls.py", "tests/test_validation.py"],
+    "pcmp_torch/learn/fel.py": ["tests/learn/test_reference.py", "tests/test_fast_reference.py", "tests/learn/test_fel.py",
+                                "tests/test_validation.py"],
     "pcmp_torch/learn/fit.py": ["tests/learn/test_fit.py"],
     "pcmp_torch/learn/_base.py": ["tests/learn/test_rls.py", "tests/learn/test_fel.py"],
-    "pcmp_torch/fast.py": ["tests/test_fast.py"],
+    "pcmp_torch/fast.py": ["tests/test_fast_reference.py", "tests/test_fast.py"],
     "pcmp_torch/checkpoint.py": ["tests/test_checkpoint.py"],
-    "pcmp_torch/sim/plant.py": ["tests/sim/test_plant.py"],
+    "pcmp_torch/sim/plant.py": ["tests/sim/test_plant_reference.py", "tests/sim/test_plant.py"],
     "pcmp_torch/sim/diff.py": ["tests/sim/test_diff.py"],
 }
 
-PYTEST_ARGS = ["-x", "-q", "-p", "no:cacheprovider", "-o", "addopts=", "-m", "not slow", "-k", "not compile and not aoti"]
+# long convergence runs left out of the fast selection (each > 4 s; their properties are covered by
+# the reference tests in the selection): mutants are judged without them
+DESELECT = [
+    "tests/test_oscillator.py::test_pafo_phase_is_unambiguous",
+    "tests/test_oscillator.py::test_pafo_frequency_converges",
+    "tests/test_oscillator.py::test_afo_phase_depends_on_initial_conditions",
+    "tests/test_oscillator.py::test_afo_invariant_predicts_locked_offset",
+    "tests/learn/test_rls.py::test_global_rls_reaches_fit_accuracy_within_10_periods",
+    "tests/learn/test_rls.py::test_local_rls_paper_rule_converges",
+    "tests/learn/test_fel.py::test_literal_rule_does_worse",
+    "tests/learn/test_fel.py::test_weighted_fel_reduces_tracking_error[0.5]",
+    "tests/learn/test_fit.py::test_fit_dmp_rollout_recovers_known_weights",
+    "tests/sim/test_plant.py::test_elbow_follows_robot_along_arc",
+]
+
+PYTEST_ARGS = ["-x", "-q", "-p", "no:cacheprovider", "-o", "addopts=", "-m", "not slow", "-k", "not compile and not aoti",
+               *(a for d in DESELECT for a in ("--deselect", d))]
 
 _BINOP = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult, ast.Pow: ast.Mult,
           ast.FloorDiv: ast.Div, ast.Mod: ast.FloorDiv}
@@ -201,6 +222,10 @@ def _run_tests(workdir: Path, tests: list[str], timeout: float) -> tuple[str, fl
             os.dup2(fd, 2)
             import pytest
 
+            import pcmp_torch
+
+            if not pcmp_torch.__file__.startswith(str(workdir)):  # the copy, not the installed package
+                os._exit(98)
             rc = pytest.main([*tests, *PYTEST_ARGS])
         except BaseException:
             rc = 99
@@ -216,6 +241,8 @@ def _run_tests(workdir: Path, tests: list[str], timeout: float) -> tuple[str, fl
             return "timeout", time.perf_counter() - t0
         time.sleep(0.05)
     rc = os.waitstatus_to_exitcode(status)
+    if rc == 98:
+        raise RuntimeError("the forked child imported pcmp_torch from outside the mutated copy")
     if rc == 5:
         raise RuntimeError(f"no tests collected from {tests}")
     return ("survived" if rc == 0 else "killed"), time.perf_counter() - t0

@@ -1,0 +1,78 @@
+"""P-DMP (eqs 8-12) against a hand-written float64 reference: semi-implicit Euler of eqs 8-9 with the
+forcing term of eqs 10-11 summed kernel by kernel, the learning target of eq 12, the batch fit."""
+
+import math
+
+import numpy as np
+import torch
+
+import pcmp_torch as pc
+
+from .helpers import OMEGA, demo_3dof
+
+
+def _forcing(w, phi, h):
+    n = w.shape[1]
+    psi = np.array([math.exp(h * (math.cos(phi - 2 * math.pi * i / n) - 1.0)) for i in range(n)])
+    return w @ psi / psi.sum()
+
+
+def _rollout(w, goal, phases, omegas, y, z, dt, h, amplitude=1.0, alpha=8.0, beta=2.0):
+    out = []
+    for phi, om in zip(phases, omegas, strict=True):
+        zd = om * (alpha * (beta * (goal - y) - z) + amplitude * _forcing(w, phi, h))  # eq 8
+        z = z + dt * zd
+        y = y + dt * om * z  # eq 9 with the new z
+        out.append((y, om * z, om * zd))
+    return out
+
+
+def test_step_and_rollout_equal_reference():
+    """Default goal and amplitude, then a goal and an amplitude given: y, yd, ydd to 1e-12."""
+    torch.manual_seed(8)
+    dmp = pc.PDMP(3, 15, alpha_z=6.0, beta_z=1.5)
+    with torch.no_grad():
+        dmp.weight.normal_()
+        dmp.goal.normal_()
+    w, g = dmp.weight.detach().numpy(), dmp.goal.detach().numpy()
+    phases = np.linspace(0.2, 9.0, 120) % (2 * math.pi)
+    omegas = 4.0 + np.sin(np.arange(120) * 0.05)
+    y0 = np.array([0.3, -0.2, 0.1])
+    # step() with the defaults (goal = self.goal, amplitude 1)
+    s = dmp.initial_state(torch.tensor(y0))
+    ref = _rollout(w, g, phases, omegas, y0, np.zeros(3), 2e-3, dmp.width, alpha=6.0, beta=1.5)
+    for k in range(120):
+        s = dmp.step(s, float(phases[k]), float(omegas[k]), 2e-3)
+        np.testing.assert_allclose(s.y.detach().numpy(), ref[k][0], rtol=0, atol=1e-12)
+        np.testing.assert_allclose((omegas[k] * s.z).detach().numpy(), ref[k][1], rtol=0, atol=1e-12)
+    # rollout() with goal and amplitude modulation, and its velocity and acceleration outputs
+    goal, amp = np.array([1.0, 0.0, -1.0]), 0.6
+    tr = dmp.rollout(torch.tensor(phases), torch.tensor(omegas), 2e-3, dmp.initial_state(torch.tensor(y0)),
+                     goal=torch.tensor(goal), amplitude=amp)
+    ref = _rollout(w, goal, phases, omegas, y0, np.zeros(3), 2e-3, dmp.width, amplitude=amp, alpha=6.0, beta=1.5)
+    for i, name in enumerate(("y", "yd", "ydd")):
+        np.testing.assert_allclose(getattr(tr, name).detach().numpy(), np.array([r[i] for r in ref]), rtol=0, atol=1e-11)
+    # forward() is rollout() with the same defaults
+    torch.testing.assert_close(dmp(torch.tensor(phases), 4.0, 2e-3).y, dmp.rollout(torch.tensor(phases), 4.0, 2e-3).y)
+    fwd = dmp(torch.tensor(phases), torch.tensor(omegas), 2e-3)
+    ref = _rollout(w, g, phases, omegas, g, np.zeros(3), 2e-3, dmp.width, alpha=6.0, beta=1.5)
+    np.testing.assert_allclose(fwd.y.detach().numpy(), np.array([r[0] for r in ref]), rtol=0, atol=1e-11)
+
+
+def test_forcing_target_and_fit_equal_reference():
+    """Eq 12 written out, and the batch fit against NumPy's least squares on the hand-built basis."""
+    ph = torch.linspace(0.0, 2 * math.pi, 400)[:-1]
+    om = OMEGA * (1.0 + 0.1 * torch.cos(ph))
+    y, yd, ydd = demo_3dof(ph)
+    dmp = pc.PDMP(3, 20)
+    res = dmp.fit(ph, om, y, yd, ydd)
+    g = y.mean(0).numpy()
+    o = om.numpy()[:, None]
+    fd = ydd.numpy() / o**2 - 8.0 * (2.0 * (g - y.numpy()) - yd.numpy() / o)  # eq 12
+    np.testing.assert_allclose(dmp.forcing_target(om, y, yd, ydd).detach().numpy(), fd, rtol=0, atol=1e-11)
+    X = np.array([[math.exp(dmp.width * (math.cos(p - 2 * math.pi * i / 20) - 1.0)) for i in range(20)] for p in ph.tolist()])
+    X /= X.sum(1, keepdims=True)
+    w = np.linalg.lstsq(X, fd, rcond=None)[0].T
+    np.testing.assert_allclose(dmp.goal.detach().numpy(), g, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(dmp.weight.detach().numpy(), w, rtol=0, atol=3e-7)  # the ridge 1e-8: measured 1.1e-7
+    np.testing.assert_allclose(res.numpy(), np.sqrt(((X @ w.T - fd) ** 2).mean(0)), rtol=1e-5, atol=1e-9)
