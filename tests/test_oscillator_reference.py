@@ -88,3 +88,22 @@ def test_scale_floor_after_silence():
     tr = osc(torch.zeros(3000), 1e-3)
     assert float(tr.state.scale) == pytest.approx(2e-9, rel=1e-12)
     assert bool(torch.isfinite(tr.q_hat).all())
+
+
+def test_paper_settings():
+    """Section 4's oscillator: m = 4, kappa = 20, eta (the paper's mu) = 2, no input normalisation."""
+    assert pc.oscillator.PAPER_OSCILLATOR == {"order": 4, "kappa": 20.0, "eta": 2.0, "normalize": False}
+    osc = pc.PAFO(**pc.oscillator.PAPER_OSCILLATOR)
+    assert (osc.order, osc.kappa, osc.eta, osc.normalize, osc.n_sine) == (4, 20.0, 2.0, False, 3)
+
+
+def test_initial_state_broadcasts_batched_coefficients():
+    """A [2, 3] batch of coefficients sets every A_i and B_j of its batch element."""
+    osc = pc.PAFO(3)
+    coef = torch.arange(6.0).reshape(2, 3)
+    s = osc.initial_state((2, 3), phase=7.0, omega=torch.tensor([1.0, 2.0, 3.0]), coef=coef)
+    assert s.a.shape == (2, 3, 4) and s.b.shape == (2, 3, 2)
+    assert torch.equal(s.a, coef[..., None].expand(2, 3, 4)) and torch.equal(s.b, coef[..., None].expand(2, 3, 2))
+    assert torch.equal(s.omega, torch.tensor([1.0, 2.0, 3.0]).expand(2, 3))
+    torch.testing.assert_close(s.phase, torch.full((2, 3), 7.0 - 2 * math.pi))
+    assert torch.equal(s.scale, torch.ones(2, 3))

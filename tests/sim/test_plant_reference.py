@@ -141,3 +141,34 @@ def test_batched_plant_equals_single_on_every_row():
         assert np.array_equal(batch.plants[i].saturation_count, s.saturation_count)
     assert batch.plants[1].saturation_count.sum() > 25 and batch.plants[0].saturation_count.sum() == 0
     assert math.isfinite(float(batch.q.abs().max()))
+
+
+def test_model_given_as_a_path_string():
+    """An MJCF file path (as a str) is its own model: same dynamics as the named robot, no name."""
+    by_path = MujocoPlant(str(model_path("lwr4")), "gravity")
+    named = MujocoPlant("lwr4", "gravity")
+    assert by_path.name is None and named.name == "lwr4"
+    q0 = torch.tensor(pc.robots.robot_spec("lwr4").home)
+    for p in (by_path, named):
+        p.reset(q0, torch.ones(7))
+    for _ in range(10):
+        qa, _ = by_path.step(torch.ones(7))
+        qb, _ = named.step(torch.ones(7))
+    torch.testing.assert_close(qa, qb, rtol=0, atol=1e-12)
+
+
+def test_plant_state_dict_refusals():
+    """Each field check_state_dict compares, changed on its own, is refused."""
+    plant = MujocoPlant("lwr4")
+    plant.reset()
+    plant.step(torch.ones(7))
+    good = plant.state_dict()
+    plant.check_state_dict(good)
+    for key, value in (("model", "panda"), ("nq", good["nq"] + 1), ("mj_state", good["mj_state"][:-1])):
+        with pytest.raises(ValueError, match="does not fit"):
+            plant.check_state_dict({**good, key: value})
+    with pytest.raises(ValueError, match="lacks"):
+        plant.check_state_dict({k: v for k, v in good.items() if k != "steps"})
+    other = MujocoPlant("lwr4")
+    other.load_state_dict(good)
+    assert torch.equal(other.q, plant.q) and torch.equal(other.qd, plant.qd) and other.steps == 1
