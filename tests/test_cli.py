@@ -17,7 +17,8 @@ def test_learn_command_writes_skill_metrics_plots(tmp_path, capsys):
     assert "SSE" in out
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     sse = [r["sse"] for r in metrics["per_period"]]
-    assert len(sse) == 4 and sse[-1] < sse[1]  # learning (from period 2) lowers the error
+    # learning (from period 2) lowers the error: measured 193.6 -> 142.3 (ratio 0.735)
+    assert len(sse) == 4 and sse[-1] < 0.85 * sse[1]
     for name in ("trajectories.png", "torques.png", "sse.png", "weights.png"):
         assert (tmp_path / name).stat().st_size > 1000
     skill = torch.load(tmp_path / "skill.pt")

@@ -59,21 +59,51 @@ def test_sensor_noise_and_frequency_change():
     r.execute(1.0, periods=3)
     noisy = r.execute(1.0, periods=3, reset=False, noise_std=1e-3)
     assert all(np.isfinite(x["sse"]) for x in noisy)
+    assert noisy[-1]["sse"] < 0.85 * noisy[0]["sse"]  # learning goes on under noise: measured 90.7 -> 61.7
     # a sudden change from 1 Hz to 0.75 Hz: the P-AFO follows and tracking stays bounded
     recs = r.execute(lambda t: 0.75, periods=4, reset=False)
     omega = torch.tensor(r.log.omega[-100:])
-    assert float((omega - 2 * math.pi * 0.75).abs().max()) < 0.05 * 2 * math.pi
-    assert recs[-1]["sse"] < 2 * noisy[-1]["sse"] + 50
+    assert float((omega - 2 * math.pi * 0.75).abs().max()) < 0.15  # measured 0.065 rad/s
+    assert recs[-1]["sse"] < 0.5 * noisy[-1]["sse"]  # measured 14.2 vs 61.7
 
 
 def test_saturation_never_exceeded_and_counted():
+    """A 400 N shove for 0.3 s: on every step the applied torque is the command plus compensation
+    clipped to the limits, each clipped joint is counted, and FEL's anti-windup mask (the plant's
+    last_saturated) leaves the weights of a joint saturated on the previous step unchanged."""
     task = swing_task()
     r = Runner(task, make_skill(task, 2 * math.pi))
+    plant = r.plant
+    step_array = plant.step_array
+    seen = {"steps": 0, "clipped": np.zeros(plant.n, dtype=int), "frozen": 0, "learned": 0}
+    prev_w = [None]
+
+    def checked_step(tau, qdd_ref=None):
+        total = tau + plant.compensation_torque(qdd_ref=qdd_ref)
+        out = step_array(tau, qdd_ref)
+        applied = plant.applied_torque.numpy()
+        assert np.array_equal(applied, np.clip(total, plant.tau_min, plant.tau_max))
+        assert np.array_equal(plant.last_saturated, applied != total)
+        seen["steps"] += 1
+        seen["clipped"] += plant.last_saturated
+        return out
 
     def shove(runner):
         runner.plant.set_external_wrench("link7", (0.0, 0.0, -400.0 if 1.0 <= runner.t < 1.3 else 0.0))
+        # called after the control step (FEL already applied with active = ~last_saturated)
+        w = runner.skill.ptp.weight.detach()
+        if prev_w[0] is not None and runner.plant.last_saturated.any():
+            frozen = torch.from_numpy(runner.plant.last_saturated)
+            assert torch.equal(w[frozen], prev_w[0][frozen])
+            seen["frozen"] += 1
+            seen["learned"] += not torch.equal(w[~frozen], prev_w[0][~frozen])  # the others learn meanwhile
+        prev_w[0] = w.clone()
 
+    plant.step_array = checked_step
     recs = r.execute(1.0, periods=2, hook=shove)
-    assert sum(x["saturations"] for x in recs) > 0
-    applied = r.plant.applied_torque.numpy()
-    assert np.all(applied <= r.plant.tau_max + 1e-12) and np.all(applied >= r.plant.tau_min - 1e-12)
+    assert seen["steps"] == 2000
+    assert sum(x["saturations"] for x in recs) == int(seen["clipped"].sum()) == int(plant.saturation_count.sum())
+    print(f"saturated joint-steps {seen['clipped'].tolist()}, learning steps with a frozen joint {seen['frozen']}")
+    # measured: [0, 162, 0, 31, 0, 0, 0] saturated joint-steps, 162 learning steps with a frozen joint
+    assert 150 <= seen["clipped"].sum() <= 250 and seen["clipped"][[0, 2, 4, 5, 6]].sum() == 0
+    assert 120 <= seen["frozen"] <= 200 and seen["learned"] == seen["frozen"]

@@ -10,9 +10,12 @@ def test_everything_stays_bounded_and_tracking_stays_learned():
     print(s)
     assert s["steps"] == 30000
     assert 0.0 <= s["phase_min"] and s["phase_max"] < 2 * math.pi
-    assert abs(s["omega_min"] - 2 * math.pi) < 0.05 * 2 * math.pi and abs(s["omega_max"] - 2 * math.pi) < 0.05 * 2 * math.pi
-    assert s["rls_max_abs_P"] <= 25 * s["rls_max_covariance"]  # mean-diagonal guard bounds every entry
-    assert s["ptp_max_abs_weight"] < 200 and s["dmp_max_abs_weight"] < 1e4
-    assert s["sse_last"] < 0.2 * s["sse_first"]
-    assert s["sse_last"] <= 1.5 * s["sse_mid"]
+    # measured: omega in [6.28290, 6.28851] (at most 0.0052 rad/s from 2 pi)
+    assert abs(s["omega_min"] - 2 * math.pi) < 0.02 and abs(s["omega_max"] - 2 * math.pi) < 0.02
+    assert s["rls_max_abs_P"] <= 25 * s["rls_max_covariance"]  # the mean-diagonal guard's bound on every entry
+    assert s["rls_max_abs_P"] < 1.0  # measured 0.353
+    assert s["ptp_max_abs_weight"] < 200  # measured 114.6
+    assert s["dmp_max_abs_weight"] < 20  # measured 9.74
+    assert s["sse_last"] < 0.06 * s["sse_first"]  # measured 5.47 / 207.2 = 0.026
+    assert s["sse_last"] <= 0.7 * s["sse_mid"]  # measured 5.47 / 15.86 = 0.34
     assert s["saturations"] == 0
