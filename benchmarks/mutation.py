@@ -43,24 +43,25 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 # module (relative to the repository) -> the test files that exercise it, fastest-failing first
+_VALIDATION, _DEFAULTS = "tests/test_validation.py", "tests/test_defaults.py"
 TESTS: dict[str, list[str]] = {
-    "pcmp_torch/oscillator.py": ["tests/test_oscillator_reference.py", "tests/test_primitive.py", "tests/test_oscillator.py",
-                                 "tests/test_validation.py"],
+    "pcmp_torch/oscillator.py": ["tests/test_oscillator_reference.py", _DEFAULTS, "tests/test_primitive.py",
+                                 "tests/test_oscillator.py", _VALIDATION],
     "pcmp_torch/dmp.py": ["tests/test_dmp_reference.py", "tests/test_fast_reference.py", "tests/learn/test_reference.py",
-                          "tests/test_dmp.py", "tests/test_validation.py"],
-    "pcmp_torch/kernels.py": ["tests/test_kernels_reference.py", "tests/test_kernels.py", "tests/test_validation.py"],
-    "pcmp_torch/torque.py": ["tests/test_kernels_reference.py", "tests/test_torque.py", "tests/learn/test_reference.py",
-                             "tests/test_validation.py"],
-    "pcmp_torch/control.py": ["tests/test_control_reference.py", "tests/test_fast_reference.py", "tests/test_validation.py"],
-    "pcmp_torch/primitive.py": ["tests/test_fast_reference.py", "tests/test_primitive.py", "tests/test_validation.py"],
-    "pcmp_torch/learn/rls.py": ["tests/learn/test_reference.py", "tests/learn/test_rls.py", "tests/test_validation.py"],
-    "pcmp_torch/learn/fel.py": ["tests/learn/test_reference.py", "tests/test_fast_reference.py", "tests/learn/test_fel.py",
-                                "tests/test_validation.py"],
-    "pcmp_torch/learn/fit.py": ["tests/learn/test_fit.py", "tests/test_validation.py"],
+                          _DEFAULTS, "tests/test_dmp.py", _VALIDATION],
+    "pcmp_torch/kernels.py": ["tests/test_kernels_reference.py", "tests/test_kernels.py", _VALIDATION],
+    "pcmp_torch/torque.py": ["tests/test_kernels_reference.py", _DEFAULTS, "tests/test_torque.py",
+                             "tests/learn/test_reference.py", _VALIDATION],
+    "pcmp_torch/control.py": ["tests/test_control_reference.py", "tests/test_fast_reference.py", _VALIDATION],
+    "pcmp_torch/primitive.py": ["tests/test_fast_reference.py", _DEFAULTS, "tests/test_primitive.py", _VALIDATION],
+    "pcmp_torch/learn/rls.py": ["tests/learn/test_reference.py", _DEFAULTS, "tests/learn/test_rls.py", _VALIDATION],
+    "pcmp_torch/learn/fel.py": ["tests/learn/test_reference.py", "tests/test_fast_reference.py", _DEFAULTS,
+                                "tests/learn/test_fel.py", _VALIDATION],
+    "pcmp_torch/learn/fit.py": ["tests/learn/test_fit.py", _VALIDATION],
     "pcmp_torch/learn/_base.py": ["tests/learn/test_state_dict.py", "tests/learn/test_rls.py", "tests/learn/test_fel.py"],
     "pcmp_torch/fast.py": ["tests/test_fast_reference.py", "tests/test_fast.py"],
     "pcmp_torch/checkpoint.py": ["tests/test_checkpoint.py"],
-    "pcmp_torch/sim/plant.py": ["tests/sim/test_plant_reference.py", "tests/sim/test_plant.py"],
+    "pcmp_torch/sim/plant.py": ["tests/sim/test_plant_reference.py", _DEFAULTS, "tests/sim/test_plant.py"],
     "pcmp_torch/sim/diff.py": ["tests/sim/test_diff.py"],
 }
 
@@ -100,6 +101,7 @@ class Mutant:
     description: str
     outcome: str = ""  # "killed", "survived", "timeout" (counted as killed)
     seconds: float = 0.0
+    rerun: bool = False  # judged again by --resume after tests were added
 
 
 def _skipped_nodes(tree: ast.AST) -> set[int]:
@@ -271,6 +273,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--timeout", type=float, default=0.0, help="per-mutant timeout in s (default: 3x the module's baseline + 10 s)")
     ap.add_argument("--out", type=Path, default=None, help="write the results JSON here (rewritten after every mutant)")
     ap.add_argument("--list", action="store_true", help="only count the mutants per module")
+    ap.add_argument("--resume", action="store_true",
+                    help="keep the killed mutants recorded in --out and run the rest (unrun or survived) again")
     args = ap.parse_args(argv)
     os.environ["OMP_NUM_THREADS"] = "1"
 
@@ -281,6 +285,19 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     chosen = random.Random(args.seed).sample(mutants, args.sample) if 0 < args.sample < len(mutants) else mutants
     chosen.sort(key=lambda m: (m.module, m.index))
+    todo, elapsed0 = chosen, 0.0
+    if args.resume:
+        prior = json.loads(args.out.read_text())
+        old = {(m["module"], m["index"]): m for m in prior["mutants"]}
+        for m in chosen:
+            o = old.get((m.module, m.index))
+            if o is not None:
+                m.outcome, m.seconds, m.description = o["outcome"], o["seconds"], o["description"]
+        todo = [m for m in chosen if m.outcome in ("", "survived")]
+        for m in todo:
+            m.rerun = bool(m.outcome)
+        elapsed0 = prior["elapsed_seconds"]
+        print(f"resume: {len(chosen) - len(todo)} kept, {len(todo)} to run", flush=True)
 
     import mujoco  # noqa: F401  (imported once here, inherited by every forked child)
     import numpy  # noqa: F401
@@ -295,7 +312,7 @@ def main(argv: list[str] | None = None) -> int:
             shutil.copytree(ROOT / part, work / part, ignore=shutil.ignore_patterns("__pycache__"))
         shutil.copy(ROOT / "pyproject.toml", work / "pyproject.toml")
         baseline: dict[str, float] = {}
-        for mod in sorted({m.module for m in chosen}):
+        for mod in sorted({m.module for m in todo}):
             # the unparsed, unmutated module must pass its selection (checks the round trip too)
             (work / mod).write_text(ast.unparse(ast.parse((ROOT / mod).read_text())))
             outcome, secs = _run_tests(work, TESTS[mod], 600.0)
@@ -305,7 +322,7 @@ def main(argv: list[str] | None = None) -> int:
             baseline[mod] = secs
             print(f"baseline {mod}: {secs:.1f} s", flush=True)
         t_start = time.perf_counter()
-        for k, m in enumerate(chosen):
+        for k, m in enumerate(todo):
             src, m.description = mutated_source(m.module, m.index)
             (work / m.module).write_text(src)
             try:
@@ -313,13 +330,13 @@ def main(argv: list[str] | None = None) -> int:
                 m.outcome, m.seconds = _run_tests(work, TESTS[m.module], timeout)
             finally:
                 (work / m.module).write_text((ROOT / m.module).read_text())
-            print(f"[{k + 1}/{len(chosen)}] {m.module} {m.description}: {m.outcome} ({m.seconds:.1f} s)", flush=True)
+            print(f"[{k + 1}/{len(todo)}] {m.module} {m.description}: {m.outcome} ({m.seconds:.1f} s)", flush=True)
             if args.out:
-                _write(args, counts, baseline, chosen, time.perf_counter() - t_start)
+                _write(args, counts, baseline, chosen, elapsed0 + time.perf_counter() - t_start)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     if args.out:
-        _write(args, counts, baseline, chosen, time.perf_counter() - t_start)
+        _write(args, counts, baseline, chosen, elapsed0 + time.perf_counter() - t_start)
     s = _summary(chosen)
     for mod, d in s["per_module"].items():
         print(f"{mod}: {d}")
@@ -332,10 +349,10 @@ def main(argv: list[str] | None = None) -> int:
 
 def _write(args, counts, baseline, chosen, elapsed) -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
+    cmd = ("OMP_NUM_THREADS=1 nice -n 10 .venv/bin/python benchmarks/mutation.py "
+           + (f"--sample {args.sample} --seed {args.seed} " if args.sample else "") + f"--out {args.out}")
     res = {
-        "command": "OMP_NUM_THREADS=1 nice -n 10 .venv/bin/python benchmarks/mutation.py "
-        + (f"--sample {args.sample} --seed {args.seed} " if args.sample else "")
-        + f"--out {args.out}",
+        "command": cmd + (" (then, after tests were added, again with --resume)" if args.resume else ""),
         "pytest_args": PYTEST_ARGS,
         "tests": {m: TESTS[m] for m in args.modules},
         "mutants_per_module": counts,

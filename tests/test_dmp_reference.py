@@ -76,3 +76,23 @@ def test_forcing_target_and_fit_equal_reference():
     np.testing.assert_allclose(dmp.goal.detach().numpy(), g, rtol=0, atol=1e-14)
     np.testing.assert_allclose(dmp.weight.detach().numpy(), w, rtol=0, atol=3e-7)  # the ridge 1e-8: measured 1.1e-7
     np.testing.assert_allclose(res.numpy(), np.sqrt(((X @ w.T - fd) ** 2).mean(0)), rtol=1e-5, atol=1e-9)
+
+
+def test_derivatives_equal_eqs_8_9():
+    """(y_dot, z_dot) of eqs 8-9 at a state, with the defaults and with goal, amplitude and weight given."""
+    torch.manual_seed(3)
+    dmp = pc.PDMP(2, 9)
+    with torch.no_grad():
+        dmp.weight.normal_()
+        dmp.goal.normal_()
+    y, z = torch.tensor([0.4, -0.3]), torch.tensor([0.2, 0.1])
+    w, g = dmp.weight.detach().numpy(), dmp.goal.detach().numpy()
+    yd, zd = dmp.derivatives(pc.DMPState(y, z), torch.tensor(1.1), torch.tensor(3.0))
+    f = _forcing(w, 1.1, dmp.width)
+    np.testing.assert_allclose(yd.detach().numpy(), 3.0 * z.numpy(), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(zd.detach().numpy(), 3.0 * (8.0 * (2.0 * (g - y.numpy()) - z.numpy()) + f), rtol=0, atol=1e-13)
+    w2, g2 = 2 * w, np.array([1.0, 2.0])
+    _, zd = dmp.derivatives(pc.DMPState(y, z), torch.tensor(1.1), torch.tensor(3.0), goal=torch.tensor(g2), amplitude=0.5,
+                            weight=torch.tensor(w2))
+    ref = 3.0 * (8.0 * (2.0 * (g2 - y.numpy()) - z.numpy()) + 0.5 * _forcing(w2, 1.1, dmp.width))
+    np.testing.assert_allclose(zd.detach().numpy(), ref, rtol=0, atol=1e-13)
