@@ -96,3 +96,32 @@ def test_derivatives_equal_eqs_8_9():
                             weight=torch.tensor(w2))
     ref = 3.0 * (8.0 * (2.0 * (g2 - y.numpy()) - z.numpy()) + 0.5 * _forcing(w2, 1.1, dmp.width))
     np.testing.assert_allclose(zd.detach().numpy(), ref, rtol=0, atol=1e-13)
+
+
+def test_batched_rollout_from_the_default_state():
+    """A [T, B] phase sequence without a state starts every batch element at the goal."""
+    torch.manual_seed(4)
+    dmp = pc.PDMP(2, 9)
+    with torch.no_grad():
+        dmp.weight.normal_()
+        dmp.goal.normal_()
+    phases = torch.linspace(0.0, 6.0, 50)[:, None] + torch.tensor([0.0, 1.0, 2.0])
+    tr = dmp.rollout(phases, 3.0, 1e-3)
+    assert tr.y.shape == (50, 3, 2)
+    w, g = dmp.weight.detach().numpy(), dmp.goal.detach().numpy()
+    for b in range(3):
+        ref = _rollout(w, g, phases[:, b].numpy(), np.full(50, 3.0), g, np.zeros(2), 1e-3, dmp.width)
+        np.testing.assert_allclose(tr.y[:, b].detach().numpy(), np.array([r[0] for r in ref]), rtol=0, atol=1e-12)
+
+
+def test_fit_without_ridge_is_least_squares():
+    """ridge = 0 (allowed) gives NumPy's least-squares weights to rounding (measured 3.7e-14)."""
+    ph = torch.linspace(0.0, 2 * math.pi, 300)[:-1]
+    y, yd, ydd = demo_3dof(ph)
+    dmp = pc.PDMP(3, 12)
+    dmp.fit(ph, OMEGA, y, yd, ydd, goal=torch.zeros(3), ridge=0.0)
+    X = np.array([[math.exp(dmp.width * (math.cos(p - 2 * math.pi * i / 12) - 1.0)) for i in range(12)] for p in ph.tolist()])
+    X /= X.sum(1, keepdims=True)
+    fd = dmp.forcing_target(torch.full_like(ph, OMEGA), y, yd, ydd, torch.zeros(3)).detach().numpy()
+    np.testing.assert_allclose(dmp.weight.detach().numpy(), np.linalg.lstsq(X, fd, rcond=None)[0].T, rtol=0, atol=2e-13)
+    assert not dmp.goal.detach().any()
