@@ -46,9 +46,10 @@ def test_dmp_step_finite_and_shaped(n_dof, n_kernels, shape, dtype, phase, omega
 
 @SETTINGS
 @given(n_dof=st.integers(1, 4), m=st.integers(1, 30), k=st.integers(1, 8), lo=st.floats(-10, 10), width=st.floats(0.1, 20),
-       shape=shapes, dtype=dtypes, phase=finite, omega=st.floats(-1e4, 1e4))
-def test_ptp_finite_at_any_frequency(n_dof, m, k, lo, width, shape, dtype, phase, omega):
-    ptp = pc.PTP(n_dof, m, k, (lo, lo + width)).to(dtype)
+       shape=shapes, dtype=dtypes, phase=finite, omega=st.floats(-1e4, 1e4),
+       phase_width=st.one_of(st.none(), st.floats(0.1, 200.0), st.floats(5e3, 1e6)))  # wide and narrow kernels
+def test_ptp_finite_at_any_frequency(n_dof, m, k, lo, width, shape, dtype, phase, omega, phase_width):
+    ptp = pc.PTP(n_dof, m, k, (lo, lo + width), phase_width=phase_width).to(dtype)
     with torch.no_grad():
         ptp.weight.normal_()
     ph = torch.full(shape, phase, dtype=dtype)
