@@ -145,3 +145,22 @@ def test_fused_input_drive_equals_modules_on_every_output(batch):
     torch.testing.assert_close(fast[0].ptp.weight, ref[0].ptp.weight, rtol=0, atol=1e-12)
     assert int(fast[2].updates) == int(ref[2].updates) > 30
     assert int(fast[2].gated) == int(ref[2].gated) > 30  # of 112 learning steps
+
+
+def test_fused_default_mask_and_learning_flag():
+    """Called without ``active`` every joint learns (as FEL.step without a mask); ``learning=False``
+    leaves the weights and counters alone."""
+    ref, fast = _system(25), _system(25)
+    s = ref[0].initial_state((), phase=0.3, omega=5.0)
+    fs = FusedStep(fast[0], fast[1], DT, fast[2], drive="omega")
+    fs.reset(fast[0].initial_state((), phase=0.3, omega=5.0))
+    q, qd = 0.1 * torch.ones(N), torch.zeros(N)
+    for _ in range(5):
+        s, h = ref[0].step(s, None, DT, omega=5.0)
+        ref[2].step(h.phase, h.omega, ref[1](h.p, h.pd, h.pdd, q, qd), DT)
+        fs(5.0, q, qd)
+    torch.testing.assert_close(fast[0].ptp.weight, ref[0].ptp.weight, rtol=0, atol=1e-13)
+    assert int(fast[2].updates) == 5
+    w = fast[0].ptp.weight.detach().clone()
+    fs(5.0, q, qd, learning=False)
+    assert torch.equal(fast[0].ptp.weight.detach(), w) and int(fast[2].updates) == 5
