@@ -49,7 +49,7 @@ TESTS: dict[str, list[str]] = {
                                  "tests/test_oscillator.py", _VALIDATION],
     "pcmp_torch/dmp.py": ["tests/test_dmp_reference.py", "tests/test_fast_reference.py", "tests/learn/test_reference.py",
                           _DEFAULTS, "tests/test_dmp.py", _VALIDATION],
-    "pcmp_torch/kernels.py": ["tests/test_kernels_reference.py", "tests/test_kernels.py", _VALIDATION],
+    "pcmp_torch/kernels.py": ["tests/test_kernels_reference.py", _DEFAULTS, "tests/test_kernels.py", _VALIDATION],
     "pcmp_torch/torque.py": ["tests/test_kernels_reference.py", _DEFAULTS, "tests/test_torque.py",
                              "tests/learn/test_reference.py", _VALIDATION],
     "pcmp_torch/control.py": ["tests/test_control_reference.py", "tests/test_fast_reference.py", _VALIDATION],

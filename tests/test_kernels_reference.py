@@ -131,3 +131,17 @@ def test_wrap_phase_equals_modulo():
     ref = [(x % (2 * math.pi)) if (x % (2 * math.pi)) < 2 * math.pi else 0.0 for x in xs]
     torch.testing.assert_close(got, torch.tensor(ref), rtol=0, atol=1e-9)
     assert bool(((got >= 0) & (got < 2 * math.pi)).all())
+
+
+def test_centres_and_default_widths():
+    """c_i = 2 pi i / N; frequency centres on the closed range (one kernel: its middle); h = 2.5 N;
+    h^Omega = 4 ln 2 / d^2 (one kernel: d = max(range, 1))."""
+    torch.testing.assert_close(K.phase_centres(4), torch.tensor([0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi]))
+    torch.testing.assert_close(K.freq_centres((1.0, 3.0), 5), torch.tensor([1.0, 1.5, 2.0, 2.5, 3.0]))
+    torch.testing.assert_close(K.freq_centres((1.0, 3.0), 1), torch.tensor([2.0]))
+    assert K.freq_centres((1.0, 3.0), 2, torch.float32).dtype == torch.float32
+    assert K.default_phase_width(10) == 25.0
+    assert math.isclose(K.default_freq_width((1.0, 3.0), 5), 4 * math.log(2) / 0.25, rel_tol=1e-15)
+    assert math.isclose(K.default_freq_width((1.0, 3.0), 2), math.log(2), rel_tol=1e-15)
+    assert math.isclose(K.default_freq_width((1.0, 3.0), 1), math.log(2), rel_tol=1e-15)
+    assert math.isclose(K.default_freq_width((0.0, 0.5), 1), 4 * math.log(2), rel_tol=1e-15)
