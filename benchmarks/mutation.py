@@ -57,7 +57,7 @@ TESTS: dict[str, list[str]] = {
     "pcmp_torch/learn/rls.py": ["tests/learn/test_reference.py", _DEFAULTS, "tests/learn/test_rls.py", _VALIDATION],
     "pcmp_torch/learn/fel.py": ["tests/learn/test_reference.py", "tests/test_fast_reference.py", _DEFAULTS,
                                 "tests/learn/test_fel.py", _VALIDATION],
-    "pcmp_torch/learn/fit.py": ["tests/learn/test_fit.py", _VALIDATION],
+    "pcmp_torch/learn/fit.py": ["tests/learn/test_fit_reference.py", "tests/learn/test_fit.py", _VALIDATION],
     "pcmp_torch/learn/_base.py": ["tests/learn/test_state_dict.py", "tests/learn/test_rls.py", "tests/learn/test_fel.py"],
     "pcmp_torch/fast.py": ["tests/test_fast_reference.py", "tests/test_fast.py"],
     "pcmp_torch/checkpoint.py": ["tests/test_checkpoint.py"],

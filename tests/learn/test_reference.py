@@ -191,3 +191,11 @@ def test_fel_gate_equals_reference():
     assert 8 <= admitted <= 24  # measured 14 of 40 admitted (both branches taken often)
     assert int(fel.updates) == admitted and int(fel.gated) == 40 - admitted
     np.testing.assert_allclose(ptp.weight.detach().numpy(), v, rtol=1e-12, atol=1e-15)
+
+
+def test_fel_gate_admits_its_own_value():
+    """|tau_b| equal to the gate is admitted (the gate rejects only what exceeds it)."""
+    fel = pc.learn.FEL(pc.PTP(2, 5, 3), gate=2.0)
+    assert fel.step(0.5, 4.0, torch.tensor([2.0, -2.0]), 1e-3)
+    assert not fel.step(0.5, 4.0, torch.tensor([2.0, -2.0 - 1e-12]), 1e-3)
+    assert (int(fel.updates), int(fel.gated)) == (1, 1)
