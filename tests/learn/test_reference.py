@@ -199,3 +199,23 @@ def test_fel_gate_admits_its_own_value():
     assert fel.step(0.5, 4.0, torch.tensor([2.0, -2.0]), 1e-3)
     assert not fel.step(0.5, 4.0, torch.tensor([2.0, -2.0 - 1e-12]), 1e-3)
     assert (int(fel.updates), int(fel.gated)) == (1, 1)
+
+
+def test_rls_argument_boundaries():
+    """forgetting in (0, 1] and max_covariance >= p0, both ends; phase [] or [B] only; Omega non-zero."""
+    dmp = pc.PDMP(2, 5)
+    pc.learn.RLS(dmp, forgetting=1.0)
+    pc.learn.RLS(dmp, p0=2.0, max_covariance=2.0)
+    for kwargs in ({"forgetting": 0.0}, {"forgetting": 1.0 + 1e-12}, {"p0": 2.0, "max_covariance": 1.999}):
+        with pytest.raises(ValueError, match=next(iter(kwargs)) if "forgetting" in kwargs else "max_covariance"):
+            pc.learn.RLS(dmp, **kwargs)
+    rls = pc.learn.RLS(dmp)
+    z = torch.zeros(2, 3, 2)
+    with pytest.raises(ValueError, match="phase"):
+        rls.step(torch.zeros(2, 3), 1.0, z, z, z)
+    y = torch.zeros(2, 2)
+    with pytest.raises(ValueError, match="omega"):
+        rls.step(torch.zeros(2), torch.tensor([1.0, 0.0]), y, y, y)
+    with pytest.raises(ValueError, match="yd_d"):
+        rls.step(torch.zeros(2), 1.0, y, y[:1], y)
+    assert not dmp.weight.any()
