@@ -62,7 +62,7 @@ TESTS: dict[str, list[str]] = {
     "pcmp_torch/fast.py": ["tests/test_fast_reference.py", "tests/test_fast.py"],
     "pcmp_torch/checkpoint.py": ["tests/test_checkpoint.py"],
     "pcmp_torch/sim/plant.py": ["tests/sim/test_plant_reference.py", _DEFAULTS, "tests/sim/test_plant.py"],
-    "pcmp_torch/sim/diff.py": ["tests/sim/test_diff.py"],
+    "pcmp_torch/sim/diff.py": ["tests/sim/test_diff_checks.py", "tests/sim/test_diff.py"],
 }
 
 # long convergence runs left out of the fast selection (each > 4 s; their properties are covered by

@@ -107,3 +107,16 @@ def test_initial_state_broadcasts_batched_coefficients():
     assert torch.equal(s.omega, torch.tensor([1.0, 2.0, 3.0]).expand(2, 3))
     torch.testing.assert_close(s.phase, torch.full((2, 3), 7.0 - 2 * math.pi))
     assert torch.equal(s.scale, torch.ones(2, 3))
+
+
+def test_batched_forward_without_a_state():
+    """A [T, B] input without a state starts every element from the default state; a [B] coefficient
+    vector sets each element's A_i and B_j."""
+    osc = pc.PAFO(3, normalize=False)
+    q = torch.cos(torch.arange(30)[:, None] * 0.01 * torch.tensor([1.0, 2.0]))
+    tr = osc(q, 1e-3)
+    assert tr.phase.shape == (30, 2)
+    for b in range(2):
+        torch.testing.assert_close(tr.phase[:, b], osc(q[:, b], 1e-3).phase, rtol=0, atol=1e-15)
+    s = osc.initial_state((2,), coef=torch.tensor([0.5, -0.5]))
+    assert torch.equal(s.a, torch.tensor([[0.5] * 4, [-0.5] * 4])) and torch.equal(s.b, torch.tensor([[0.5] * 2, [-0.5] * 2]))

@@ -172,3 +172,66 @@ def test_plant_state_dict_refusals():
     other = MujocoPlant("lwr4")
     other.load_state_dict(good)
     assert torch.equal(other.q, plant.q) and torch.equal(other.qd, plant.qd) and other.steps == 1
+
+
+def test_closed_chain_reset_solves_the_passive_joint():
+    """panda_elbow: reset puts the passive elbow where the cuff residual r = p2 - p1 is least (normal
+    equations J_p^T r = 0; the home pose leaves r = 2.4e-5 m, one hinge cannot close three equations)
+    and gives it the least-squares velocity of J_p qd_p = -J_r qd_r; a model without constraints
+    reports no violation."""
+    plant = MujocoPlant("panda_elbow", "gravity")
+    q0 = torch.tensor(pc.robots.robot_spec("panda_elbow").home)
+    plant.reset(q0, 0.3 * torch.ones(7))
+    m, d = plant.model, plant.data
+    s1, s2 = int(m.eq_obj1id[0]), int(m.eq_obj2id[0])
+    j1, j2 = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    mujoco.mj_jacSite(m, d, j1, None, s1)
+    mujoco.mj_jacSite(m, d, j2, None, s2)
+    J, r = j2 - j1, d.site_xpos[s2] - d.site_xpos[s1]
+    jp, jr = J[:, plant.passive_dofs], J[:, plant.dof_adr]
+    assert float(np.abs(r).max()) < 1e-4 and plant.constraint_violation() == pytest.approx(float(np.abs(r).max()))
+    np.testing.assert_allclose(jp.T @ r, 0.0, atol=1e-12)
+    qd_p = np.linalg.lstsq(jp, -jr @ d.qvel[plant.dof_adr], rcond=None)[0]
+    np.testing.assert_allclose(d.qvel[plant.passive_dofs], qd_p, rtol=1e-10, atol=1e-12)
+    assert abs(float(qd_p[0])) > 0.1  # measured 0.36 rad/s: the elbow moves with the robot
+    free = MujocoPlant("lwr4")
+    assert free.constraint_violation() == 0.0 and free.steps == 0
+
+
+PENDULUM = """<mujoco><worldbody><body><joint name="a" type="hinge" axis="0 1 0"/><geom size="0.1" mass="1"/>
+{second}</body></worldbody><actuator>{motor}</actuator></mujoco>"""
+
+
+def test_model_files_with_one_and_no_actuators(tmp_path):
+    one = tmp_path / "one.xml"
+    one.write_text(PENDULUM.format(second="", motor='<motor joint="a" ctrlrange="-2 2" ctrllimited="true"/>'))
+    plant = MujocoPlant(one)
+    assert plant.n == 1 and plant.name is None
+    plant.reset()
+    plant.step(torch.tensor([5.0]))
+    assert plant.last_saturated.tolist() == [True] and float(plant.applied_torque[0]) == 2.0
+    none = tmp_path / "none.xml"
+    none.write_text(PENDULUM.format(second="", motor=""))
+    with pytest.raises(ValueError, match="no actuators"):
+        MujocoPlant(none)
+    passive = tmp_path / "passive.xml"
+    passive.write_text(PENDULUM.format(second='<body pos="0 0 -0.3"><joint name="b" type="hinge" axis="0 1 0"/>'
+                                              '<geom size="0.1" mass="1"/></body>',
+                                       motor='<motor joint="a" ctrlrange="-2 2" ctrllimited="true"/>'))
+    with pytest.raises(ValueError, match="own model"):
+        MujocoPlant(passive)
+
+
+def test_external_wrench():
+    plant = MujocoPlant("lwr4")
+    plant.reset()
+    plant.set_external_wrench("link4", (1.0, 2.0, 3.0), (0.0, 0.0, 0.5))
+    bid = plant.model.body("link4").id
+    assert plant.data.xfrc_applied[bid].tolist() == [1.0, 2.0, 3.0, 0.0, 0.0, 0.5]
+    plant.set_external_wrench("link4")
+    assert not plant.data.xfrc_applied.any()
+    for force, torque in (((1.0, 2.0), (0.0, 0.0, 0.0)), ((1.0, 2.0, 3.0), (0.0, 0.0))):
+        with pytest.raises(ValueError, match="3-vectors"):
+            plant.set_external_wrench("link4", force, torque)
+    with pytest.raises(ValueError, match="body"):
+        plant.set_external_wrench("link99")
