@@ -172,6 +172,17 @@ def test_plant_state_dict_refusals():
     other = MujocoPlant("lwr4")
     other.load_state_dict(good)
     assert torch.equal(other.q, plant.q) and torch.equal(other.qd, plant.qd) and other.steps == 1
+    assert torch.equal(other.qdd, plant.qdd) and bool(plant.qdd.abs().max() > 0)  # the measured acceleration too
+    fresh = MujocoPlant("lwr4").state_dict()  # before any step: no previous velocity
+    assert fresh["qd_old"] is None and fresh["steps"] == 0
+
+
+def test_batch_of_one():
+    batch = BatchedMujocoPlant("panda", 1, compensation="gravity")
+    assert batch.n == 7
+    q, _ = batch.reset()
+    q1, _ = batch.step(torch.zeros(1, 7))
+    assert q.shape == q1.shape == (1, 7)
 
 
 def test_closed_chain_reset_solves_the_passive_joint():
