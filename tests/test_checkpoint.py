@@ -78,3 +78,19 @@ def test_save_replaces_atomically(tmp_path):
     checkpoint.save({"v": 2}, str(path))
     assert checkpoint.load(path) == {"v": 2}
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.ckpt"]
+
+
+class _Opaque:
+    """An arbitrary picklable object: loading it would execute pickle's object construction."""
+
+
+def test_arbitrary_objects_are_never_unpickled(tmp_path):
+    """Both loads are weights-only: an arbitrary object in the payload or in the outer dict is refused."""
+    path = checkpoint.save({"x": _Opaque()}, tmp_path / "inner.ckpt")
+    with pytest.raises(Exception, match="[Ww]eights only load failed|Unsupported global"):
+        checkpoint.load(path)
+    p = _payload({"a": 1})
+    outer = _write_outer(tmp_path / "outer.ckpt", format=checkpoint.FORMAT, sha256=hashlib.sha256(p).hexdigest(), payload=p,
+                         extra=_Opaque())
+    with pytest.raises(ValueError, match="is not a readable checkpoint"):
+        checkpoint.load(outer)
