@@ -27,14 +27,19 @@ def _rollout(w, goal, phases, omegas, y, z, dt, h, amplitude=1.0, alpha=8.0, bet
     return out
 
 
-def test_step_and_rollout_equal_reference():
-    """Default goal and amplitude, then a goal and an amplitude given: y, yd, ydd to 1e-12."""
-    torch.manual_seed(8)
-    dmp = pc.PDMP(3, 15, alpha_z=6.0, beta_z=1.5)
+def _random_dmp(seed, n_dof, n, **kwargs):
+    """A P-DMP with normal random weights and goal."""
+    torch.manual_seed(seed)
+    dmp = pc.PDMP(n_dof, n, **kwargs)
     with torch.no_grad():
         dmp.weight.normal_()
         dmp.goal.normal_()
-    w, g = dmp.weight.detach().numpy(), dmp.goal.detach().numpy()
+    return dmp, dmp.weight.detach().numpy(), dmp.goal.detach().numpy()
+
+
+def test_step_and_rollout_equal_reference():
+    """Default goal and amplitude, then a goal and an amplitude given: y, yd, ydd to 1e-12."""
+    dmp, w, g = _random_dmp(8, 3, 15, alpha_z=6.0, beta_z=1.5)
     phases = np.linspace(0.2, 9.0, 120) % (2 * math.pi)
     omegas = 4.0 + np.sin(np.arange(120) * 0.05)
     y0 = np.array([0.3, -0.2, 0.1])
@@ -80,13 +85,8 @@ def test_forcing_target_and_fit_equal_reference():
 
 def test_derivatives_equal_eqs_8_9():
     """(y_dot, z_dot) of eqs 8-9 at a state, with the defaults and with goal, amplitude and weight given."""
-    torch.manual_seed(3)
-    dmp = pc.PDMP(2, 9)
-    with torch.no_grad():
-        dmp.weight.normal_()
-        dmp.goal.normal_()
+    dmp, w, g = _random_dmp(3, 2, 9)
     y, z = torch.tensor([0.4, -0.3]), torch.tensor([0.2, 0.1])
-    w, g = dmp.weight.detach().numpy(), dmp.goal.detach().numpy()
     yd, zd = dmp.derivatives(pc.DMPState(y, z), torch.tensor(1.1), torch.tensor(3.0))
     f = _forcing(w, 1.1, dmp.width)
     np.testing.assert_allclose(yd.detach().numpy(), 3.0 * z.numpy(), rtol=0, atol=1e-15)
@@ -100,15 +100,10 @@ def test_derivatives_equal_eqs_8_9():
 
 def test_batched_rollout_from_the_default_state():
     """A [T, B] phase sequence without a state starts every batch element at the goal."""
-    torch.manual_seed(4)
-    dmp = pc.PDMP(2, 9)
-    with torch.no_grad():
-        dmp.weight.normal_()
-        dmp.goal.normal_()
+    dmp, w, g = _random_dmp(4, 2, 9)
     phases = torch.linspace(0.0, 6.0, 50)[:, None] + torch.tensor([0.0, 1.0, 2.0])
     tr = dmp.rollout(phases, 3.0, 1e-3)
     assert tr.y.shape == (50, 3, 2)
-    w, g = dmp.weight.detach().numpy(), dmp.goal.detach().numpy()
     for b in range(3):
         ref = _rollout(w, g, phases[:, b].numpy(), np.full(50, 3.0), g, np.zeros(2), 1e-3, dmp.width)
         np.testing.assert_allclose(tr.y[:, b].detach().numpy(), np.array([r[0] for r in ref]), rtol=0, atol=1e-12)
