@@ -292,10 +292,10 @@ def main(argv: list[str] | None = None) -> int:
         for m in chosen:
             o = old.get((m.module, m.index))
             if o is not None:
-                m.outcome, m.seconds, m.description = o["outcome"], o["seconds"], o["description"]
+                m.outcome, m.seconds, m.description, m.rerun = o["outcome"], o["seconds"], o["description"], o["rerun"]
         todo = [m for m in chosen if m.outcome in ("", "survived")]
         for m in todo:
-            m.rerun = bool(m.outcome)
+            m.rerun = m.rerun or bool(m.outcome)
         elapsed0 = prior["elapsed_seconds"]
         print(f"resume: {len(chosen) - len(todo)} kept, {len(todo)} to run", flush=True)
 
