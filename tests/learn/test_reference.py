@@ -62,7 +62,7 @@ def _demo(n_samples, omega=OMEGA, start=0.0):
 @pytest.mark.parametrize("batched", [False, True])
 def test_rls_equals_reference(mode, batched):
     """300 samples, one per call or as one [B] batch, against the reference loop: weights, P and the
-    a-priori errors to 1e-10 (measured differences ~1e-14)."""
+    a-priori errors to 2e-13 (measured differences up to 1.9e-14)."""
     ph, y, yd, ydd = _demo(300)
     om = torch.full((300,), OMEGA) + 0.3 * torch.sin(torch.arange(300) * 0.01)  # a varying Omega
     dmp = pc.PDMP(3, 12)
@@ -76,9 +76,9 @@ def test_rls_equals_reference(mode, batched):
         err = torch.stack([rls.step(ph[t], om[t], y[t], yd[t], ydd[t]) for t in range(300)])
     w, P, e = _rls_reference(mode, ph.numpy(), om.numpy(), y.numpy(), yd.numpy(), ydd.numpy(), goal.numpy(), 12,
                              dmp.width, 0.98, 2.0, 1e4)
-    np.testing.assert_allclose(dmp.weight.detach().numpy(), w, rtol=0, atol=1e-10)
-    np.testing.assert_allclose(rls.P.numpy(), P, rtol=1e-10, atol=1e-12)
-    np.testing.assert_allclose(err.numpy(), e, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(dmp.weight.detach().numpy(), w, rtol=0, atol=2e-13)
+    np.testing.assert_allclose(rls.P.numpy(), P, rtol=1e-12, atol=1e-13)
+    np.testing.assert_allclose(err.numpy(), e, rtol=0, atol=2e-13)
 
 
 @pytest.mark.parametrize("mode", ["local", "global"])
@@ -96,8 +96,8 @@ def test_rls_covariance_cap_equals_reference(mode):
         assert int((rls.P == 1.5).sum()) > 10  # the clamp is active
     else:
         assert math.isclose(float(rls.P.diagonal().mean()), 1.5, rel_tol=1e-12)
-    np.testing.assert_allclose(dmp.weight.detach().numpy(), w, rtol=0, atol=1e-10)
-    np.testing.assert_allclose(rls.P.numpy(), P, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(dmp.weight.detach().numpy(), w, rtol=0, atol=2e-13)
+    np.testing.assert_allclose(rls.P.numpy(), P, rtol=1e-12, atol=1e-13)
 
 
 def _fit_error(dmp, ph, om, y, yd, ydd):
