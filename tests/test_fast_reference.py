@@ -72,7 +72,8 @@ def _reference_step(ref, phase, om, y, z, v, q, qd, learning, active, gate):
 @pytest.mark.parametrize("batch", [(), (3,)])
 def test_fused_omega_drive_equals_hand_written_reference(n_dmp, batch):
     """150 periods with changing frequency commands, measurements, learning pauses and masks: every
-    output, the state and the weights to 1e-13 (measured differences ~2e-15); FEL counters exactly."""
+    output, the state and the weights to 3e-14 (measured: all within 1e-14, some above 4e-15); FEL
+    counters exactly."""
     gate = 10.0 if batch == () else 14.0  # near the median of max |tau_b|: both sides of the gate
     skill, ctrl, fel = _system(n_dmp, gate=gate)
     fs = FusedStep(skill, ctrl, DT, fel, drive="omega")
@@ -101,15 +102,15 @@ def test_fused_omega_drive_equals_hand_written_reference(n_dmp, batch):
         learned += ok
         gated += learning and not ok
         got = torch.cat([out.tau_u, out.tau_b, out.tau_f, out.p_d], -1).reshape(rows, 4 * N).numpy()
-        np.testing.assert_allclose(got, ref_out, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(got, ref_out, rtol=0, atol=3e-14)
     st = fs.state
-    np.testing.assert_allclose(st.osc.phase.reshape(rows).numpy(), phase, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(st.osc.phase.reshape(rows).numpy(), phase, rtol=0, atol=3e-14)
     np.testing.assert_allclose(st.osc.omega.reshape(rows).numpy(), om, rtol=0, atol=0)
-    np.testing.assert_allclose(st.dmp.y.reshape(rows, N).numpy(), y, rtol=0, atol=1e-13)
-    np.testing.assert_allclose(st.dmp.z.reshape(rows, N).numpy(), z, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(st.dmp.y.reshape(rows, N).numpy(), y, rtol=0, atol=3e-14)
+    np.testing.assert_allclose(st.dmp.z.reshape(rows, N).numpy(), z, rtol=0, atol=3e-14)
     # the commanded frequency leaves the Fourier coefficients and the input scale alone
     assert torch.equal(st.osc.a, s0.osc.a) and torch.equal(st.osc.b, s0.osc.b) and torch.equal(st.osc.scale, s0.osc.scale)
-    np.testing.assert_allclose(skill.ptp.weight.detach().numpy(), v, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(skill.ptp.weight.detach().numpy(), v, rtol=0, atol=3e-14)
     assert int(fel.updates) == learned and int(fel.gated) == gated
     print(f"batch {batch}: learned {learned}, gated {gated}")
     assert learned > 30 and gated > 30  # of 120 learning steps
@@ -159,7 +160,7 @@ def test_fused_default_mask_and_learning_flag():
         s, h = ref[0].step(s, None, DT, omega=5.0)
         ref[2].step(h.phase, h.omega, ref[1](h.p, h.pd, h.pdd, q, qd), DT)
         fs(5.0, q, qd)
-    torch.testing.assert_close(fast[0].ptp.weight, ref[0].ptp.weight, rtol=0, atol=1e-13)
+    torch.testing.assert_close(fast[0].ptp.weight, ref[0].ptp.weight, rtol=0, atol=3e-14)
     assert int(fast[2].updates) == 5
     w = fast[0].ptp.weight.detach().clone()
     fs(5.0, q, qd, learning=False)
