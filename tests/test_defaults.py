@@ -13,21 +13,31 @@ def test_primitive_defaults():
     dmp = pc.PDMP(2)
     assert (dmp.n_kernels, dmp.alpha_z, dmp.beta_z, dmp.width) == (25, 8.0, 2.0, 62.5)
     assert dmp.weight.shape == (2, 25) and not dmp.weight.any() and not dmp.goal.any()
-    ptp = pc.PTP(2)
-    assert (ptp.n_phase, ptp.n_freq, ptp.freq_range, ptp.phase_width) == (25, 6, (0.0, 4 * math.pi), 62.5)
+    ptp = pc.PTP(2)  # the "poly" frequency structure (1, x, x^2), x = Omega / (2 pi)
+    assert (ptp.n_phase, ptp.n_freq, ptp.freq_range, ptp.phase_width) == (25, 3, (0.0, 4 * math.pi), 62.5)
+    assert (ptp.freq_basis, ptp.freq_ref, ptp.freq_width) == ("poly", 2 * math.pi, None)
+    assert ptp.weight.shape == (2, 25, 3) and not ptp.weight.any()
+    ptp = pc.PTP(2, freq_basis="gaussian")  # eq 18
+    assert (ptp.n_freq, ptp.freq_ref) == (6, None)
     assert math.isclose(ptp.freq_width, 4 * math.log(2) / (4 * math.pi / 5) ** 2, rel_tol=1e-15)
-    assert ptp.weight.shape == (2, 25, 6) and not ptp.weight.any()
 
 
 def test_oscillator_defaults():
     for cls, n_sine in ((pc.PAFO, 3), (pc.AFO, 4)):
         osc = cls()
         assert (osc.order, osc.kappa, osc.eta, osc.omega_min, osc.normalize, osc.input_scale, osc.scale_time) == (
-            4, 20.0, 2.0, 0.4 * math.pi, True, 1.0, 5.0)
+            4, 8.0, 2.0, 0.4 * math.pi, True, 1.0, 5.0)
+        assert (osc.subharmonic, osc.detect_time, osc.detect_ratio, osc.detect_min) == (True, 3.0, 0.25, 0.1)
         assert osc.n_sine == n_sine
         s = osc.initial_state()
         assert (float(s.phase), float(s.omega), float(s.scale)) == (0.0, 2 * math.pi, 1.0)
         assert not s.a.any() and not s.b.any()
+
+
+def test_memory_fel_defaults():
+    learner = pc.learn.MemoryFEL(pc.PTP(1))
+    assert (learner.gain, learner.memory, learner.resolution, learner.gate) == (2.0, 20.0, 0.0, None)
+    assert torch.equal(learner.C, torch.eye(3))
 
 
 def test_learner_and_plant_defaults():

@@ -33,7 +33,7 @@ def _freq(om, lo, hi, k, h):
 
 def _system(n_dmp, seed=0, gate=None):
     torch.manual_seed(seed)
-    skill = pc.PCMP(pc.PAFO(), pc.PDMP(N, n_dmp), pc.PTP(N, 25, 6))
+    skill = pc.PCMP(pc.PAFO(), pc.PDMP(N, n_dmp), pc.PTP(N, 25, 6, freq_basis="gaussian"))
     with torch.no_grad():
         skill.dmp.weight.normal_()
         skill.dmp.goal.normal_()

@@ -101,7 +101,7 @@ def test_freq_basis_equals_direct_sum(k, lo, span, om, hf):
     """The normalised frequency factor of eq 16 against the reference, inside and far outside the range."""
     rng = (lo, lo + span)
     h = K.default_freq_width(rng, k) if hf is None else hf
-    ptp = pc.PTP(1, 3, k, rng, freq_width=h)
+    ptp = pc.PTP(1, 3, k, rng, freq_width=h, freq_basis="gaussian")
     _, f = ptp.factors(0.0, om)
     torch.testing.assert_close(f, torch.tensor(_freq_reference(om, *rng, k, h)), rtol=0, atol=1e-12)
 
@@ -111,7 +111,7 @@ def test_freq_basis_equals_direct_sum(k, lo, span, om, hf):
        phi=st.floats(-10.0, 10.0), om=st.floats(-30.0, 30.0))
 def test_product_basis_and_torque_equal_direct_sum(m, k, h, phi, om):
     """The P-TP basis (eq 16) as a double sum over psi_i Psi_j, and tau_f = sum v_ij basis_ij."""
-    ptp = pc.PTP(2, m, k, (0.0, 4 * math.pi), phase_width=h)
+    ptp = pc.PTP(2, m, k, (0.0, 4 * math.pi), phase_width=h, freq_basis="gaussian")
     torch.manual_seed(m * 7 + k)
     with torch.no_grad():
         ptp.weight.normal_()

@@ -92,7 +92,8 @@ def test_scale_floor_after_silence():
 
 def test_paper_settings():
     """Section 4's oscillator: m = 4, kappa = 20, eta (the paper's mu) = 2, no input normalisation."""
-    assert pc.oscillator.PAPER_OSCILLATOR == {"order": 4, "kappa": 20.0, "eta": 2.0, "normalize": False}
+    assert pc.oscillator.PAPER_OSCILLATOR == {"order": 4, "kappa": 20.0, "eta": 2.0, "normalize": False,
+                                              "subharmonic": False}
     osc = pc.PAFO(**pc.oscillator.PAPER_OSCILLATOR)
     assert (osc.order, osc.kappa, osc.eta, osc.normalize, osc.n_sine) == (4, 20.0, 2.0, False, 3)
 

@@ -26,23 +26,24 @@ def _sgd(params):
 
 
 def test_fit_dmp_rollout_objective_defaults_and_shapes():
+    """The objective: the rollout from sample 0 over phase[:-1] against y[1:] (steps skip: on)."""
     dmp, phase, y = _dmp_problem()
+    state = dmp.initial_state(y[0])
     with torch.no_grad():
-        start = dmp.rollout(phase, 2 * math.pi, 0.01, dmp.initial_state(y[0])).y  # default state: y[0]
-    losses = pc.learn.fit_dmp_rollout(dmp, phase, 2 * math.pi, y, 0.01, optimizer=_sgd)
-    assert len(losses) == 10  # default iters
-    assert losses[0] == pytest.approx(float((start - y).pow(2).mean()), rel=1e-12)
-    assert losses[-1] < losses[0]
-    # one iteration of the default optimizer (L-BFGS, up to 20 evaluations): measured loss ratio 0.0009
+        start = dmp.rollout(phase[:-1], 2 * math.pi, 0.01, state).y
+    losses = pc.learn.fit_dmp_rollout(dmp, phase, 2 * math.pi, y, 0.01, state, optimizer=_sgd, warm_start=False)
+    assert len(losses) == 1  # default iters
+    assert losses[0] == pytest.approx(float((start - y[1:]).pow(2).mean()), rel=1e-12)
+    # one iteration of the default optimizer (L-BFGS, up to 20 evaluations) from a cold start
     dmp, phase, y = _dmp_problem()
     state = dmp.initial_state(torch.zeros(2))
     with torch.no_grad():
-        start = dmp.rollout(phase, 2 * math.pi, 0.01, state).y
-    losses = pc.learn.fit_dmp_rollout(dmp, phase, 2 * math.pi, y, 0.01, state, iters=1, skip=7)
+        start = dmp.rollout(phase[:-1], 2 * math.pi, 0.01, state).y
+    losses = pc.learn.fit_dmp_rollout(dmp, phase, 2 * math.pi, y, 0.01, state, iters=1, skip=7, warm_start=False)
     assert len(losses) == 1
-    assert losses[0] == pytest.approx(float((start[7:] - y[7:]).pow(2).mean()), rel=1e-12)
+    assert losses[0] == pytest.approx(float((start[7:] - y[1:][7:]).pow(2).mean()), rel=1e-12)
     with torch.no_grad():
-        after = float((dmp.rollout(phase, 2 * math.pi, 0.01, state).y[7:] - y[7:]).pow(2).mean())
+        after = float((dmp.rollout(phase[:-1], 2 * math.pi, 0.01, state).y[7:] - y[1:][7:]).pow(2).mean())
     print(f"loss ratio after one L-BFGS iteration {after / losses[0]:.4f}")
     assert after < 0.005 * losses[0]
     for bad in (y[:, 0], y[:-1], y[:, :1], y[None]):
@@ -52,7 +53,7 @@ def test_fit_dmp_rollout_objective_defaults_and_shapes():
 
 def test_fit_ptp_objective_with_weight_decay():
     g = torch.Generator().manual_seed(3)
-    ptp = pc.PTP(2, 6, 3, (0.0, 6.0))
+    ptp = pc.PTP(2, 6, 3, (0.0, 6.0), freq_basis="gaussian")
     with torch.no_grad():
         ptp.weight.copy_(torch.randn(2, 6, 3, generator=g))
     phase, omega = 6.0 * torch.rand(200, generator=g), 6.0 * torch.rand(200, generator=g)
@@ -69,7 +70,7 @@ def test_fit_ptp_objective_with_weight_decay():
 def test_closed_loop_loss_on_a_linear_plant():
     """sum_k |p_d[k] - q_{k+1}|^2 for q_{k+1} = q_k + dt qd_k, qd_{k+1} = qd_k + dt tau_k (unit inertia)."""
     g = torch.Generator().manual_seed(4)
-    ptp = pc.PTP(2, 5, 2, (0.0, 8.0))
+    ptp = pc.PTP(2, 5, 2, (0.0, 8.0), freq_basis="gaussian")
     with torch.no_grad():
         ptp.weight.copy_(torch.randn(2, 5, 2, generator=g))
     ctrl = pc.CompliantController(torch.tensor([30.0, 10.0]), torch.tensor([2.0, 1.0]))

@@ -159,7 +159,7 @@ def test_fel_equals_reference(rule, batch, basis):
     """Eq 21 over 20 updates with random tau_b, phases and frequencies (batched updates averaged),
     the basis computed by FEL, passed whole or as factors, and an anti-windup mask on half the steps."""
     g = torch.Generator().manual_seed(21)
-    ptp = pc.PTP(2, 7, 4, (1.0, 9.0))
+    ptp = pc.PTP(2, 7, 4, (1.0, 9.0), freq_basis="gaussian")
     fel = pc.learn.FEL(ptp, rate=7.0, rule=rule)
     v = np.zeros((2, 7, 4))
     for t in range(20):
@@ -177,7 +177,7 @@ def test_fel_equals_reference(rule, batch, basis):
 def test_fel_gate_equals_reference():
     """A learning gate at 1 Nm: a batch with any |tau_b| above it is rejected as a whole and counted."""
     g = torch.Generator().manual_seed(3)
-    ptp = pc.PTP(3, 5, 3)
+    ptp = pc.PTP(3, 5, 3, freq_basis="gaussian")
     fel = pc.learn.FEL(ptp, rate=10.0, gate=1.0)
     v = np.zeros((3, 5, 3))
     admitted = 0
@@ -195,7 +195,7 @@ def test_fel_gate_equals_reference():
 
 def test_fel_gate_admits_its_own_value():
     """|tau_b| equal to the gate is admitted (the gate rejects only what exceeds it)."""
-    fel = pc.learn.FEL(pc.PTP(2, 5, 3), gate=2.0)
+    fel = pc.learn.FEL(pc.PTP(2, 5, 3, freq_basis="gaussian"), gate=2.0)
     assert fel.step(0.5, 4.0, torch.tensor([2.0, -2.0]), 1e-3)
     assert not fel.step(0.5, 4.0, torch.tensor([2.0, -2.0 - 1e-12]), 1e-3)
     assert (int(fel.updates), int(fel.gated)) == (1, 1)
