@@ -28,7 +28,61 @@ from ..torque import PTP
 from ._base import OnlineLearner
 
 
-class FEL(OnlineLearner):
+class FeedbackLearner(OnlineLearner):
+    """What the feedback-error learners share: the P-TP they train, the learning gate, the counters
+    ``updates`` / ``gated``, and :meth:`step`'s validation, gate and anti-windup mask; a subclass applies the
+    update (``_apply``)."""
+
+    def __init__(self, ptp: PTP, gate: float | None = None) -> None:
+        if not isinstance(ptp, PTP):
+            raise TypeError(f"ptp: expected a PTP, got {type(ptp).__name__}")
+        if gate is not None:
+            check_positive("gate", gate)
+        self.ptp = ptp
+        self.gate = None if gate is None else float(gate)
+        w = ptp.weight.detach()
+        self.updates = torch.zeros((), dtype=torch.int64, device=w.device)
+        self.gated = torch.zeros((), dtype=torch.int64, device=w.device)
+
+    @torch.no_grad()
+    def step(
+        self,
+        phase: torch.Tensor | float,
+        omega: torch.Tensor | float,
+        tau_b: torch.Tensor,
+        dt: float,
+        basis: torch.Tensor | tuple[torch.Tensor, torch.Tensor] | None = None,
+        active: torch.Tensor | None = None,
+    ) -> bool:
+        """Apply one update with feedback torque ``tau_b [..., n_dof]`` at ``(phase, omega) [...]``.
+
+        ``basis``: the P-TP activations at ``(phase, omega)`` if already computed, either the
+        ``[..., M, K]`` basis or its factors ``([..., M], [..., K])`` (``PCMPOutput.factors``).
+        ``active``: boolean ``[n_dof]`` mask of the joints that learn from this sample (anti-windup: a
+        joint whose command saturated cannot reduce its error, so integrating its ``tau_b`` only winds
+        up ``tau_f`` beyond the actuator's limit). Returns ``False`` when the learning gate rejected the
+        sample, ``True`` otherwise.
+        """
+        check_dt(dt)
+        tau_b, basis, active = check_step_inputs(self.ptp, phase, omega, tau_b, basis, active)
+        if not bool(self.admits(tau_b)):
+            self.gated += 1
+            return False
+        if active is not None:
+            tau_b = tau_b * active.to(tau_b.dtype)
+        self._apply(omega, tau_b, basis, dt)
+        self.updates += 1
+        return True
+
+    def admits(self, tau_b: torch.Tensor) -> torch.Tensor:
+        """The learning gate: boolean tensor, ``False`` when some ``|tau_b|`` exceeds ``gate``."""
+        return gate_admits(self.gate, tau_b)
+
+    def _apply(self, omega, tau_b: torch.Tensor, basis, dt: float) -> None:
+        raise NotImplementedError
+
+
+class FEL(FeedbackLearner):
     """On-line feedback-error learning of a :class:`~pcmp_torch.PTP` (eq 21).
 
     Parameters
@@ -46,57 +100,18 @@ class FEL(OnlineLearner):
     _state_names = ("updates", "gated")
 
     def __init__(self, ptp: PTP, rate: float = 10.0, rule: str = "weighted", gate: float | None = None) -> None:
-        if not isinstance(ptp, PTP):
-            raise TypeError(f"ptp: expected a PTP, got {type(ptp).__name__}")
+        super().__init__(ptp, gate)
         check_positive("rate", rate)
         if rule not in ("weighted", "literal"):
             raise ValueError(f"rule: expected 'weighted' or 'literal', got {rule!r}")
-        if gate is not None:
-            check_positive("gate", gate)
-        self.ptp = ptp
         self.rate = float(rate)
         self.rule = rule
-        self.gate = None if gate is None else float(gate)
-        w = ptp.weight.detach()
-        self.updates = torch.zeros((), dtype=torch.int64, device=w.device)
-        self.gated = torch.zeros((), dtype=torch.int64, device=w.device)
 
     def _config(self) -> dict[str, Any]:
         return {"rate": self.rate, "rule": self.rule, "gate": self.gate, "shape": tuple(self.ptp.weight.shape)}
 
-    @torch.no_grad()
-    def step(
-        self,
-        phase: torch.Tensor | float,
-        omega: torch.Tensor | float,
-        tau_b: torch.Tensor,
-        dt: float,
-        basis: torch.Tensor | tuple[torch.Tensor, torch.Tensor] | None = None,
-        active: torch.Tensor | None = None,
-    ) -> bool:
-        """Apply one update of eq 21 with feedback torque ``tau_b [..., n_dof]`` at ``(phase, omega) [...]``.
-
-        ``basis``: the P-TP activations at ``(phase, omega)`` if already computed, either the
-        ``[..., M, K]`` basis or its factors ``([..., M], [..., K])`` (``PCMPOutput.factors``).
-        ``active``: boolean ``[n_dof]`` mask of the joints that learn from this sample (anti-windup: a
-        joint whose command saturated cannot reduce its error, so integrating its ``tau_b`` only winds
-        up ``tau_f`` beyond the actuator's limit). Returns ``False`` when the learning gate rejected the
-        sample, ``True`` otherwise.
-        """
-        check_dt(dt)
-        tau_b, basis, active = check_step_inputs(self.ptp, phase, omega, tau_b, basis, active)
-        if not bool(self.admits(tau_b)):
-            self.gated += 1
-            return False
-        if active is not None:
-            tau_b = tau_b * active.to(tau_b.dtype)
+    def _apply(self, omega, tau_b: torch.Tensor, basis, dt: float) -> None:
         self.ptp.weight.add_(self.increment(tau_b, basis, dt))
-        self.updates += 1
-        return True
-
-    def admits(self, tau_b: torch.Tensor) -> torch.Tensor:
-        """The learning gate: boolean tensor, ``False`` when some ``|tau_b|`` exceeds ``gate``."""
-        return gate_admits(self.gate, tau_b)
 
     def increment(
         self, tau_b: torch.Tensor, basis: torch.Tensor | tuple[torch.Tensor, torch.Tensor], dt: float

@@ -61,14 +61,16 @@ from typing import Any
 
 import torch
 
-from .._checks import check_dt, check_positive
+from .._checks import check_positive
 from ..torque import PTP
-from ._base import OnlineLearner
-from .fel import check_step_inputs, gate_admits
+from .fel import FeedbackLearner
 
 
-class MemoryFEL(OnlineLearner):
+class MemoryFEL(FeedbackLearner):
     """Feedback-error learning of a :class:`~pcmp_torch.PTP` with a gain per period and a frequency memory.
+
+    :meth:`step` takes the arguments of :meth:`FEL.step`; ``basis`` must be the factors ``(p, f)``
+    (``PCMPOutput.factors``) or ``None`` (then computed from ``phase`` and ``omega``).
 
     Parameters
     ----------
@@ -89,47 +91,22 @@ class MemoryFEL(OnlineLearner):
 
     def __init__(self, ptp: PTP, gain: float = 2.0, memory: float = 20.0, resolution: float = 0.0,
                  gate: float | None = None) -> None:
-        if not isinstance(ptp, PTP):
-            raise TypeError(f"ptp: expected a PTP, got {type(ptp).__name__}")
+        super().__init__(ptp, gate)
         check_positive("gain", gain)
         check_positive("memory", memory)
         check_positive("resolution", resolution, allow_zero=True)
-        if gate is not None:
-            check_positive("gate", gate)
-        self.ptp = ptp
         self.gain, self.memory, self.resolution = float(gain), float(memory), float(resolution)
-        self.gate = None if gate is None else float(gate)
         w = ptp.weight.detach()
         self.C = torch.eye(ptp.n_freq, dtype=w.dtype, device=w.device)
-        self.updates = torch.zeros((), dtype=torch.int64, device=w.device)
-        self.gated = torch.zeros((), dtype=torch.int64, device=w.device)
 
     def _config(self) -> dict[str, Any]:
         return {"gain": self.gain, "memory": self.memory, "resolution": self.resolution, "gate": self.gate,
                 "shape": tuple(self.ptp.weight.shape)}
 
-    @torch.no_grad()
-    def step(
-        self,
-        phase: torch.Tensor | float,
-        omega: torch.Tensor | float,
-        tau_b: torch.Tensor,
-        dt: float,
-        basis: torch.Tensor | tuple[torch.Tensor, torch.Tensor] | None = None,
-        active: torch.Tensor | None = None,
-    ) -> bool:
-        """One update with feedback torque ``tau_b [..., n_dof]`` at ``(phase, omega) [...]``.
-
-        Same arguments and return value as :meth:`FEL.step`; ``basis`` must be the factors
-        ``(p, f)`` (``PCMPOutput.factors``) or ``None`` (then computed from ``phase`` and ``omega``).
-        """
-        check_dt(dt)
-        if basis is not None and not isinstance(basis, tuple):
+    def _apply(self, omega, tau_b: torch.Tensor, basis, dt: float) -> None:
+        if not isinstance(basis, tuple):
             raise ValueError("basis: MemoryFEL needs the basis as its factors (p [..., M], f [..., K]) or None")
-        tau_b, (p, f), active = check_step_inputs(self.ptp, phase, omega, tau_b, basis, active)
-        if not bool(self.admits(tau_b)):
-            self.gated += 1
-            return False
+        p, f = basis
         w = self.ptp.weight
         d, m, k = w.shape
         omega = torch.as_tensor(omega, dtype=w.dtype, device=w.device).abs().expand(p.shape[:-1]).reshape(-1)
@@ -141,17 +118,9 @@ class MemoryFEL(OnlineLearner):
         for i in range(f.shape[0]):
             g[i], self.C = direction_update(self.C, f[i], lam[i], self.resolution)
         tb = tau_b.reshape(-1, d)
-        if active is not None:
-            tb = tb * active.to(tb.dtype)
         scale = (dt * self.gain * m / (2 * math.pi)) * omega / tb.shape[0]
         x = ((scale[:, None] * tb)[:, :, None] * g[:, None, :]).reshape(-1, d * k)
         w.add_((p.T @ x).reshape(m, d, k).permute(1, 0, 2))
-        self.updates += 1
-        return True
-
-    def admits(self, tau_b: torch.Tensor) -> torch.Tensor:
-        """The learning gate: boolean tensor, ``False`` when some ``|tau_b|`` exceeds ``gate``."""
-        return gate_admits(self.gate, tau_b)
 
 
 def direction_update(
