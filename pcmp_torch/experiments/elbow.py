@@ -31,9 +31,17 @@ def sweep(t0: float, duration: float) -> Callable[[float], float]:
     return f
 
 
-def run(out: Path, quick: bool = False, learner: str = "memory", freq_basis: str = "poly",
-        signal: str = "deficit") -> dict:
-    """Run the three stages; write figures into ``out``; return the metrics."""
+def run(out: Path, quick: bool = False, learner: str = "fel", freq_basis: str = "gaussian",
+        signal: str = "tau_b") -> dict:
+    """Run the three stages; write figures into ``out``; return the metrics.
+
+    Default: the paper's configuration (:data:`~pcmp_torch.experiments.learning.PAPER`), not the swing's
+    recommended one. Measured at full length (two 200 s learning sweeps) with poly + MemoryFEL
+    (resolution 1e-2) + deficit: SSE per 5 s 1.02 at the end of learning, but 910 frozen (no feed-forward:
+    976), with 15343 saturated steps of the shoulder (joint 2, 87 Nm) in the validation sweep: learning on,
+    that learner tracks like an integral feedback at every frequency without holding a frequency-consistent
+    map of the forearm task. The paper's configuration: 2.6 at the end of learning, 29.7 frozen.
+    """
     from . import plots
 
     task = elbow_task()

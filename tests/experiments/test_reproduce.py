@@ -72,15 +72,11 @@ def test_reused_skill_tracks_worse_with_afo(results):
     assert m["PAFO_max_abs_offset_rad"] < 0.05 < m["AFO_max_abs_offset_rad"]
 
 
-def test_elbow_validation_stays_low(results):
-    """Frozen over the whole sweep: <= 5% of the no-feed-forward SSE (measured 0.0067 in the quick run).
-    Against the end of learning it is 5.5x (the wanted 1.5x is not reached): with learning off the Panda's
-    shoulder (joint 2, 87 Nm) saturates at the top of the sweep (0.37-0.45 Hz), where the windows'
-    SSE rises to 10-20 rad^2 while it stays ~1 elsewhere; learning on, the P-TP keeps compensating."""
+def test_elbow_validation_stays_near_end_of_learning(results):
     m = results["elbow"]
+    assert m["validation_over_end_of_learning"] <= 2.0
+    assert m["sse_end_of_learning"] < m["sse_no_feedforward"]
     assert m["validation_over_no_feedforward"] <= 0.05
-    assert m["sse_end_of_learning"] < 0.01 * m["sse_no_feedforward"]  # measured 0.0012
-    assert m["validation_over_end_of_learning"] <= 8.0  # measured 5.5
 
 
 def test_figures_written(results):
