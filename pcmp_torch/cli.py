@@ -211,10 +211,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robot", choices=robots, default="lwr4", help="robot and its task")
     p.add_argument("--freq", type=float, nargs="+", default=[0.5, 0.75, 1.0], help="motion frequencies in Hz")
     p.add_argument("--periods", type=int, default=12, help="periods per frequency (the first 2 without learning)")
-    p.add_argument("--rate", type=float, default=10.0, help="FEL learning rate iota (eq 21; --learner fel)")
+    p.add_argument("--rate", type=float, default=10.0, help="FEL learning rate iota, 1/s (eq 21; used by the learner fel)")
     p.add_argument("--learner", choices=LEARNERS, default="memory",
-                   help="P-TP learner: memory (MemoryFEL: gain per period, frequency memory) or fel (eq 21, rate --rate "
-                        "per second, the paper's)")
+                   help="P-TP learner: memory (MemoryFEL: gain per period, frequency memory) or fel (eq 21 at the rate "
+                        "iota per second, the paper's)")
     p.add_argument("--signal", choices=SIGNALS, default="deficit",
                    help="learning signal: deficit (tau_b + M(q)(pdd_d - qdd), the own model's inertia) or tau_b (eq 21)")
     p.add_argument("--freq-basis", choices=FREQ_BASES, default="poly",
@@ -226,8 +226,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="control-step path (pcmp_torch.fast): aoti compiles the fused step with AOTInductor (needs a "
                    "C++ compiler, ~7 s, then ~20x real time); compile uses torch.compile; eager runs the fused step "
                    "uncompiled; reference runs the modules' public API (no compilation and no C++ compiler, ~3x real "
-                   "time, same numbers). Default (None): aoti with --learner fel --signal tau_b, else reference (the "
-                   "fused step runs eq 21 only)")
+                   "time, same numbers). Default (None): aoti with the learner fel and the signal tau_b, else reference "
+                   "(the fused step runs eq 21 only)")
     p.set_defaults(func=_learn)
     p = sub.add_parser("reproduce", help="run the paper's experiments (section 4)")
     p.add_argument("experiment", choices=(*EXPERIMENTS, "all"), help="experiment to run")
@@ -241,8 +241,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--periods", type=int, default=4, help="periods to execute")
     p.set_defaults(func=_replay)
     p = sub.add_parser("deploy", help="export a skill, build the C++ loop (deploy/), run it and the same loop in Python")
-    p.add_argument("--robot", choices=("lwr4", "panda_elbow"), default="lwr4")
-    p.add_argument("--skill", required=True, help="a skill.pt written by learn (PCMP.save)")
+    p.add_argument("--robot", choices=robots, default="lwr4", help="robot and its task")
+    p.add_argument("--skill", required=True, help="a skill.pt written by learn (PCMP.save); required")
     p.add_argument("--freq", type=float, default=1.0, help="frequency in Hz")
     p.add_argument("--steps", type=int, default=10000, help="control periods (1 ms each)")
     p.add_argument("--out", default="runs/deploy", help="output directory (latency.json, step.pt2, build/)")

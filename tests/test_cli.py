@@ -103,4 +103,5 @@ def test_every_help_shows_the_defaults_and_every_robot(capsys, monkeypatch):
         if "--robot" in options:
             assert "{" + ",".join(TASKS) + "}" in text
     learn = _help(["learn"], capsys)
-    assert "AOTInductor" in learn and "(default: aoti)" in learn and "no C++ compiler" in learn
+    assert "AOTInductor" in learn and "no C++ compiler" in learn
+    assert "aoti with the learner fel and the signal tau_b, else reference" in learn
