@@ -318,6 +318,8 @@ class Runner:
             "plant": self.plant.state_dict(),
             "periods": list(self.log.periods),
             "weights": list(self.log.weights),
+            # the "deficit" signal's estimator state
+            "accel_estimate": tuple(None if v is None else torch.from_numpy(v.copy()) for v in (self._qd_prev, self._qdd_est)),
         }
 
     def load_state_dict(self, sd: dict) -> None:
@@ -343,6 +345,7 @@ class Runner:
         self.t, self.leader_phase = float(sd["t"]), float(sd["leader_phase"])
         self.q, self.qd = sd["q"].clone(), sd["qd"].clone()
         self.log = Log(periods=list(sd["periods"]), weights=list(sd["weights"]))
+        self._qd_prev, self._qdd_est = (None if v is None else v.numpy().copy() for v in sd.get("accel_estimate", (None, None)))
 
 
 def run(task: Task, skill: PCMP, freqs_hz: Sequence[float], periods: int, learn: bool = True,

@@ -75,3 +75,24 @@ def test_failed_save_keeps_previous_file(tmp_path):
         checkpoint.save({"x": lambda: 0}, path)
     assert torch.equal(checkpoint.load(path)["x"], torch.ones(3))
     assert not (tmp_path / "c.ckpt.tmp").exists()
+
+
+@pytest.mark.slow
+def test_resume_with_memory_fel_and_deficit_signal_is_bit_identical(tmp_path):
+    """The recommended configuration's learner state (MemoryFEL's covariance) and the deficit signal's
+    acceleration estimate travel through a checkpoint file."""
+    task = swing_task()
+
+    def runner():
+        return Runner(task, make_skill(task, 2 * math.pi, freq_basis="poly"), learner="memory", signal="deficit")
+
+    straight = runner()
+    straight.execute(1.0, periods=2)
+    straight.execute(1.0, periods=1, reset=False)
+    first = runner()
+    first.execute(1.0, periods=2)
+    resumed = runner()
+    resumed.load_state_dict(checkpoint.load(checkpoint.save(first.state_dict(), tmp_path / "run.ckpt")))
+    resumed.execute(1.0, periods=1, reset=False)
+    assert torch.equal(straight.skill.ptp.weight, resumed.skill.ptp.weight)
+    assert torch.equal(straight.q, resumed.q) and torch.equal(straight.fel.C, resumed.fel.C)
