@@ -63,24 +63,23 @@ def _no_ff_and_validation(args: argparse.Namespace, task, skill, log, metrics: d
     runs use the reference back end (a fused back end would compile a step for each)."""
     from .experiments import learning
 
-    freqs = list(dict.fromkeys([*args.freq, *args.validate]))
+    rows = learning.validate(task, skill, args.validate)  # frozen and no-FF at each validation frequency
+    metrics["sse_no_ff"] = {str(r["freq_hz"]): r["sse_no_ff"] for r in rows}
     empty = learning.without_feedforward(skill)
-    metrics["sse_no_ff"] = {str(f): learning.frozen_sse(task, empty, f)["sse"] for f in freqs}
+    for f in args.freq:
+        if str(f) not in metrics["sse_no_ff"]:
+            metrics["sse_no_ff"][str(f)] = learning.frozen_sse(task, empty, f)["sse"]
     metrics["sse_learned_vs_no_ff"] = {}
     for f in args.freq:
         last = [r for r in log.periods if r["freq_hz"] == f][-1]["sse"]
         metrics["sse_learned_vs_no_ff"][str(f)] = last / metrics["sse_no_ff"][str(f)]
         print(f"{f} Hz: last learning period SSE / no feed-forward = {metrics['sse_learned_vs_no_ff'][str(f)]:.4f}")
     if args.validate:
-        metrics["validation"] = []
-        for f in args.validate:
-            row = learning.frozen_sse(task, skill, f)
-            metrics["validation"].append({"freq_hz": f, "sse_frozen": row["sse"], "sse_no_ff": metrics["sse_no_ff"][str(f)],
-                                          "ratio_to_no_ff": row["sse"] / metrics["sse_no_ff"][str(f)],
-                                          "trained": f in args.freq, "settle_periods": 2, "eval_periods": 4,
-                                          "saturations": row["saturations"]})
-            print(f"validation {f} Hz (learning off): SSE {row['sse']:.4g} = "
-                  f"{metrics['validation'][-1]['ratio_to_no_ff']:.4f} of no feed-forward")
+        for r in rows:
+            r["trained"] = r["freq_hz"] in args.freq
+            print(f"validation {r['freq_hz']} Hz (learning off): SSE {r['sse_frozen']:.4g} = "
+                  f"{r['ratio_to_no_ff']:.4f} of no feed-forward")
+        metrics["validation"] = rows
 
 
 EXPERIMENTS = ("afo", "swing", "phase-shift", "elbow")
