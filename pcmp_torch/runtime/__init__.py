@@ -1,0 +1,1 @@
+"""The closed loop as library code: the runner over a plant."""
