@@ -1,19 +1,90 @@
-"""Experiment-level helpers of on-line learning; the closed loop itself is :mod:`pcmp_torch.runtime`."""
+"""Experiment-level helpers of on-line learning: a task's skill, the paper's and the recommended
+configuration, the ``learn`` command's run and the frozen validation of a learned skill.
 
-from ..runtime.runner import (
-    LEARNERS,
-    PAPER,
-    RECOMMENDED,
-    SIGNALS,
-    Log,
-    Runner,
-    frozen_sse,
-    make_learner,
-    make_skill,
-    run,
-    validate,
-    without_feedforward,
-)
+The closed loop itself (:class:`~pcmp_torch.runtime.Runner`) is library code in :mod:`pcmp_torch.runtime`;
+it is re-exported here.
+"""
 
-__all__ = ["LEARNERS", "PAPER", "RECOMMENDED", "SIGNALS", "Log", "Runner", "frozen_sse", "make_learner", "make_skill",
-           "run", "validate", "without_feedforward"]
+from __future__ import annotations
+
+import copy
+from collections.abc import Callable, Sequence
+
+import torch
+
+from ..oscillator import PAFO, PAPER_OSCILLATOR, AdaptiveOscillator
+from ..primitive import PCMP
+from ..runtime.records import Log, PeriodRecord
+from ..runtime.runner import LEARNERS, SIGNALS, Runner, make_learner
+from ..torque import PTP
+from .tasks import Task
+
+__all__ = ["LEARNERS", "PAPER", "RECOMMENDED", "SIGNALS", "Log", "PeriodRecord", "Runner", "frozen_sse",
+           "make_learner", "make_skill", "run", "validate", "without_feedforward"]
+
+
+def make_skill(task: Task, omega: float, oscillator: AdaptiveOscillator | None = None,
+               freq_basis: str | None = None) -> PCMP:
+    """P-CMP for ``task``: P-AFO (:data:`PAPER_OSCILLATOR`), P-DMP fitted to the path, empty P-TP
+    (frequency structure ``freq_basis``, default the task's; ``n_freq`` the task's for the Gaussian
+    kernels of eq 18, the P-TP's default for ``"poly"``)."""
+    osc = oscillator or PAFO(**PAPER_OSCILLATOR)
+    basis = freq_basis or task.freq_basis
+    ptp = PTP(task.n, task.n_phase, task.n_freq if basis == "gaussian" else None, task.freq_range, freq_basis=basis)
+    return PCMP(osc, task.fit_dmp(omega), ptp).double()
+
+
+PAPER = {"freq_basis": "gaussian", "learner": "fel", "signal": "tau_b"}
+"""The paper's configuration (eqs 18, 21): the defaults of :class:`Task`, :func:`make_skill` and :class:`Runner`."""
+RECOMMENDED = {"freq_basis": "poly", "learner": "memory", "signal": "deficit"}
+"""What the experiments and the ``learn`` command use, chosen from measurements on the LWR-4 swing
+(docs: "Skill transfer"): the ``"poly"`` P-TP, :class:`~pcmp_torch.learn.MemoryFEL`, the ``"deficit"`` signal."""
+
+
+def run(task: Task, skill: PCMP, freqs_hz: Sequence[float], periods: int, learn: bool = True,
+        baseline_periods: int = 2, rate: float = 10.0, progress: Callable[[int], None] | None = None,
+        backend: str = "reference", learner: str = "fel", signal: str = "tau_b") -> Log:
+    """The ``learn`` command: one plant, one P-TP shared across ``freqs_hz``, ``periods`` each (defaults:
+    :data:`PAPER`)."""
+    runner = Runner(task, skill, rate=rate, backend=backend, learner=learner, signal=signal)
+    for f in freqs_hz:
+        runner.execute(f, periods=periods, learn=learn, baseline_periods=baseline_periods, progress=progress)
+    return runner.log
+
+
+def without_feedforward(skill: PCMP) -> PCMP:
+    """A copy of ``skill`` with its P-TP weights zeroed: the same motion with ``tau_f = 0`` (no-FF)."""
+    empty = copy.deepcopy(skill)
+    with torch.no_grad():
+        empty.ptp.weight.zero_()
+    return empty
+
+
+def frozen_sse(task: Task, skill: PCMP, freq_hz: float, settle_periods: int = 2, eval_periods: int = 4,
+               backend: str = "reference", commanded: bool = False) -> dict[str, float | int]:
+    """Execute ``skill`` with learning off at ``freq_hz`` from a fresh start (oscillator synchronised, robot
+    on the trajectory): ``settle_periods`` periods, then ``eval_periods`` evaluated. Returns ``{"sse":
+    mean SSE per evaluated period (rad^2), "saturations": torque-limited joint-steps}``."""
+    if settle_periods < 0 or eval_periods < 1:
+        raise ValueError(f"settle_periods/eval_periods: expected >= 0 and >= 1, got {settle_periods}, {eval_periods}")
+    recs = Runner(task, skill, backend=backend, commanded=commanded).execute(
+        freq_hz, periods=settle_periods + eval_periods, learn=False)
+    ev = recs[settle_periods:]
+    return {"sse": sum(r["sse"] for r in ev) / len(ev), "saturations": sum(r["saturations"] for r in recs)}
+
+
+def validate(task: Task, skill: PCMP, freqs_hz: Sequence[float], settle_periods: int = 2, eval_periods: int = 4,
+             backend: str = "reference", commanded: bool = False) -> list[dict]:
+    """Frozen reuse of a learned skill at each of ``freqs_hz`` (trained or not), against the same motion
+    without feed-forward. One record per frequency: ``freq_hz``, ``sse_frozen`` and ``sse_no_ff`` (mean
+    SSE per period over the evaluation periods, rad^2), ``ratio_to_no_ff``, saturations of both runs."""
+    empty = without_feedforward(skill)
+    rows = []
+    for f in freqs_hz:
+        frozen = frozen_sse(task, skill, f, settle_periods, eval_periods, backend, commanded)
+        base = frozen_sse(task, empty, f, settle_periods, eval_periods, backend, commanded)
+        rows.append({"freq_hz": float(f), "sse_frozen": frozen["sse"], "sse_no_ff": base["sse"],
+                     "ratio_to_no_ff": frozen["sse"] / base["sse"], "settle_periods": settle_periods,
+                     "eval_periods": eval_periods, "saturations_frozen": frozen["saturations"],
+                     "saturations_no_ff": base["saturations"]})
+    return rows

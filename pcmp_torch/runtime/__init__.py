@@ -1,1 +1,33 @@
-"""The closed loop as library code: the runner over a plant."""
+"""The closed loop as library code: a :class:`Runner` executes (and learns) a skill on any :class:`Plant`.
+
+Modules: :mod:`~pcmp_torch.runtime.plant` (the protocol, its extras and the runner's NumPy port),
+:mod:`~pcmp_torch.runtime.runner` (the loop), :mod:`~pcmp_torch.runtime.records` (what a run records),
+:mod:`~pcmp_torch.runtime.demo` (the demonstrated motion at a phase), :mod:`~pcmp_torch.runtime.deficit`
+(the ``"deficit"`` learning signal), :mod:`~pcmp_torch.runtime.timing` (where a run's time goes).
+"""
+
+from .deficit import AccelerationFilter
+from .demo import Demonstration
+from .plant import ArrayPlant, OwnModel, Plant, PlantPort, check_plant
+from .records import Log, PeriodRecord, StepRecord
+from .runner import LEARNERS, SIGNALS, Runner, frequency_schedule, make_learner
+from .timing import Timings
+
+__all__ = [
+    "LEARNERS",
+    "SIGNALS",
+    "AccelerationFilter",
+    "ArrayPlant",
+    "Demonstration",
+    "Log",
+    "OwnModel",
+    "PeriodRecord",
+    "Plant",
+    "PlantPort",
+    "Runner",
+    "StepRecord",
+    "Timings",
+    "check_plant",
+    "frequency_schedule",
+    "make_learner",
+]

@@ -1,9 +1,11 @@
-"""On-line execution and learning of a P-CMP on a simulated robot (Fig. 1 and section 3.3).
+"""On-line execution and learning of a P-CMP on a plant (Fig. 1 and section 3.3).
 
 Per control step (1 kHz): the oscillator synchronises to the leader's input signal ``cos(Omega t)``,
 the P-DMP gives ``p_d, pd_d, pdd_d``, the P-TP gives ``tau_f``, the controller ``tau_b`` (eq 20); the
-plant receives ``tau_u = tau_b + tau_f`` (eq 19) plus its own-model compensation; FEL updates the P-TP
-(eq 21) and, optionally, RLS keeps the P-DMP anchored to the demonstrated motion (eqs 12-15).
+plant receives ``tau_u = tau_b + tau_f`` (eq 19) (plus, on a MuJoCo plant, its own-model compensation);
+FEL updates the P-TP (eq 21) and, optionally, RLS keeps the P-DMP anchored to the demonstrated motion
+(eqs 12-15). The plant is anything with the :class:`~pcmp_torch.runtime.Plant` protocol; by default the
+task's :class:`~pcmp_torch.sim.MujocoPlant`.
 
 Choices documented here
 -----------------------
@@ -21,57 +23,32 @@ Choices documented here
 
 from __future__ import annotations
 
-import copy
 import math
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
+from .._checks import check_count, check_positive
 from ..control import CompliantController
 from ..fast import BACKENDS, FusedStep
 from ..learn import FEL, RLS, MemoryFEL
-from ..oscillator import PAFO, PAPER_OSCILLATOR, AdaptiveOscillator, OscillatorState
+from ..oscillator import OscillatorState
 from ..primitive import PCMP
 from ..sim import MujocoPlant
 from ..torque import PTP
-from ..experiments.tasks import Task
+from .deficit import AccelerationFilter, inertial_deficit
+from .demo import Demonstration
+from .plant import OwnModel, Plant, PlantPort, check_plant
+from .records import Log, PeriodRecord, StepRecord
+from .timing import Timings
 
-
-@dataclass
-class Log:
-    """Per-step (every ``log_every`` steps) and per-period records of a run."""
-
-    t: list[float] = field(default_factory=list)
-    q: list[torch.Tensor] = field(default_factory=list)
-    p_d: list[torch.Tensor] = field(default_factory=list)
-    tau_b: list[torch.Tensor] = field(default_factory=list)
-    tau_f: list[torch.Tensor] = field(default_factory=list)
-    phase: list[float] = field(default_factory=list)
-    omega: list[float] = field(default_factory=list)
-    periods: list[dict] = field(default_factory=list)
-    weights: list[torch.Tensor] = field(default_factory=list)
-
-
-def make_skill(task: Task, omega: float, oscillator: AdaptiveOscillator | None = None,
-               freq_basis: str | None = None) -> PCMP:
-    """P-CMP for ``task``: P-AFO (:data:`PAPER_OSCILLATOR`), P-DMP fitted to the path, empty P-TP
-    (frequency structure ``freq_basis``, default the task's; ``n_freq`` the task's for the Gaussian
-    kernels of eq 18, the P-TP's default for ``"poly"``)."""
-    osc = oscillator or PAFO(**PAPER_OSCILLATOR)
-    basis = freq_basis or task.freq_basis
-    ptp = PTP(task.n, task.n_phase, task.n_freq if basis == "gaussian" else None, task.freq_range, freq_basis=basis)
-    return PCMP(osc, task.fit_dmp(omega), ptp).double()
-
+if TYPE_CHECKING:
+    from ..experiments.tasks import Task
 
 LEARNERS = ("fel", "memory")
 SIGNALS = ("tau_b", "deficit")
-PAPER = {"freq_basis": "gaussian", "learner": "fel", "signal": "tau_b"}
-"""The paper's configuration (eqs 18, 21): the defaults of :class:`Task`, :func:`make_skill` and :class:`Runner`."""
-RECOMMENDED = {"freq_basis": "poly", "learner": "memory", "signal": "deficit"}
-"""What the experiments and the ``learn`` command use, chosen from measurements on the LWR-4 swing
-(docs: "Skill transfer"): the ``"poly"`` P-TP, :class:`~pcmp_torch.learn.MemoryFEL`, the ``"deficit"`` signal."""
 
 
 def make_learner(ptp: PTP, learner: str, rate: float = 10.0, gate: float | None = None, **options) -> FEL | MemoryFEL:
@@ -84,12 +61,27 @@ def make_learner(ptp: PTP, learner: str, rate: float = 10.0, gate: float | None 
     raise ValueError(f"learner: expected one of {LEARNERS}, got {learner!r}")
 
 
+def frequency_schedule(freq_hz: float | Callable[[float], float]) -> Callable[[float], float]:
+    """``freq_hz`` (Hz, or a function of time in s) as a function of time."""
+    if callable(freq_hz):
+        return freq_hz
+    try:
+        if isinstance(freq_hz, bool):
+            raise TypeError
+        f = float(freq_hz)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"freq_hz: expected a number (Hz) or a function of time, got {type(freq_hz).__name__}") from exc
+    check_positive("freq_hz", f)
+    return lambda _t: f
+
+
 class Runner:
-    """Executes a task with a skill on a MuJoCo plant, keeping time, plant and learners between calls.
+    """Executes a task with a skill on a plant, keeping time, plant and learners between calls.
 
     Parameters
     ----------
     task : Task
+        The demonstrated motion (:class:`Demonstration`), the controller's gains and, by default, the plant.
     skill : PCMP
     rate : float
         FEL learning rate iota (paper: 10; ``learner="fel"`` only).
@@ -111,8 +103,9 @@ class Runner:
         The P-TP's learner (:func:`make_learner`); ``"memory"`` runs on the ``"reference"`` back end only.
     signal : {"tau_b", "deficit"}
         What the learner learns from. ``"tau_b"``: the feedback torque (eq 21). ``"deficit"`` (beyond the
-        paper; ``"reference"`` back end): ``tau_b + M(q) (pdd_d - qdd)``, with ``M`` the robot's own-model
-        inertia (:meth:`MujocoPlant.own_mass_matrix`, what the vendor's controller reports) and ``qdd`` the
+        paper; ``"reference"`` back end; a plant with :class:`OwnModel`): ``tau_b + M(q) (pdd_d - qdd)``
+        (:mod:`pcmp_torch.runtime.deficit`), with ``M`` the robot's own-model inertia (on a
+        :class:`~pcmp_torch.sim.MujocoPlant` what the vendor's controller reports) and ``qdd`` the
         measured acceleration (backward difference of the velocity, low-passed at ``accel_cutoff_hz``).
         Under the compliant loop ``M e_dd + Kd e_d + Kp e = torque deficit``, so this is the deficit itself,
         where ``tau_b`` alone lags it and shrinks near and above the loop's bandwidth (on the LWR-4 at
@@ -121,12 +114,15 @@ class Runner:
         Cut-off of the first-order low-pass on the acceleration estimate (``signal="deficit"``).
     learner_options : dict, optional
         Further keyword arguments of the learner (e.g. ``{"resolution": 1e-2}`` for :class:`MemoryFEL`).
+    plant : Plant, optional
+        The robot (:class:`Plant`: ``task.n`` joints, control period ``dt``). Default: a
+        :class:`~pcmp_torch.sim.MujocoPlant` of ``task.robot`` with ``task.compensation``.
     """
 
     def __init__(self, task: Task, skill: PCMP, rate: float = 10.0, dt: float = 1e-3, rls: bool = False,
                  gate: float | None = None, commanded: bool = False, backend: str = "reference",
                  learner: str = "fel", signal: str = "tau_b", accel_cutoff_hz: float = 50.0,
-                 learner_options: dict | None = None) -> None:
+                 learner_options: dict | None = None, plant: Plant | None = None) -> None:
         if backend not in ("reference", *BACKENDS):
             raise ValueError(f"backend: expected 'reference' or one of {BACKENDS}, got {backend!r}")
         if learner != "fel" and backend != "reference":
@@ -136,33 +132,47 @@ class Runner:
             raise ValueError(f"signal: expected one of {SIGNALS}, got {signal!r}")
         if signal != "tau_b" and backend != "reference":
             raise ValueError(f"backend: signal={signal!r} needs backend='reference'")
+        check_positive("dt", dt)
+        if skill.n_dof != task.n:
+            raise ValueError(f"skill: has {skill.n_dof} DOF, the task {task.n}")
+        if plant is None:
+            plant = MujocoPlant(task.robot, compensation=task.compensation, timestep=dt)
+        check_plant(plant, task.n, dt)
+        if signal == "deficit" and not isinstance(plant, OwnModel):
+            raise ValueError(f"plant: signal='deficit' needs the plant's own_mass_matrix (runtime.OwnModel); "
+                             f"{type(plant).__name__} has none")
         self.signal = signal
-        w = 2 * math.pi * accel_cutoff_hz * dt
-        self._accel_alpha = w / (1 + w)
-        self._qdd_est: np.ndarray | None = None
-        self._qd_prev: np.ndarray | None = None
+        self.accel = AccelerationFilter(accel_cutoff_hz, dt)
         self.task, self.skill, self.dt = task, skill, dt
         self.commanded = commanded
         self.backend = backend
-        self.plant = MujocoPlant(task.robot, compensation=task.compensation, timestep=dt)
+        self.plant = plant
+        self._port = PlantPort(plant)
         self.ctrl = CompliantController(task.kp, task.kd()).double()
         self.fel = make_learner(skill.ptp, learner, rate, gate, **(learner_options or {}))
         self.rls = RLS(skill.dmp, forgetting=0.998, mode="global") if rls else None
         self.d1, self.d2 = task.derivatives()
+        self.demo = Demonstration(task.path, self.d1, self.d2)
         self.log = Log()
         self.t = 0.0
         self.leader_phase = 0.0
         self._fused: FusedStep | None = None
 
-    def _path_index(self, phase: float) -> int:
-        """Index of the task-path sample nearest to ``phase``."""
-        K = self.task.path.shape[0]
-        return round(phase / (2 * math.pi) * K) % K
-
-    def _demo(self, phase: float, omega: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Demonstrated motion at the leader's phase (nearest sample of the task path)."""
-        i = self._path_index(phase)
-        return self.task.path[i], omega * self.d1[i], omega**2 * self.d2[i]
+    def reset(self, freq_hz: float, osc_state: OscillatorState | None = None) -> None:
+        """A fresh start at the leader's phase: the robot on the demonstrated motion at ``freq_hz``, the
+        P-DMP on it, the oscillator synchronised (``Omega`` = the frequency, ``A_1 = 1``) unless
+        ``osc_state`` is given, the acceleration estimate cleared. Time and learners are kept."""
+        omega = 2 * math.pi * freq_hz
+        y0, yd0, _ = (v.clone() for v in self.demo.at(self.leader_phase, omega))
+        state = self.skill.initial_state((), phase=self.leader_phase, omega=omega, coef=0.0, y0=y0)
+        if osc_state is None:
+            a = state.osc.a.clone()
+            a[1] = 1.0
+            osc_state = state.osc._replace(a=a)
+        z0 = self.d1[self.demo.index(self.leader_phase)].clone()
+        self.state = state._replace(osc=osc_state, dmp=state.dmp._replace(z=z0))
+        self.q, self.qd = self._port.reset(y0, yd0)  # the robot starts on the trajectory
+        self.accel.reset()
 
     @torch.no_grad()
     def execute(
@@ -180,85 +190,105 @@ class Runner:
         hook: Callable[[Runner], None] | None = None,
         noise_std: float = 0.0,
         noise_seed: int = 0,
-    ) -> list[dict]:
+        timings: Timings | None = None,
+    ) -> list[PeriodRecord]:
         """Run for ``periods`` periods (or ``seconds``) at ``freq_hz`` (Hz, or a function of time for a
         sweep). ``window`` (s): length of an SSE record (default: one period of the frequency at its start).
-        Returns the per-window records (also appended to ``self.log.periods``).
+        Returns the per-window records (also appended to ``self.log.periods``); every ``log_every`` steps
+        a :class:`StepRecord` goes to ``self.log``.
 
-        Fault injection: ``hook(runner)`` is called before every plant step (e.g. to push the robot with
+        ``reset``: start afresh (:meth:`reset`, with ``osc_state``) instead of continuing. Fault injection:
+        ``hook(runner)`` is called before every plant step (e.g. to push the robot with
         ``runner.plant.set_external_wrench``); ``noise_std`` (rad, rad/s) adds Gaussian noise to the
         measured ``q, qd`` the controller and learner see. Each record counts the FEL samples rejected by
-        the learning gate (``gated``)."""
-        dt, skill = self.dt, self.skill
-        f_of_t = freq_hz if callable(freq_hz) else (lambda _t, f=float(freq_hz): f)
-        omega = 2 * math.pi * f_of_t(self.t)
+        the learning gate (``gated``). ``timings``: accumulate the wall time of the control and plant
+        steps there (:class:`Timings`)."""
+        f_of_t = frequency_schedule(freq_hz)
+        check_positive("freq_hz", f_of_t(self.t))
+        n_windows, n_steps = self._windows(f_of_t(self.t), periods, seconds, window)
+        check_count("baseline_periods", baseline_periods, 0)
+        check_count("log_every", log_every, 1)
+        check_positive("noise_std", noise_std, allow_zero=True)
+        for name, fn in (("progress", progress), ("hook", hook)):
+            if fn is not None and not callable(fn):
+                raise TypeError(f"{name}: expected a callable or None, got {type(fn).__name__}")
         if reset:
-            y0, yd0, _ = (v.clone() for v in self._demo(self.leader_phase, omega))
-            state = skill.initial_state((), phase=self.leader_phase, omega=omega, coef=0.0, y0=y0)
-            if osc_state is None:
-                a = state.osc.a.clone()
-                a[1] = 1.0
-                osc_state = state.osc._replace(a=a)
-            z0 = self.d1[self._path_index(self.leader_phase)].clone()
-            self.state = state._replace(osc=osc_state, dmp=state.dmp._replace(z=z0))
-            self.q, self.qd = self.plant.reset(y0, yd0)  # the robot starts on the trajectory
-            self._qd_prev = self._qdd_est = None
-        if seconds is None:
-            if periods is None:
-                raise ValueError("periods/seconds: give one")
-            seconds = periods / f_of_t(self.t)
-        window = window or 1.0 / f_of_t(self.t)
-        n_win = round(window / dt)
-        gen = torch.Generator().manual_seed(noise_seed) if noise_std > 0 else None
+            self.reset(f_of_t(self.t), osc_state)
         control = self._control_reference if self.backend == "reference" else self._control_fused
         if self.backend != "reference":
             self._start_fused()
-        q, qd = self.q.numpy().copy(), self.qd.numpy().copy()
+        step = self._port.step
+        if timings is not None:
+            control, step = timings.timed("control", control), timings.timed("plant", step)
+        gen = torch.Generator().manual_seed(noise_seed) if noise_std > 0 else None
         records = []
-        for w in range(round(seconds / window)):
-            sse, sat0, gated0 = 0.0, int(self.plant.saturation_count.sum()), int(self.fel.gated)
+        for w in range(n_windows):
             learning = learn and w >= baseline_periods
-            for _ in range(n_win):
-                f = f_of_t(self.t)
-                omega = 2 * math.pi * f
-                self.leader_phase = (self.leader_phase + omega * dt) % (2 * math.pi)
-                q_meas, qd_meas = q, qd
-                if gen is not None:
-                    q_meas = q + noise_std * torch.randn(q.shape, generator=gen, dtype=torch.float64).numpy()
-                    qd_meas = qd + noise_std * torch.randn(qd.shape, generator=gen, dtype=torch.float64).numpy()
-                tau_u, p_d, tau_b, tau_f, phase, om = control(omega, learning, q_meas, qd_meas)
-                if self.rls is not None:
-                    y_d, yd_d, ydd_d = self._demo(self.leader_phase, omega)
-                    self.rls.step(phase, om, y_d, yd_d, ydd_d)
-                    ref = y_d.numpy()
-                else:
-                    ref = p_d
-                if hook is not None:
-                    hook(self)
-                q, qd = self.plant.step_array(tau_u)
-                self.t += dt
-                e = ref - q
-                sse += float(e @ e)
-                lg = self.log
-                if not lg.t or self.t - lg.t[-1] >= log_every * dt - 1e-12:
-                    lg.t.append(self.t)
-                    lg.q.append(torch.from_numpy(q))
-                    lg.p_d.append(torch.from_numpy(ref.copy()))
-                    lg.tau_b.append(torch.from_numpy(tau_b.copy()))
-                    lg.tau_f.append(torch.from_numpy(tau_f.copy()))
-                    lg.phase.append(float(phase))
-                    lg.omega.append(float(om))
-            self.q, self.qd = torch.from_numpy(q), torch.from_numpy(qd)
-            rec = dict(t=self.t, freq_hz=f, period=w, learning=learning, sse=sse,
-                       saturations=int(self.plant.saturation_count.sum()) - sat0, gated=int(self.fel.gated) - gated0)
+            rec = self._period(w, n_steps, f_of_t, learning, control, step, log_every, hook, noise_std, gen)
             records.append(rec)
             self.log.periods.append(rec)
-            self.log.weights.append(skill.ptp.weight.detach().clone())
+            self.log.weights.append(self.skill.ptp.weight.detach().clone())
             if progress:
                 progress(1)
         if self._fused is not None:
             self.state = self._fused.state
         return records
+
+    def _windows(self, freq_hz: float, periods: int | None, seconds: float | None,
+                 window: float | None) -> tuple[int, int]:
+        """``(windows, steps per window)`` of a run of ``periods`` (or ``seconds``) starting at ``freq_hz``."""
+        if (periods is None) == (seconds is None):
+            raise ValueError(f"periods/seconds: give exactly one, got periods={periods}, seconds={seconds}")
+        if seconds is None:
+            seconds = check_count("periods", periods, 1) / freq_hz
+        check_positive("seconds", seconds)
+        if window is not None:
+            check_positive("window", window)
+        window = window or 1.0 / freq_hz
+        n_windows, n_steps = round(seconds / window), round(window / self.dt)
+        if n_windows < 1 or n_steps < 1:
+            raise ValueError(f"seconds/window: {seconds} s in windows of {window} s at dt = {self.dt} s "
+                             f"makes {n_windows} windows of {n_steps} steps")
+        return n_windows, n_steps
+
+    def _period(self, index: int, n_steps: int, f_of_t: Callable[[float], float], learning: bool,
+                control: Callable, step: Callable, log_every: int, hook: Callable[[Runner], None] | None,
+                noise_std: float, gen: torch.Generator | None) -> PeriodRecord:
+        """The closed loop for one SSE window of ``n_steps`` control steps: leader, measurement, control
+        (+ learning), RLS anchor, plant step, SSE and log."""
+        dt, lg, two_pi = self.dt, self.log, 2 * math.pi
+        q, qd = self.q.numpy(), self.qd.numpy()
+        sse, sat0, gated0 = 0.0, self._port.saturations(), int(self.fel.gated)
+        for _ in range(n_steps):
+            f = f_of_t(self.t)
+            omega = two_pi * f
+            self.leader_phase = (self.leader_phase + omega * dt) % two_pi
+            q_meas, qd_meas = q, qd
+            if gen is not None:
+                q_meas = q + noise_std * torch.randn(q.shape, generator=gen, dtype=torch.float64).numpy()
+                qd_meas = qd + noise_std * torch.randn(qd.shape, generator=gen, dtype=torch.float64).numpy()
+            tau_u, p_d, tau_b, tau_f, phase, om = control(omega, learning, q_meas, qd_meas)
+            ref = p_d if self.rls is None else self._anchor(phase, om, omega)
+            if hook is not None:
+                hook(self)
+            q, qd = step(tau_u)
+            self.t += dt
+            e = ref - q
+            sse += float(e @ e)
+            if lg.due(self.t, log_every * dt):
+                lg.append(StepRecord(self.t, torch.from_numpy(q), torch.from_numpy(ref.copy()),
+                                     torch.from_numpy(tau_b.copy()), torch.from_numpy(tau_f.copy()),
+                                     float(phase), float(om)))
+        self.q, self.qd = torch.from_numpy(q), torch.from_numpy(qd)
+        return PeriodRecord(t=self.t, freq_hz=f, period=index, learning=learning, sse=sse,
+                            saturations=self._port.saturations() - sat0, gated=int(self.fel.gated) - gated0)
+
+    def _anchor(self, phase, om, omega: float) -> np.ndarray:
+        """RLS step towards the demonstrated motion at the leader's phase (eqs 12-15); returns it (the
+        tracked reference)."""
+        y_d, yd_d, ydd_d = self.demo.at(self.leader_phase, omega)
+        self.rls.step(phase, om, y_d, yd_d, ydd_d)
+        return y_d.numpy()
 
     def _control_reference(self, omega: float, learning: bool, q: np.ndarray, qd: np.ndarray) -> tuple:
         """One control period through the modules' public API: ``(tau_u, p_d, tau_b, tau_f)`` as arrays
@@ -269,17 +299,12 @@ class Runner:
         else:
             self.state, h = skill.step(self.state, torch.tensor(math.cos(self.leader_phase), dtype=torch.float64), dt)
         tau_b = self.ctrl(h.p, h.pd, h.pdd, torch.from_numpy(q), torch.from_numpy(qd))
-        signal = tau_b if self.signal == "tau_b" else tau_b + self._inertial_deficit(h.pdd.numpy(), q, qd)
+        signal = tau_b
+        if self.signal == "deficit":
+            signal = tau_b + inertial_deficit(self._port.own_mass_matrix(q), h.pdd.numpy(), self.accel.update(qd))
         if learning:
-            self.fel.step(h.phase, h.omega, signal, dt, basis=h.factors, active=torch.from_numpy(~self.plant.last_saturated))
+            self.fel.step(h.phase, h.omega, signal, dt, basis=h.factors, active=torch.from_numpy(~self._port.saturated()))
         return (tau_b + h.tau_f).numpy(), h.p.numpy(), tau_b.numpy(), h.tau_f.numpy(), h.phase, h.omega
-
-    def _inertial_deficit(self, pdd: np.ndarray, q: np.ndarray, qd: np.ndarray) -> torch.Tensor:
-        """``M(q) (pdd_d - qdd_est)`` of ``signal="deficit"`` (the acceleration estimate is updated here)."""
-        raw = np.zeros_like(qd) if self._qd_prev is None else (qd - self._qd_prev) / self.dt
-        self._qd_prev = qd.copy()
-        self._qdd_est = raw if self._qdd_est is None else self._qdd_est + self._accel_alpha * (raw - self._qdd_est)
-        return torch.from_numpy(self.plant.own_mass_matrix(q) @ (pdd - self._qdd_est))
 
     def _start_fused(self) -> None:
         if self._fused is None:
@@ -296,7 +321,7 @@ class Runner:
         m[1 : 1 + n] = q
         m[1 + n :] = qd
         fl[0] = learning
-        fl[1:] = ~self.plant.last_saturated
+        fl[1:] = ~self._port.saturated()
         self._fused.run()
         out, state = self._out, self._packed  # views of the step's in-place buffers
         return out[:n], out[3 * n :], out[n : 2 * n], out[2 * n : 3 * n], state[0], state[1]
@@ -318,8 +343,7 @@ class Runner:
             "plant": self.plant.state_dict(),
             "periods": list(self.log.periods),
             "weights": list(self.log.weights),
-            # the "deficit" signal's estimator state
-            "accel_estimate": tuple(None if v is None else torch.from_numpy(v.copy()) for v in (self._qd_prev, self._qdd_est)),
+            "accel_estimate": self.accel.state(),  # the "deficit" signal's estimator state
         }
 
     def load_state_dict(self, sd: dict) -> None:
@@ -332,65 +356,18 @@ class Runner:
                              f"not {self.task.robot!r}")
         if (sd["rls"] is None) != (self.rls is None):
             raise ValueError("state_dict: RLS on/off differs between the checkpoint and this runner")
-        self.plant.check_state_dict(sd["plant"])  # before anything is changed
+        previous = self.plant.state_dict()
+        self.plant.load_state_dict(sd["plant"])  # first: a foreign plant state is refused before anything changes
         try:
             self.skill.load_state_dict(sd["skill"])
         except RuntimeError as exc:
+            self.plant.load_state_dict(previous)
             raise ValueError(f"state_dict: skill does not match this runner's P-CMP: {exc}") from exc
         self.fel.load_state_dict(sd["fel"])
         if self.rls is not None:
             self.rls.load_state_dict(sd["rls"])
-        self.plant.load_state_dict(sd["plant"])
         self.state = PCMPState(OscillatorState(**sd["pcmp_state"]["osc"]), DMPState(**sd["pcmp_state"]["dmp"]))
         self.t, self.leader_phase = float(sd["t"]), float(sd["leader_phase"])
         self.q, self.qd = sd["q"].clone(), sd["qd"].clone()
         self.log = Log(periods=list(sd["periods"]), weights=list(sd["weights"]))
-        self._qd_prev, self._qdd_est = (None if v is None else v.numpy().copy() for v in sd.get("accel_estimate", (None, None)))
-
-
-def run(task: Task, skill: PCMP, freqs_hz: Sequence[float], periods: int, learn: bool = True,
-        baseline_periods: int = 2, rate: float = 10.0, progress: Callable[[int], None] | None = None,
-        backend: str = "reference", learner: str = "fel", signal: str = "tau_b") -> Log:
-    """The ``learn`` command: one plant, one P-TP shared across ``freqs_hz``, ``periods`` each."""
-    runner = Runner(task, skill, rate=rate, backend=backend, learner=learner, signal=signal)
-    for f in freqs_hz:
-        runner.execute(f, periods=periods, learn=learn, baseline_periods=baseline_periods, progress=progress)
-    return runner.log
-
-
-def without_feedforward(skill: PCMP) -> PCMP:
-    """A copy of ``skill`` with its P-TP weights zeroed: the same motion with ``tau_f = 0`` (no-FF)."""
-    empty = copy.deepcopy(skill)
-    with torch.no_grad():
-        empty.ptp.weight.zero_()
-    return empty
-
-
-def frozen_sse(task: Task, skill: PCMP, freq_hz: float, settle_periods: int = 2, eval_periods: int = 4,
-               backend: str = "reference", commanded: bool = False) -> dict:
-    """Execute ``skill`` with learning off at ``freq_hz`` from a fresh start (oscillator synchronised, robot
-    on the trajectory): ``settle_periods`` periods, then ``eval_periods`` evaluated. Returns ``{"sse":
-    mean SSE per evaluated period (rad^2), "saturations": torque-limited joint-steps}``."""
-    if settle_periods < 0 or eval_periods < 1:
-        raise ValueError(f"settle_periods/eval_periods: expected >= 0 and >= 1, got {settle_periods}, {eval_periods}")
-    recs = Runner(task, skill, backend=backend, commanded=commanded).execute(
-        freq_hz, periods=settle_periods + eval_periods, learn=False)
-    ev = recs[settle_periods:]
-    return {"sse": sum(r["sse"] for r in ev) / len(ev), "saturations": sum(r["saturations"] for r in recs)}
-
-
-def validate(task: Task, skill: PCMP, freqs_hz: Sequence[float], settle_periods: int = 2, eval_periods: int = 4,
-             backend: str = "reference", commanded: bool = False) -> list[dict]:
-    """Frozen reuse of a learned skill at each of ``freqs_hz`` (trained or not), against the same motion
-    without feed-forward. One record per frequency: ``freq_hz``, ``sse_frozen`` and ``sse_no_ff`` (mean
-    SSE per period over the evaluation periods, rad^2), ``ratio_to_no_ff``, saturations of both runs."""
-    empty = without_feedforward(skill)
-    rows = []
-    for f in freqs_hz:
-        frozen = frozen_sse(task, skill, f, settle_periods, eval_periods, backend, commanded)
-        base = frozen_sse(task, empty, f, settle_periods, eval_periods, backend, commanded)
-        rows.append({"freq_hz": float(f), "sse_frozen": frozen["sse"], "sse_no_ff": base["sse"],
-                     "ratio_to_no_ff": frozen["sse"] / base["sse"], "settle_periods": settle_periods,
-                     "eval_periods": eval_periods, "saturations_frozen": frozen["saturations"],
-                     "saturations_no_ff": base["saturations"]})
-    return rows
+        self.accel.load_state(sd.get("accel_estimate", (None, None)))

@@ -137,6 +137,20 @@ class MujocoPlant:
     def time(self) -> float:
         return float(self.data.time)
 
+    def state(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(q, qd)`` ``[n]`` (the :class:`~pcmp_torch.runtime.Plant` protocol)."""
+        return self.q, self.qd
+
+    @property
+    def saturated(self) -> torch.Tensor:
+        """``last_saturated`` as a bool tensor ``[n]`` (the :class:`~pcmp_torch.runtime.Plant` protocol)."""
+        return torch.from_numpy(self.last_saturated.copy())
+
+    @property
+    def saturations(self) -> torch.Tensor:
+        """``saturation_count`` as an int64 tensor ``[n]`` (the :class:`~pcmp_torch.runtime.Plant` protocol)."""
+        return torch.from_numpy(self.saturation_count.copy())
+
     def passive_state(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Positions and velocities of the unactuated joints (e.g. the human elbow), ``[n_passive]``."""
         return (
@@ -262,17 +276,17 @@ class MujocoPlant:
         mujoco.mj_inverse(m, d)
         return d.qfrc_inverse[self._own_dof_ix].copy()
 
-    def own_mass_matrix(self, q=None) -> np.ndarray:
+    def own_mass_matrix(self, q=None) -> torch.Tensor:
         """Joint-space inertia ``M(q) [n, n]`` of the robot's *own* model (the one ``compensation`` uses; what
-        a vendor's controller reports), at ``q`` (default: the current positions)."""
+        a vendor's controller reports), at ``q [n]`` (default: the current positions)."""
         m, d = self._own, self._own_data
-        d.qpos[self._own_qpos_ix] = self.data.qpos[self._qpos_ix] if q is None else q
+        d.qpos[self._own_qpos_ix] = self.data.qpos[self._qpos_ix] if q is None else self._vec("q", q)
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
         mujoco.mj_crb(m, d)
         M = np.zeros((m.nv, m.nv))
         mujoco.mj_fullM(m, d, M)
-        return M[np.ix_(self._own_dofs, self._own_dofs)]
+        return torch.from_numpy(M[np.ix_(self._own_dofs, self._own_dofs)])
 
     def step(self, tau, qdd_ref=None) -> tuple[torch.Tensor, torch.Tensor]:
         """Apply joint torque ``tau [n]`` (plus compensation) for one time step; return ``(q, qd)``.
