@@ -14,20 +14,6 @@ import time
 from _common import setup, write
 
 
-def _timed(obj, name: str, acc: dict) -> None:
-    """Wrap the bound method ``obj.name`` so that its wall time accumulates in ``acc[name]``."""
-    fn = getattr(obj, name)
-    acc[name] = 0.0
-
-    def wrapper(*a, **k):
-        tic = time.perf_counter()
-        out = fn(*a, **k)
-        acc[name] += time.perf_counter() - tic
-        return out
-
-    setattr(obj, name, wrapper)
-
-
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=20.0, help="simulated seconds per back end")
@@ -35,8 +21,9 @@ def main(argv=None) -> dict:
     parser.add_argument("--out", default="runs/bench_learn.json")
     args = parser.parse_args(argv)
     setup()
-    from pcmp_torch.experiments.learning import Runner, make_skill
+    from pcmp_torch.experiments.learning import make_skill
     from pcmp_torch.experiments.tasks import swing_task
+    from pcmp_torch.runtime import Runner, Timings
 
     task = swing_task()
     res: dict[str, dict] = {}
@@ -50,17 +37,15 @@ def main(argv=None) -> dict:
         recs = runner.execute(1.0, seconds=args.seconds, reset=False)
         wall = time.perf_counter() - tic
         sse[backend] = [r["sse"] for r in recs]
-        # where the time goes: a second, instrumented stretch (the wrappers add ~1 us per call)
-        acc: dict[str, float] = {}
-        control = "_control_reference" if backend == "reference" else "_control_fused"
-        _timed(runner, control, acc)
-        _timed(runner.plant, "step_array", acc)
+        # where the time goes: a second, timed stretch (timing adds ~1 us per part and step)
+        timings = Timings()
         prof_s = min(5.0, args.seconds)
         tic = time.perf_counter()
-        runner.execute(1.0, seconds=prof_s, reset=False)
+        runner.execute(1.0, seconds=prof_s, reset=False, timings=timings)
         prof_wall = time.perf_counter() - tic
         steps = round(prof_s / runner.dt)
-        split = {"library_us": acc[control] / steps * 1e6, "plant_us": acc["step_array"] / steps * 1e6}
+        us = timings.per_call_us()
+        split = {"library_us": us["control"], "plant_us": us["plant"]}
         split["loop_us"] = prof_wall / steps * 1e6 - split["library_us"] - split["plant_us"]
         res[backend] = {"sim_s_per_wall_s": args.seconds / wall, "us_per_step": wall / round(args.seconds / runner.dt) * 1e6,
                         "first_period_wall_s": first, **split}

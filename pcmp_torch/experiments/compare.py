@@ -84,7 +84,7 @@ def _gradient(task, skill, freqs, iters, lr=5.0):
         omega = 2 * math.pi * f
         n = round(1 / f / runner.dt)
         phase = (torch.arange(1, n + 1, dtype=torch.float64) * runner.dt * omega) % (2 * math.pi)
-        y0, yd0, _ = runner._demo(0.0, omega)
+        y0, yd0, _ = runner.demo.at(0.0, omega)
         st = skill.dmp.initial_state(y0)._replace(z=yd0 / omega)
         with torch.no_grad():
             tr = skill.dmp.rollout(phase, omega, runner.dt, st)
