@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 import torch
@@ -73,6 +73,18 @@ def frequency_schedule(freq_hz: float | Callable[[float], float]) -> Callable[[f
         raise TypeError(f"freq_hz: expected a number (Hz) or a function of time, got {type(freq_hz).__name__}") from exc
     check_positive("freq_hz", f)
     return lambda _t: f
+
+
+class _Loop(NamedTuple):
+    """What the steps of one :meth:`Runner.execute` call share."""
+
+    f_of_t: Callable[[float], float]
+    control: Callable[..., tuple]
+    step: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+    log_interval: float
+    hook: Callable[[Runner], None] | None
+    noise_std: float
+    gen: torch.Generator | None
 
 
 class Runner:
@@ -221,10 +233,10 @@ class Runner:
         if timings is not None:
             control, step = timings.timed("control", control), timings.timed("plant", step)
         gen = torch.Generator().manual_seed(noise_seed) if noise_std > 0 else None
+        loop = _Loop(f_of_t, control, step, log_every * self.dt, hook, noise_std, gen)
         records = []
         for w in range(n_windows):
-            learning = learn and w >= baseline_periods
-            rec = self._period(w, n_steps, f_of_t, learning, control, step, log_every, hook, noise_std, gen)
+            rec = self._period(w, n_steps, learn and w >= baseline_periods, loop)
             records.append(rec)
             self.log.periods.append(rec)
             self.log.weights.append(self.skill.ptp.weight.detach().clone())
@@ -251,11 +263,10 @@ class Runner:
                              f"makes {n_windows} windows of {n_steps} steps")
         return n_windows, n_steps
 
-    def _period(self, index: int, n_steps: int, f_of_t: Callable[[float], float], learning: bool,
-                control: Callable, step: Callable, log_every: int, hook: Callable[[Runner], None] | None,
-                noise_std: float, gen: torch.Generator | None) -> PeriodRecord:
+    def _period(self, index: int, n_steps: int, learning: bool, loop: _Loop) -> PeriodRecord:
         """The closed loop for one SSE window of ``n_steps`` control steps: leader, measurement, control
         (+ learning), RLS anchor, plant step, SSE and log."""
+        f_of_t, control, step, log_interval, hook, noise_std, gen = loop
         dt, lg, two_pi = self.dt, self.log, 2 * math.pi
         q, qd = self.q.numpy(), self.qd.numpy()
         sse, sat0, gated0 = 0.0, self._port.saturations(), int(self.fel.gated)
@@ -275,7 +286,7 @@ class Runner:
             self.t += dt
             e = ref - q
             sse += float(e @ e)
-            if lg.due(self.t, log_every * dt):
+            if lg.due(self.t, log_interval):
                 lg.append(StepRecord(self.t, torch.from_numpy(q), torch.from_numpy(ref.copy()),
                                      torch.from_numpy(tau_b.copy()), torch.from_numpy(tau_f.copy()),
                                      float(phase), float(om)))

@@ -1,5 +1,6 @@
 """Runner back ends: the fused control step (eager, AOTInductor) reproduces the reference loop on the
-MuJoCo LWR-4, with learning, RLS, the commanded-frequency drive and checkpoint resume."""
+MuJoCo LWR-4, with learning, RLS, the commanded-frequency drive and checkpoint resume; the runtime's
+runner, re-exported here, on its default plant."""
 
 import math
 
@@ -51,3 +52,18 @@ def test_fused_runner_resumes_from_checkpoint(task):
     second.execute(1.0, periods=1, reset=False, log_every=1)
     assert torch.equal(second.skill.ptp.weight, whole.skill.ptp.weight)
     assert torch.equal(second.q, whole.q)
+
+
+def test_experiments_learning_re_exports_the_runtime_runner(task):
+    """``experiments.learning.Runner`` is the runtime's; its default plant is the task's MujocoPlant, and
+    an explicit one gives the same run bit for bit."""
+    from pcmp_torch import runtime
+    from pcmp_torch.experiments import learning
+    from pcmp_torch.sim import MujocoPlant
+
+    assert learning.Runner is runtime.Runner and learning.Log is runtime.Log
+    default = Runner(task, make_skill(task, 4 * math.pi))
+    assert isinstance(default.plant, MujocoPlant) and default.plant.compensation == task.compensation
+    explicit = Runner(task, make_skill(task, 4 * math.pi), plant=MujocoPlant(task.robot, compensation=task.compensation))
+    assert default.execute(2.0, periods=2) == explicit.execute(2.0, periods=2)
+    assert torch.equal(default.q, explicit.q)
