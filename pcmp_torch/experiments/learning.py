@@ -14,13 +14,16 @@ import torch
 
 from ..oscillator import PAFO, PAPER_OSCILLATOR, AdaptiveOscillator
 from ..primitive import PCMP
-from ..runtime.records import Log, PeriodRecord
-from ..runtime.runner import LEARNERS, SIGNALS, Runner, make_learner
+from ..runtime.records import Log as Log
+from ..runtime.runner import LEARNERS as LEARNERS
+from ..runtime.runner import SIGNALS as SIGNALS
+from ..runtime.runner import Runner as Runner
+from ..runtime.runner import make_learner as make_learner
 from ..torque import PTP
 from .tasks import Task
 
-__all__ = ["LEARNERS", "PAPER", "RECOMMENDED", "SIGNALS", "Log", "PeriodRecord", "Runner", "frozen_sse",
-           "make_learner", "make_skill", "run", "validate", "without_feedforward"]
+# this module's own helpers; Runner, Log, make_learner, LEARNERS and SIGNALS are pcmp_torch.runtime's, re-exported
+__all__ = ["PAPER", "RECOMMENDED", "frozen_sse", "make_skill", "run", "validate", "without_feedforward"]
 
 
 def make_skill(task: Task, omega: float, oscillator: AdaptiveOscillator | None = None,
