@@ -1,7 +1,7 @@
 """Oscillator lock rates over input amplitudes 0.1-10 and random initial conditions, on a cosine, a signal
 with weak harmonics, inputs whose 2nd harmonic is 2.5 times the fundamental and the knee flexion profile
-(1 % noise): the default P-AFO (kappa 8, subharmonic detector, input normalisation, Omega >= 0.2 Hz) beside
-the previous default (kappa 20, no detector), kappa 8 without the detector, and the paper-faithful one.
+(1 % noise): the default P-AFO (kappa 6, harmonic-lock detector, two-stage input normalisation, Omega >= 0.2 Hz)
+beside it with kappa 8, without the detector (kappa 6 and 20), and the paper-faithful one.
 
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/lock_rates.py [--n 20] [--seconds 100] [--out runs/lock_rates.json]
 """
@@ -21,8 +21,9 @@ from pcmp_torch.oscillator import PAPER_OSCILLATOR
 
 CONFIGS = {
     "default": {},
-    "previous_default": {"kappa": 20.0, "subharmonic": False},
-    "kappa8_no_detector": {"subharmonic": False},
+    "kappa8": {"kappa": 8.0},
+    "no_detector": {"subharmonic": False},
+    "kappa20_no_detector": {"kappa": 20.0, "subharmonic": False},
     "paper": {**PAPER_OSCILLATOR, "omega_min": None},
 }
 

@@ -85,9 +85,9 @@ class Layout(NamedTuple):
 
     @property
     def state(self) -> int:
-        """``[phase, omega, A_0..A_m, B_s..B_m, scale, y (n_dof), z (n_dof), sub (n_sub)]``; ``n_sub`` is 6
-        with the oscillator's subharmonic detector on, else 0."""
-        return 3 + self.n_cos + self.n_sin + 2 * self.n_dof + self.n_sub
+        """``[phase, omega, A_0..A_m, B_s..B_m, scale, level, y (n_dof), z (n_dof), sub (n_sub)]``; ``n_sub``
+        is 6 with the oscillator's subharmonic detector on, else 0."""
+        return 4 + self.n_cos + self.n_sin + 2 * self.n_dof + self.n_sub
 
     @property
     def meas(self) -> int:
@@ -98,7 +98,9 @@ class Layout(NamedTuple):
         """A :class:`~pcmp_torch.PCMPState` as one ``[..., state]`` tensor."""
         o = state.osc
         scale = o.scale if o.scale is not None else torch.full_like(o.phase, input_scale)
-        parts = [o.phase[..., None], o.omega[..., None], o.a, o.b, scale[..., None], state.dmp.y, state.dmp.z]
+        level = o.level if o.level is not None else 0.5 * scale * scale
+        parts = [o.phase[..., None], o.omega[..., None], o.a, o.b, scale[..., None], level[..., None], state.dmp.y,
+                 state.dmp.z]
         if self.n_sub:
             fresh = torch.nn.functional.pad(0.5 * o.phase[..., None], (0, self.n_sub - 1))  # psi = phi / 2, filters 0
             parts.append(o.sub if o.sub is not None else fresh)
@@ -108,10 +110,10 @@ class Layout(NamedTuple):
         """Inverse of :meth:`pack` (views into ``x``)."""
         n, c, s = self.n_dof, self.n_cos, self.n_sin
         i = 2 + c + s
-        j = i + 1 + 2 * n
+        j = i + 2 + 2 * n
         sub = x[..., j : j + self.n_sub] if self.n_sub else None
-        osc = OscillatorState(x[..., 0], x[..., 1], x[..., 2 : 2 + c], x[..., 2 + c : i], x[..., i], sub)
-        return PCMPState(osc, DMPState(x[..., i + 1 : i + 1 + n], x[..., i + 1 + n : j]))
+        osc = OscillatorState(x[..., 0], x[..., 1], x[..., 2 : 2 + c], x[..., 2 + c : i], x[..., i], sub, x[..., i + 1])
+        return PCMPState(osc, DMPState(x[..., i + 2 : i + 2 + n], x[..., i + 2 + n : j]))
 
 
 def layout(skill: PCMP) -> Layout:

@@ -105,7 +105,6 @@ PAPER_OSCILLATOR = {"order": 4, "kappa": 20.0, "eta": 2.0, "normalize": False, "
 
 _CLIP = 5.0  # bound on the normalised input |q / s| (normalize=True)
 _MIN_SCALE = 1e-9  # floor of s relative to input_scale: no 0/0 after a silent input
-_COHERENCE = 0.5  # subharmonic detector: least share of the residual's power at Omega / 2
 
 
 class OscillatorState(NamedTuple):
@@ -127,6 +126,9 @@ class OscillatorState(NamedTuple):
         Subharmonic detector ``(psi, c_1, d_1, c, d, p)``: the half-rate phase, the two filter stages
         of the residual's components at it and the residual's filtered power (module docstring);
         ``None`` with the detector off, or a fresh detector.
+    level : Tensor ``[...]`` or None
+        First stage ``r_1`` of the input's mean square behind ``scale`` (module docstring); ``None``
+        means ``scale^2 / 2`` (the filter at rest).
     """
 
     phase: torch.Tensor
@@ -135,6 +137,7 @@ class OscillatorState(NamedTuple):
     b: torch.Tensor
     scale: torch.Tensor | None = None
     sub: torch.Tensor | None = None
+    level: torch.Tensor | None = None
 
 
 class OscillatorTrace(NamedTuple):
@@ -184,7 +187,7 @@ class AdaptiveOscillator(Configurable, nn.Module):
     def __init__(
         self,
         order: int = 4,
-        kappa: float = 8.0,
+        kappa: float = 6.0,
         eta: float = 2.0,
         *,
         omega_min: float | None = 0.4 * math.pi,
@@ -195,6 +198,7 @@ class AdaptiveOscillator(Configurable, nn.Module):
         detect_time: float = 3.0,
         detect_ratio: float = 0.25,
         detect_min: float = 0.1,
+        detect_odd: float = 0.1,
     ) -> None:
         super().__init__()
         sine_start = self.sine_start
@@ -206,6 +210,7 @@ class AdaptiveOscillator(Configurable, nn.Module):
         check_positive("detect_time", detect_time)
         check_positive("detect_ratio", detect_ratio)
         check_positive("detect_min", detect_min)
+        check_positive("detect_odd", detect_odd)
         for name, flag in (("normalize", normalize), ("subharmonic", subharmonic)):
             if not isinstance(flag, bool):
                 raise TypeError(f"{name}: expected a bool, got {type(flag).__name__}")
@@ -222,8 +227,14 @@ class AdaptiveOscillator(Configurable, nn.Module):
         self.detect_time = float(detect_time)
         self.detect_ratio = float(detect_ratio)
         self.detect_min = float(detect_min)
+        self.detect_odd = float(detect_odd)
         self.register_buffer("cos_index", torch.arange(0, order + 1, dtype=torch.get_default_dtype()))
         self.register_buffer("sin_index", torch.arange(sine_start, order + 1, dtype=torch.get_default_dtype()))
+        self.register_buffer("quarter_turn", torch.tensor([0.0, 0.5 * math.pi]), persistent=False)
+        # doubling test sum_odd c^2 - detect_odd^2 sum_even c^2 (harmonics >= 1) as a weighted sum of squares
+        odd_w = [(1.0 if i % 2 else -detect_odd**2) if i else 0.0 for i in range(order + 1)]
+        self.register_buffer("odd_weight_a", torch.tensor(odd_w), persistent=False)
+        self.register_buffer("odd_weight_b", torch.tensor(odd_w[sine_start:]), persistent=False)
 
     sine_start: int = 2
 
@@ -232,14 +243,14 @@ class AdaptiveOscillator(Configurable, nn.Module):
         return {"order": self.order, "kappa": self.kappa, "eta": self.eta, "omega_min": self.omega_min,
                 "normalize": self.normalize, "input_scale": self.input_scale, "scale_time": self.scale_time,
                 "subharmonic": self.subharmonic, "detect_time": self.detect_time, "detect_ratio": self.detect_ratio,
-                "detect_min": self.detect_min}
+                "detect_min": self.detect_min, "detect_odd": self.detect_odd}
 
     def extra_repr(self) -> str:
         return (
             f"order={self.order}, kappa={self.kappa}, eta={self.eta}, omega_min={self.omega_min}, "
             f"normalize={self.normalize}, input_scale={self.input_scale}, scale_time={self.scale_time}, "
             f"subharmonic={self.subharmonic}, detect_time={self.detect_time}, detect_ratio={self.detect_ratio}, "
-            f"detect_min={self.detect_min}"
+            f"detect_min={self.detect_min}, detect_odd={self.detect_odd}"
         )
 
     @property
@@ -277,7 +288,8 @@ class AdaptiveOscillator(Configurable, nn.Module):
             raise ValueError(f"a: expected shape {(*shape, self.order + 1)}, got {tuple(av.shape)}")
         if bv.shape != (*shape, self.n_sine):
             raise ValueError(f"b: expected shape {(*shape, self.n_sine)}, got {tuple(bv.shape)}")
-        return OscillatorState(ph, om, av, bv, torch.full_like(ph, self.input_scale), self._fresh_sub(ph))
+        scale = torch.full_like(ph, self.input_scale)
+        return OscillatorState(ph, om, av, bv, scale, self._fresh_sub(ph), 0.5 * scale * scale)
 
     def _fresh_sub(self, phase: torch.Tensor) -> torch.Tensor | None:
         if not self.subharmonic:
@@ -296,7 +308,7 @@ class AdaptiveOscillator(Configurable, nn.Module):
         ph = state.phase.unsqueeze(-1)
         cos_t = torch.cos(self.cos_index * ph)
         sin_t = torch.sin(self.sin_index * ph)
-        q_hat = (state.a * cos_t).sum(-1) + (state.b * sin_t).sum(-1)
+        q_hat = torch.linalg.vecdot(state.a, cos_t) + torch.linalg.vecdot(state.b, sin_t)
         return q_hat, cos_t, sin_t
 
     def step(self, state: OscillatorState, q: torch.Tensor | float, dt: float) -> OscillatorState:
@@ -324,15 +336,20 @@ class AdaptiveOscillator(Configurable, nn.Module):
         if self.normalize:
             q_n = q_n.clamp(-_CLIP, _CLIP)
         eps = q_n - q_hat
-        coupling = self.kappa * eps * torch.sin(state.phase)
-        dphase = dt * (state.omega - coupling)
+        sin_eps = torch.sin(state.phase) * eps  # the coupling of eqs 2-3 is kappa * sin_eps
+        dphase = torch.add(state.omega, sin_eps, alpha=-self.kappa) * dt
         phase = wrap_phase(state.phase + dphase)
-        omega = state.omega - dt * coupling
+        omega = torch.add(state.omega, sin_eps, alpha=-self.kappa * dt)
         if self.omega_min is not None:
             omega = omega.clamp(min=self.omega_min)
-        e = (self.eta * dt) * eps.unsqueeze(-1)
-        a, b = state.a + e * cos_t, state.b + e * sin_t
-        new = OscillatorState(phase, omega, a, b, self._next_scale(scale, q, dt) if self.normalize else state.scale)
+        e = eps.unsqueeze(-1)
+        a = torch.addcmul(state.a, e, cos_t, value=self.eta * dt)
+        b = torch.addcmul(state.b, e, sin_t, value=self.eta * dt)
+        if self.normalize:
+            level, scale = self._next_scale(scale, state.level, q, dt)
+        else:
+            level, scale = state.level, state.scale
+        new = OscillatorState(phase, omega, a, b, scale, None, level)
         return self._detect(state, new, eps, dphase, dt) if self.subharmonic else new
 
     def _detect(self, old: OscillatorState, new: OscillatorState, eps: torch.Tensor, dphase: torch.Tensor,
@@ -342,23 +359,59 @@ class AdaptiveOscillator(Configurable, nn.Module):
         sub = old.sub if old.sub is not None else self._fresh_sub(old.phase)
         psi, z1, z, p = sub[..., 0], sub[..., 1:3], sub[..., 3:5], sub[..., 5]
         w = dt / self.detect_time
-        z1 = z1 + w * (eps.unsqueeze(-1) * torch.stack([torch.cos(psi), torch.sin(psi)], -1) - z1)  # (c_1, d_1)
-        z = z + w * (z1 - z)  # (c, d)
-        p = p + w * (eps * eps - p)
+        # (cos psi, sin psi) as cos(psi - (0, pi / 2)): one op
+        z1 = torch.lerp(z1, eps.unsqueeze(-1) * torch.cos(psi.unsqueeze(-1) - self.quarter_turn), w)  # (c_1, d_1)
+        z = torch.lerp(z, z1, w)  # (c, d)
+        p = torch.lerp(p, eps * eps, w)
         psi = wrap_phase(psi + 0.5 * dphase)
-        amp2 = 4.0 * (z * z).sum(-1)
+        amp2 = 4.0 * torch.linalg.vecdot(z, z)
         a1 = new.a[..., 1].abs()
-        bound = torch.maximum((self.detect_ratio * a1).clamp(min=self.detect_min) ** 2, (2.0 * _COHERENCE) * p)
+        # power amp2 / 2 at least half of p: amp2 >= p
+        bound = torch.maximum((self.detect_ratio * a1).clamp(min=self.detect_min) ** 2, p)
         fire = (amp2 > bound) & (a1 > self.detect_min)
+        # locked at half the frequency: odd harmonics below detect_odd times the even ones (and the even
+        # amplitude above detect_min, implied by the margin)
+        odd = torch.linalg.vecdot(new.a * new.a, self.odd_weight_a) + torch.linalg.vecdot(new.b * new.b, self.odd_weight_b)
+        dbl = odd < -(self.detect_odd * self.detect_min) ** 2
         kept = new._replace(sub=torch.cat([psi.unsqueeze(-1), z1, z, p.unsqueeze(-1)], -1))
-        if not is_traced(fire) and not bool(fire.any()):
-            return kept  # eager fast path: the halving below would select nothing
-        half = self._halve(new, psi, z[..., 0], z[..., 1], torch.sqrt(amp2))
-        f = fire.unsqueeze(-1)
-        return OscillatorState(
-            torch.where(fire, half.phase, kept.phase), torch.where(fire, half.omega, kept.omega),
-            torch.where(f, half.a, kept.a), torch.where(f, half.b, kept.b), kept.scale, torch.where(f, half.sub, kept.sub),
-        )
+        if not is_traced(fire) and not bool((fire | dbl).any()):
+            return kept  # eager fast path: the halving and doubling below would select nothing
+        dbl = dbl & ~fire
+        out = kept
+        for sel, moved in ((fire, self._halve(new, psi, z[..., 0], z[..., 1], torch.sqrt(amp2))), (dbl, self._double(new))):
+            f = sel.unsqueeze(-1)
+            out = OscillatorState(
+                torch.where(sel, moved.phase, out.phase), torch.where(sel, moved.omega, out.omega),
+                torch.where(f, moved.a, out.a), torch.where(f, moved.b, out.b), out.scale, torch.where(f, moved.sub, out.sub),
+                out.level,
+            )
+        return out
+
+    def _full_b(self, b: torch.Tensor) -> torch.Tensor:
+        """``B_0 .. B_m`` (zeros below ``sine_start``)."""
+        return torch.nn.functional.pad(b, (self.sine_start, 0))
+
+    @staticmethod
+    def _rotate(a: torch.Tensor, b: torch.Tensor, angle: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(A', B')`` with ``A cos(x + angle) + B sin(x + angle) = A' cos(x) + B' sin(x)``."""
+        ca, sa = torch.cos(angle), torch.sin(angle)
+        return a * ca + b * sa, b * ca - a * sa
+
+    def _double(self, state: OscillatorState) -> OscillatorState:
+        """The state at twice the frequency with the same ``q_hat``, for an oscillator locked at half the
+        input's frequency (its odd harmonics vanish): old harmonic ``2 k`` becomes harmonic ``k`` and the
+        new phase ``2 phi - beta``, ``beta = atan2(B_2, A_2)``, puts the old second harmonic on the
+        fundamental *cosine* (the P-AFO's own lock); harmonics above ``m / 2`` start at 0."""
+        m, n_half = self.order, self.order // 2
+        b_full = self._full_b(state.b)
+        beta = torch.atan2(b_full[..., 2], state.a[..., 2])
+        phase = wrap_phase(2.0 * state.phase - beta)
+        k = self.cos_index[1 : n_half + 1]
+        a_k, b_k = self._rotate(state.a[..., 2 : 2 * n_half + 1 : 2], b_full[..., 2 : 2 * n_half + 1 : 2], k * beta.unsqueeze(-1))
+        pad = (0, m - n_half)
+        a_new = torch.cat([state.a[..., :1], torch.nn.functional.pad(a_k, pad)], -1)
+        b_new = torch.cat([torch.zeros_like(state.a[..., :1]), torch.nn.functional.pad(b_k, pad)], -1)[..., self.sine_start :]
+        return OscillatorState(phase, 2.0 * state.omega, a_new, b_new, state.scale, self._fresh_sub(phase), state.level)
 
     def _halve(self, state: OscillatorState, psi: torch.Tensor, c: torch.Tensor, d: torch.Tensor,
                amp: torch.Tensor) -> OscillatorState:
@@ -371,23 +424,27 @@ class AdaptiveOscillator(Configurable, nn.Module):
         m, s = self.order, self.sine_start
         n_even = m // 2
         zeros = torch.zeros_like(state.a[..., :1])
-        b_full = torch.cat([zeros.expand(*zeros.shape[:-1], s), state.b], -1)  # B_0 .. B_m
+        b_full = self._full_b(state.b)
         i = self.cos_index[1 : n_even + 1]
-        beta = 2.0 * i * alpha.unsqueeze(-1)
-        a_old, b_old = state.a[..., 1 : n_even + 1], b_full[..., 1 : n_even + 1]
-        cb, sb = torch.cos(beta), torch.sin(beta)
-        a_even = a_old * cb + b_old * sb
-        b_even = b_old * cb - a_old * sb
+        a_even, b_even = self._rotate(state.a[..., 1 : n_even + 1], b_full[..., 1 : n_even + 1], 2.0 * i * alpha.unsqueeze(-1))
         z = zeros.expand_as(a_even)
         tail = m - 1  # harmonics 2 .. m, as (even, odd) pairs
         a_new = torch.cat([state.a[..., :1], amp.unsqueeze(-1), torch.stack([a_even, z], -1).flatten(-2)[..., :tail]], -1)
         b_new = torch.cat([zeros, zeros, torch.stack([b_even, z], -1).flatten(-2)[..., :tail]], -1)[..., s:]
-        return OscillatorState(phase, 0.5 * state.omega, a_new, b_new, state.scale, self._fresh_sub(phase))
+        return OscillatorState(phase, 0.5 * state.omega, a_new, b_new, state.scale, self._fresh_sub(phase), state.level)
 
-    def _next_scale(self, scale: torch.Tensor | float, q: torch.Tensor, dt: float) -> torch.Tensor:
-        r = 0.5 * scale * scale
-        r = r + (dt / self.scale_time) * (q * q - r)
-        return torch.sqrt(2.0 * r).clamp(min=_MIN_SCALE * self.input_scale)
+    def _next_scale(self, scale: torch.Tensor | float, level: torch.Tensor | None, q: torch.Tensor,
+                    dt: float) -> tuple[torch.Tensor, torch.Tensor]:
+        """One Euler step of the two-stage mean-square filter: the new ``(r_1, s)``."""
+        if not isinstance(scale, torch.Tensor):
+            scale = torch.full_like(q, scale)
+        if level is None:
+            level = 0.5 * scale * scale
+        w = dt / self.scale_time
+        # s_new^2 = 2 r_new = (1 - w) s^2 + 2 w r_1 (r = s^2 / 2 is the second stage)
+        s2 = torch.addcmul((2.0 * w) * level, scale, scale, value=1.0 - w)
+        level = torch.addcmul((1.0 - w) * level, q, q, value=w)
+        return level, torch.sqrt(s2).clamp(min=_MIN_SCALE * self.input_scale)
 
     def forward(self, q_seq: torch.Tensor, dt: float, state: OscillatorState | None = None) -> OscillatorTrace:
         """Run over a time-first input ``q_seq [T, ...]``.

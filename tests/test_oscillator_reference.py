@@ -1,5 +1,5 @@
 """P-AFO and AFO (eqs 2-7) against a hand-written explicit-Euler reference in plain Python floats, with
-and without input normalisation (the running-RMS scale and the clip of the normalised input) and with
+and without input normalisation (the two-stage running-RMS scale and the clip of the normalised input) and with
 the negative-frequency guard active."""
 
 import math
@@ -13,7 +13,7 @@ import pcmp_torch as pc
 def _reference(q_seq, order, sine_start, kappa, eta, phase, omega, a, b, normalize, omega_min, s0=1.0, tau=5.0,
                dt=1e-3):
     """Eqs 2-7, explicit Euler from the old state; returns the (phase, omega, q_hat, a, b, s) history."""
-    a, b, s = list(a), list(b), s0
+    a, b, s, r1 = list(a), list(b), s0, 0.5 * s0 * s0
     out = []
     for q in q_seq:
         q_hat = sum(a[i] * math.cos(i * phase) for i in range(order + 1)) + sum(
@@ -29,9 +29,10 @@ def _reference(q_seq, order, sine_start, kappa, eta, phase, omega, a, b, normali
             omega = max(omega, omega_min)
         a = [a[i] + dt * eta * eps * math.cos(i * phase) for i in range(order + 1)]  # eq 6
         b = [b[j - sine_start] + dt * eta * eps * math.sin(j * phase) for j in range(sine_start, order + 1)]  # eq 7
-        if normalize:
+        if normalize:  # two cascaded first-order filters of q^2: r_1, then r = s^2 / 2
             r = 0.5 * s * s
-            r += dt / tau * (q * q - r)
+            r += dt / tau * (r1 - r)
+            r1 += dt / tau * (q * q - r1)
             s = math.sqrt(2 * r)
         phase = new_phase
         q_hat_new = sum(a[i] * math.cos(i * phase) for i in range(order + 1)) + sum(
