@@ -235,6 +235,7 @@ class AdaptiveOscillator(Configurable, nn.Module):
         odd_w = [(1.0 if i % 2 else -detect_odd**2) if i else 0.0 for i in range(order + 1)]
         self.register_buffer("odd_weight_a", torch.tensor(odd_w), persistent=False)
         self.register_buffer("odd_weight_b", torch.tensor(odd_w[sine_start:]), persistent=False)
+        self.register_buffer("power_weight_a", (torch.arange(order + 1) > 0).to(torch.get_default_dtype()), persistent=False)
 
     sine_start: int = 2
 
@@ -370,9 +371,12 @@ class AdaptiveOscillator(Configurable, nn.Module):
         bound = torch.maximum((self.detect_ratio * a1).clamp(min=self.detect_min) ** 2, p)
         fire = (amp2 > bound) & (a1 > self.detect_min)
         # locked at half the frequency: odd harmonics below detect_odd times the even ones (and the even
-        # amplitude above detect_min, implied by the margin)
-        odd = torch.linalg.vecdot(new.a * new.a, self.odd_weight_a) + torch.linalg.vecdot(new.b * new.b, self.odd_weight_b)
-        dbl = odd < -(self.detect_odd * self.detect_min) ** 2
+        # amplitude above detect_min, implied by the margin), and the series explains the input (residual
+        # power p below detect_ratio^2 times the series' power)
+        aa, bb = new.a * new.a, new.b * new.b
+        odd = torch.linalg.vecdot(aa, self.odd_weight_a) + torch.linalg.vecdot(bb, self.odd_weight_b)
+        power = torch.linalg.vecdot(aa, self.power_weight_a) + bb.sum(-1)
+        dbl = (odd < -(self.detect_odd * self.detect_min) ** 2) & (p < self.detect_ratio**2 * power)
         kept = new._replace(sub=torch.cat([psi.unsqueeze(-1), z1, z, p.unsqueeze(-1)], -1))
         if not is_traced(fire) and not bool((fire | dbl).any()):
             return kept  # eager fast path: the halving and doubling below would select nothing

@@ -73,7 +73,7 @@ def test_pafo_phase_is_unambiguous(pafo_run):
 
 @pytest.mark.slow
 def test_default_pafo_phase_is_unambiguous():
-    """The same grid with the library default (kappa 8, subharmonic detector): one offset from every
+    """The same grid with the library default (kappa 6, harmonic-lock detector): one offset from every
     initial condition, and every run on +omega."""
     s, offset = _run(pc.PAFO, 100.0, kappa=pc.PAFO().kappa)
     assert float(((s.omega - W).abs() / W).max()) < 0.01
@@ -159,18 +159,22 @@ def _dominant(x: torch.Tensor, theta: torch.Tensor) -> torch.Tensor:
 
 
 def _exact_lock(osc, theta: torch.Tensor, harmonic: int):
-    """State locked onto ``_dominant``'s fundamental (harmonic 1) or its second harmonic (2), scale settled."""
+    """State locked onto ``_dominant``'s fundamental (harmonic 1), its second harmonic (2) or half its
+    fundamental (0: the series' harmonics 2 and 4 represent the input), scale settled."""
     n = theta.numel()
     s = math.sqrt(2 * 0.58)  # sqrt(2 mean(q^2))
     a, b = torch.zeros(n, 5), torch.zeros(n, 3)
     if harmonic == 1:  # phi = x: 0.4 cos(phi) + cos(2 phi + theta)
         a[:, 1], a[:, 2], b[:, 0] = 0.4 / s, torch.cos(theta) / s, -torch.sin(theta) / s
         phase, omega = torch.zeros(n), torch.full((n,), W)
+    elif harmonic == 0:  # phi = x / 2: 0.4 cos(2 phi) + cos(4 phi + theta)
+        a[:, 2], a[:, 4], b[:, 2] = 0.4 / s, torch.cos(theta) / s, -torch.sin(theta) / s
+        phase, omega = torch.zeros(n), torch.full((n,), 0.5 * W)
     else:  # phi = 2 x + theta: cos(phi) represents the 2nd harmonic, the fundamental is left out
         a[:, 1] = 1.0 / s
         phase, omega = theta.clone(), torch.full((n,), 2 * W)
     st = osc.initial_state((n,), phase, omega, a=a, b=b)
-    return st._replace(scale=torch.full((n,), s))
+    return st._replace(scale=torch.full((n,), s), level=torch.full((n,), 0.5 * s * s))
 
 
 @pytest.mark.slow
@@ -199,7 +203,7 @@ def test_subharmonic_detector_moves_a_harmonic_lock_to_the_fundamental():
 @pytest.mark.slow
 def test_subharmonic_detector_is_silent_on_the_fundamental_lock():
     """On the fundamental lock of a dominant-2nd input the detector never fires and the lock holds
-    (eqs 2-3 with kappa 20 leave it within 60 s; the default kappa 8 keeps it)."""
+    (eqs 2-3 with kappa 20 leave it within 60 s; the default kappa 6 keeps it)."""
     theta = torch.linspace(0, 2 * math.pi, 7)[:-1]
     osc, dt = pc.PAFO(), 1e-3
     st = _exact_lock(osc, theta, 1)
@@ -214,6 +218,65 @@ def test_subharmonic_detector_is_silent_on_the_fundamental_lock():
     print("frequency error", float(rel), "offsets", offset.tolist())
     assert float(rel) < 0.01
     assert float(offset.abs().max()) < 0.05
+
+
+@pytest.mark.slow
+def test_detector_moves_a_half_frequency_lock_to_the_fundamental():
+    """Started exactly on the half-frequency lock (``Omega = omega / 2``, the series' harmonics 2 and 4
+    reproduce the input: a fixed point of eqs 2-7 with no residual), the default P-AFO sees its odd
+    harmonics vanish, doubles once, and ends on the P-AFO's own lock of the fundamental (offset 0).
+    The paper-faithful oscillator (kappa 20) does not hold that lock either, but drifts on to about
+    2 omega (the dominant harmonic)."""
+    theta = torch.linspace(0, 2 * math.pi, 7)[:-1]
+    dt = 1e-3
+    for osc in (pc.PAFO(), pc.PAFO(**pc.oscillator.PAPER_OSCILLATOR)):
+        st = _exact_lock(osc, theta, 0)
+        jumps = 0
+        for k in range(20_000):
+            q = _dominant(torch.tensor(W * k * dt), theta)
+            new = osc.step(st, q, dt)
+            jumps += int((new.omega > 1.5 * st.omega).sum())
+            st = new
+        rel = (st.omega - W).abs() / W
+        print("final frequency / omega", (st.omega / W).tolist())
+        if osc.subharmonic:
+            assert float(rel.max()) < 0.01
+            assert jumps == theta.numel()  # once each
+            offset = wrap_phase(st.phase - W * 20_000 * dt + math.pi) - math.pi
+            assert float(offset.abs().max()) < 0.05
+        else:
+            assert jumps == 0 and float(rel.min()) > 0.1
+
+
+@pytest.mark.slow
+def test_input_scale_does_not_ripple_at_the_leader_harmonics():
+    """The two-stage mean-square filter behind ``s``: on a knee-flexion leader at 0.7 Hz (mean, strong
+    fundamental and 2nd harmonic: ``q^2`` has components at every harmonic) ``s`` varies by 0.35 % peak
+    to peak over the last 10 s of 60 s, a tenth or less of what one first-order stage of the same 5 s
+    leaves (8 %, computed here beside it), and it tracks the amplitude of a cosine with the input's RMS."""
+    from pcmp_torch.signals import leader_signal
+
+    dt, steps, tail = 2e-3, 30_000, 5000
+    t = torch.arange(steps) * dt
+    q = leader_signal(t, freqs_hz=(0.7,), noise_deg=0.0, gain=1.0, offset=0.0, seed=0).q
+    osc = pc.PAFO()
+    st = osc.initial_state(())
+    scales, one_stage, r = torch.empty(steps), torch.empty(steps), 0.5
+    for k in range(steps):
+        st = osc.step(st, q[k], dt)
+        scales[k] = st.scale
+        r += dt / osc.scale_time * (float(q[k]) ** 2 - r)
+        one_stage[k] = math.sqrt(2 * r)
+
+    def ripple(x: torch.Tensor) -> float:
+        return float((x[-tail:].max() - x[-tail:].min()) / x[-tail:].mean())
+
+    rms = float(q[-tail:].square().mean().sqrt())
+    tracking = float(scales[-tail:].mean()) / (math.sqrt(2) * rms)
+    print("ripple", ripple(scales), "one stage", ripple(one_stage), "s / (sqrt 2 rms)", tracking)
+    assert ripple(scales) < 0.1 * ripple(one_stage)
+    assert ripple(scales) < 5e-3
+    assert abs(tracking - 1.0) < 0.02
 
 
 def test_paper_configuration_has_no_detector():

@@ -1,6 +1,7 @@
 """Oscillator lock over input amplitudes 0.1-10 (docs/design.md, section 'Input normalisation'): the
-default P-AFO (input normalisation, Omega >= 0.2 Hz) locks onto +omega from every initial condition
-tried, the paper-faithful one does not."""
+default P-AFO (input normalisation, Omega >= 0.2 Hz, harmonic-lock detector) locks onto +omega from every
+initial condition tried, also where the 2nd harmonic dominates, the paper-faithful one does not; on
+knee-flexion leaders its converged phase offset is the same at every stride frequency."""
 
 import math
 
@@ -54,7 +55,8 @@ def test_normalised_lock_keeps_phase_unique():
         spread = torch.atan2(torch.sin(offset - offset[0]), torch.cos(offset - offset[0])).abs().max()
         assert float(spread) < 1e-4  # still converging at 60 s (1e-10 after 100 s at unit amplitude)
         assert float((s.scale - amp).abs().max()) < 0.05 * amp  # s tracks the amplitude
-        # the ripple of the running-RMS scale biases the lock slightly (documented): a few mrad at 1 Hz
+        # a residual ripple of the scale could bias the lock slightly
+        print("amplitude", amp, "largest offset", float(torch.atan2(torch.sin(offset), torch.cos(offset)).abs().max()))
         assert float(torch.atan2(torch.sin(offset), torch.cos(offset)).abs().max()) < 0.01
 
 
@@ -86,24 +88,22 @@ def test_default_locks_onto_the_fundamental_when_a_harmonic_dominates(harmonic_r
     print({k: (v["rates"], v["unlocked_final_hz"]) for k, v in harmonic_rates.items()})
     for amp, rate in harmonic_rates["default"]["rates"]["dominant_2nd"].items():
         assert rate >= 0.99, (amp, rate, harmonic_rates["default"]["unlocked_final_hz"])
-    # the knee profile (mean 1.1 x its fundamental) converges more slowly: a run or two is still settling
-    # within the last 10 s at 80 s (the 100 s grid of docs/lock_rates.json: 49 of 50)
-    assert harmonic_rates["default"]["by_signal"]["knee"] >= 0.9
+    for amp, rate in harmonic_rates["default"]["rates"]["knee"].items():
+        assert rate >= 0.99, (amp, rate, harmonic_rates["default"]["unlocked_final_hz"])
     # eqs 2-3 alone (paper-faithful) mostly lock onto the dominant harmonic
     assert harmonic_rates["paper"]["by_signal"]["dominant_2nd"] < 0.5
 
 
 @pytest.mark.slow
 def test_phase_offset_is_the_same_at_every_stride_frequency():
-    """Knee-flexion leaders (0.5 deg noise, random gain/offset) at 0.8, 1.0 and 1.3 Hz, random starts:
-    the converged offset to the leader's own phase, averaged over 10 whole periods, is one number up
-    to 0.04 rad. (The target, 0.02 rad at 0.7-1.3 Hz after 60 s, is not met: at 0.7 Hz the frequency
-    estimate of some starts still wanders by 2-4 % at 90 s, and the running-RMS input scale ripples at
-    the leader's harmonics, which scatters the offset by 0.01-0.025 rad between leaders of different
-    gain and offset; with a fixed scale it is 0.001-0.002 rad. Figures: benchmarks/phase_offset.py.)"""
-    r = offset_spread(pc.PAFO(), freqs_hz=(0.8, 1.0, 1.3), n=3, seconds=60.0, seed=1)
+    """Knee-flexion leaders (0.5 deg noise, random gain/offset/start) at 0.7, 1.0 and 1.3 Hz, random
+    oscillator starts (phase, Omega(0) off by up to 30 %, zero coefficients): after 60 s every run is
+    on its leader's frequency and the converged offset to the leader's own phase, averaged over 10 whole
+    periods, is one number to < 0.02 rad over all frequencies and starts (the full 7 x 6 grid of
+    benchmarks/phase_offset.py: docs/phase_offset.json)."""
+    r = offset_spread(pc.PAFO(), freqs_hz=(0.7, 1.0, 1.3), n=2, seconds=60.0, seed=1)
     print("spread", r["spread"], r["spread_per_freq"], r["mean_per_freq"], r["locked"])
     assert r["locked"] == 1.0
-    assert r["spread"] < 0.04
+    assert r["spread"] < 0.02
     # the P-AFO locks onto the fundamental cosine: offset = -theta_1 of the profile
     assert abs(math.remainder(r["offset_mean"] + fundamental_phase(), 2 * math.pi)) < 0.05
