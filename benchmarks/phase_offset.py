@@ -1,5 +1,5 @@
 """Phase offset to a knee-flexion leader's own phase over stride frequencies 0.7-1.3 Hz and random starts:
-the default P-AFO, the paper-faithful one, and the gait-phase adaptive oscillator of PyPI
+the default P-AFO, the same with kappa 8, the paper-faithful one, and the gait-phase adaptive oscillator of PyPI
 ``adaptive-oscillator`` 0.2.1 (multi-harmonic, one phase per harmonic; installed by benchmarks/setup),
 with the microseconds each spends per input sample.
 
@@ -87,7 +87,7 @@ def main(argv=None) -> dict:
     args = parser.parse_args(argv)
     setup()
     out = {"freqs_hz": list(FREQS), "seconds": args.seconds}
-    configs = {"default": pc.PAFO(), "paper": pc.PAFO(**PAPER_OSCILLATOR)}
+    configs = {"default": pc.PAFO(), "kappa8": pc.PAFO(kappa=8.0), "paper": pc.PAFO(**PAPER_OSCILLATOR)}
     for name, osc in configs.items():
         tic = time.perf_counter()
         r = offset_spread(osc, FREQS, n=args.n, seconds=args.seconds)

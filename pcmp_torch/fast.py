@@ -86,7 +86,8 @@ class Layout(NamedTuple):
     @property
     def state(self) -> int:
         """``[phase, omega, A_0..A_m, B_s..B_m, scale, level, y (n_dof), z (n_dof), sub (n_sub)]``; ``n_sub``
-        is 6 with the oscillator's subharmonic detector on, else 0."""
+        is 6 with the oscillator's harmonic-lock detector on, else 0; ``level`` is the first stage of its
+        input-scale filter."""
         return 4 + self.n_cos + self.n_sin + 2 * self.n_dof + self.n_sub
 
     @property

@@ -33,21 +33,29 @@ Numerical choices the paper leaves open
   (docs/design.md, section 'Input normalisation'). The input therefore enters (4) as ``q / s`` and
   ``q_hat`` is reported as ``s q_hat``.
   ``normalize=True`` (default) makes ``s`` (a state variable, ``OscillatorState.scale``) track the
-  amplitude of a cosine with the input's running RMS::
+  amplitude of a cosine with the input's running mean square, through two cascaded first-order
+  filters of time constant ``scale_time`` each (the first stage ``r_1`` is ``OscillatorState.level``)::
 
-      r_dot = (q^2 - r) / scale_time,     s = sqrt(2 r)    (explicit Euler; s(0) = input_scale)
+      r_1_dot = (q^2 - r_1) / scale_time,   r_dot = (r_1 - r) / scale_time,   s = sqrt(2 r)
 
-  and clips the normalised input ``q / s`` to ``[-clip, clip]`` (``clip = 5``), so that an input that
-  appears after a long silence (``s`` small) cannot blow the coefficients up. The filter leaves a
-  ripple at twice the input frequency of relative size ``~ 1 / (4 omega scale_time)`` on ``s``
-  (0.4% at 1 Hz with the default 5 s; on inputs with a mean and harmonics also at the input frequency
-  itself: on knee-flexion leaders of random gain and offset it scatters the locked phase by up to
-  0.02 rad, ``benchmarks/phase_offset.py``), which is why the experiments of section 4 (unit-amplitude
-  inputs) use ``normalize=False``: it keeps ``s = input_scale`` fixed, and with ``input_scale=1`` that
-  is the paper-faithful system. Measured lock rates: :mod:`pcmp_torch.experiments.lock`.
+  (explicit Euler; ``s(0) = input_scale``, ``r_1(0) = s(0)^2 / 2``), and clips the normalised input
+  ``q / s`` to ``[-clip, clip]`` (``clip = 5``), so that an input that appears after a long silence
+  (``s`` small) cannot blow the coefficients up. Why two stages: ``q^2`` has components at every
+  harmonic of the input (with a mean and a strong 2nd harmonic, as a knee-flexion angle has, also at
+  the fundamental), and whatever of them passes the filter modulates ``q / s`` at the input's own
+  harmonics, which shifts the locked phase by an amount that depends on the input's gain, offset and
+  frequency. One stage passes them with relative size ``~ 1 / (k omega scale_time)``, two stages with
+  ``~ 1 / (k omega scale_time)^2``. Measured on a knee-flexion leader at 0.7 Hz, 5 s: one stage 8 %
+  peak-to-peak ripple on ``s``, two stages 0.35 % (``tests/test_oscillator.py``); on the phase-offset
+  protocol of ``benchmarks/phase_offset.py`` (knee leaders at 0.7-1.3 Hz, random gain, offset and
+  start) the offset spread within one frequency dropped from 0.008-0.024 rad to 0.0002-0.002 rad. The
+  cost is a slower settling of ``s`` (mean delay ``2 scale_time`` instead of ``scale_time``). The
+  experiments of section 4 (unit-amplitude inputs) use ``normalize=False``: it keeps
+  ``s = input_scale`` fixed, and with ``input_scale=1`` that is the paper-faithful system. Measured
+  lock rates: :mod:`pcmp_torch.experiments.lock`.
 
-Deviation from eqs 2-7: the subharmonic detector (``subharmonic=True``, default)
---------------------------------------------------------------------------------
+Deviation from eqs 2-7: the harmonic-lock detector (``subharmonic=True``, default)
+---------------------------------------------------------------------------------
 Eqs 2-3 can lock onto any component of ``q``: at ``Omega = 2 omega`` the series represents the input's
 even harmonics, the coupling ``eps sin(phi)`` cannot see the odd ones (they average out against every
 function of ``phi``), and that harmonic lock is as stable as the fundamental one. Where the second
@@ -69,23 +77,40 @@ P-AFO's own lock (phase offset 0 to the fundamental cosine, ``A_1 > 0``), so the
 eqs 2-7 are unchanged between such events. At the fundamental lock the residual has no component at
 ``omega / 2`` (no input has one) and the detector stays silent.
 
+The opposite mistake, a lock at ``Omega = omega / 2`` (the series' harmonics 2 and 4 represent the
+input's 1st and 2nd, its odd ones vanish), is also a fixed point of eqs 2-7 and with a weak coupling
+it is reached from some starts (kappa 6 without this rule: 4 of 30 knee-profile runs of the lock grid
+ended at ``omega / 2``). The detector therefore also *doubles*: where the odd harmonics' power
+``sum_{i odd} (A_i^2 + B_i^2)`` is below ``detect_odd^2`` times the even ones' (``i >= 2``) minus
+``(detect_odd detect_min)^2`` (so the even amplitude exceeds ``detect_min``), and the series explains
+the input (``p < detect_ratio^2`` times the series' power ``sum_{i >= 1} (A_i^2 + B_i^2)``; without this
+condition it fired during acquisition, on coefficients still decaying from their random start), the
+state is replaced by the one at ``2 Omega`` with the same ``q_hat`` (``_double``): old harmonic ``2 k``
+becomes harmonic ``k``, and the new phase ``2 phi - atan2(B_2, A_2)`` puts the old second harmonic on
+the fundamental cosine, again the P-AFO's own lock. At the fundamental lock of any input with a
+fundamental ``a_1`` the odd power is at least ``a_1^2`` (0.16 of the 2nd harmonic's for the hardest
+input of the lock grid, 2nd/1st ratio 2.5, against ``detect_odd^2 = 0.01``), so the rule stays silent.
+
 The detector needs the fundamental lock to be stable, and with eqs 2-3 it is not when the second
 harmonic dominates and kappa is large: the coupling's ripple (``kappa eps sin(phi)`` carries the
 harmonics of ``eps`` at ``kappa`` times their amplitude, against an averaged restoring rate of only
 ``kappa a_1 / 2``) drives the phase off. Measured (normalised input ``0.4 cos x + cos(2 x + 0.5)``,
 1 % noise, started exactly on the fundamental lock): kappa 4 and 8 hold it for 40 s, kappa 12 drifts
-to 0.96-0.97 omega, kappa 20 ends at 2.05 omega. The default is therefore ``kappa = 8`` (normalised
-units: the input's amplitude is ~1). Measured with it and the detector (``benchmarks/lock_rates.py``,
-``docs/lock_rates.json``: 10 random starts x 5 amplitudes 0.1-10 per input, 1 % noise, 100 s): 50 of
-50 runs on +omega for a cosine, for weak harmonics and for a second harmonic 2.5 times the fundamental
-at a random relative phase (kappa 20 without the detector: 0 of 50; kappa 8 without it: 25 of 50);
-the offset to the fundamental stays unique (``tests/test_oscillator.py``). The coupling
+to 0.96-0.97 omega, kappa 20 ends at 2.05 omega. The same instability appears at low stride
+frequencies on knee-flexion leaders whose normalised amplitude is large (small mean): with kappa 8,
+1 of 3 starts at 0.7 Hz kept wandering between 0.61 and 0.79 Hz after 60 s (kappa 7: 1 of 6; kappa 6:
+none of 6, ``benchmarks/phase_offset.py``). The default is therefore ``kappa = 6`` (normalised units:
+the input's amplitude is ~1); the doubling rule above covers the ``omega / 2`` locks that the weaker
+coupling lets through. Measured with the defaults: ``benchmarks/lock_rates.py``, ``docs/lock_rates.json``
+(module :mod:`pcmp_torch.experiments.lock`) and ``docs/phase_offset.json``. The coupling
 ``sin(phi) - d q_hat / d phi`` (eq 2 plus the gradient of the reconstruction error, so that every
 harmonic of the series pulls the phase) was tried first and rejected: it holds the fundamental lock
 but also makes the series' own subharmonic locks (``Omega = omega / k`` reconstructs the input too)
 attracting, and random starts ended at 0.2-0.5 omega; by linearisation it would also stabilise the
 P-AFO's wrong-sign lock (``A_1 < 0``, offset pi) once ``sum_{i>=2} i^2 a_i^2 > a_1``, losing the
-unique phase.
+unique phase. A coupling proportional to ``Omega`` (kappa at 1 Hz, weaker below) was tried for the
+low-frequency instability and rejected: 23 % of the knee-profile lock runs ended at 1/2 or 1/3 of the
+input's frequency.
 """
 
 from __future__ import annotations
@@ -123,7 +148,7 @@ class OscillatorState(NamedTuple):
     scale : Tensor ``[...]`` or None
         Input normalisation ``s`` (module docstring); ``None`` means the oscillator's ``input_scale``.
     sub : Tensor ``[..., 6]`` or None
-        Subharmonic detector ``(psi, c_1, d_1, c, d, p)``: the half-rate phase, the two filter stages
+        Harmonic-lock detector ``(psi, c_1, d_1, c, d, p)``: the half-rate phase, the two filter stages
         of the residual's components at it and the residual's filtered power (module docstring);
         ``None`` with the detector off, or a fresh detector.
     level : Tensor ``[...]`` or None
@@ -158,7 +183,7 @@ class AdaptiveOscillator(Configurable, nn.Module):
     order : int
         m, the number of harmonics of the adaptive Fourier series (eq 5). P-AFO needs ``m >= 2``.
     kappa : float
-        Coupling strength kappa (eqs 2-3), > 0. Default 8, the paper's experiments use 20
+        Coupling strength kappa (eqs 2-3), > 0. Default 6, the paper's experiments use 20
         (``PAPER_OSCILLATOR``); see the module docstring.
     eta : float
         Learning rate eta of the Fourier coefficients (eqs 6-7), > 0 (the paper's "mu").
@@ -170,11 +195,12 @@ class AdaptiveOscillator(Configurable, nn.Module):
     input_scale : float
         ``s`` (fixed, ``normalize=False``) or its initial value (``normalize=True``), > 0.
     scale_time : float
-        Time constant of the scale adaptation, seconds, > 0.
+        Time constant of each of the two stages of the scale adaptation, seconds, > 0.
     subharmonic : bool
-        Run the subharmonic detector (module docstring): when the residual holds a steady component
+        Run the harmonic-lock detector (module docstring): when the residual holds a steady component
         at half the oscillator's frequency, the oscillator was locked onto a harmonic and is moved
-        to half the frequency. ``False`` is paper-faithful.
+        to half the frequency; when the series' odd harmonics vanish, it was locked at half the
+        input's frequency and is moved to twice the frequency. ``False`` is paper-faithful.
     detect_time : float
         Time constant of the detector's low-pass filters, seconds, > 0.
     detect_ratio : float
@@ -182,6 +208,9 @@ class AdaptiveOscillator(Configurable, nn.Module):
     detect_min : float
         ... and ``detect_min``, and ``|A_1| > detect_min`` (units of the normalised input ``q / s``),
         > 0 (module docstring has the full rule).
+    detect_odd : float
+        The detector doubles the frequency when the odd harmonics' amplitude is below ``detect_odd``
+        times the even ones' (and the series explains the input), > 0.
     """
 
     def __init__(
@@ -274,7 +303,8 @@ class AdaptiveOscillator(Configurable, nn.Module):
         ``phase``, ``omega`` and ``coef`` broadcast to ``batch_shape``; ``coef`` sets every A_i and
         B_j (the paper's experiments use 0.5; they are coefficients of the *normalised* input
         ``q / s``). ``a`` ``[..., m+1]`` and ``b`` ``[..., n_sine]`` override ``coef`` when given. The
-        scale starts at ``input_scale``, the subharmonic detector (if on) at ``psi = phi / 2``, ``c = d = 0``.
+        scale starts at ``input_scale``, its first stage at ``input_scale^2 / 2``, the harmonic-lock
+        detector (if on) at ``psi = phi / 2``, ``c = d = p = 0``.
         """
         like = self.cos_index
         shape = torch.Size(batch_shape)
@@ -355,8 +385,9 @@ class AdaptiveOscillator(Configurable, nn.Module):
 
     def _detect(self, old: OscillatorState, new: OscillatorState, eps: torch.Tensor, dphase: torch.Tensor,
                 dt: float) -> OscillatorState:
-        """Subharmonic detector (module docstring): filter the residual ``eps`` at the half-rate phase
-        ``psi`` and, where its amplitude passes the thresholds, replace the state by :meth:`_halve`'s."""
+        """Harmonic-lock detector (module docstring): filter the residual ``eps`` at the half-rate phase
+        ``psi`` and, where its amplitude passes the thresholds, replace the state by :meth:`_halve`'s;
+        where the odd harmonics vanish (and not halving), by :meth:`_double`'s."""
         sub = old.sub if old.sub is not None else self._fresh_sub(old.phase)
         psi, z1, z, p = sub[..., 0], sub[..., 1:3], sub[..., 3:5], sub[..., 5]
         w = dt / self.detect_time
@@ -380,9 +411,11 @@ class AdaptiveOscillator(Configurable, nn.Module):
         kept = new._replace(sub=torch.cat([psi.unsqueeze(-1), z1, z, p.unsqueeze(-1)], -1))
         if not is_traced(fire) and not bool((fire | dbl).any()):
             return kept  # eager fast path: the halving and doubling below would select nothing
-        dbl = dbl & ~fire
+        moves = [(fire, self._halve(new, psi, z[..., 0], z[..., 1], torch.sqrt(amp2)))]
+        if self.order >= 2:  # order 1 has no even harmonic to double from
+            moves.append((dbl & ~fire, self._double(new)))
         out = kept
-        for sel, moved in ((fire, self._halve(new, psi, z[..., 0], z[..., 1], torch.sqrt(amp2))), (dbl, self._double(new))):
+        for sel, moved in moves:
             f = sel.unsqueeze(-1)
             out = OscillatorState(
                 torch.where(sel, moved.phase, out.phase), torch.where(sel, moved.omega, out.omega),
