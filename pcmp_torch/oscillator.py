@@ -46,10 +46,13 @@ Numerical choices the paper leaves open
   harmonics, which shifts the locked phase by an amount that depends on the input's gain, offset and
   frequency. One stage passes them with relative size ``~ 1 / (k omega scale_time)``, two stages with
   ``~ 1 / (k omega scale_time)^2``. Measured on a knee-flexion leader at 0.7 Hz, 5 s: one stage 8 %
-  peak-to-peak ripple on ``s``, two stages 0.35 % (``tests/test_oscillator.py``); on the phase-offset
-  protocol of ``benchmarks/phase_offset.py`` (knee leaders at 0.7-1.3 Hz, random gain, offset and
-  start) the offset spread within one frequency dropped from 0.008-0.024 rad to 0.0002-0.002 rad. The
-  cost is a slower settling of ``s`` (mean delay ``2 scale_time`` instead of ``scale_time``). The
+  peak-to-peak ripple on ``s``, two stages 0.35 % (``tests/test_oscillator.py``). On the phase-offset
+  protocol of ``benchmarks/phase_offset.py`` (knee leaders at 0.7-1.3 Hz, 6 per frequency, random gain,
+  offset and start, 60 s), with kappa 8 in both cases, the offset spread within one frequency at
+  0.8-1.3 Hz dropped from 0.008-0.024 rad (one stage) to 0.0008-0.0012 rad (two stages); with the
+  default kappa 6 it is 0.0007-0.0021 rad at every frequency and 0.0051 rad over all 42 runs
+  (``docs/phase_offset.json``). The cost is a slower settling of ``s`` (mean delay ``2 scale_time``
+  instead of ``scale_time``). The
   experiments of section 4 (unit-amplitude inputs) use ``normalize=False``: it keeps
   ``s = input_scale`` fixed, and with ``input_scale=1`` that is the paper-faithful system. Measured
   lock rates: :mod:`pcmp_torch.experiments.lock`.
