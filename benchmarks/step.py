@@ -36,6 +36,7 @@ class NumpyStep:
         o, d = state.osc, state.dmp
         self.phase, self.omega = float(o.phase), float(o.omega)
         self.a, self.b, self.scale = o.a.numpy().copy(), o.b.numpy().copy(), float(o.scale)
+        self.level = float(o.level) if o.level is not None else 0.5 * self.scale * self.scale
         self.y, self.z = d.y.numpy().copy(), d.z.numpy().copy()
 
     @staticmethod
@@ -52,9 +53,10 @@ class NumpyStep:
         self.omega = max(self.omega - dt * coupling, osc.omega_min)
         e = osc.eta * dt * eps
         self.a, self.b = self.a + e * ct, self.b + e * st
-        r = 0.5 * self.scale * self.scale
-        r += dt / osc.scale_time * (u * u - r)
-        self.scale = max(math.sqrt(2.0 * r), 1e-9 * osc.input_scale)
+        w = dt / osc.scale_time  # two-stage mean-square filter: level r_1, then s^2 / 2
+        s2 = (1.0 - w) * self.scale * self.scale + 2.0 * w * self.level
+        self.level += w * (u * u - self.level)
+        self.scale = max(math.sqrt(s2), 1e-9 * osc.input_scale)
         ph, om, dmp = self.phase, self.omega, self.dmp_cfg
         f = self.W @ self._softmax(dmp.width * (np.cos(ph - self.dc) - 1.0))
         zd = om * (dmp.alpha_z * (dmp.beta_z * (self.g - self.y) - self.z) + f)
