@@ -58,7 +58,7 @@ Numerical choices the paper leaves open
   lock rates: :mod:`pcmp_torch.experiments.lock`.
 
 Deviation from eqs 2-7: the harmonic-lock detector (``subharmonic=True``, default)
----------------------------------------------------------------------------------
+----------------------------------------------------------------------------------
 Eqs 2-3 can lock onto any component of ``q``: at ``Omega = 2 omega`` the series represents the input's
 even harmonics, the coupling ``eps sin(phi)`` cannot see the odd ones (they average out against every
 function of ``phi``), and that harmonic lock is as stable as the fundamental one. Where the second
