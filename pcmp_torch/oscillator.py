@@ -33,21 +33,32 @@ Numerical choices the paper leaves open
   (docs/design.md, section 'Input normalisation'). The input therefore enters (4) as ``q / s`` and
   ``q_hat`` is reported as ``s q_hat``.
   ``normalize=True`` (default) makes ``s`` (a state variable, ``OscillatorState.scale``) track the
-  amplitude of a cosine with the input's running RMS::
+  amplitude of a cosine with the input's running mean square, through two cascaded first-order
+  filters of time constant ``scale_time`` each (the first stage ``r_1`` is ``OscillatorState.level``)::
 
-      r_dot = (q^2 - r) / scale_time,     s = sqrt(2 r)    (explicit Euler; s(0) = input_scale)
+      r_1_dot = (q^2 - r_1) / scale_time,   r_dot = (r_1 - r) / scale_time,   s = sqrt(2 r)
 
-  and clips the normalised input ``q / s`` to ``[-clip, clip]`` (``clip = 5``), so that an input that
-  appears after a long silence (``s`` small) cannot blow the coefficients up. The filter leaves a
-  ripple at twice the input frequency of relative size ``~ 1 / (4 omega scale_time)`` on ``s``
-  (0.4% at 1 Hz with the default 5 s; on inputs with a mean and harmonics also at the input frequency
-  itself: on knee-flexion leaders of random gain and offset it scatters the locked phase by up to
-  0.02 rad, ``benchmarks/phase_offset.py``), which is why the experiments of section 4 (unit-amplitude
-  inputs) use ``normalize=False``: it keeps ``s = input_scale`` fixed, and with ``input_scale=1`` that
-  is the paper-faithful system. Measured lock rates: :mod:`pcmp_torch.experiments.lock`.
+  (explicit Euler; ``s(0) = input_scale``, ``r_1(0) = s(0)^2 / 2``), and clips the normalised input
+  ``q / s`` to ``[-clip, clip]`` (``clip = 5``), so that an input that appears after a long silence
+  (``s`` small) cannot blow the coefficients up. Why two stages: ``q^2`` has components at every
+  harmonic of the input (with a mean and a strong 2nd harmonic, as a knee-flexion angle has, also at
+  the fundamental), and whatever of them passes the filter modulates ``q / s`` at the input's own
+  harmonics, which shifts the locked phase by an amount that depends on the input's gain, offset and
+  frequency. One stage passes them with relative size ``~ 1 / (k omega scale_time)``, two stages with
+  ``~ 1 / (k omega scale_time)^2``. Measured on a knee-flexion leader at 0.7 Hz, 5 s: one stage 8 %
+  peak-to-peak ripple on ``s``, two stages 0.35 % (``tests/test_oscillator.py``). On the phase-offset
+  protocol of ``benchmarks/phase_offset.py`` (knee leaders at 0.7-1.3 Hz, 6 per frequency, random gain,
+  offset and start, 60 s), with kappa 8 in both cases, the offset spread within one frequency at
+  0.8-1.3 Hz dropped from 0.008-0.024 rad (one stage) to 0.0008-0.0012 rad (two stages); with the
+  default kappa 6 it is 0.0007-0.0021 rad at every frequency and 0.0051 rad over all 42 runs
+  (``docs/phase_offset.json``). The cost is a slower settling of ``s`` (mean delay ``2 scale_time``
+  instead of ``scale_time``). The
+  experiments of section 4 (unit-amplitude inputs) use ``normalize=False``: it keeps
+  ``s = input_scale`` fixed, and with ``input_scale=1`` that is the paper-faithful system. Measured
+  lock rates: :mod:`pcmp_torch.experiments.lock`.
 
-Deviation from eqs 2-7: the subharmonic detector (``subharmonic=True``, default)
---------------------------------------------------------------------------------
+Deviation from eqs 2-7: the harmonic-lock detector (``subharmonic=True``, default)
+----------------------------------------------------------------------------------
 Eqs 2-3 can lock onto any component of ``q``: at ``Omega = 2 omega`` the series represents the input's
 even harmonics, the coupling ``eps sin(phi)`` cannot see the odd ones (they average out against every
 function of ``phi``), and that harmonic lock is as stable as the fundamental one. Where the second
@@ -69,23 +80,40 @@ P-AFO's own lock (phase offset 0 to the fundamental cosine, ``A_1 > 0``), so the
 eqs 2-7 are unchanged between such events. At the fundamental lock the residual has no component at
 ``omega / 2`` (no input has one) and the detector stays silent.
 
+The opposite mistake, a lock at ``Omega = omega / 2`` (the series' harmonics 2 and 4 represent the
+input's 1st and 2nd, its odd ones vanish), is also a fixed point of eqs 2-7 and with a weak coupling
+it is reached from some starts (kappa 6 without this rule: 4 of 30 knee-profile runs of the lock grid
+ended at ``omega / 2``). The detector therefore also *doubles*: where the odd harmonics' power
+``sum_{i odd} (A_i^2 + B_i^2)`` is below ``detect_odd^2`` times the even ones' (``i >= 2``) minus
+``(detect_odd detect_min)^2`` (so the even amplitude exceeds ``detect_min``), and the series explains
+the input (``p < detect_ratio^2`` times the series' power ``sum_{i >= 1} (A_i^2 + B_i^2)``; without this
+condition it fired during acquisition, on coefficients still decaying from their random start), the
+state is replaced by the one at ``2 Omega`` with the same ``q_hat`` (``_double``): old harmonic ``2 k``
+becomes harmonic ``k``, and the new phase ``2 phi - atan2(B_2, A_2)`` puts the old second harmonic on
+the fundamental cosine, again the P-AFO's own lock. At the fundamental lock of any input with a
+fundamental ``a_1`` the odd power is at least ``a_1^2`` (0.16 of the 2nd harmonic's for the hardest
+input of the lock grid, 2nd/1st ratio 2.5, against ``detect_odd^2 = 0.01``), so the rule stays silent.
+
 The detector needs the fundamental lock to be stable, and with eqs 2-3 it is not when the second
 harmonic dominates and kappa is large: the coupling's ripple (``kappa eps sin(phi)`` carries the
 harmonics of ``eps`` at ``kappa`` times their amplitude, against an averaged restoring rate of only
 ``kappa a_1 / 2``) drives the phase off. Measured (normalised input ``0.4 cos x + cos(2 x + 0.5)``,
 1 % noise, started exactly on the fundamental lock): kappa 4 and 8 hold it for 40 s, kappa 12 drifts
-to 0.96-0.97 omega, kappa 20 ends at 2.05 omega. The default is therefore ``kappa = 8`` (normalised
-units: the input's amplitude is ~1). Measured with it and the detector (``benchmarks/lock_rates.py``,
-``docs/lock_rates.json``: 10 random starts x 5 amplitudes 0.1-10 per input, 1 % noise, 100 s): 50 of
-50 runs on +omega for a cosine, for weak harmonics and for a second harmonic 2.5 times the fundamental
-at a random relative phase (kappa 20 without the detector: 0 of 50; kappa 8 without it: 25 of 50);
-the offset to the fundamental stays unique (``tests/test_oscillator.py``). The coupling
+to 0.96-0.97 omega, kappa 20 ends at 2.05 omega. The same instability appears at low stride
+frequencies on knee-flexion leaders whose normalised amplitude is large (small mean): with kappa 8,
+1 of 3 starts at 0.7 Hz kept wandering between 0.61 and 0.79 Hz after 60 s (kappa 7: 1 of 6; kappa 6:
+none of 6, ``benchmarks/phase_offset.py``). The default is therefore ``kappa = 6`` (normalised units:
+the input's amplitude is ~1); the doubling rule above covers the ``omega / 2`` locks that the weaker
+coupling lets through. Measured with the defaults: ``benchmarks/lock_rates.py``, ``docs/lock_rates.json``
+(module :mod:`pcmp_torch.experiments.lock`) and ``docs/phase_offset.json``. The coupling
 ``sin(phi) - d q_hat / d phi`` (eq 2 plus the gradient of the reconstruction error, so that every
 harmonic of the series pulls the phase) was tried first and rejected: it holds the fundamental lock
 but also makes the series' own subharmonic locks (``Omega = omega / k`` reconstructs the input too)
 attracting, and random starts ended at 0.2-0.5 omega; by linearisation it would also stabilise the
 P-AFO's wrong-sign lock (``A_1 < 0``, offset pi) once ``sum_{i>=2} i^2 a_i^2 > a_1``, losing the
-unique phase.
+unique phase. A coupling proportional to ``Omega`` (kappa at 1 Hz, weaker below) was tried for the
+low-frequency instability and rejected: 23 % of the knee-profile lock runs ended at 1/2 or 1/3 of the
+input's frequency.
 """
 
 from __future__ import annotations
@@ -105,7 +133,6 @@ PAPER_OSCILLATOR = {"order": 4, "kappa": 20.0, "eta": 2.0, "normalize": False, "
 
 _CLIP = 5.0  # bound on the normalised input |q / s| (normalize=True)
 _MIN_SCALE = 1e-9  # floor of s relative to input_scale: no 0/0 after a silent input
-_COHERENCE = 0.5  # subharmonic detector: least share of the residual's power at Omega / 2
 
 
 class OscillatorState(NamedTuple):
@@ -124,9 +151,12 @@ class OscillatorState(NamedTuple):
     scale : Tensor ``[...]`` or None
         Input normalisation ``s`` (module docstring); ``None`` means the oscillator's ``input_scale``.
     sub : Tensor ``[..., 6]`` or None
-        Subharmonic detector ``(psi, c_1, d_1, c, d, p)``: the half-rate phase, the two filter stages
+        Harmonic-lock detector ``(psi, c_1, d_1, c, d, p)``: the half-rate phase, the two filter stages
         of the residual's components at it and the residual's filtered power (module docstring);
         ``None`` with the detector off, or a fresh detector.
+    level : Tensor ``[...]`` or None
+        First stage ``r_1`` of the input's mean square behind ``scale`` (module docstring); ``None``
+        means ``scale^2 / 2`` (the filter at rest).
     """
 
     phase: torch.Tensor
@@ -135,6 +165,7 @@ class OscillatorState(NamedTuple):
     b: torch.Tensor
     scale: torch.Tensor | None = None
     sub: torch.Tensor | None = None
+    level: torch.Tensor | None = None
 
 
 class OscillatorTrace(NamedTuple):
@@ -155,7 +186,7 @@ class AdaptiveOscillator(Configurable, nn.Module):
     order : int
         m, the number of harmonics of the adaptive Fourier series (eq 5). P-AFO needs ``m >= 2``.
     kappa : float
-        Coupling strength kappa (eqs 2-3), > 0. Default 8, the paper's experiments use 20
+        Coupling strength kappa (eqs 2-3), > 0. Default 6, the paper's experiments use 20
         (``PAPER_OSCILLATOR``); see the module docstring.
     eta : float
         Learning rate eta of the Fourier coefficients (eqs 6-7), > 0 (the paper's "mu").
@@ -167,11 +198,12 @@ class AdaptiveOscillator(Configurable, nn.Module):
     input_scale : float
         ``s`` (fixed, ``normalize=False``) or its initial value (``normalize=True``), > 0.
     scale_time : float
-        Time constant of the scale adaptation, seconds, > 0.
+        Time constant of each of the two stages of the scale adaptation, seconds, > 0.
     subharmonic : bool
-        Run the subharmonic detector (module docstring): when the residual holds a steady component
+        Run the harmonic-lock detector (module docstring): when the residual holds a steady component
         at half the oscillator's frequency, the oscillator was locked onto a harmonic and is moved
-        to half the frequency. ``False`` is paper-faithful.
+        to half the frequency; when the series' odd harmonics vanish, it was locked at half the
+        input's frequency and is moved to twice the frequency. ``False`` is paper-faithful.
     detect_time : float
         Time constant of the detector's low-pass filters, seconds, > 0.
     detect_ratio : float
@@ -179,12 +211,15 @@ class AdaptiveOscillator(Configurable, nn.Module):
     detect_min : float
         ... and ``detect_min``, and ``|A_1| > detect_min`` (units of the normalised input ``q / s``),
         > 0 (module docstring has the full rule).
+    detect_odd : float
+        The detector doubles the frequency when the odd harmonics' amplitude is below ``detect_odd``
+        times the even ones' (and the series explains the input), > 0.
     """
 
     def __init__(
         self,
         order: int = 4,
-        kappa: float = 8.0,
+        kappa: float = 6.0,
         eta: float = 2.0,
         *,
         omega_min: float | None = 0.4 * math.pi,
@@ -195,6 +230,7 @@ class AdaptiveOscillator(Configurable, nn.Module):
         detect_time: float = 3.0,
         detect_ratio: float = 0.25,
         detect_min: float = 0.1,
+        detect_odd: float = 0.1,
     ) -> None:
         super().__init__()
         sine_start = self.sine_start
@@ -206,6 +242,7 @@ class AdaptiveOscillator(Configurable, nn.Module):
         check_positive("detect_time", detect_time)
         check_positive("detect_ratio", detect_ratio)
         check_positive("detect_min", detect_min)
+        check_positive("detect_odd", detect_odd)
         for name, flag in (("normalize", normalize), ("subharmonic", subharmonic)):
             if not isinstance(flag, bool):
                 raise TypeError(f"{name}: expected a bool, got {type(flag).__name__}")
@@ -222,8 +259,15 @@ class AdaptiveOscillator(Configurable, nn.Module):
         self.detect_time = float(detect_time)
         self.detect_ratio = float(detect_ratio)
         self.detect_min = float(detect_min)
+        self.detect_odd = float(detect_odd)
         self.register_buffer("cos_index", torch.arange(0, order + 1, dtype=torch.get_default_dtype()))
         self.register_buffer("sin_index", torch.arange(sine_start, order + 1, dtype=torch.get_default_dtype()))
+        self.register_buffer("quarter_turn", torch.tensor([0.0, 0.5 * math.pi]), persistent=False)
+        # doubling test sum_odd c^2 - detect_odd^2 sum_even c^2 (harmonics >= 1) as a weighted sum of squares
+        odd_w = [(1.0 if i % 2 else -detect_odd**2) if i else 0.0 for i in range(order + 1)]
+        self.register_buffer("odd_weight_a", torch.tensor(odd_w), persistent=False)
+        self.register_buffer("odd_weight_b", torch.tensor(odd_w[sine_start:]), persistent=False)
+        self.register_buffer("power_weight_a", (torch.arange(order + 1) > 0).to(torch.get_default_dtype()), persistent=False)
 
     sine_start: int = 2
 
@@ -232,14 +276,14 @@ class AdaptiveOscillator(Configurable, nn.Module):
         return {"order": self.order, "kappa": self.kappa, "eta": self.eta, "omega_min": self.omega_min,
                 "normalize": self.normalize, "input_scale": self.input_scale, "scale_time": self.scale_time,
                 "subharmonic": self.subharmonic, "detect_time": self.detect_time, "detect_ratio": self.detect_ratio,
-                "detect_min": self.detect_min}
+                "detect_min": self.detect_min, "detect_odd": self.detect_odd}
 
     def extra_repr(self) -> str:
         return (
             f"order={self.order}, kappa={self.kappa}, eta={self.eta}, omega_min={self.omega_min}, "
             f"normalize={self.normalize}, input_scale={self.input_scale}, scale_time={self.scale_time}, "
             f"subharmonic={self.subharmonic}, detect_time={self.detect_time}, detect_ratio={self.detect_ratio}, "
-            f"detect_min={self.detect_min}"
+            f"detect_min={self.detect_min}, detect_odd={self.detect_odd}"
         )
 
     @property
@@ -262,7 +306,8 @@ class AdaptiveOscillator(Configurable, nn.Module):
         ``phase``, ``omega`` and ``coef`` broadcast to ``batch_shape``; ``coef`` sets every A_i and
         B_j (the paper's experiments use 0.5; they are coefficients of the *normalised* input
         ``q / s``). ``a`` ``[..., m+1]`` and ``b`` ``[..., n_sine]`` override ``coef`` when given. The
-        scale starts at ``input_scale``, the subharmonic detector (if on) at ``psi = phi / 2``, ``c = d = 0``.
+        scale starts at ``input_scale``, its first stage at ``input_scale^2 / 2``, the harmonic-lock
+        detector (if on) at ``psi = phi / 2``, ``c = d = p = 0``.
         """
         like = self.cos_index
         shape = torch.Size(batch_shape)
@@ -277,7 +322,8 @@ class AdaptiveOscillator(Configurable, nn.Module):
             raise ValueError(f"a: expected shape {(*shape, self.order + 1)}, got {tuple(av.shape)}")
         if bv.shape != (*shape, self.n_sine):
             raise ValueError(f"b: expected shape {(*shape, self.n_sine)}, got {tuple(bv.shape)}")
-        return OscillatorState(ph, om, av, bv, torch.full_like(ph, self.input_scale), self._fresh_sub(ph))
+        scale = torch.full_like(ph, self.input_scale)
+        return OscillatorState(ph, om, av, bv, scale, self._fresh_sub(ph), 0.5 * scale * scale)
 
     def _fresh_sub(self, phase: torch.Tensor) -> torch.Tensor | None:
         if not self.subharmonic:
@@ -296,7 +342,7 @@ class AdaptiveOscillator(Configurable, nn.Module):
         ph = state.phase.unsqueeze(-1)
         cos_t = torch.cos(self.cos_index * ph)
         sin_t = torch.sin(self.sin_index * ph)
-        q_hat = (state.a * cos_t).sum(-1) + (state.b * sin_t).sum(-1)
+        q_hat = torch.linalg.vecdot(state.a, cos_t) + torch.linalg.vecdot(state.b, sin_t)
         return q_hat, cos_t, sin_t
 
     def step(self, state: OscillatorState, q: torch.Tensor | float, dt: float) -> OscillatorState:
@@ -324,41 +370,88 @@ class AdaptiveOscillator(Configurable, nn.Module):
         if self.normalize:
             q_n = q_n.clamp(-_CLIP, _CLIP)
         eps = q_n - q_hat
-        coupling = self.kappa * eps * torch.sin(state.phase)
-        dphase = dt * (state.omega - coupling)
+        sin_eps = torch.sin(state.phase) * eps  # the coupling of eqs 2-3 is kappa * sin_eps
+        dphase = torch.add(state.omega, sin_eps, alpha=-self.kappa) * dt
         phase = wrap_phase(state.phase + dphase)
-        omega = state.omega - dt * coupling
+        omega = torch.add(state.omega, sin_eps, alpha=-self.kappa * dt)
         if self.omega_min is not None:
             omega = omega.clamp(min=self.omega_min)
-        e = (self.eta * dt) * eps.unsqueeze(-1)
-        a, b = state.a + e * cos_t, state.b + e * sin_t
-        new = OscillatorState(phase, omega, a, b, self._next_scale(scale, q, dt) if self.normalize else state.scale)
+        e = eps.unsqueeze(-1)
+        a = torch.addcmul(state.a, e, cos_t, value=self.eta * dt)
+        b = torch.addcmul(state.b, e, sin_t, value=self.eta * dt)
+        if self.normalize:
+            level, scale = self._next_scale(scale, state.level, q, dt)
+        else:
+            level, scale = state.level, state.scale
+        new = OscillatorState(phase, omega, a, b, scale, None, level)
         return self._detect(state, new, eps, dphase, dt) if self.subharmonic else new
 
     def _detect(self, old: OscillatorState, new: OscillatorState, eps: torch.Tensor, dphase: torch.Tensor,
                 dt: float) -> OscillatorState:
-        """Subharmonic detector (module docstring): filter the residual ``eps`` at the half-rate phase
-        ``psi`` and, where its amplitude passes the thresholds, replace the state by :meth:`_halve`'s."""
+        """Harmonic-lock detector (module docstring): filter the residual ``eps`` at the half-rate phase
+        ``psi`` and, where its amplitude passes the thresholds, replace the state by :meth:`_halve`'s;
+        where the odd harmonics vanish (and not halving), by :meth:`_double`'s."""
         sub = old.sub if old.sub is not None else self._fresh_sub(old.phase)
         psi, z1, z, p = sub[..., 0], sub[..., 1:3], sub[..., 3:5], sub[..., 5]
         w = dt / self.detect_time
-        z1 = z1 + w * (eps.unsqueeze(-1) * torch.stack([torch.cos(psi), torch.sin(psi)], -1) - z1)  # (c_1, d_1)
-        z = z + w * (z1 - z)  # (c, d)
-        p = p + w * (eps * eps - p)
+        # (cos psi, sin psi) as cos(psi - (0, pi / 2)): one op
+        z1 = torch.lerp(z1, eps.unsqueeze(-1) * torch.cos(psi.unsqueeze(-1) - self.quarter_turn), w)  # (c_1, d_1)
+        z = torch.lerp(z, z1, w)  # (c, d)
+        p = torch.lerp(p, eps * eps, w)
         psi = wrap_phase(psi + 0.5 * dphase)
-        amp2 = 4.0 * (z * z).sum(-1)
+        amp2 = 4.0 * torch.linalg.vecdot(z, z)
         a1 = new.a[..., 1].abs()
-        bound = torch.maximum((self.detect_ratio * a1).clamp(min=self.detect_min) ** 2, (2.0 * _COHERENCE) * p)
+        # power amp2 / 2 at least half of p: amp2 >= p
+        bound = torch.maximum((self.detect_ratio * a1).clamp(min=self.detect_min) ** 2, p)
         fire = (amp2 > bound) & (a1 > self.detect_min)
+        # locked at half the frequency: odd harmonics below detect_odd times the even ones (and the even
+        # amplitude above detect_min, implied by the margin), and the series explains the input (residual
+        # power p below detect_ratio^2 times the series' power)
+        aa, bb = new.a * new.a, new.b * new.b
+        odd = torch.linalg.vecdot(aa, self.odd_weight_a) + torch.linalg.vecdot(bb, self.odd_weight_b)
+        power = torch.linalg.vecdot(aa, self.power_weight_a) + bb.sum(-1)
+        dbl = (odd < -(self.detect_odd * self.detect_min) ** 2) & (p < self.detect_ratio**2 * power)
         kept = new._replace(sub=torch.cat([psi.unsqueeze(-1), z1, z, p.unsqueeze(-1)], -1))
-        if not is_traced(fire) and not bool(fire.any()):
-            return kept  # eager fast path: the halving below would select nothing
-        half = self._halve(new, psi, z[..., 0], z[..., 1], torch.sqrt(amp2))
-        f = fire.unsqueeze(-1)
-        return OscillatorState(
-            torch.where(fire, half.phase, kept.phase), torch.where(fire, half.omega, kept.omega),
-            torch.where(f, half.a, kept.a), torch.where(f, half.b, kept.b), kept.scale, torch.where(f, half.sub, kept.sub),
-        )
+        if not is_traced(fire) and not bool((fire | dbl).any()):
+            return kept  # eager fast path: the halving and doubling below would select nothing
+        moves = [(fire, self._halve(new, psi, z[..., 0], z[..., 1], torch.sqrt(amp2)))]
+        if self.order >= 2:  # order 1 has no even harmonic to double from
+            moves.append((dbl & ~fire, self._double(new)))
+        out = kept
+        for sel, moved in moves:
+            f = sel.unsqueeze(-1)
+            out = OscillatorState(
+                torch.where(sel, moved.phase, out.phase), torch.where(sel, moved.omega, out.omega),
+                torch.where(f, moved.a, out.a), torch.where(f, moved.b, out.b), out.scale, torch.where(f, moved.sub, out.sub),
+                out.level,
+            )
+        return out
+
+    def _full_b(self, b: torch.Tensor) -> torch.Tensor:
+        """``B_0 .. B_m`` (zeros below ``sine_start``)."""
+        return torch.nn.functional.pad(b, (self.sine_start, 0))
+
+    @staticmethod
+    def _rotate(a: torch.Tensor, b: torch.Tensor, angle: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(A', B')`` with ``A cos(x + angle) + B sin(x + angle) = A' cos(x) + B' sin(x)``."""
+        ca, sa = torch.cos(angle), torch.sin(angle)
+        return a * ca + b * sa, b * ca - a * sa
+
+    def _double(self, state: OscillatorState) -> OscillatorState:
+        """The state at twice the frequency with the same ``q_hat``, for an oscillator locked at half the
+        input's frequency (its odd harmonics vanish): old harmonic ``2 k`` becomes harmonic ``k`` and the
+        new phase ``2 phi - beta``, ``beta = atan2(B_2, A_2)``, puts the old second harmonic on the
+        fundamental *cosine* (the P-AFO's own lock); harmonics above ``m / 2`` start at 0."""
+        m, n_half = self.order, self.order // 2
+        b_full = self._full_b(state.b)
+        beta = torch.atan2(b_full[..., 2], state.a[..., 2])
+        phase = wrap_phase(2.0 * state.phase - beta)
+        k = self.cos_index[1 : n_half + 1]
+        a_k, b_k = self._rotate(state.a[..., 2 : 2 * n_half + 1 : 2], b_full[..., 2 : 2 * n_half + 1 : 2], k * beta.unsqueeze(-1))
+        pad = (0, m - n_half)
+        a_new = torch.cat([state.a[..., :1], torch.nn.functional.pad(a_k, pad)], -1)
+        b_new = torch.cat([torch.zeros_like(state.a[..., :1]), torch.nn.functional.pad(b_k, pad)], -1)[..., self.sine_start :]
+        return OscillatorState(phase, 2.0 * state.omega, a_new, b_new, state.scale, self._fresh_sub(phase), state.level)
 
     def _halve(self, state: OscillatorState, psi: torch.Tensor, c: torch.Tensor, d: torch.Tensor,
                amp: torch.Tensor) -> OscillatorState:
@@ -371,23 +464,27 @@ class AdaptiveOscillator(Configurable, nn.Module):
         m, s = self.order, self.sine_start
         n_even = m // 2
         zeros = torch.zeros_like(state.a[..., :1])
-        b_full = torch.cat([zeros.expand(*zeros.shape[:-1], s), state.b], -1)  # B_0 .. B_m
+        b_full = self._full_b(state.b)
         i = self.cos_index[1 : n_even + 1]
-        beta = 2.0 * i * alpha.unsqueeze(-1)
-        a_old, b_old = state.a[..., 1 : n_even + 1], b_full[..., 1 : n_even + 1]
-        cb, sb = torch.cos(beta), torch.sin(beta)
-        a_even = a_old * cb + b_old * sb
-        b_even = b_old * cb - a_old * sb
+        a_even, b_even = self._rotate(state.a[..., 1 : n_even + 1], b_full[..., 1 : n_even + 1], 2.0 * i * alpha.unsqueeze(-1))
         z = zeros.expand_as(a_even)
         tail = m - 1  # harmonics 2 .. m, as (even, odd) pairs
         a_new = torch.cat([state.a[..., :1], amp.unsqueeze(-1), torch.stack([a_even, z], -1).flatten(-2)[..., :tail]], -1)
         b_new = torch.cat([zeros, zeros, torch.stack([b_even, z], -1).flatten(-2)[..., :tail]], -1)[..., s:]
-        return OscillatorState(phase, 0.5 * state.omega, a_new, b_new, state.scale, self._fresh_sub(phase))
+        return OscillatorState(phase, 0.5 * state.omega, a_new, b_new, state.scale, self._fresh_sub(phase), state.level)
 
-    def _next_scale(self, scale: torch.Tensor | float, q: torch.Tensor, dt: float) -> torch.Tensor:
-        r = 0.5 * scale * scale
-        r = r + (dt / self.scale_time) * (q * q - r)
-        return torch.sqrt(2.0 * r).clamp(min=_MIN_SCALE * self.input_scale)
+    def _next_scale(self, scale: torch.Tensor | float, level: torch.Tensor | None, q: torch.Tensor,
+                    dt: float) -> tuple[torch.Tensor, torch.Tensor]:
+        """One Euler step of the two-stage mean-square filter: the new ``(r_1, s)``."""
+        if not isinstance(scale, torch.Tensor):
+            scale = torch.full_like(q, scale)
+        if level is None:
+            level = 0.5 * scale * scale
+        w = dt / self.scale_time
+        # s_new^2 = 2 r_new = (1 - w) s^2 + 2 w r_1 (r = s^2 / 2 is the second stage)
+        s2 = torch.addcmul((2.0 * w) * level, scale, scale, value=1.0 - w)
+        level = torch.addcmul((1.0 - w) * level, q, q, value=w)
+        return level, torch.sqrt(s2).clamp(min=_MIN_SCALE * self.input_scale)
 
     def forward(self, q_seq: torch.Tensor, dt: float, state: OscillatorState | None = None) -> OscillatorTrace:
         """Run over a time-first input ``q_seq [T, ...]``.
