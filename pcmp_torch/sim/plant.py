@@ -137,6 +137,21 @@ class MujocoPlant:
     def time(self) -> float:
         return float(self.data.time)
 
+    @property
+    def own_model(self) -> mujoco.MjModel:
+        """The robot's own model that ``compensation`` uses (joint damping and friction removed)."""
+        return self._own
+
+    @property
+    def own_qpos_adr(self) -> np.ndarray:
+        """``qpos`` addresses of the robot's joints in :attr:`own_model` (in actuator order)."""
+        return self._own_qpos
+
+    @property
+    def own_dof_adr(self) -> np.ndarray:
+        """DOF addresses of the robot's joints in :attr:`own_model` (in actuator order)."""
+        return self._own_dofs
+
     def passive_state(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Positions and velocities of the unactuated joints (e.g. the human elbow), ``[n_passive]``."""
         return (
@@ -346,46 +361,3 @@ class MujocoPlant:
         t = as_tensor(name, value, _F64)
         check_last_dim(name, t, self.n)
         return t.detach().cpu().numpy()
-
-
-class BatchedMujocoPlant:
-    """``batch`` independent copies of a :class:`MujocoPlant` stepped together (parallel episodes).
-
-    ``step(tau [B, n])`` returns ``(q, qd)`` of shape ``[B, n]``.
-    """
-
-    def __init__(self, name_or_path: str | Path, batch: int, **kwargs) -> None:
-        if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
-            raise ValueError(f"batch: expected an int >= 1, got {batch!r}")
-        self.plants = [MujocoPlant(name_or_path, **kwargs) for _ in range(batch)]
-        self.n = self.plants[0].n
-
-    def reset(self, q=None, qd=None) -> tuple[torch.Tensor, torch.Tensor]:
-        """Reset all copies; ``q``/``qd`` are ``[B, n]`` or ``[n]`` (shared) or None."""
-        for i, p in enumerate(self.plants):
-            p.reset(None if q is None else self._row("q", q, i), None if qd is None else self._row("qd", qd, i))
-        return self.q, self.qd
-
-    def _row(self, name: str, v, i: int) -> torch.Tensor:
-        t = as_tensor(name, v, _F64)
-        if t.dim() == 1:
-            return t
-        if t.shape != (len(self.plants), self.n):
-            raise ValueError(f"{name}: expected shape [{len(self.plants)}, {self.n}] or [{self.n}], got {tuple(t.shape)}")
-        return t[i]
-
-    def step(self, tau, qdd_ref=None) -> tuple[torch.Tensor, torch.Tensor]:
-        t = as_tensor("tau", tau, _F64)
-        if t.shape != (len(self.plants), self.n):
-            raise ValueError(f"tau: expected shape [{len(self.plants)}, {self.n}], got {tuple(t.shape)}")
-        for i, p in enumerate(self.plants):
-            p.step(t[i], None if qdd_ref is None else self._row("qdd_ref", qdd_ref, i))
-        return self.q, self.qd
-
-    @property
-    def q(self) -> torch.Tensor:
-        return torch.stack([p.q for p in self.plants])
-
-    @property
-    def qd(self) -> torch.Tensor:
-        return torch.stack([p.qd for p in self.plants])

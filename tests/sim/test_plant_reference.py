@@ -138,8 +138,8 @@ def test_batched_plant_equals_single_on_every_row():
             qs, qds = s.step(tau[i], qdd_ref=qdd[i])
             assert torch.equal(qb[i], qs) and torch.equal(qdb[i], qds)
     for i, s in enumerate(singles):
-        assert np.array_equal(batch.plants[i].saturation_count, s.saturation_count)
-    assert batch.plants[1].saturation_count.sum() > 25 and batch.plants[0].saturation_count.sum() == 0
+        assert np.array_equal(batch.saturation_count[i], s.saturation_count)
+    assert batch.saturation_count[1].sum() > 25 and batch.saturation_count[0].sum() == 0
     assert math.isfinite(float(batch.q.abs().max()))
 
 

@@ -1,0 +1,237 @@
+"""Many simulations of one robot stepped together on MuJoCo's thread pool (``mujoco.batch.Batch``).
+
+:class:`BatchedMujocoPlant` is ``B`` :class:`~pcmp_torch.sim.MujocoPlant` s in one object: the same
+own-model compensation, the same torque clipping at ``ctrlrange`` and the same saturation records, per
+simulation. MuJoCo's batch keeps each simulation as its ``mjSTATE_INTEGRATION`` row and steps the rows
+on ``nthread`` threads with the GIL released; its results are bit-identical to a loop over one
+``MjData`` per simulation (tests/sim/test_batch.py checks every row against a single plant).
+
+Own-model compensation without a reference acceleration is ``qfrc_bias`` of the own model (``c(q, qd) +
+g(q)``, or ``g(q)`` at zero velocity for ``"gravity"``), computed by a second batch on the own model
+(``mj_forward`` to the velocity stage): the same recursive Newton-Euler that ``mj_inverse`` runs at zero
+acceleration in :meth:`MujocoPlant.compensation_torque`. With a reference acceleration (``qdd_ref``,
+``"full"`` only) the compensation is ``mj_inverse`` per simulation through the single plant's own code.
+
+Per-simulation model parameters (:meth:`BatchedMujocoPlant.set_model_field`): any expandable ``MjModel``
+field of the *plant* model (the robot's own model, which the compensation uses, stays nominal: the
+vendor's controller does not know the patient), e.g. the forearm's ``body_mass`` / ``body_inertia`` and
+the elbow's ``jnt_stiffness`` of ``panda_elbow`` (:meth:`BatchedMujocoPlant.set_body` /
+:meth:`BatchedMujocoPlant.set_joint`); constants derived from them follow (``mj_setConst``).
+"""
+
+from __future__ import annotations
+
+import copy
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+
+import mujoco
+import mujoco.batch
+import numpy as np
+import torch
+
+from .._checks import as_tensor
+from .plant import MujocoPlant
+
+_F64 = torch.zeros((), dtype=torch.float64)
+_VEL = mujoco.mjtStage.mjSTAGE_VEL.value
+_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+
+
+class BatchedMujocoPlant:
+    """``batch`` independent simulations of one robot, stepped on MuJoCo's thread pool.
+
+    Parameters
+    ----------
+    name_or_path, compensation, timestep, warn_saturation
+        As :class:`~pcmp_torch.sim.MujocoPlant` (every simulation has them).
+    batch : int
+        Number of simulations ``B`` (>= 1).
+    nthread : int
+        Threads of the batch (``mujoco.batch.Batch``; 0: all CPUs, 1: the caller's only).
+
+    ``step(tau [B, n])`` returns ``(q, qd)`` ``[B, n]``; :meth:`step_array` is the unchecked NumPy fast
+    path. ``saturation_count [B, n]`` and ``last_saturated [B, n]`` record the clipping per simulation.
+    """
+
+    def __init__(
+        self,
+        name_or_path: str | Path,
+        batch: int,
+        compensation: str = "none",
+        timestep: float = 1e-3,
+        warn_saturation: bool = False,
+        nthread: int = 1,
+    ) -> None:
+        if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
+            raise ValueError(f"batch: expected an int >= 1, got {batch!r}")
+        if isinstance(nthread, bool) or not isinstance(nthread, int) or nthread < 0:
+            raise ValueError(f"nthread: expected an int >= 0, got {nthread!r}")
+        # a single plant holds the indices and the own model, and resets each simulation (its model is
+        # overwritten with that simulation's fields); the batch runs on a copy of the nominal model
+        self._one = MujocoPlant(name_or_path, compensation, timestep, warn_saturation)
+        one = self._one
+        self.name, self.n, self.compensation, self.batch = one.name, one.n, compensation, batch
+        self.tau_min, self.tau_max = one.tau_min, one.tau_max
+        self._sim = mujoco.batch.Batch(copy.copy(one.model), batch, nthread)
+        self.model = self._sim.model
+        self._qpos, self._qvel, self._ctrl = (self._sim.bind(f) for f in ("qpos", "qvel", "ctrl"))
+        self._qpos_ix, self._dof_ix = one.qpos_adr, one.dof_adr
+        if compensation != "none":
+            self._own = mujoco.batch.Batch(one.own_model, batch, nthread)
+            self._own_qpos, self._own_qvel = self._own.bind("qpos"), self._own.bind("qvel")
+            self._own_bias = self._own.bind("qfrc_bias")
+            self._own_q_ix, self._own_dof_ix = one.own_qpos_adr, one.own_dof_adr
+        self.saturation_count = np.zeros((batch, self.n), dtype=np.int64)
+        self.last_saturated = np.zeros((batch, self.n), dtype=bool)
+        self.steps = 0
+        self._state = np.empty(mujoco.mj_stateSize(one.model, _STATE))
+
+    # ------------------------------------------------------------------ model parameters
+    def set_model_field(self, field: str, index: int | Sequence[int] | slice, values) -> None:
+        """Give the plant model's ``field[index]`` a value per simulation: ``values`` ``[B, ...]`` (or
+        broadcastable to it), then recompute the derived constants (``mj_setConst``). Call before
+        :meth:`reset` (which settles passive joints with each simulation's model)."""
+        try:
+            rows = self._sim.expand(field)
+        except ValueError as exc:
+            raise ValueError(f"field: {exc}") from exc
+        target = rows[:, index]
+        v = np.asarray(values, dtype=target.dtype)
+        try:
+            v = np.broadcast_to(v, target.shape)
+        except ValueError as exc:
+            raise ValueError(f"values: expected shape {tuple(target.shape)} (or broadcastable), got {v.shape}") from exc
+        if not np.isfinite(v).all():
+            raise ValueError(f"values: {field} must be finite")
+        rows[:, index] = v
+        self._sim.set_const()
+
+    def set_body(self, body: str, mass=None, inertia=None) -> None:
+        """Per-simulation ``mass [B]`` (kg) and principal ``inertia [B, 3]`` (kg m^2) of ``body``."""
+        bid = self._id(mujoco.mjtObj.mjOBJ_BODY, "body", body)
+        if mass is not None:
+            self.set_model_field("body_mass", bid, self._positive("mass", mass, (self.batch,)))
+        if inertia is not None:
+            self.set_model_field("body_inertia", bid, self._positive("inertia", inertia, (self.batch, 3)))
+
+    def set_joint(self, joint: str, stiffness=None, damping=None) -> None:
+        """Per-simulation passive ``stiffness [B]`` (Nm/rad) and ``damping [B]`` (Nms/rad) of ``joint``."""
+        jid = self._id(mujoco.mjtObj.mjOBJ_JOINT, "joint", joint)
+        if stiffness is not None:
+            self.set_model_field("jnt_stiffness", jid, self._positive("stiffness", stiffness, (self.batch,), strict=False))
+        if damping is not None:
+            dof = int(self.model.jnt_dofadr[jid])
+            self.set_model_field("dof_damping", dof, self._positive("damping", damping, (self.batch,), strict=False))
+
+    def model_of(self, sim: int) -> mujoco.MjModel:
+        """Simulation ``sim``'s model (a copy, with its per-simulation fields)."""
+        return self._sim.get_model(int(sim))
+
+    def _id(self, kind, what: str, name: str) -> int:
+        i = mujoco.mj_name2id(self.model, kind, name)
+        if i < 0:
+            raise ValueError(f"{what}: unknown {what} {name!r}")
+        return i
+
+    def _positive(self, name: str, v, shape: tuple[int, ...], strict: bool = True) -> np.ndarray:
+        a = np.broadcast_to(as_tensor(name, v, _F64).numpy(), shape) if np.ndim(v) <= len(shape) else None
+        if a is None or not np.isfinite(a).all() or (a <= 0 if strict else a < 0).any():
+            raise ValueError(f"{name}: expected finite {'positive' if strict else 'non-negative'} values of shape {shape}")
+        return a
+
+    # ------------------------------------------------------------------ state
+    @property
+    def q(self) -> torch.Tensor:
+        """Joint positions ``[B, n]``."""
+        return torch.from_numpy(self._qpos[:, self._qpos_ix])
+
+    @property
+    def qd(self) -> torch.Tensor:
+        """Joint velocities ``[B, n]``."""
+        return torch.from_numpy(self._qvel[:, self._dof_ix])
+
+    @property
+    def time(self) -> np.ndarray:
+        """Simulation times ``[B]`` (s)."""
+        return self._sim.bind("time").copy()
+
+    def reset(self, q=None, qd=None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Reset every simulation as :meth:`MujocoPlant.reset` (``q``/``qd``: ``[B, n]``, ``[n]`` shared or
+        None for the home pose and zero velocity), passive joints settled with each simulation's model."""
+        qs, qds = (None if v is None else self._rows(name, v) for name, v in (("q", q), ("qd", qd)))
+        one = self._one
+        for i in range(self.batch):
+            self._sim.get_model(i, one.model)  # simulation i's fields into the single plant's model
+            one.reset(None if qs is None else qs[i], None if qds is None else qds[i])
+            mujoco.mj_getState(one.model, one.data, self._state, _STATE)
+            self._sim.state[i] = self._state
+        self.saturation_count[:] = 0
+        self.last_saturated[:] = False
+        self.steps = 0
+        return self.q, self.qd
+
+    def _rows(self, name: str, v) -> np.ndarray:
+        t = as_tensor(name, v, _F64)
+        if t.shape not in ((self.n,), (self.batch, self.n)):
+            raise ValueError(f"{name}: expected shape [{self.batch}, {self.n}] or [{self.n}], got {tuple(t.shape)}")
+        return np.array(np.broadcast_to(t.detach().cpu().numpy(), (self.batch, self.n)))
+
+    # ------------------------------------------------------------------ dynamics
+    def compensation_torque(self, qdd_ref: np.ndarray | None = None) -> np.ndarray:
+        """The own-model torque ``[B, n]`` that ``compensation`` adds at the current state."""
+        if self.compensation == "none":
+            return np.zeros((self.batch, self.n))
+        if qdd_ref is not None and self.compensation == "full":
+            one = self._one
+            q, qd = self._qpos[:, self._qpos_ix], self._qvel[:, self._dof_ix]
+            return np.stack([one.compensation_torque(q[i], qd[i], qdd_ref[i]) for i in range(self.batch)])
+        self._own_qpos[:, self._own_q_ix] = self._qpos[:, self._qpos_ix]
+        self._own_qvel[:, self._own_dof_ix] = self._qvel[:, self._dof_ix] if self.compensation == "full" else 0.0
+        self._own.forward(stage=_VEL)
+        return self._own_bias[:, self._own_dof_ix]
+
+    def step(self, tau, qdd_ref=None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Apply joint torques ``tau [B, n]`` (plus compensation) for one step; ``qdd_ref [B, n]``: reference
+        acceleration of ``compensation="full"``. Returns ``(q, qd)`` ``[B, n]``."""
+        tau_np = self._rows("tau", tau)
+        if tau_np.shape != (self.batch, self.n) or as_tensor("tau", tau, _F64).dim() != 2:
+            raise ValueError(f"tau: expected shape [{self.batch}, {self.n}]")
+        ref = None if qdd_ref is None else self._rows("qdd_ref", qdd_ref)
+        q, qd = self.step_array(tau_np, ref)
+        return torch.from_numpy(q), torch.from_numpy(qd)
+
+    def step_array(self, tau: np.ndarray, qdd_ref: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`step` on float64 arrays ``[B, n]`` without input checks; returns copies of ``(q, qd)``."""
+        total = tau + self.compensation_torque(qdd_ref)
+        clipped = np.minimum(np.maximum(total, self.tau_min), self.tau_max)
+        sat = clipped != total
+        self.last_saturated = sat
+        if sat.any():
+            self.saturation_count += sat
+            if self._one.warn_saturation:
+                rows = np.flatnonzero(sat.any(1)).tolist()
+                warnings.warn(f"torque saturated in simulations {rows} at step {self.steps}", RuntimeWarning, stacklevel=2)
+        self._ctrl[:] = clipped
+        self._sim.step()
+        self.steps += 1
+        return self._qpos[:, self._qpos_ix], self._qvel[:, self._dof_ix]
+
+    # ------------------------------------------------------------------ checkpointing
+    def state_dict(self) -> dict:
+        """Every simulation's integration state ``[B, nstate]`` and the saturation records."""
+        return {"model": self.name or "", "batch": self.batch, "mj_state": torch.from_numpy(self._sim.state.copy()),
+                "saturation_count": torch.from_numpy(self.saturation_count.copy()),
+                "last_saturated": torch.from_numpy(self.last_saturated.copy()), "steps": self.steps}
+
+    def load_state_dict(self, sd: dict) -> None:
+        """Restore a :meth:`state_dict`; ``ValueError`` if it is of another model or batch size."""
+        if sd.get("model") != (self.name or "") or sd.get("batch") != self.batch or \
+                tuple(sd["mj_state"].shape) != self._sim.state.shape:
+            raise ValueError(f"state_dict: plant state of model {sd.get('model')!r} x {sd.get('batch')} does not fit "
+                             f"{self.name!r} x {self.batch}")
+        self._sim.state[:] = sd["mj_state"].numpy()
+        self.saturation_count = sd["saturation_count"].numpy().copy()
+        self.last_saturated = sd["last_saturated"].numpy().copy()
+        self.steps = int(sd["steps"])
