@@ -94,6 +94,88 @@ class Layout(NamedTuple):
         """``[u, q (n_dof), qd (n_dof)]``."""
         return 1 + 2 * self.n_dof
 
+    # named positions in the packed tensors (index the last dimension: ``meas[..., lay.q]``)
+    @property
+    def phase(self) -> int:
+        """Index of the phase phi in the state."""
+        return 0
+
+    @property
+    def omega(self) -> int:
+        """Index of the frequency Omega in the state."""
+        return 1
+
+    @property
+    def y(self) -> slice:
+        """The P-DMP position ``y`` (the desired ``p_d``) in the state."""
+        return slice(self.state - 2 * self.n_dof - self.n_sub, self.state - self.n_dof - self.n_sub)
+
+    @property
+    def u(self) -> int:
+        """Index of the oscillator input (or commanded frequency) in the measurement."""
+        return 0
+
+    @property
+    def q(self) -> slice:
+        """The measured joint positions in the measurement."""
+        return slice(1, 1 + self.n_dof)
+
+    @property
+    def qd(self) -> slice:
+        """The measured joint velocities in the measurement."""
+        return slice(1 + self.n_dof, 1 + 2 * self.n_dof)
+
+    @property
+    def learn(self) -> int:
+        """Index of the learning flag (apply FEL this step) in the flags."""
+        return 0
+
+    @property
+    def active(self) -> slice:
+        """The per-joint anti-windup mask in the flags (a joint learns from this step)."""
+        return slice(1, 1 + self.n_dof)
+
+    @property
+    def flags(self) -> int:
+        """Length of the flags, ``[learning, active (n_dof)]``."""
+        return 1 + self.n_dof
+
+    @property
+    def tau_u(self) -> slice:
+        """``tau_u = tau_b + tau_f`` (eq 19) in the output."""
+        return slice(0, self.n_dof)
+
+    @property
+    def tau_b(self) -> slice:
+        """The feedback torque ``tau_b`` (eq 20) in the output."""
+        return slice(self.n_dof, 2 * self.n_dof)
+
+    @property
+    def tau_f(self) -> slice:
+        """The feed-forward torque ``tau_f`` (eq 16) in the output."""
+        return slice(2 * self.n_dof, 3 * self.n_dof)
+
+    @property
+    def p_d(self) -> slice:
+        """The desired position ``p_d`` in the output."""
+        return slice(3 * self.n_dof, 4 * self.n_dof)
+
+    @property
+    def out(self) -> int:
+        """Length of the plain step's output ``[tau_u, tau_b, tau_f, p_d]`` (the safe step adds the
+        columns :attr:`invalid` and :attr:`limited`)."""
+        return 4 * self.n_dof
+
+    @property
+    def invalid(self) -> int:
+        """Index of the safe step's "sample invalid" column in the output."""
+        return 4 * self.n_dof
+
+    @property
+    def limited(self) -> int:
+        """Index of the safe step's "``tau_u`` limited" column in the output."""
+        return 4 * self.n_dof + 1
+
     def pack(self, state: PCMPState, input_scale: float) -> torch.Tensor:
         """A :class:`~pcmp_torch.PCMPState` as one ``[..., state]`` tensor."""
         o = state.osc
@@ -136,6 +218,7 @@ def make_step(
     fel: FEL | None = None,
     drive: str = "input",
     limits: Limits | None = None,
+    runs: bool = False,
 ) -> Callable[..., tuple[torch.Tensor, ...]]:
     """The pure fused step on packed tensors (few inputs and outputs: each costs the compiled call
     about a microsecond).
@@ -154,6 +237,17 @@ def make_step(
     With ``limits`` (:mod:`pcmp_torch.safety`) the step is the safe one of :func:`guard`: one more input
     and output ``tau_prev [..., n]`` (the last applied torque), ``counters`` of length
     :data:`N_COUNTERS` and ``out [..., 4 n + 2]``.
+
+    With ``runs=True`` the step is that of ``R`` independent runs (:func:`torch.func.vmap` of the one-run
+    step over a leading run dimension of *every* argument): each run has its own P-TP and P-DMP
+    weights, goal, FEL counters and learning rate iota, so its FEL update is its own sample's (not an
+    average over the batch)::
+
+        step(state [R, L.state], ptp_weight [R, n, M, K], counters [R, 2], dmp_weight [R, n, N],
+             goal [R, n], meas [R, L.meas], flags [R, 1 + n], rate [R])
+          -> (state, ptp_weight, counters, out [R, 4 n])
+
+    Run ``r`` computes exactly what the one-run step computes on its slices (tests/test_fast.py).
     """
     check_dt(dt)
     if drive not in DRIVES:
@@ -162,25 +256,28 @@ def make_step(
         raise ValueError("controller: the fused step needs ki == 0 (it takes no acceleration measurement)")
     if fel is not None and fel.ptp is not skill.ptp:
         raise ValueError("fel: must train skill.ptp")
+    if runs and limits is not None:
+        raise ValueError("limits: the safe step shares one update over its batch; it has no per-run form (runs=True)")
     by_input = drive == "input"
     lay = layout(skill)
-    n = lay.n_dof
 
-    def step(state, ptp_weight, counters, dmp_weight, goal, meas, flags):
-        u, q, qd = meas[..., 0], meas[..., 1 : 1 + n], meas[..., 1 + n :]
+    def step(state, ptp_weight, counters, dmp_weight, goal, meas, flags, rate=None):
+        u, q, qd = meas[..., lay.u], meas[..., lay.q], meas[..., lay.qd]
         new, h = skill._step(lay.unpack(state), u if by_input else None, None if by_input else u, dt, dmp_weight, goal,
                              ptp_weight)
         tau_b = controller.feedback(h.p, h.pd, q, qd)
         if fel is not None:
             ok = fel.admits(tau_b)
-            learning = flags[0]
+            learning = flags[lay.learn]
             apply = learning & ok
-            inc = fel.increment(tau_b * flags[1:].to(tau_b.dtype), h.factors, dt)
+            inc = fel.increment(tau_b * flags[lay.active].to(tau_b.dtype), h.factors, dt, rate)
             ptp_weight = ptp_weight + torch.where(apply, inc, torch.zeros_like(inc))
             counters = counters + torch.stack([apply, learning & ~ok]).to(counters.dtype)
         out = torch.cat([tau_b + h.tau_f, tau_b, h.tau_f, h.p], -1)
         return lay.pack(new, skill.oscillator.input_scale), ptp_weight, counters, out
 
+    if runs:
+        return torch.func.vmap(step)
     return step if limits is None else guard(step, lay, limits.to(skill.ptp.weight.detach()), dt)
 
 
@@ -210,10 +307,10 @@ def guard(
     where ``tau_u`` was limited; ``counters[2:]`` add up the invalid, rate-limited and torque-limited
     samples. Every selection is a ``torch.where`` (no Python branching: it exports and compiles).
     """
-    n, y = lay.n_dof, slice(lay.state - 2 * lay.n_dof, lay.state - lay.n_dof)
+    n, y = lay.n_dof, lay.y
 
     def safe(state, ptp_weight, counters, dmp_weight, goal, meas, flags, tau_prev):
-        ok = measurement_ok(meas[..., 0], meas[..., 1 : 1 + n], meas[..., 1 + n :], lim)
+        ok = measurement_ok(meas[..., lay.u], meas[..., lay.q], meas[..., lay.qd], lim)
         new, w, c, out = step(state, ptp_weight, counters[:2], dmp_weight, goal, meas, flags)
         ok = ok & torch.isfinite(new).all(-1) & torch.isfinite(out).all(-1)
         every = ok.all() & torch.isfinite(w).all()
@@ -237,15 +334,16 @@ def guard(
 
 class _InPlace(torch.nn.Module):
     """The pure step writing its results into its input buffers (state, P-TP weights, counters, out):
-    the compiled call then allocates and returns nothing (each output costs about a microsecond)."""
+    the compiled call then allocates and returns nothing (each output costs about a microsecond).
+    ``extra`` is the safe step's ``tau_prev`` (updated in place) or the per-run step's ``rate``."""
 
-    def __init__(self, fn: Callable[..., tuple[torch.Tensor, ...]], learns: bool, guarded: bool) -> None:
+    def __init__(self, fn: Callable[..., tuple[torch.Tensor, ...]], learns: bool, guarded: bool, runs: bool = False) -> None:
         super().__init__()
-        self.fn, self.learns, self.guarded = fn, learns, guarded
+        self.fn, self.learns, self.guarded, self.runs = fn, learns, guarded, runs
 
-    def forward(self, state, ptp_weight, counters, dmp_weight, goal, meas, flags, out, tau_prev=None) -> tuple[()]:
-        extra = (tau_prev,) if self.guarded else ()
-        new, w, c, o, *held = self.fn(state, ptp_weight, counters, dmp_weight, goal, meas, flags, *extra)
+    def forward(self, state, ptp_weight, counters, dmp_weight, goal, meas, flags, out, extra=None) -> tuple[()]:
+        args = (extra,) if self.guarded or self.runs else ()
+        new, w, c, o, *held = self.fn(state, ptp_weight, counters, dmp_weight, goal, meas, flags, *args)
         state.copy_(new)
         out.copy_(o)
         if self.learns:
@@ -253,7 +351,7 @@ class _InPlace(torch.nn.Module):
         if self.learns or self.guarded:
             counters.copy_(c)
         if self.guarded:
-            tau_prev.copy_(held[0])
+            extra.copy_(held[0])
         return ()
 
 
@@ -276,6 +374,13 @@ class FusedStep:
         and :attr:`out` has two more columns (invalid, limited). ``None`` (default): the plain step.
     inductor_configs : dict, optional
         Inductor options of the ``"aoti"`` build (``torch._inductor.aoti_compile_and_package``).
+    runs : int, optional
+        ``R`` independent runs in one step (``make_step(..., runs=True)``): :attr:`ptp_weight`
+        ``[R, n, M, K]``, :attr:`dmp_weight` ``[R, n, N]``, :attr:`goal` ``[R, n]``, :attr:`rate` ``[R]``
+        (FEL's iota per run) and :attr:`counters` ``[R, 2]`` (FEL ``[updates, gated]`` per run) are the
+        step's own buffers, initialised from the modules (write per-run values into them in place); the
+        modules' parameters are not changed. :meth:`reset` takes a state of batch shape ``(R,)``.
+        ``None`` (default): one P-TP shared by the batch (the FEL update is the batch average).
 
     Use :meth:`reset` with a :class:`~pcmp_torch.PCMPState`, then :meth:`__call__` once per control
     period (or fill :attr:`meas` and :attr:`flags` in place, call :meth:`run` and read :attr:`out`, the
@@ -300,22 +405,32 @@ class FusedStep:
         package_path: str | Path | None = None,
         limits: Limits | None = None,
         inductor_configs: dict | None = None,
+        runs: int | None = None,
     ) -> None:
         if backend not in BACKENDS:
             raise ValueError(f"backend: expected one of {BACKENDS}, got {backend!r}")
-        self.skill, self.fel, self.backend = skill, fel, backend
+        if runs is not None and (isinstance(runs, bool) or not isinstance(runs, int) or runs < 1):
+            raise ValueError(f"runs: expected None or an int >= 1, got {runs!r}")
+        self.skill, self.fel, self.backend, self.runs = skill, fel, backend, runs
         self.layout = layout(skill)
         self.limits = limits
-        self._step = _InPlace(make_step(skill, controller, dt, fel, drive, limits), fel is not None, limits is not None)
+        self._step = _InPlace(make_step(skill, controller, dt, fel, drive, limits, runs is not None), fel is not None,
+                              limits is not None, runs is not None)
         self._package_path, self._inductor_configs = package_path, inductor_configs
         self.package: Path | None = None  # the AOTInductor .pt2, once built
         self._run: Callable | None = None
         self._state: torch.Tensor | None = None
         like = skill.ptp.weight.detach()
-        self.flags = torch.ones(1 + skill.n_dof, dtype=torch.bool, device=like.device)
-        self._counters = torch.zeros(2 if limits is None else N_COUNTERS, dtype=torch.int64, device=like.device)
+        lead = () if runs is None else (runs,)
+        self.flags = torch.ones(*lead, self.layout.flags, dtype=torch.bool, device=like.device)
+        self._counters = torch.zeros(*lead, 2 if limits is None else N_COUNTERS, dtype=torch.int64, device=like.device)
         self._views: tuple[torch.Tensor | None, ...] = (None, None)  # the FEL counters as views of _counters
         self._arglist: list[torch.Tensor] | None = None
+        if runs is not None:
+            per_run = (p.detach().expand(runs, *p.shape).clone() for p in (skill.ptp.weight, skill.dmp.weight, skill.dmp.goal))
+            self.ptp_weight, self.dmp_weight, self.goal = per_run
+            self.rate = torch.full((runs,), fel.rate if fel is not None else 0.0, dtype=like.dtype, device=like.device)
+            self.counters = self._counters
 
     def reset(self, state: PCMPState, tau0: torch.Tensor | None = None) -> None:
         """Start from ``state``; allocates :attr:`meas` ``[..., 1 + 2 n_dof]`` and :attr:`out`
@@ -324,13 +439,17 @@ class FusedStep:
         skill, n = self.skill, self.layout.n_dof
         self._state = self.layout.pack(state, skill.oscillator.input_scale)
         batch = self._state.shape[:-1]
+        if self.runs is not None and tuple(batch) != (self.runs,):
+            raise ValueError(f"state: expected batch shape ({self.runs},) (one state per run), got {tuple(batch)}")
         self.meas = self._state.new_zeros(*batch, self.layout.meas)
         self.out = self._state.new_zeros(*batch, 4 * n + (0 if self.limits is None else 2))
         self.tau_prev = self._state.new_zeros(*batch, n)
         if tau0 is not None:
             self.tau_prev.copy_(tau0)
         # detached views share the parameters' storage (valid while they are updated in place)
-        self._ptp_w, self._dmp_w, self._goal = (p.detach() for p in (skill.ptp.weight, skill.dmp.weight, skill.dmp.goal))
+        params = (skill.ptp.weight, skill.dmp.weight, skill.dmp.goal) if self.runs is None else \
+            (self.ptp_weight, self.dmp_weight, self.goal)
+        self._ptp_w, self._dmp_w, self._goal = (p.detach() for p in params)
         self._arglist = None  # new buffers
         if self._run is None:
             self._run = self._compile()
@@ -357,14 +476,15 @@ class FusedStep:
 
     def _args(self) -> list[torch.Tensor]:
         fel = self.fel
-        if fel is not None and not (fel.updates is self._views[0] and fel.gated is self._views[1]):
+        if fel is not None and self.runs is None and not (fel.updates is self._views[0] and fel.gated is self._views[1]):
             # (re)bind the FEL counters to views of the one buffer the step updates in place
             self._counters = torch.cat([torch.stack([fel.updates, fel.gated]), self._counters[2:]])
             self._views = fel.updates, fel.gated = self._counters[:2].unbind()
             self._arglist = None
         if self._arglist is None:
+            extra = [self.tau_prev] if self.limits is not None else [self.rate] if self.runs is not None else []
             self._arglist = [self._state, self._ptp_w, self._counters, self._dmp_w, self._goal, self.meas, self.flags,
-                             self.out] + ([] if self.limits is None else [self.tau_prev])
+                             self.out] + extra
         return self._arglist
 
     @property
@@ -419,11 +539,10 @@ class FusedStep:
         """
         if self._run is None:
             raise RuntimeError("FusedStep: call reset(state) first")
-        n = self.layout.n_dof
-        m = self.meas
-        m[..., 0] = u
-        m[..., 1 : 1 + n] = q
-        m[..., 1 + n :] = qd
-        self.flags[0] = learning
-        self.flags[1:] = True if active is None else active
-        return FusedOutput(*self.run()[..., : 4 * n].clone().split(n, -1))
+        lay, m = self.layout, self.meas
+        m[..., lay.u] = u
+        m[..., lay.q] = q
+        m[..., lay.qd] = qd
+        self.flags[..., lay.learn] = learning
+        self.flags[..., lay.active] = True if active is None else active
+        return FusedOutput(*self.run()[..., : lay.out].clone().split(lay.n_dof, -1))

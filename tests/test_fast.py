@@ -122,3 +122,60 @@ def test_keep_freed_memory_applies_on_glibc():
         assert applied is True
     else:
         assert applied is False
+
+
+@pytest.mark.parametrize("backend", ["eager", pytest.param("compile", marks=pytest.mark.slow),
+                                     pytest.param("aoti", marks=pytest.mark.slow)])
+def test_per_run_step_equals_separate_single_steps(backend, tmp_path):
+    """``runs=3``: every run has its own weights, goal, learning rate, gate outcome and flags; 150 steps
+    equal three separate one-run fused steps (the modules' own math per run), counters included."""
+    R = 3
+    systems = [_system(gate=90.0, seed=s) for s in range(R)]
+    rates = [10.0, 3.0, 25.0]
+    for (_, _, fel), rate in zip(systems, rates, strict=True):
+        fel.rate = rate
+    singles = [FusedStep(sk, ctrl, 1e-3, fel) for sk, ctrl, fel in systems]
+    for k, fs in enumerate(singles):
+        fs.reset(systems[k][0].initial_state((), phase=0.3 + k, omega=5.0, coef=0.1))
+    skill, ctrl, fel = _system(gate=90.0, seed=R)  # structure only: the per-run buffers get the runs' values
+    batched = FusedStep(skill, ctrl, 1e-3, fel, backend=backend, runs=R, package_path=tmp_path / "step.pt2")
+    for r, (sk, _, _) in enumerate(systems):
+        batched.ptp_weight[r] = sk.ptp.weight.detach()
+        batched.dmp_weight[r] = sk.dmp.weight.detach()
+        batched.goal[r] = sk.dmp.goal.detach()
+    batched.rate.copy_(torch.tensor(rates))
+    batched.reset(skill.initial_state((R,)))
+    for r, fs in enumerate(singles):
+        batched.packed_state[r] = fs.packed_state  # each run's start (its y0 is its own goal)
+    lay = batched.layout
+    for k in range(150):
+        u, q, qd, active, learning = _inputs(k, (R,))
+        batched.meas[:, lay.u], batched.meas[:, lay.q], batched.meas[:, lay.qd] = u, q, qd
+        batched.flags[:, lay.learn] = torch.tensor([learning, True, k % 2 == 0])
+        batched.flags[:, lay.active] = active
+        out = batched.run()
+        for r, fs in enumerate(singles):
+            o = fs(u[r], q[r], qd[r], bool(batched.flags[r, lay.learn]), active)
+            torch.testing.assert_close(out[r, lay.tau_u], o.tau_u, rtol=0, atol=1e-12)
+            torch.testing.assert_close(out[r, lay.p_d], o.p_d, rtol=0, atol=1e-12)
+    for r, (sk, _, fel_r) in enumerate(systems):
+        torch.testing.assert_close(batched.ptp_weight[r], sk.ptp.weight.detach(), rtol=0, atol=1e-12)
+        assert batched.counters[r].tolist() == [int(fel_r.updates), int(fel_r.gated)]
+    assert len({int(fel_r.updates) for _, _, fel_r in systems}) == R  # the runs learned differently
+    assert int(systems[0][2].gated) > 0
+    with pytest.raises(ValueError, match="batch shape"):
+        batched.reset(skill.initial_state((2,)))
+    with pytest.raises(ValueError, match="runs"):
+        FusedStep(skill, ctrl, 1e-3, fel, runs=0)
+
+
+def test_layout_views_name_the_packed_columns():
+    skill, ctrl, fel = _system()
+    lay = layout(skill)
+    n = lay.n_dof
+    assert (lay.q, lay.qd, lay.u) == (slice(1, 1 + n), slice(1 + n, 1 + 2 * n), 0) and lay.meas == 1 + 2 * n
+    assert [lay.tau_u, lay.tau_b, lay.tau_f, lay.p_d] == [slice(i * n, (i + 1) * n) for i in range(4)]
+    assert (lay.learn, lay.active, lay.flags) == (0, slice(1, 1 + n), 1 + n) and lay.out == 4 * n
+    state = skill.initial_state((), phase=1.0, omega=3.0, y0=torch.arange(float(n)))
+    x = lay.pack(state, 1.0)
+    assert (x[lay.phase], x[lay.omega]) == (1.0, 3.0) and torch.equal(x[lay.y], torch.arange(float(n)))

@@ -114,9 +114,13 @@ class FEL(FeedbackLearner):
         self.ptp.weight.add_(self.increment(tau_b, basis, dt))
 
     def increment(
-        self, tau_b: torch.Tensor, basis: torch.Tensor | tuple[torch.Tensor, torch.Tensor], dt: float
+        self, tau_b: torch.Tensor, basis: torch.Tensor | tuple[torch.Tensor, torch.Tensor], dt: float,
+        rate: float | torch.Tensor | None = None,
     ) -> torch.Tensor:
         """The weight change ``[n_dof, M, K]`` of one update of eq 21 (averaged over batch dims; no checks).
+
+        ``rate``: iota for this update instead of :attr:`rate` (a 0-dim tensor in the per-run fused step of
+        :mod:`pcmp_torch.fast`, where every run of a batch has its own learning rate).
 
         With the basis given as factors ``(p, f)`` the weighted rule is ``sum_b p^T (tau_b f)``, an
         ``[M, B] x [B, n_dof K]`` product that never forms the ``[B, M, K]`` basis; for one sample
@@ -124,7 +128,7 @@ class FEL(FeedbackLearner):
         compiler fuses into its own loops instead of calling a GEMM."""
         d, m, k = self.ptp.weight.shape
         tb = tau_b.reshape(-1, d)
-        scale = dt * self.rate / max(tb.shape[0], 1)
+        scale = dt * (self.rate if rate is None else rate) / max(tb.shape[0], 1)
         if self.rule == "literal":
             return (scale * tb.sum(0))[:, None, None].expand(d, m, k)
         if isinstance(basis, tuple):
