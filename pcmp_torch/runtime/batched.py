@@ -1,0 +1,191 @@
+"""B independent learning runs of one task in one closed loop: the per-run fused step on MuJoCo's batch.
+
+Each run is what :class:`pcmp_torch.experiments.learning.Runner` does with ``learner="fel"``,
+``signal="tau_b"`` and a fused back end (section 3.3: the P-AFO synchronised to the leader's
+``cos(Omega t)``, ``tau_u = tau_b + tau_f`` (eq 19) plus the robot's own-model compensation, FEL (eq 21)
+with anti-windup on saturated joints), with its own skill, frequency schedule, number of periods and
+learning rate iota, and optionally its own model parameters (:attr:`BatchedRunner.plant`,
+:class:`~pcmp_torch.sim.BatchedMujocoPlant`). One loop steps all runs: the control step is
+:class:`~pcmp_torch.fast.FusedStep` with ``runs=B`` (the modules' own math, vmapped over the runs) and the
+plant is MuJoCo's thread pool. Results equal ``B`` single runs (tests/runtime/test_batched.py: per-period
+SSE and learned weights to 1e-9).
+
+Choices documented here
+-----------------------
+* All runs start at the same time and step together until the longest has finished; a run that has
+  finished keeps being stepped (its numbers are then not used), so that the batch keeps its shape. Its
+  learned P-TP weights are copied into its skill at the end of its own last period.
+* A run's records are windows of one period of its frequency at the start (as the single runner's),
+  ``sse = sum_k |p_d - q|^2`` over the window (rad^2).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+
+import numpy as np
+import torch
+
+from ..control import CompliantController
+from ..dmp import DMPState
+from ..experiments.tasks import Task
+from ..fast import BACKENDS, FusedStep
+from ..learn import FEL
+from ..oscillator import OscillatorState
+from ..primitive import PCMP, PCMPState
+from ..sim import BatchedMujocoPlant
+
+_PER_RUN = ("ptp.weight", "dmp.weight", "dmp.goal")  # what may differ between the runs' skills
+Schedule = float | Callable[[float], float]
+
+
+def stack_states(states: Sequence[PCMPState]) -> PCMPState:
+    """One :class:`~pcmp_torch.PCMPState` of batch shape ``(len(states),)`` from unbatched states."""
+    osc = OscillatorState(*(None if v[0] is None else torch.stack(v) for v in zip(*(s.osc for s in states), strict=True)))
+    return PCMPState(osc, DMPState(*(torch.stack(v) for v in zip(*(s.dmp for s in states), strict=True))))
+
+
+def _same(a, b, shape_only: bool) -> bool:
+    """Two state-dict entries of skills of one structure (tensors: equal, or of one shape for per-run ones)."""
+    if isinstance(a, torch.Tensor) and isinstance(b, torch.Tensor):
+        return a.shape == b.shape if shape_only else a.shape == b.shape and torch.equal(a, b)
+    return a == b
+
+
+def _per_run(name: str, value, runs: int, kind: type) -> list:
+    values = list(value) if isinstance(value, (list, tuple)) else [value] * runs
+    if len(values) != runs:
+        raise ValueError(f"{name}: expected one value or {runs} (one per run), got {len(values)}")
+    return [v if kind is object else kind(v) for v in values]
+
+
+class BatchedRunner:
+    """``B`` learning runs of ``task`` stepped together (module docstring).
+
+    Parameters
+    ----------
+    task : Task
+    skills : sequence of PCMP
+        One skill per run, all of one structure (the first one's oscillator, kernels and settings are
+        the compiled step's; only P-TP weights, P-DMP weights and goal may differ). Trained in place.
+    rates : float or sequence of float
+        FEL learning rate iota per run (1/s, > 0; paper: 10).
+    dt : float
+        Control period = plant step (1 ms).
+    backend : {"eager", "compile", "aoti"}
+        The fused step's back end (:mod:`pcmp_torch.fast`).
+    commanded : bool
+        Drive the phase by the commanded frequency instead of the oscillator's input.
+    nthread : int
+        Threads of the MuJoCo batch.
+    """
+
+    def __init__(self, task: Task, skills: Sequence[PCMP], rates: float | Sequence[float] = 10.0, dt: float = 1e-3,
+                 backend: str = "eager", commanded: bool = False, nthread: int = 1) -> None:
+        if backend not in BACKENDS:
+            raise ValueError(f"backend: expected one of {BACKENDS}, got {backend!r}")
+        skills = list(skills)
+        if not skills or not all(isinstance(s, PCMP) for s in skills):
+            raise TypeError("skills: expected a non-empty sequence of PCMP")
+        first = skills[0].state_dict()
+        for i, s in enumerate(skills[1:], 1):
+            sd = s.state_dict()
+            if sd.keys() != first.keys() or any(not _same(sd[k], first[k], k in _PER_RUN) for k in sd):
+                raise ValueError(f"skills: skill {i} differs from skill 0 in more than {_PER_RUN}")
+        self.runs = len(skills)
+        self.rates = _per_run("rates", rates, self.runs, float)
+        if not all(r > 0 and math.isfinite(r) for r in self.rates):
+            raise ValueError(f"rates: expected finite values > 0, got {self.rates}")
+        self.task, self.skills, self.dt, self.commanded = task, skills, dt, commanded
+        self.plant = BatchedMujocoPlant(task.robot, self.runs, compensation=task.compensation, timestep=dt,
+                                        nthread=nthread)
+        ctrl = CompliantController(task.kp, task.kd()).double()
+        fel = FEL(skills[0].ptp, rate=self.rates[0])
+        self.fused = FusedStep(skills[0], ctrl, dt, fel, drive="omega" if commanded else "input", backend=backend,
+                               runs=self.runs)
+        self.d1 = task.derivatives()[0]
+        self.t = 0.0
+        self.leader_phase = np.zeros(self.runs)
+        self.records: list[list[dict]] = [[] for _ in range(self.runs)]
+
+    def _start(self, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Every run from a fresh start at its leader phase: the oscillator synchronised (``A_1 = 1``),
+        the P-DMP and the robot on the task path (nearest sample)."""
+        path, K = self.task.path, self.task.path.shape[0]
+        idx = [round(p / (2 * math.pi) * K) % K for p in self.leader_phase]
+        states = []
+        for r, (skill, i) in enumerate(zip(self.skills, idx, strict=True)):
+            s = skill.initial_state((), phase=float(self.leader_phase[r]), omega=float(omega[r]), coef=0.0, y0=path[i].clone())
+            a = s.osc.a.clone()
+            a[1] = 1.0
+            states.append(s._replace(osc=s.osc._replace(a=a), dmp=s.dmp._replace(z=self.d1[i].clone())))
+        f = self.fused
+        for r, skill in enumerate(self.skills):  # the runs' own weights into the step's per-run buffers
+            f.ptp_weight[r], f.dmp_weight[r], f.goal[r] = (p.detach() for p in (skill.ptp.weight, skill.dmp.weight, skill.dmp.goal))
+        f.rate.copy_(torch.tensor(self.rates))
+        f.reset(stack_states(states))
+        q, qd = self.plant.reset(path[idx], torch.from_numpy(omega)[:, None] * self.d1[idx])
+        return q.numpy().copy(), qd.numpy().copy()
+
+    @torch.no_grad()
+    def execute(self, freq_hz: Schedule | Sequence[Schedule], periods: int | Sequence[int],
+                baseline_periods: int | Sequence[int] = 0, learn: bool = True,
+                progress: Callable[[int], None] | None = None) -> list[list[dict]]:
+        """Run every run ``r`` for ``periods[r]`` periods at ``freq_hz[r]`` (Hz, or a function of time), the
+        first ``baseline_periods[r]`` without learning, from a fresh start. Returns the per-period records
+        of each run (``t, freq_hz, period, learning, sse, saturations, gated``, as the single runner's),
+        also appended to :attr:`records`; ``progress(k)`` is called with the number of periods finished."""
+        B, dt, lay = self.runs, self.dt, self.fused.layout
+        sched = _per_run("freq_hz", freq_hz, B, object)
+        n_per = _per_run("periods", periods, B, int)
+        n_base = _per_run("baseline_periods", baseline_periods, B, int)
+        if min(n_per) < 1 or min(n_base) < 0:
+            raise ValueError(f"periods/baseline_periods: expected >= 1 and >= 0, got {n_per}, {n_base}")
+        fns = [s if callable(s) else (lambda _t, f=float(s): f) for s in sched]
+        constant = not any(callable(s) for s in sched)
+        f0 = np.array([fn(self.t) for fn in fns])
+        if not np.all((f0 > 0) & np.isfinite(f0)):
+            raise ValueError(f"freq_hz: expected frequencies > 0, got {f0.tolist()}")
+        q, qd = self._start(2 * math.pi * f0)
+        n_win = np.array([round(1.0 / f / dt) for f in f0])  # steps per record
+        total = n_win * np.array([round((p / f) / (1.0 / f)) for p, f in zip(n_per, f0, strict=True)])
+        base = np.array(n_base)
+        f = self.fused
+        meas, flags, out = f.meas.numpy(), f.flags.numpy(), f.out.numpy()
+        counters = f.counters.numpy()
+        fk, omega = f0, 2 * math.pi * f0
+        sse = np.zeros(B)
+        sat0, gated0 = self.plant.saturation_count.sum(1), counters[:, 1].copy()
+        new = [[] for _ in range(B)]
+        for k in range(int(total.max())):
+            if not constant:
+                fk = np.array([fn(self.t) for fn in fns])
+                omega = 2 * math.pi * fk
+            self.leader_phase = (self.leader_phase + omega * dt) % (2 * math.pi)
+            meas[:, lay.u] = omega if self.commanded else np.cos(self.leader_phase)
+            meas[:, lay.q], meas[:, lay.qd] = q, qd
+            flags[:, lay.learn] = learn & (k // n_win >= base)
+            flags[:, lay.active] = ~self.plant.last_saturated
+            f.run()
+            q, qd = self.plant.step_array(out[:, lay.tau_u])
+            self.t += dt
+            e = out[:, lay.p_d] - q
+            sse += np.einsum("ij,ij->i", e, e)
+            ends = np.flatnonzero(((k + 1) % n_win == 0) & (k < total))
+            if len(ends):
+                sat = self.plant.saturation_count.sum(1)
+                for r in ends:
+                    w = k // n_win[r]
+                    rec = dict(t=self.t, freq_hz=float(fk[r]), period=int(w),
+                               learning=bool(learn and w >= base[r]), sse=float(sse[r]), saturations=int(sat[r] - sat0[r]),
+                               gated=int(counters[r, 1] - gated0[r]))
+                    new[r].append(rec)
+                    sse[r], sat0[r], gated0[r] = 0.0, sat[r], counters[r, 1]
+                    if k + 1 == total[r]:
+                        self.skills[r].ptp.weight.copy_(f.ptp_weight[r])
+                if progress:
+                    progress(len(ends))
+        for r in range(B):
+            self.records[r].extend(new[r])
+        return new

@@ -1,0 +1,94 @@
+"""BatchedRunner: B learning runs in one loop equal B single runs of the public single-run API."""
+
+import math
+
+import mujoco
+import pytest
+import torch
+
+from pcmp_torch.experiments import learning
+from pcmp_torch.experiments.tasks import TASKS
+from pcmp_torch.runtime.batched import BatchedRunner
+
+
+def _single(task, freq, rate, periods, baseline, edit=None):
+    skill = learning.make_skill(task, 2 * math.pi * freq)
+    runner = learning.Runner(task, skill, rate=rate, backend="eager")
+    if edit is not None:
+        edit(runner.plant.model)
+        mujoco.mj_setConst(runner.plant.model, runner.plant.data)
+    recs = runner.execute(freq, periods=periods, baseline_periods=baseline)
+    return recs, skill.ptp.weight.detach()
+
+
+def _assert_equal_runs(batched_recs, skills, singles):
+    for recs, skill, (ref, w_ref) in zip(batched_recs, skills, singles, strict=True):
+        assert len(recs) == len(ref)
+        for a, b in zip(recs, ref, strict=True):
+            assert {k: a[k] for k in ("period", "learning", "saturations", "gated", "freq_hz")} == \
+                {k: b[k] for k in ("period", "learning", "saturations", "gated", "freq_hz")}
+            assert a["t"] == pytest.approx(b["t"], abs=1e-12)
+            assert a["sse"] == pytest.approx(b["sse"], rel=1e-9, abs=1e-12)
+        torch.testing.assert_close(skill.ptp.weight.detach(), w_ref, rtol=0, atol=1e-9)
+
+
+def test_batched_runs_equal_single_runs():
+    """Three LWR-4 runs with different frequencies (so different period lengths and numbers of steps),
+    learning rates and numbers of periods: each run's per-period SSE, saturations and learned P-TP
+    weights equal a single Runner's (backend "eager") to 1e-9."""
+    task = TASKS["lwr4"]()
+    freqs, rates, periods = [1.0, 1.25, 2.0], [10.0, 4.0, 25.0], [3, 3, 4]
+    skills = [learning.make_skill(task, 2 * math.pi * f) for f in freqs]
+    runner = BatchedRunner(task, skills, rates=rates)
+    recs = runner.execute(freqs, periods=periods, baseline_periods=1)
+    singles = [_single(task, f, r, p, 1) for f, r, p in zip(freqs, rates, periods, strict=True)]
+    _assert_equal_runs(recs, skills, singles)
+    assert recs[0][-1]["sse"] != recs[1][-1]["sse"] and sum(len(r) for r in runner.records) == 10
+    assert all(not r[0]["learning"] and r[-1]["learning"] for r in recs)
+
+
+@pytest.mark.slow
+def test_batched_patients_equal_single_runs_with_edited_models():
+    """panda_elbow with the forearm's mass and inertia and the elbow's stiffness per run (+-30%): equal to
+    single runs whose plant models are edited the same way."""
+    task = TASKS["panda_elbow"]()
+    scales = [0.7, 1.3]
+    skills = [learning.make_skill(task, 2 * math.pi * 0.5) for _ in scales]
+    runner = BatchedRunner(task, skills, rates=10.0)
+    m = runner.plant.model
+    fid, jid = m.body("forearm").id, m.joint("elbow").id
+    mass, inertia, stiffness = m.body_mass[fid], m.body_inertia[fid].copy(), m.jnt_stiffness[jid]
+    s = torch.tensor(scales)
+    runner.plant.set_body("forearm", mass=mass * s, inertia=inertia * s[:, None].numpy())
+    runner.plant.set_joint("elbow", stiffness=stiffness * s.flip(0))
+    recs = runner.execute(0.5, periods=3, baseline_periods=1)
+
+    def edit(i):
+        def apply(model):
+            model.body_mass[fid] = mass * scales[i]
+            model.body_inertia[fid] = inertia * scales[i]
+            model.jnt_stiffness[jid] = stiffness * scales[::-1][i]
+        return apply
+
+    singles = [_single(task, 0.5, 10.0, 3, 1, edit(i)) for i in range(2)]
+    _assert_equal_runs(recs, skills, singles)
+    assert abs(recs[0][-1]["sse"] - recs[1][-1]["sse"]) > 1e-6 * recs[0][-1]["sse"]
+
+
+def test_batched_runner_refuses_bad_arguments():
+    task = TASKS["lwr4"]()
+    skill = learning.make_skill(task, 2 * math.pi)
+    with pytest.raises(ValueError, match="rates"):
+        BatchedRunner(task, [skill, skill], rates=[1.0])
+    with pytest.raises(ValueError, match="rates"):
+        BatchedRunner(task, [skill], rates=-1.0)
+    with pytest.raises(TypeError, match="skills"):
+        BatchedRunner(task, [])
+    other = learning.make_skill(task, 2 * math.pi, freq_basis="poly")
+    with pytest.raises(ValueError, match="skill 1"):
+        BatchedRunner(task, [skill, other])
+    runner = BatchedRunner(task, [skill])
+    with pytest.raises(ValueError, match="freq_hz"):
+        runner.execute(-1.0, periods=2)
+    with pytest.raises(ValueError, match="periods"):
+        runner.execute(1.0, periods=0)
