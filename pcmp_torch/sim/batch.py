@@ -7,9 +7,13 @@ on ``nthread`` threads with the GIL released; its results are bit-identical to a
 ``MjData`` per simulation (tests/sim/test_batch.py checks every row against a single plant).
 
 Own-model compensation without a reference acceleration is ``qfrc_bias`` of the own model (``c(q, qd) +
-g(q)``, or ``g(q)`` at zero velocity for ``"gravity"``), computed by a second batch on the own model
-(``mj_forward`` to the velocity stage): the same recursive Newton-Euler that ``mj_inverse`` runs at zero
-acceleration in :meth:`MujocoPlant.compensation_torque`. With a reference acceleration (``qdd_ref``,
+g(q)``, or ``g(q)`` at zero velocity for ``"gravity"``): the same recursive Newton-Euler that ``mj_inverse``
+runs at zero acceleration in :meth:`MujocoPlant.compensation_torque`. Where the own model is the plant's
+model but for joint damping and friction (``lwr4``, ``panda``, an MJCF file), which ``qfrc_bias`` does not
+contain, and no model field is per simulation, ``"full"`` compensation reads the plant's own
+``qfrc_bias``, which the batch computes at the new state with each step (``stage=mjSTAGE_VEL``, free in a
+persistent batch); otherwise a second batch on the own model computes it (``mj_forward`` to the
+velocity stage). With a reference acceleration (``qdd_ref``,
 ``"full"`` only) the compensation is ``mj_inverse`` per simulation through the single plant's own code.
 
 Per-simulation model parameters (:meth:`BatchedMujocoPlant.set_model_field`): any expandable ``MjModel``
@@ -32,7 +36,7 @@ import numpy as np
 import torch
 
 from .._checks import as_tensor
-from .plant import MujocoPlant
+from .plant import MujocoPlant, own_model
 
 _F64 = torch.zeros((), dtype=torch.float64)
 _VEL = mujoco.mjtStage.mjSTAGE_VEL.value
@@ -74,19 +78,28 @@ class BatchedMujocoPlant:
         one = self._one
         self.name, self.n, self.compensation, self.batch = one.name, one.n, compensation, batch
         self.tau_min, self.tau_max = one.tau_min, one.tau_max
-        self._sim = mujoco.batch.Batch(copy.copy(one.model), batch, nthread)
+        self._sim = mujoco.batch.Batch(copy.copy(one.model), batch, nthread, persistent=True)
         self.model = self._sim.model
         self._qpos, self._qvel, self._ctrl = (self._sim.bind(f) for f in ("qpos", "qvel", "ctrl"))
         self._qpos_ix, self._dof_ix = one.qpos_adr, one.dof_adr
-        if compensation != "none":
-            self._own = mujoco.batch.Batch(one.own_model, batch, nthread)
-            self._own_qpos, self._own_qvel = self._own.bind("qpos"), self._own.bind("qvel")
-            self._own_bias = self._own.bind("qfrc_bias")
-            self._own_q_ix, self._own_dof_ix = one.own_qpos_adr, one.own_dof_adr
+        self._nthread = nthread
+        self._own: mujoco.batch.Batch | None = None
+        own_is_plant = self.name is None or own_model(self.name) == self.name
+        self._bias = self._sim.bind("qfrc_bias") if compensation == "full" and own_is_plant else None
+        if compensation != "none" and self._bias is None:
+            self._own_batch()
         self.saturation_count = np.zeros((batch, self.n), dtype=np.int64)
         self.last_saturated = np.zeros((batch, self.n), dtype=bool)
         self.steps = 0
         self._state = np.empty(mujoco.mj_stateSize(one.model, _STATE))
+
+    def _own_batch(self) -> None:
+        """The batch on the robot's own model that computes the compensation."""
+        one = self._one
+        self._own = mujoco.batch.Batch(one.own_model, self.batch, self._nthread)
+        self._own_qpos, self._own_qvel = self._own.bind("qpos"), self._own.bind("qvel")
+        self._own_bias = self._own.bind("qfrc_bias")
+        self._own_q_ix, self._own_dof_ix = one.own_qpos_adr, one.own_dof_adr
 
     # ------------------------------------------------------------------ model parameters
     def set_model_field(self, field: str, index: int | Sequence[int] | slice, values) -> None:
@@ -107,6 +120,9 @@ class BatchedMujocoPlant:
             raise ValueError(f"values: {field} must be finite")
         rows[:, index] = v
         self._sim.set_const()
+        if self._bias is not None:  # the plant's model is no longer the own model: compensate with the own batch
+            self._bias = None
+            self._own_batch()
 
     def set_body(self, body: str, mass=None, inertia=None) -> None:
         """Per-simulation ``mass [B]`` (kg) and principal ``inertia [B, 3]`` (kg m^2) of ``body``."""
@@ -167,6 +183,7 @@ class BatchedMujocoPlant:
             one.reset(None if qs is None else qs[i], None if qds is None else qds[i])
             mujoco.mj_getState(one.model, one.data, self._state, _STATE)
             self._sim.state[i] = self._state
+        self._sim.forward(stage=_VEL)  # qfrc_bias at the start
         self.saturation_count[:] = 0
         self.last_saturated[:] = False
         self.steps = 0
@@ -183,6 +200,8 @@ class BatchedMujocoPlant:
         """The own-model torque ``[B, n]`` that ``compensation`` adds at the current state."""
         if self.compensation == "none":
             return np.zeros((self.batch, self.n))
+        if qdd_ref is None and self._bias is not None:
+            return self._bias[:, self._dof_ix]
         if qdd_ref is not None and self.compensation == "full":
             one = self._one
             q, qd = self._qpos[:, self._qpos_ix], self._qvel[:, self._dof_ix]
@@ -214,7 +233,7 @@ class BatchedMujocoPlant:
                 rows = np.flatnonzero(sat.any(1)).tolist()
                 warnings.warn(f"torque saturated in simulations {rows} at step {self.steps}", RuntimeWarning, stacklevel=2)
         self._ctrl[:] = clipped
-        self._sim.step()
+        self._sim.step(stage=_VEL)  # position and velocity stages at the new state (qfrc_bias), reused by the next step
         self.steps += 1
         return self._qpos[:, self._qpos_ix], self._qvel[:, self._dof_ix]
 
@@ -232,6 +251,7 @@ class BatchedMujocoPlant:
             raise ValueError(f"state_dict: plant state of model {sd.get('model')!r} x {sd.get('batch')} does not fit "
                              f"{self.name!r} x {self.batch}")
         self._sim.state[:] = sd["mj_state"].numpy()
+        self._sim.forward(stage=_VEL)
         self.saturation_count = sd["saturation_count"].numpy().copy()
         self.last_saturated = sd["last_saturated"].numpy().copy()
         self.steps = int(sd["steps"])
