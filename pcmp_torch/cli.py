@@ -1,4 +1,4 @@
-"""Command-line interface: ``python -m pcmp_torch learn ...``."""
+"""Command-line interface: ``python -m pcmp_torch learn ...``, ``python -m pcmp_torch sweep ...``."""
 
 from __future__ import annotations
 
@@ -11,6 +11,8 @@ import time
 from pathlib import Path
 
 from .experiments.learning import LEARNERS, SIGNALS
+from .fast import BACKENDS
+from .runtime.sweep import ENGINES
 from .torque import FREQ_BASES
 
 
@@ -80,6 +82,29 @@ def _no_ff_and_validation(args: argparse.Namespace, task, skill, log, metrics: d
             print(f"validation {r['freq_hz']} Hz (learning off): SSE {r['sse_frozen']:.4g} = "
                   f"{r['ratio_to_no_ff']:.4f} of no feed-forward")
         metrics["validation"] = rows
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    import torch
+    from tqdm import tqdm
+
+    from .runtime import sweep
+
+    torch.set_num_threads(1)
+    n = len(args.freq) * len(args.rate)
+    if args.backend in ("compile", "aoti"):
+        print(f"compiling the per-run fused control step ({args.backend}) ...", file=sys.stderr)
+    with tqdm(total=n * args.periods, unit="period", desc=f"sweep of {n} runs on {args.robot}", file=sys.stderr) as bar:
+        res = sweep.sweep(args.robot, args.freq, args.rate, args.periods, engine=args.engine, chunks=args.chunks,
+                          backend=args.backend, freq_basis=args.freq_basis, nthread=args.threads, progress=bar.update)
+    print(f"{'freq [Hz]':>9} {'rate [1/s]':>10} {'SSE ratio':>10} {'saturations':>11}")
+    for r in res["runs"]:
+        print(f"{r['freq_hz']:>9.3g} {r['rate']:>10.3g} {r['sse_ratio']:>10.3g} {r['saturations']:>11d}")
+    print(f"simulated {res['sim_s']:.1f} robot-s in {res['wall_s']:.1f} s wall ({res['sim_s'] / res['wall_s']:.1f} "
+          f"robot-s per wall s, {args.engine}, back end {args.backend}, start-up included)")
+    for path in sweep.write(res, Path(args.out)):
+        print(f"wrote {path}")
+    return 0
 
 
 EXPERIMENTS = ("afo", "swing", "phase-shift", "elbow")
@@ -228,6 +253,30 @@ def build_parser() -> argparse.ArgumentParser:
                    "time, same numbers). Default (None): aoti with the learner fel and the signal tau_b, else reference "
                    "(the fused step runs eq 21 only)")
     p.set_defaults(func=_learn)
+    p = sub.add_parser("sweep", help="learn on a grid of frequencies x learning rates, all runs batched",
+                       description="Learn a P-CMP (eq 21, the fused step) at every point of the grid of motion frequencies "
+                       "x FEL learning rates: one learning run per point, all stepped together in one batched "
+                       "simulation (engine local) or in chunks as Ray tasks (engine ray). Writes results.json (per run: "
+                       "freq_hz, rate, sse_ratio = last baseline period SSE / last learning period SSE, as learn's "
+                       "metrics.json) and sweep.png.")
+    p.add_argument("--robot", choices=robots, default="lwr4", help="robot and its task")
+    p.add_argument("--freq", type=float, nargs="+", default=[0.5, 0.75, 1.0], help="motion frequencies in Hz")
+    p.add_argument("--rate", type=float, nargs="+", default=[10.0], help="FEL learning rates iota, 1/s (eq 21)")
+    p.add_argument("--periods", type=int, default=12, help="periods per run (the first 2 without learning)")
+    p.add_argument("--out", default="runs/sweep", help="output directory")
+    p.add_argument("--engine", choices=ENGINES, default="local",
+                   help="local: one batched simulation in this process; ray: chunks of the grid as Ray tasks (the "
+                   "ray extra; a local Ray cluster is started)")
+    p.add_argument("--chunks", type=int, default=None,
+                   help="number of Ray tasks (engine ray); None: the Ray cluster's CPUs")
+    p.add_argument("--backend", choices=BACKENDS, default="compile",
+                   help="fused-step back end (pcmp_torch.fast): compile (torch.compile, ~15 s to compile) is the fastest "
+                   "including start-up for sweeps of tens of seconds (benchmarks/sweep.py); aoti compiles for ~30 s and "
+                   "then steps faster; eager needs no compiler")
+    p.add_argument("--freq-basis", choices=FREQ_BASES, default="poly",
+                   help="P-TP frequency structure: poly (1, Omega, Omega^2) or gaussian (eq 18, the paper's)")
+    p.add_argument("--threads", type=int, default=1, help="threads of the MuJoCo batch (0: all CPUs)")
+    p.set_defaults(func=_sweep)
     p = sub.add_parser("reproduce", help="run the paper's experiments (section 4)")
     p.add_argument("experiment", choices=(*EXPERIMENTS, "all"), help="experiment to run")
     p.add_argument("--quick", action="store_true", help="reduced version (CI, notebooks)")
@@ -260,8 +309,17 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit("--periods: must be >= 1")
     if args.command == "deploy" and args.steps < 1:
         raise SystemExit("--steps: must be >= 1")
+    if args.command == "sweep":
+        if args.periods < 3:
+            raise SystemExit("--periods: must be >= 3 (2 baseline periods, then learning)")
+        if any(not (r > 0 and math.isfinite(r)) for r in args.rate):
+            raise SystemExit("--rate: each learning rate must be > 0")
+        if args.chunks is not None and args.chunks < 1:
+            raise SystemExit("--chunks: must be >= 1")
+        if args.threads < 0:
+            raise SystemExit("--threads: must be >= 0")
     freqs = ([*args.freq, *args.validate] if args.command == "learn"
-             else [args.freq] if args.command in ("replay", "deploy") else [])
+             else [args.freq] if args.command in ("replay", "deploy") else args.freq if args.command == "sweep" else [])
     if any(not (0 < f <= 5) for f in freqs):
         raise SystemExit("--freq: each frequency must be in (0, 5] Hz")
     return args.func(args)

@@ -105,3 +105,22 @@ def test_every_help_shows_the_defaults_and_every_robot(capsys, monkeypatch):
     learn = _help(["learn"], capsys)
     assert "AOTInductor" in learn and "no C++ compiler" in learn
     assert "aoti with the learner fel and the signal tau_b, else reference" in learn
+
+
+def test_sweep_command_writes_results_and_plot(tmp_path, capsys):
+    """A 1 x 2 grid, local engine, eager back end: results.json has the documented keys, one run per grid
+    point with learn's sse_ratio (last baseline period / last learning period), and the summary plot."""
+    assert main(["sweep", "--robot", "lwr4", "--freq", "1.0", "--rate", "5", "20", "--periods", "3",
+                 "--backend", "eager", "--out", str(tmp_path)]) == 0
+    assert "robot-s per wall s" in capsys.readouterr().out
+    res = json.loads((tmp_path / "results.json").read_text())
+    assert {"runs", "robot", "freqs_hz", "rates", "periods", "engine", "backend", "wall_s", "sim_s"} <= set(res)
+    assert [(r["freq_hz"], r["rate"]) for r in res["runs"]] == [(1.0, 5.0), (1.0, 20.0)]
+    for r in res["runs"]:
+        assert {"freq_hz", "rate", "sse_ratio", "sse_baseline", "sse_last", "per_period", "weights"} <= set(r)
+        base = [p["sse"] for p in r["per_period"] if not p["learning"]]
+        assert len(base) == 2 and r["sse_ratio"] == base[-1] / r["per_period"][-1]["sse"]
+    assert res["runs"][1]["sse_ratio"] > res["runs"][0]["sse_ratio"] > 1.0
+    assert (tmp_path / "sweep.png").stat().st_size > 1000
+    with pytest.raises(SystemExit):
+        main(["sweep", "--rate", "0"])

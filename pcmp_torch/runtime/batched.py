@@ -123,7 +123,7 @@ class BatchedRunner:
         f = self.fused
         for r, skill in enumerate(self.skills):  # the runs' own weights into the step's per-run buffers
             f.ptp_weight[r], f.dmp_weight[r], f.goal[r] = (p.detach() for p in (skill.ptp.weight, skill.dmp.weight, skill.dmp.goal))
-        f.rate.copy_(torch.tensor(self.rates))
+        f.rate.copy_(torch.tensor(self.rates, dtype=f.rate.dtype))
         f.reset(stack_states(states))
         q, qd = self.plant.reset(path[idx], torch.from_numpy(omega)[:, None] * self.d1[idx])
         return q.numpy().copy(), qd.numpy().copy()

@@ -1,0 +1,157 @@
+"""Sweeps: the Cartesian grid of motion frequencies x FEL learning rates as batched learning runs.
+
+Every point of the grid is one learning run of the task (:class:`~pcmp_torch.runtime.batched.BatchedRunner`:
+its own skill, the P-DMP fitted at its frequency, an empty P-TP, ``periods`` periods of which the first
+``baseline_periods`` without learning). ``engine="local"`` runs the whole grid as one batched simulation in
+this process; ``engine="ray"`` splits it into ``chunks`` pieces, each one batched simulation in a Ray task
+on the connected cluster (``ray.init`` is the caller's; a local cluster is started when none is), with
+the same results: each run is independent of the others in its batch.
+
+Per run: ``sse_ratio`` = SSE of the last baseline period / SSE of the last learning period, exactly the
+``sse_ratio`` of the ``learn`` command's ``metrics.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import torch
+
+ENGINES = ("local", "ray")
+
+
+def grid(freqs_hz: Sequence[float], rates: Sequence[float]) -> list[tuple[float, float]]:
+    """The Cartesian grid ``(freq_hz, rate)``, frequency-major."""
+    return [(float(f), float(r)) for f in freqs_hz for r in rates]
+
+
+def run_points(robot: str, points: Sequence[tuple[float, float]], periods: int, baseline_periods: int = 2,
+               backend: str = "eager", freq_basis: str = "poly", nthread: int = 1,
+               progress: Callable[[int], None] | None = None) -> list[dict]:
+    """One batched simulation of the runs ``points`` (``(freq_hz, rate)`` each); one result per run:
+    ``freq_hz``, ``rate``, ``sse_ratio``, ``sse_baseline`` and ``sse_last`` (rad^2), ``saturations``,
+    ``per_period`` (the runner's records) and ``weights`` (the learned P-TP weights, nested lists)."""
+    from ..experiments.learning import make_skill
+    from ..experiments.tasks import TASKS
+    from .batched import BatchedRunner
+
+    torch.set_num_threads(1)
+    default = torch.get_default_dtype()
+    torch.set_default_dtype(torch.float64)  # the skills' constants in float64 in every process (Ray workers too)
+    try:
+        task = TASKS[robot]()
+        freqs, rates = [p[0] for p in points], [p[1] for p in points]
+        skills = [make_skill(task, 2 * math.pi * f, freq_basis=freq_basis) for f in freqs]
+        runner = BatchedRunner(task, skills, rates=rates, backend=backend, nthread=nthread)
+        records = runner.execute(freqs, periods=periods, baseline_periods=baseline_periods, progress=progress)
+    finally:
+        torch.set_default_dtype(default)
+    results = []
+    for f, r, recs, skill in zip(freqs, rates, records, skills, strict=True):
+        base = [x["sse"] for x in recs if not x["learning"]]
+        results.append({"freq_hz": f, "rate": r, "sse_ratio": base[-1] / recs[-1]["sse"], "sse_baseline": base[-1],
+                        "sse_last": recs[-1]["sse"], "saturations": sum(x["saturations"] for x in recs),
+                        "sim_s": recs[-1]["t"], "per_period": recs, "weights": skill.ptp.weight.detach().tolist()})
+    return results
+
+
+def chunked(points: Sequence, chunks: int) -> list[list]:
+    """``points`` in ``chunks`` contiguous pieces of nearly equal size (none empty)."""
+    n = max(1, min(int(chunks), len(points)))
+    size, extra = divmod(len(points), n)
+    out, i = [], 0
+    for c in range(n):
+        j = i + size + (c < extra)
+        out.append(list(points[i:j]))
+        i = j
+    return out
+
+
+def sweep(robot: str, freqs_hz: Sequence[float], rates: Sequence[float], periods: int = 12, baseline_periods: int = 2,
+          engine: str = "local", chunks: int | None = None, backend: str = "eager", freq_basis: str = "poly",
+          nthread: int = 1, progress: Callable[[int], None] | None = None) -> dict:
+    """Run the grid ``freqs_hz x rates`` (module docstring); returns the ``results.json`` content:
+    ``runs`` (one :func:`run_points` result per grid point, in grid order) and the settings, ``wall_s``
+    and ``sim_s`` (simulated robot-seconds, all runs). ``progress(k)``: ``k`` more periods done (with Ray,
+    per finished chunk). ``chunks``: Ray tasks (default: the cluster's CPUs)."""
+    if engine not in ENGINES:
+        raise ValueError(f"engine: expected one of {ENGINES}, got {engine!r}")
+    if periods < baseline_periods + 1 or baseline_periods < 1:
+        raise ValueError(f"periods/baseline_periods: need baseline_periods >= 1 and periods > baseline_periods, got "
+                         f"{periods}, {baseline_periods}")
+    if not freqs_hz or not rates:
+        raise ValueError("freqs_hz/rates: give at least one of each")
+    points = grid(freqs_hz, rates)
+    tic = time.perf_counter()
+    args = (periods, baseline_periods, backend, freq_basis, nthread)
+    if engine == "local":
+        runs = run_points(robot, points, *args, progress=progress)
+        n_chunks = 1
+    else:
+        runs, n_chunks = _on_ray(robot, points, args, chunks, progress)
+    wall = time.perf_counter() - tic
+    return {"robot": robot, "freqs_hz": [float(f) for f in freqs_hz], "rates": [float(r) for r in rates],
+            "periods": periods, "baseline_periods": baseline_periods, "engine": engine, "chunks": n_chunks,
+            "backend": backend, "freq_basis": freq_basis, "wall_s": wall, "sim_s": sum(r["sim_s"] for r in runs),
+            "runs": runs}
+
+
+def _on_ray(robot: str, points: list, args: tuple, chunks: int | None, progress) -> tuple[list[dict], int]:
+    try:
+        import ray
+    except ImportError as exc:
+        raise RuntimeError("engine 'ray' needs Ray: pip install -e .[ray]") from exc
+    if not ray.is_initialized():
+        ray.init()
+    n = chunks or max(1, int(ray.cluster_resources().get("CPU", 1)))
+    pieces = chunked(points, n)
+    task = ray.remote(num_cpus=1)(run_points)
+    pending = {task.remote(robot, piece, *args): i for i, piece in enumerate(pieces)}
+    done: dict[int, list[dict]] = {}
+    while pending:
+        ready, _ = ray.wait(list(pending), num_returns=1)
+        i = pending.pop(ready[0])
+        done[i] = ray.get(ready[0])
+        if progress:
+            progress(sum(len(r["per_period"]) for r in done[i]))
+    return [r for i in range(len(pieces)) for r in done[i]], len(pieces)
+
+
+def write(results: dict, out: Path) -> list[Path]:
+    """``out/results.json`` and the summary plot ``out/sweep.png`` (SSE ratio over the grid)."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.json").write_text(json.dumps(results, indent=1))
+    return [out / "results.json", summary_plot(results, out / "sweep.png")]
+
+
+def summary_plot(results: dict, path: Path) -> Path:
+    """SSE without learning / after learning against the learning rate, one curve per frequency, and the
+    SSE per period of every run."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    for i, f in enumerate(results["freqs_hz"]):
+        rows = sorted((r for r in results["runs"] if r["freq_hz"] == f), key=lambda r: r["rate"])
+        ax[0].plot([r["rate"] for r in rows], [r["sse_ratio"] for r in rows], "o-", color=f"C{i % 10}", label=f"{f:g} Hz")
+        for r in rows:
+            ax[1].semilogy([p["sse"] for p in r["per_period"]], color=f"C{i % 10}", lw=0.8)
+    ax[0].set_xscale("log" if len(results["rates"]) > 1 and min(results["rates"]) > 0 else "linear")
+    ax[0].set_xlabel("FEL learning rate iota [1/s]")
+    ax[0].set_ylabel("SSE last baseline / last learning period")
+    ax[0].legend(fontsize=8)
+    ax[1].axvline(results["baseline_periods"] - 0.5, color="k", lw=0.6, ls="--")
+    ax[1].set_xlabel("period")
+    ax[1].set_ylabel("SSE per period [rad^2]")
+    fig.suptitle(f"sweep on {results['robot']}: {len(results['runs'])} runs, {results['sim_s']:.0f} robot-s in "
+                 f"{results['wall_s']:.1f} s wall")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path

@@ -1,0 +1,66 @@
+"""Sweeps: the grid as one batched simulation equals the grid in chunks on Ray, and each run equals a
+single run of the public single-run API."""
+
+import math
+
+import pytest
+
+from pcmp_torch.experiments import learning
+from pcmp_torch.experiments.tasks import TASKS
+from pcmp_torch.runtime import sweep
+
+FREQS, RATES, PERIODS = [1.0, 2.0], [5.0, 20.0], 3
+
+
+@pytest.fixture(scope="module")
+def local():
+    return sweep.sweep("lwr4", FREQS, RATES, PERIODS, baseline_periods=1)
+
+
+def test_grid_and_chunks():
+    assert sweep.grid([1, 2], [3, 4, 5]) == [(1.0, 3.0), (1.0, 4.0), (1.0, 5.0), (2.0, 3.0), (2.0, 4.0), (2.0, 5.0)]
+    pieces = sweep.chunked(list(range(7)), 3)
+    assert pieces == [[0, 1, 2], [3, 4], [5, 6]] and sweep.chunked([1], 4) == [[1]]
+
+
+def test_local_sweep_equals_single_runs(local):
+    """Every grid point's per-period SSE and sse_ratio equal the single Runner's (learn's definition)."""
+    assert [(r["freq_hz"], r["rate"]) for r in local["runs"]] == sweep.grid(FREQS, RATES)
+    task = TASKS["lwr4"]()
+    for run in local["runs"][1:3]:  # a different rate and a different frequency from the first
+        skill = learning.make_skill(task, 2 * math.pi * run["freq_hz"], freq_basis="poly")
+        ref = learning.Runner(task, skill, rate=run["rate"], backend="eager").execute(
+            run["freq_hz"], periods=PERIODS, baseline_periods=1)
+        assert [p["sse"] for p in run["per_period"]] == pytest.approx([p["sse"] for p in ref], rel=1e-9)
+        assert run["sse_ratio"] == pytest.approx(ref[0]["sse"] / ref[-1]["sse"], rel=1e-9)
+    ratios = [r["sse_ratio"] for r in local["runs"]]
+    # 1 Hz: iota 20 lowers the error more than iota 5 in 2 learning periods (measured 9.28 vs 2.83); at 2 Hz iota 20
+    # overshoots (0.73 vs 2.04): what a sweep is for
+    assert ratios[1] > 2 * ratios[0] and ratios[2] > 1.5 > ratios[3]
+    assert local["sim_s"] == pytest.approx(2 * PERIODS / 1.0 + 2 * PERIODS / 2.0)
+
+
+@pytest.mark.slow
+def test_ray_sweep_equals_local(local):
+    """The grid in two Ray tasks on a local two-CPU cluster gives the local results."""
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        done = []
+        res = sweep.sweep("lwr4", FREQS, RATES, PERIODS, baseline_periods=1, engine="ray", progress=done.append)
+    finally:
+        ray.shutdown()
+    assert res["chunks"] == 2 and sum(done) == 4 * PERIODS
+    for a, b in zip(res["runs"], local["runs"], strict=True):
+        assert (a["freq_hz"], a["rate"]) == (b["freq_hz"], b["rate"])
+        assert a["sse_ratio"] == pytest.approx(b["sse_ratio"], rel=1e-9)
+        assert [p["sse"] for p in a["per_period"]] == pytest.approx([p["sse"] for p in b["per_period"]], rel=1e-9)
+
+
+def test_sweep_refuses_bad_arguments():
+    with pytest.raises(ValueError, match="engine"):
+        sweep.sweep("lwr4", [1.0], [1.0], engine="spark")
+    with pytest.raises(ValueError, match="baseline"):
+        sweep.sweep("lwr4", [1.0], [1.0], periods=2, baseline_periods=2)
+    with pytest.raises(ValueError, match="freqs_hz"):
+        sweep.sweep("lwr4", [], [1.0])
