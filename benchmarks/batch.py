@@ -29,7 +29,7 @@ def measure(batch: int, path: str, calls: int, dtype: torch.dtype) -> float:
         return per_call(reference_step(skill, ctrl, fel, state, u, q, qd), calls)
     fs = FusedStep(skill, ctrl, DT, fel, backend=path)
     fs.reset(state)
-    fs.meas[:, 0], fs.meas[:, 1 : 1 + N_DOF] = u, q
+    fs.meas[:, fs.layout.u], fs.meas[:, fs.layout.q] = u, q
     return per_call(fs.run, calls)
 
 

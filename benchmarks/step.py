@@ -104,7 +104,7 @@ def pcmp_paths(calls: int) -> dict[str, float]:
         skill, ctrl, fel = system()
         fs = FusedStep(skill, ctrl, DT, fel, backend=backend)
         fs.reset(skill.initial_state(coef=0.1))
-        fs.meas[0], fs.meas[1 : 1 + N_DOF] = 1.0, torch.from_numpy(qn)
+        fs.meas[fs.layout.u], fs.meas[fs.layout.q] = 1.0, torch.from_numpy(qn)
         res[f"pcmp_torch fused, {backend}"] = per_call(fs.run, calls if backend == "aoti" else calls // 4)
     return res
 

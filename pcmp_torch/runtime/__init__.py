@@ -1,1 +1,2 @@
-"""The closed loop as library code: batched learning runs (:mod:`.batched`) and sweeps (:mod:`.sweep`)."""
+"""The closed loop as library code: batched learning runs (:mod:`pcmp_torch.runtime.batched`) and sweeps
+(:mod:`pcmp_torch.runtime.sweep`)."""

@@ -12,9 +12,10 @@ SSE and learned weights to 1e-9).
 
 Choices documented here
 -----------------------
-* All runs start at the same time and step together until the longest has finished; a run that has
-  finished keeps being stepped (its numbers are then not used), so that the batch keeps its shape. Its
-  learned P-TP weights are copied into its skill at the end of its own last period.
+* All runs start at the same time and step together until the longest has finished. A run that has
+  finished keeps its plant state (MuJoCo no longer steps it) while the control step, compiled for the
+  whole batch, still computes its row (unused). Its learned P-TP weights are copied into its skill at
+  the end of its own last period.
 * A run's records are windows of one period of its frequency at the start (as the single runner's),
   ``sse = sum_k |p_d - q|^2`` over the window (rad^2).
 """
@@ -158,6 +159,7 @@ class BatchedRunner:
         sse = np.zeros(B)
         sat0, gated0 = self.plant.saturation_count.sum(1), counters[:, 1].copy()
         new = [[] for _ in range(B)]
+        running = None  # the simulations still stepped (None: all)
         for k in range(int(total.max())):
             if not constant:
                 fk = np.array([fn(self.t) for fn in fns])
@@ -168,7 +170,7 @@ class BatchedRunner:
             flags[:, lay.learn] = learn & (k // n_win >= base)
             flags[:, lay.active] = ~self.plant.last_saturated
             f.run()
-            q, qd = self.plant.step_array(out[:, lay.tau_u])
+            q, qd = self.plant.step_array(out[:, lay.tau_u], ids=running)
             self.t += dt
             e = out[:, lay.p_d] - q
             sse += np.einsum("ij,ij->i", e, e)
@@ -184,6 +186,7 @@ class BatchedRunner:
                     sse[r], sat0[r], gated0[r] = 0.0, sat[r], counters[r, 1]
                     if k + 1 == total[r]:
                         self.skills[r].ptp.weight.copy_(f.ptp_weight[r])
+                        running = np.flatnonzero(total > k + 1)
                 if progress:
                     progress(len(ends))
         for r in range(B):

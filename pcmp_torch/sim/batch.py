@@ -221,19 +221,32 @@ class BatchedMujocoPlant:
         q, qd = self.step_array(tau_np, ref)
         return torch.from_numpy(q), torch.from_numpy(qd)
 
-    def step_array(self, tau: np.ndarray, qdd_ref: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`step` on float64 arrays ``[B, n]`` without input checks; returns copies of ``(q, qd)``."""
+    def step_array(self, tau: np.ndarray, qdd_ref: np.ndarray | None = None,
+                   ids: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`step` on float64 arrays ``[B, n]`` without input checks; returns copies of ``(q, qd)``.
+        ``ids``: sorted indices (or a boolean mask) of the simulations to step; the others keep their state
+        and saturation record (their rows of ``tau`` are not used). Default: all."""
+        if ids is not None:
+            keep = np.ones(self.batch, dtype=bool)
+            keep[ids] = False
         total = tau + self.compensation_torque(qdd_ref)
         clipped = np.minimum(np.maximum(total, self.tau_min), self.tau_max)
         sat = clipped != total
+        if ids is not None:
+            sat[keep] = self.last_saturated[keep]  # the simulations not stepped keep their record
         self.last_saturated = sat
+        if ids is not None:
+            sat = sat & ~keep[:, None]
         if sat.any():
             self.saturation_count += sat
             if self._one.warn_saturation:
                 rows = np.flatnonzero(sat.any(1)).tolist()
                 warnings.warn(f"torque saturated in simulations {rows} at step {self.steps}", RuntimeWarning, stacklevel=2)
-        self._ctrl[:] = clipped
-        self._sim.step(stage=_VEL)  # position and velocity stages at the new state (qfrc_bias), reused by the next step
+        if ids is None:
+            self._ctrl[:] = clipped
+        else:
+            self._ctrl[~keep] = clipped[~keep]
+        self._sim.step(ids, stage=_VEL)  # position and velocity stages at the new state (qfrc_bias), reused by the next step
         self.steps += 1
         return self._qpos[:, self._qpos_ix], self._qvel[:, self._dof_ix]
 

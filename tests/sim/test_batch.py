@@ -115,3 +115,24 @@ def test_bad_arguments():
         batch.set_joint("elbow", stiffness=[1.0, float("nan")])
     with pytest.raises(ValueError, match="field"):
         batch.set_model_field("no_such_field", 0, 1.0)
+
+
+def test_stepping_a_subset_leaves_the_others_unchanged():
+    """``step_array(ids=...)``: the simulations stepped equal single plants, the others keep state and record."""
+    batch = BatchedMujocoPlant("lwr4", 3, compensation="full")
+    batch.reset()
+    singles = [MujocoPlant("lwr4", "full") for _ in range(3)]
+    for s in singles:
+        s.reset()
+    tau = 200.0 * np.ones((3, 7))  # saturates
+    for k in range(10):
+        ids = np.array([0, 2]) if k >= 4 else None
+        q, _ = batch.step_array(tau, ids=ids)
+        for i, s in enumerate(singles):
+            if ids is None or i in ids:
+                assert np.array_equal(q[i], s.step_array(tau[i])[0])
+            else:
+                assert np.array_equal(q[i], s.q.numpy()) and np.array_equal(batch.last_saturated[i], s.last_saturated)
+    for i, s in enumerate(singles):
+        assert np.array_equal(batch.saturation_count[i], s.saturation_count)
+    assert batch.saturation_count[1].sum() < batch.saturation_count[0].sum()
