@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import time
 
 import torch
@@ -63,6 +64,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--out", default="runs/sweep_scaling.json")
     args = parser.parse_args(argv)
     setup()
+    load = [os.getloadavg()[0]]  # the machine is shared: its load beside the figures
     part1 = []
     for backend in args.backends:
         r = sweep_32(backend, args.periods)
@@ -78,7 +80,8 @@ def main(argv=None) -> dict:
         part2.append(r)
         print(f"{b:>4d} {r['start_s']:>9.1f} {r['us_per_step']:>9.0f} {r['robot_s_per_wall_s']:>15.1f} "
               f"{r['per_run_real_time']:>22.2f}", flush=True)
-    result = {"sweep_32": part1, "best_backend": best, "scaling": part2, "seconds_per_run": args.seconds,
+    load.append(os.getloadavg()[0])
+    result = {"load_average_1min": load, "sweep_32": part1, "best_backend": best, "scaling": part2, "seconds_per_run": args.seconds,
               "nthread": args.nthread, "mujoco_threads_note": "MuJoCo batch threads; torch on one thread"}
     write(args.out, result)
     return result
