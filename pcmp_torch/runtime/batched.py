@@ -160,6 +160,8 @@ class BatchedRunner:
         sat0, gated0 = self.plant.saturation_count.sum(1), counters[:, 1].copy()
         new = [[] for _ in range(B)]
         running = None  # the simulations still stepped (None: all)
+        flags[:, lay.learn] = learn & (base <= 0)  # changes at the ends of periods only
+        next_end = int(n_win.min())  # the next step after which some period ends
         for k in range(int(total.max())):
             if not constant:
                 fk = np.array([fn(self.t) for fn in fns])
@@ -167,15 +169,14 @@ class BatchedRunner:
             self.leader_phase = (self.leader_phase + omega * dt) % (2 * math.pi)
             meas[:, lay.u] = omega if self.commanded else np.cos(self.leader_phase)
             meas[:, lay.q], meas[:, lay.qd] = q, qd
-            flags[:, lay.learn] = learn & (k // n_win >= base)
-            flags[:, lay.active] = ~self.plant.last_saturated
+            np.logical_not(self.plant.last_saturated, out=flags[:, lay.active])
             f.run()
             q, qd = self.plant.step_array(out[:, lay.tau_u], ids=running)
             self.t += dt
             e = out[:, lay.p_d] - q
             sse += np.einsum("ij,ij->i", e, e)
-            ends = np.flatnonzero(((k + 1) % n_win == 0) & (k < total))
-            if len(ends):
+            if k + 1 == next_end:
+                ends = np.flatnonzero(((k + 1) % n_win == 0) & (k < total))
                 sat = self.plant.saturation_count.sum(1)
                 for r in ends:
                     w = k // n_win[r]
@@ -187,6 +188,8 @@ class BatchedRunner:
                     if k + 1 == total[r]:
                         self.skills[r].ptp.weight.copy_(f.ptp_weight[r])
                         running = np.flatnonzero(total > k + 1)
+                flags[:, lay.learn] = learn & ((k + 1) // n_win >= base)
+                next_end = int((((k + 1) // n_win + 1) * n_win).min())
                 if progress:
                     progress(len(ends))
         for r in range(B):
