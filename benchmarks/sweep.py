@@ -4,9 +4,10 @@
    learning: ``pcmp_torch.runtime.sweep.sweep``, engine local), wall time from the call (skills fitted,
    plant built, step compiled: start-up included), once per fused back end; target >= 100 robot-s per
    wall second.
-2. Scaling: B = 1, 8, 32, 128 runs at 1 Hz with the fastest back end of part 1, each ``--seconds``
-   simulated seconds per run after a one-period warm-up (compile excluded here, reported apart):
-   robot-s per wall s (all runs) and per run (the real-time factor of each run), side by side in this run.
+2. Scaling: B = 1, 8, 32, 128 runs at 1 Hz with ``--scaling-backend`` (default aoti, the cheapest per
+   step: benchmarks/batch.py), each ``--seconds`` simulated seconds per run after a one-period warm-up
+   (compile excluded here, reported apart): robot-s per wall s (all runs) and per run (the real-time
+   factor of each run), side by side in this run.
 
     bash .ci/setup && OMP_NUM_THREADS=1 .venv/bin/python benchmarks/sweep.py [--out docs/sweep_scaling.json]
 """
@@ -61,6 +62,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--batches", type=int, nargs="+", default=[1, 8, 32, 128])
     parser.add_argument("--seconds", type=int, default=4)
     parser.add_argument("--nthread", type=int, default=1, help="threads of the MuJoCo batch")
+    parser.add_argument("--scaling-backend", default="aoti")
     parser.add_argument("--out", default="runs/sweep_scaling.json")
     args = parser.parse_args(argv)
     setup()
@@ -74,14 +76,16 @@ def main(argv=None) -> dict:
     best = max(part1, key=lambda r: r["robot_s_per_wall_s"])["backend"]
     print(f"fastest back end including start-up: {best}")
     part2 = []
+    print(f"scaling with back end {args.scaling_backend}")
     print(f"{'B':>4} {'start [s]':>9} {'us/step':>9} {'robot-s/wall-s':>15} {'per run (x real time)':>22}")
     for b in args.batches:
-        r = scaling(b, best, args.seconds, args.nthread)
+        r = scaling(b, args.scaling_backend, args.seconds, args.nthread)
         part2.append(r)
         print(f"{b:>4d} {r['start_s']:>9.1f} {r['us_per_step']:>9.0f} {r['robot_s_per_wall_s']:>15.1f} "
               f"{r['per_run_real_time']:>22.2f}", flush=True)
     load.append(os.getloadavg()[0])
-    result = {"load_average_1min": load, "sweep_32": part1, "best_backend": best, "scaling": part2, "seconds_per_run": args.seconds,
+    result = {"load_average_1min": load, "sweep_32": part1, "best_backend": best, "scaling_backend": args.scaling_backend,
+              "scaling": part2, "seconds_per_run": args.seconds,
               "nthread": args.nthread, "mujoco_threads_note": "MuJoCo batch threads; torch on one thread"}
     write(args.out, result)
     return result

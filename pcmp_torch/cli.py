@@ -269,10 +269,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "ray extra; a local Ray cluster is started)")
     p.add_argument("--chunks", type=int, default=None,
                    help="number of Ray tasks (engine ray); None: the Ray cluster's CPUs")
-    p.add_argument("--backend", choices=BACKENDS, default="compile",
-                   help="fused-step back end (pcmp_torch.fast): compile (torch.compile, ~15 s to compile) is the fastest "
-                   "including start-up for sweeps of tens of seconds (benchmarks/sweep.py); aoti compiles for ~30 s and "
-                   "then steps faster; eager needs no compiler")
+    p.add_argument("--backend", choices=BACKENDS, default="aoti",
+                   help="fused-step back end (pcmp_torch.fast): aoti (AOTInductor, ~10-20 s to compile, needs a C++ "
+                   "compiler) steps the batch fastest, and was as fast as or faster than compile including start-up in "
+                   "benchmarks/sweep.py; compile uses torch.compile; eager needs no compiler but is ~3x slower")
     p.add_argument("--freq-basis", choices=FREQ_BASES, default="poly",
                    help="P-TP frequency structure: poly (1, Omega, Omega^2) or gaussian (eq 18, the paper's)")
     p.add_argument("--threads", type=int, default=1, help="threads of the MuJoCo batch (0: all CPUs)")

@@ -67,11 +67,14 @@ class BatchedRunner:
     Parameters
     ----------
     task : Task
-    skills : sequence of PCMP
+    skills : sequence of PCMP, or one PCMP
         One skill per run, all of one structure (the first one's oscillator, kernels and settings are
         the compiled step's; only P-TP weights, P-DMP weights and goal may differ). Trained in place.
+        One PCMP (with ``runs``): one skill learned across the ``runs`` simulations (e.g. patients), FEL's
+        update the average of theirs (eq 21 over the batch, :meth:`FEL.increment`); the runs must then
+        have one length.
     rates : float or sequence of float
-        FEL learning rate iota per run (1/s, > 0; paper: 10).
+        FEL learning rate iota per run (1/s, > 0; paper: 10); one value for a shared skill.
     dt : float
         Control period = plant step (1 ms).
     backend : {"eager", "compile", "aoti"}
@@ -80,12 +83,24 @@ class BatchedRunner:
         Drive the phase by the commanded frequency instead of the oscillator's input.
     nthread : int
         Threads of the MuJoCo batch.
+    runs : int, optional
+        Number of simulations of a shared skill (``skills`` one PCMP); ``None`` otherwise.
     """
 
-    def __init__(self, task: Task, skills: Sequence[PCMP], rates: float | Sequence[float] = 10.0, dt: float = 1e-3,
-                 backend: str = "eager", commanded: bool = False, nthread: int = 1) -> None:
+    def __init__(self, task: Task, skills: Sequence[PCMP] | PCMP, rates: float | Sequence[float] = 10.0,
+                 dt: float = 1e-3, backend: str = "eager", commanded: bool = False, nthread: int = 1,
+                 runs: int | None = None) -> None:
         if backend not in BACKENDS:
             raise ValueError(f"backend: expected one of {BACKENDS}, got {backend!r}")
+        self.shared = isinstance(skills, PCMP)
+        if self.shared:
+            if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
+                raise ValueError(f"runs: expected an int >= 1 with one shared skill, got {runs!r}")
+            if isinstance(rates, (list, tuple)):
+                raise ValueError("rates: a shared skill has one learning rate")
+            skills = [skills] * runs
+        elif runs is not None:
+            raise ValueError("runs: only with one shared skill (the number of skills is the number of runs)")
         skills = list(skills)
         if not skills or not all(isinstance(s, PCMP) for s in skills):
             raise TypeError("skills: expected a non-empty sequence of PCMP")
@@ -103,8 +118,9 @@ class BatchedRunner:
                                         nthread=nthread)
         ctrl = CompliantController(task.kp, task.kd()).double()
         fel = FEL(skills[0].ptp, rate=self.rates[0])
+        self.fel = fel
         self.fused = FusedStep(skills[0], ctrl, dt, fel, drive="omega" if commanded else "input", backend=backend,
-                               runs=self.runs)
+                               runs=None if self.shared else self.runs)
         self.d1 = task.derivatives()[0]
         self.t = 0.0
         self.leader_phase = np.zeros(self.runs)
@@ -122,9 +138,11 @@ class BatchedRunner:
             a[1] = 1.0
             states.append(s._replace(osc=s.osc._replace(a=a), dmp=s.dmp._replace(z=self.d1[i].clone())))
         f = self.fused
-        for r, skill in enumerate(self.skills):  # the runs' own weights into the step's per-run buffers
-            f.ptp_weight[r], f.dmp_weight[r], f.goal[r] = (p.detach() for p in (skill.ptp.weight, skill.dmp.weight, skill.dmp.goal))
-        f.rate.copy_(torch.tensor(self.rates, dtype=f.rate.dtype))
+        if not self.shared:  # the runs' own weights into the step's per-run buffers
+            for r, skill in enumerate(self.skills):
+                f.ptp_weight[r], f.dmp_weight[r], f.goal[r] = (p.detach() for p in (skill.ptp.weight, skill.dmp.weight,
+                                                                                    skill.dmp.goal))
+            f.rate.copy_(torch.tensor(self.rates, dtype=f.rate.dtype))
         f.reset(stack_states(states))
         q, qd = self.plant.reset(path[idx], torch.from_numpy(omega)[:, None] * self.d1[idx])
         return q.numpy().copy(), qd.numpy().copy()
@@ -152,15 +170,36 @@ class BatchedRunner:
         n_win = np.array([round(1.0 / f / dt) for f in f0])  # steps per record
         total = n_win * np.array([round((p / f) / (1.0 / f)) for p, f in zip(n_per, f0, strict=True)])
         base = np.array(n_base)
+        if self.shared and len(set(total.tolist())) > 1:
+            raise ValueError("periods/freq_hz: the runs of a shared skill must have one length")
         f = self.fused
         meas, flags, out = f.meas.numpy(), f.flags.numpy(), f.out.numpy()
-        counters = f.counters.numpy()
+        if self.shared:  # one skill: one learning flag, a joint saturated in any run does not learn (FEL.step's mask)
+            def set_learning(v: np.ndarray) -> None:
+                flags[lay.learn] = bool(v[0])
+
+            def set_active(sat: np.ndarray) -> None:
+                np.logical_not(sat.any(0), out=flags[lay.active])
+
+            def gated() -> np.ndarray:
+                return np.full(B, int(self.fel.gated))
+        else:
+            counters = f.counters.numpy()
+
+            def set_learning(v: np.ndarray) -> None:
+                flags[:, lay.learn] = v
+
+            def set_active(sat: np.ndarray) -> None:
+                np.logical_not(sat, out=flags[:, lay.active])
+
+            def gated() -> np.ndarray:
+                return counters[:, 1]
         fk, omega = f0, 2 * math.pi * f0
         sse = np.zeros(B)
-        sat0, gated0 = self.plant.saturation_count.sum(1), counters[:, 1].copy()
+        sat0, gated0 = self.plant.saturation_count.sum(1), gated().copy()
         new = [[] for _ in range(B)]
         running = None  # the simulations still stepped (None: all)
-        flags[:, lay.learn] = learn & (base <= 0)  # changes at the ends of periods only
+        set_learning(learn & (base <= 0))  # changes at the ends of periods only
         next_end = int(n_win.min())  # the next step after which some period ends
         for k in range(int(total.max())):
             if not constant:
@@ -169,7 +208,7 @@ class BatchedRunner:
             self.leader_phase = (self.leader_phase + omega * dt) % (2 * math.pi)
             meas[:, lay.u] = omega if self.commanded else np.cos(self.leader_phase)
             meas[:, lay.q], meas[:, lay.qd] = q, qd
-            np.logical_not(self.plant.last_saturated, out=flags[:, lay.active])
+            set_active(self.plant.last_saturated)
             f.run()
             q, qd = self.plant.step_array(out[:, lay.tau_u], ids=running)
             self.t += dt
@@ -177,18 +216,19 @@ class BatchedRunner:
             sse += np.einsum("ij,ij->i", e, e)
             if k + 1 == next_end:
                 ends = np.flatnonzero(((k + 1) % n_win == 0) & (k < total))
-                sat = self.plant.saturation_count.sum(1)
+                sat, gat = self.plant.saturation_count.sum(1), gated()
                 for r in ends:
                     w = k // n_win[r]
                     rec = dict(t=self.t, freq_hz=float(fk[r]), period=int(w),
                                learning=bool(learn and w >= base[r]), sse=float(sse[r]), saturations=int(sat[r] - sat0[r]),
-                               gated=int(counters[r, 1] - gated0[r]))
+                               gated=int(gat[r] - gated0[r]))
                     new[r].append(rec)
-                    sse[r], sat0[r], gated0[r] = 0.0, sat[r], counters[r, 1]
+                    sse[r], sat0[r], gated0[r] = 0.0, sat[r], gat[r]
                     if k + 1 == total[r]:
-                        self.skills[r].ptp.weight.copy_(f.ptp_weight[r])
+                        if not self.shared:  # (a shared skill is trained in place)
+                            self.skills[r].ptp.weight.copy_(f.ptp_weight[r])
                         running = np.flatnonzero(total > k + 1)
-                flags[:, lay.learn] = learn & ((k + 1) // n_win >= base)
+                set_learning(learn & ((k + 1) // n_win >= base))
                 next_end = int((((k + 1) // n_win + 1) * n_win).min())
                 if progress:
                     progress(len(ends))

@@ -92,3 +92,20 @@ def test_batched_runner_refuses_bad_arguments():
         runner.execute(-1.0, periods=2)
     with pytest.raises(ValueError, match="periods"):
         runner.execute(1.0, periods=0)
+
+
+def test_one_skill_learned_across_identical_runs_equals_a_single_run():
+    """A shared skill over two identical simulations learns what a single run learns (the average of two
+    equal updates is that update): SSE per period and the learned weights to 1e-9."""
+    task = TASKS["lwr4"]()
+    skill = learning.make_skill(task, 2 * math.pi)
+    runner = BatchedRunner(task, skill, rates=10.0, runs=2)
+    recs = runner.execute(1.0, periods=3, baseline_periods=1)
+    ref, w_ref = _single(task, 1.0, 10.0, 3, 1)
+    for run in recs:
+        assert [r["sse"] for r in run] == pytest.approx([r["sse"] for r in ref], rel=1e-9)
+    torch.testing.assert_close(skill.ptp.weight.detach(), w_ref, rtol=0, atol=1e-9)
+    with pytest.raises(ValueError, match="one length"):
+        BatchedRunner(task, skill, runs=2).execute([1.0, 2.0], periods=3)
+    with pytest.raises(ValueError, match="runs"):
+        BatchedRunner(task, skill)
