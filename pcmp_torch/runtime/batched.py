@@ -18,6 +18,9 @@ Choices documented here
   the end of its own last period.
 * A run's records are windows of one period of its frequency at the start (as the single runner's),
   ``sse = sum_k |p_d - q|^2`` over the window (rad^2).
+* One skill learned across the runs (``BatchedRunner(task, skill, runs=B)``, e.g. across patients) is the
+  fused step's shared form: one P-TP, FEL's update the average of the runs' (:meth:`FEL.increment` over the
+  batch); a joint saturated in any run does not learn from that step (the mask of :meth:`FEL.step`).
 """
 
 from __future__ import annotations
