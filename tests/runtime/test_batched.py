@@ -32,6 +32,7 @@ def _assert_equal_runs(batched_recs, skills, singles):
         torch.testing.assert_close(skill.ptp.weight.detach(), w_ref, rtol=0, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_batched_runs_equal_single_runs():
     """Three LWR-4 runs with different frequencies (so different period lengths and numbers of steps),
     learning rates and numbers of periods: each run's per-period SSE, saturations and learned P-TP

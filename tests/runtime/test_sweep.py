@@ -23,6 +23,7 @@ def test_grid_and_chunks():
     assert pieces == [[0, 1, 2], [3, 4], [5, 6]] and sweep.chunked([1], 4) == [[1]]
 
 
+@pytest.mark.slow
 def test_local_sweep_equals_single_runs(local):
     """Every grid point's per-period SSE and sse_ratio equal the single Runner's (learn's definition)."""
     assert [(r["freq_hz"], r["rate"]) for r in local["runs"]] == sweep.grid(FREQS, RATES)
