@@ -1,4 +1,5 @@
-"""The closed loop as library code: a :class:`Runner` executes (and learns) a skill on any :class:`Plant`.
+"""The closed loop as library code: a :class:`Runner` executes (and learns) a skill on any :class:`Plant`;
+batched learning runs (:mod:`~pcmp_torch.runtime.batched`) and sweeps (:mod:`~pcmp_torch.runtime.sweep`).
 
 Modules: :mod:`~pcmp_torch.runtime.plant` (the protocol, its extras and the runner's NumPy port),
 :mod:`~pcmp_torch.runtime.runner` (the loop), :mod:`~pcmp_torch.runtime.records` (what a run records),

@@ -326,16 +326,17 @@ class Runner:
         self._meas, self._flags, self._out, self._packed = f.meas.numpy(), f.flags.numpy(), f.out.numpy(), f.packed_state.numpy()
 
     def _control_fused(self, omega: float, learning: bool, q: np.ndarray, qd: np.ndarray) -> tuple:
-        """:meth:`_control_reference` through the fused step (buffers filled in place)."""
-        n, m, fl = self.plant.n, self._meas, self._flags
-        m[0] = omega if self.commanded else math.cos(self.leader_phase)
-        m[1 : 1 + n] = q
-        m[1 + n :] = qd
-        fl[0] = learning
-        fl[1:] = ~self._port.saturated()
+        """:meth:`_control_reference` through the fused step (buffers filled in place, indexed by the
+        packed layout's names)."""
+        lay, m, fl = self._fused.layout, self._meas, self._flags
+        m[lay.u] = omega if self.commanded else math.cos(self.leader_phase)
+        m[lay.q] = q
+        m[lay.qd] = qd
+        fl[lay.learn] = learning
+        fl[lay.active] = ~self._port.saturated()
         self._fused.run()
         out, state = self._out, self._packed  # views of the step's in-place buffers
-        return out[:n], out[3 * n :], out[n : 2 * n], out[2 * n : 3 * n], state[0], state[1]
+        return out[lay.tau_u], out[lay.p_d], out[lay.tau_b], out[lay.tau_f], state[lay.phase], state[lay.omega]
 
     # ------------------------------------------------------------------ checkpointing
     def state_dict(self) -> dict:
