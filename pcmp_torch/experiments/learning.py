@@ -36,6 +36,7 @@ from ..oscillator import PAFO, PAPER_OSCILLATOR, AdaptiveOscillator, OscillatorS
 from ..primitive import PCMP
 from ..sim import MujocoPlant
 from ..torque import PTP
+from .leader import MeasuredLeader
 from .tasks import Task
 
 
@@ -121,12 +122,17 @@ class Runner:
         Cut-off of the first-order low-pass on the acceleration estimate (``signal="deficit"``).
     learner_options : dict, optional
         Further keyword arguments of the learner (e.g. ``{"resolution": 1e-2}`` for :class:`MemoryFEL`).
+    leader : MeasuredLeader, optional
+        A measured leader (:mod:`.leader`; ``"reference"`` back end): its measurement is the oscillator's
+        input instead of ``cos(leader phase)``, each reset starts the oscillator unsynchronised and the
+        robot holding its start pose, and its sync gate ramps the motion in and gates FEL and RLS. Pass
+        ``leader.freq_hz`` as :meth:`execute`'s ``freq_hz``.
     """
 
     def __init__(self, task: Task, skill: PCMP, rate: float = 10.0, dt: float = 1e-3, rls: bool = False,
                  gate: float | None = None, commanded: bool = False, backend: str = "reference",
                  learner: str = "fel", signal: str = "tau_b", accel_cutoff_hz: float = 50.0,
-                 learner_options: dict | None = None) -> None:
+                 learner_options: dict | None = None, leader: MeasuredLeader | None = None) -> None:
         if backend not in ("reference", *BACKENDS):
             raise ValueError(f"backend: expected 'reference' or one of {BACKENDS}, got {backend!r}")
         if learner != "fel" and backend != "reference":
@@ -136,6 +142,9 @@ class Runner:
             raise ValueError(f"signal: expected one of {SIGNALS}, got {signal!r}")
         if signal != "tau_b" and backend != "reference":
             raise ValueError(f"backend: signal={signal!r} needs backend='reference'")
+        if leader is not None and (backend != "reference" or commanded):
+            raise ValueError("leader: a measured leader needs backend='reference' and commanded=False")
+        self.leader = leader
         self.signal = signal
         w = 2 * math.pi * accel_cutoff_hz * dt
         self._accel_alpha = w / (1 + w)
@@ -193,8 +202,13 @@ class Runner:
         f_of_t = freq_hz if callable(freq_hz) else (lambda _t, f=float(freq_hz): f)
         omega = 2 * math.pi * f_of_t(self.t)
         if reset:
+            if self.leader is not None:
+                self.leader_phase = self.leader.phase(self.t)
             y0, yd0, _ = (v.clone() for v in self._demo(self.leader_phase, omega))
             state = skill.initial_state((), phase=self.leader_phase, omega=omega, coef=0.0, y0=y0)
+            if self.leader is not None:  # unsynchronised start, the robot at rest holding y0
+                start = self.leader.start(skill.oscillator, self.t, y0)
+                osc_state, yd0 = osc_state or start, torch.zeros_like(yd0)
             if osc_state is None:
                 a = state.osc.a.clone()
                 a[1] = 1.0
@@ -221,13 +235,14 @@ class Runner:
             for _ in range(n_win):
                 f = f_of_t(self.t)
                 omega = 2 * math.pi * f
-                self.leader_phase = (self.leader_phase + omega * dt) % (2 * math.pi)
+                self.leader_phase = (self.leader_phase + omega * dt) % (2 * math.pi) if self.leader is None \
+                    else self.leader.phase(self.t + dt)
                 q_meas, qd_meas = q, qd
                 if gen is not None:
                     q_meas = q + noise_std * torch.randn(q.shape, generator=gen, dtype=torch.float64).numpy()
                     qd_meas = qd + noise_std * torch.randn(qd.shape, generator=gen, dtype=torch.float64).numpy()
                 tau_u, p_d, tau_b, tau_f, phase, om = control(omega, learning, q_meas, qd_meas)
-                if self.rls is not None:
+                if self.rls is not None and (self.leader is None or self.leader.engaged):
                     y_d, yd_d, ydd_d = self._demo(self.leader_phase, omega)
                     self.rls.step(phase, om, y_d, yd_d, ydd_d)
                     ref = y_d.numpy()
@@ -251,6 +266,8 @@ class Runner:
             self.q, self.qd = torch.from_numpy(q), torch.from_numpy(qd)
             rec = dict(t=self.t, freq_hz=f, period=w, learning=learning, sse=sse,
                        saturations=int(self.plant.saturation_count.sum()) - sat0, gated=int(self.fel.gated) - gated0)
+            if self.leader is not None:
+                rec.update(engaged=self.leader.engaged, synced=self.leader.synced)
             records.append(rec)
             self.log.periods.append(rec)
             self.log.weights.append(skill.ptp.weight.detach().clone())
@@ -267,7 +284,10 @@ class Runner:
         if self.commanded:
             self.state, h = skill.step(self.state, None, dt, omega=omega)
         else:
-            self.state, h = skill.step(self.state, torch.tensor(math.cos(self.leader_phase), dtype=torch.float64), dt)
+            u = math.cos(self.leader_phase) if self.leader is None else self.leader.measure(self.t)
+            self.state, h = skill.step(self.state, torch.tensor(u, dtype=torch.float64), dt)
+            if self.leader is not None:
+                h, learning = self.leader.gate(self.t + dt, h, skill.oscillator.estimate(self.state.osc), u, learning)
         tau_b = self.ctrl(h.p, h.pd, h.pdd, torch.from_numpy(q), torch.from_numpy(qd))
         signal = tau_b if self.signal == "tau_b" else tau_b + self._inertial_deficit(h.pdd.numpy(), q, qd)
         if learning:
@@ -304,7 +324,10 @@ class Runner:
     # ------------------------------------------------------------------ checkpointing
     def state_dict(self) -> dict:
         """Everything needed to continue the run exactly: time, leader phase, P-CMP and plant state,
-        skill weights, learner states and the per-period records (the sampled trajectory log is not kept)."""
+        skill weights, learner states and the per-period records (the sampled trajectory log is not kept).
+        Not for a run with a measured leader (``ValueError``: the gate's state is not kept)."""
+        if self.leader is not None:
+            raise ValueError("leader: checkpoints of runs with a measured leader are not supported")
         return {
             "robot": self.task.robot,
             "t": self.t,

@@ -12,16 +12,28 @@ compensation(q_d, qd_d)`` from MuJoCo inverse dynamics.
 P-AFO started from several initial conditions; the P-DMP is kept anchored to the demonstrated motion
 by on-line RLS (the two-layer imitation system), so an oscillator phase offset shifts only the torque
 primitive relative to the motion. Reported: tracking SSE vs the demonstrated motion and phase offset.
+With ``measured=True`` (the default of ``reproduce``) the oscillators are driven by a measured leader
+(:mod:`.leader`), started unsynchronised from random initial conditions, and the skill is learned with
+the same kind of run (:func:`learn_from_leader`); ``measured=False`` keeps the clean-cosine figure with
+hand-set AFO coefficients.
+
+``run_frequency_change``: the frozen leader-learned skill while the leader's frequency steps or sweeps.
 """
 
 from __future__ import annotations
 
+import copy
 import math
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import torch
 
-from ..oscillator import AFO, PAFO, PAPER_OSCILLATOR
+from ..oscillator import AFO, PAFO, PAPER_OSCILLATOR, AdaptiveOscillator
+from ..primitive import PCMP
+from ..signals import SyncMonitor
+from .afo import circular_spread
+from .leader import MeasuredLeader
 from .learning import Runner, make_skill, validate
 from .tasks import swing_task
 
@@ -160,4 +172,180 @@ def run_phase_shift(out: Path, skill, freq_hz: float = 1.0, quick: bool = False)
         metrics[f"{name}_max_abs_offset_rad"] = max(abs(r["phase_offset_rad"]) for r in rows)
     metrics["paper_claim"] = "with the AFO the torque primitive is phase-shifted and tracking is worse than with the P-AFO"
     metrics["figures"] = [str(p) for p in plots.phase_shift_plots(traces, out)]
+    return metrics
+
+
+# ---------------------------------------------------------------------- measured leader (module docstring)
+LEADER_FREQS = (1.0, 0.75, 0.5)
+"""The leader-driven learning run's plateaus, Hz: it synchronises at the first (module :mod:`.leader`)."""
+LEADER_OSCILLATOR = {"kappa": 4.0}
+"""Oscillator settings of the measured-leader experiments (both AFO and P-AFO; the rest the library's
+defaults): with the default kappa 8 the P-AFO does not hold a lock at 0.5 Hz on knee-flexion leaders
+(its frequency cycles between 0.75 and 1.33 of the leader's; docs: "Measured leaders")."""
+FIG6_MONITOR = {"window": 2.0, "freq_tol": 0.02, "error_tol": 0.3}
+"""The sync criterion of the Fig 6 reuse runs (:class:`~pcmp_torch.signals.SyncMonitor` arguments): looser
+than the default, so that the 80 runs fit this machine; the evaluation starts 2 periods after the ramp."""
+
+
+def _summary(values: Sequence[float]) -> dict:
+    """Mean, min, max and spread (max - min) of ``values``."""
+    return {"mean": sum(values) / len(values), "min": min(values), "max": max(values),
+            "spread": max(values) - min(values)}
+
+
+def _offset_over(runner: Runner, seconds: float) -> float:
+    """The oscillator's phase offset to the leader over the last ``seconds`` of ``runner``'s log."""
+    lg = runner.log
+    first = next(i for i, t in enumerate(lg.t) if t >= lg.t[-1] - seconds)
+    return runner.leader.offset_to(lg.t[first:], lg.phase[first:])
+
+
+def learn_from_leader(quick: bool = False, freqs: Sequence[float] = LEADER_FREQS, oscillator: AdaptiveOscillator | None = None,
+                      seed: int = 0, start_seed: int = 0, learner: str = "memory", freq_basis: str = "poly",
+                      signal: str = "deficit") -> tuple[PCMP, dict]:
+    """Learn the swing skill in one oscillator run driven by a measured leader: the oscillator
+    (default ``PAFO(**LEADER_OSCILLATOR)``) starts unsynchronised, the robot holds its pose until the sync gate opens,
+    then learns at each plateau of ``freqs`` (frequency steps between them; learning pauses while the
+    oscillator re-synchronises). Plateaus: ``sync_budget + seconds`` at the first, ``resync + seconds``
+    at the others (``sync_budget`` 40 s, ``resync`` 15 s, ``seconds`` 8 s quick / 20 s full).
+    Returns ``(skill, metrics)``: sync time, per plateau the seconds learned (1 s windows ending synced
+    and engaged), the last window's SSE and the phase offset to the leader over the plateau's last 2 s."""
+    task = swing_task()
+    seconds, sync_budget, resync = (8.0 if quick else 20.0), 40.0, 15.0
+    ends, t = [], sync_budget + seconds
+    for _ in freqs:
+        ends.append(t)
+        t += resync + seconds
+    knots = [k for e in ends[:-1] for k in (e, e)]
+    fr = [f for f0, f1 in zip(freqs, freqs[1:], strict=False) for f in (f0, f1)]
+    leader = MeasuredLeader(knots or (0.0,), fr or (freqs[0],), seed=seed, start_seed=start_seed)
+    skill = make_skill(task, 2 * math.pi * freqs[0], oscillator or PAFO(**LEADER_OSCILLATOR), freq_basis=freq_basis)
+    runner = Runner(task, skill, learner=learner, signal=signal, leader=leader)
+    plateaus, start = {}, 0.0
+    for f, end in zip(freqs, ends, strict=True):
+        recs = runner.execute(leader.freq_hz, seconds=end - runner.t, window=1.0, reset=not runner.log.t)
+        plateaus[str(f)] = {"from_s": start, "to_s": end,
+                            "seconds_learned": sum(1.0 for r in recs if r["synced"] and r["engaged"]),
+                            "sse_last_window": recs[-1]["sse"], "phase_offset_rad": _offset_over(runner, 2.0)}
+        start = end
+    metrics = {"freqs_hz": list(freqs), "seconds_per_freq": seconds, "sync_time_s": leader.sync_time,
+               "leader_gain": leader.gain, "leader_offset_rad": leader.offset, "plateaus": plateaus,
+               "oscillator": type(skill.oscillator).__name__, "oscillator_config": skill.oscillator.config()}
+    return skill, metrics
+
+
+def with_oscillator(skill: PCMP, oscillator: AdaptiveOscillator) -> PCMP:
+    """A copy of ``skill`` (P-DMP and P-TP) driven by ``oscillator`` instead of its own."""
+    return PCMP(oscillator, copy.deepcopy(skill.dmp), copy.deepcopy(skill.ptp)).to(skill.ptp.weight)
+
+
+def reuse_with_leader(skill: PCMP, leader: MeasuredLeader, rls: bool = False, settle_periods: int = 2,
+                      eval_periods: int = 4, max_sync_seconds: float = 60.0, keep_log: bool = False) -> dict:
+    """Frozen reuse of ``skill`` (learning off) driven by ``leader`` from the oscillator's unsynchronised
+    start: period by period until the gate has ramped the motion in (at most ``max_sync_seconds``), then
+    ``settle_periods`` + ``eval_periods`` periods. ``rls``: anchor the P-DMP to the demonstrated motion
+    (Fig 6's two-layer system; the SSE is then against that motion). Returns ``sse`` (mean per evaluated
+    period, rad^2; ``None`` if it never synchronised), ``sync_time_s``, the phase offset to the leader
+    over the evaluated periods and the saturations."""
+    task = swing_task()
+    runner = Runner(task, skill, rls=rls, leader=leader)
+    runner.execute(leader.freq_hz, periods=1, learn=False)
+    while not leader.engaged and runner.t < max_sync_seconds:
+        runner.execute(leader.freq_hz, periods=1, learn=False, reset=False)
+    out = {"sync_time_s": leader.sync_time, "sse": None, "phase_offset_rad": None}
+    if leader.engaged:
+        recs = runner.execute(leader.freq_hz, periods=settle_periods + eval_periods, learn=False, reset=False)
+        ev = recs[settle_periods:]
+        out.update(sse=sum(r["sse"] for r in ev) / len(ev), phase_offset_rad=_offset_over(runner, ev[-1]["t"] - ev[0]["t"]
+                                                                                           + 1 / ev[0]["freq_hz"]))
+    out["saturations"] = sum(r["saturations"] for r in runner.log.periods)
+    if keep_log:
+        out["log"] = runner.log
+    return out
+
+
+def run_phase_shift_measured(out: Path | None, skill: PCMP | None = None, freqs: Sequence[float] = (1.0, 0.75),
+                             starts: int = 20, quick: bool = False, learn_metrics: dict | None = None,
+                             progress: Callable[[dict], None] | None = None) -> dict:
+    """Fig 6 as the paper means it: the skill (default: :func:`learn_from_leader`) is reused, learning off,
+    with an AFO and a P-AFO (:data:`LEADER_OSCILLATOR`) started from ``starts`` random initial
+    conditions each (random phase, ``Omega(0)`` off by up to 30 %, zero coefficients; each start with its
+    own leader of random gain, offset and start phase), at each of ``freqs``, the P-DMP anchored to the
+    demonstrated motion by RLS. Reported per oscillator and frequency: SSE (mean / min / max / spread),
+    phase offsets to the leader (circular spread) and sync times. The runs go start by start (both
+    frequencies and oscillators each); ``progress(row)`` is called after each."""
+    from . import plots
+
+    if skill is None:
+        skill, learn_metrics = learn_from_leader(quick)
+    metrics: dict = {"starts": starts, "freqs_hz": list(freqs), "learning": learn_metrics, "runs": [], "summary": {}}
+    traces = {}
+    for i in range(starts):
+        for f in freqs:
+            for cls in (AFO, PAFO):
+                leader = MeasuredLeader((0.0,), (f,), seed=1000 + i, start_seed=2000 + i, monitor=SyncMonitor(**FIG6_MONITOR))
+                r = reuse_with_leader(with_oscillator(skill, cls(**LEADER_OSCILLATOR).double()), leader, rls=True,
+                                      keep_log=i < 3)
+                lg = r.pop("log", None)
+                if lg is not None and f == freqs[0]:
+                    traces[(cls.__name__, i)] = lg
+                metrics["runs"].append({"oscillator": cls.__name__, "freq_hz": f, "start": i, **r})
+                if progress:
+                    progress(metrics["runs"][-1])
+    metrics["summary"] = fig6_summary(metrics["runs"])
+    metrics["paper_claim"] = "with the AFO the torque primitive is phase-shifted and tracking is worse than with the P-AFO"
+    if out is not None:
+        metrics["figures"] = [str(p) for p in plots.phase_shift_plots(traces, out)]
+    return metrics
+
+
+def fig6_summary(runs: list[dict]) -> dict:
+    """Per ``"oscillator/freq"``: runs synchronised, SSE and sync-time summaries, phase offsets' mean and
+    circular spread (largest deviation from the circular mean)."""
+    summary = {}
+    for key in dict.fromkeys(f"{r['oscillator']}/{r['freq_hz']}" for r in runs):
+        rows = [r for r in runs if f"{r['oscillator']}/{r['freq_hz']}" == key]
+        ok = [r for r in rows if r["sse"] is not None]
+        summ = {"runs": len(rows), "synced": len(ok)}
+        if ok:
+            summ["sse"] = _summary([r["sse"] for r in ok])
+            summ["phase_offset_spread_rad"] = circular_spread(torch.tensor([r["phase_offset_rad"] for r in ok]))
+            summ["phase_offset_mean_rad"] = sum(r["phase_offset_rad"] for r in ok) / len(ok)
+            summ["sync_time_s"] = _summary([r["sync_time_s"] for r in ok])
+        summary[key] = summ
+    return summary
+
+
+def run_frequency_change(skill: PCMP, quick: bool = False, f0: float = 0.5, f1: float = 1.0, t_change: float = 45.0,
+                         chirp_seconds: float = 20.0, oscillator: AdaptiveOscillator | None = None, seed: int = 0) -> dict:
+    """The frozen ``skill`` (learning off, P-DMP not anchored: SSE against its output) under a leader that
+    moves from ``f0`` to ``f1``: a step at ``t_change`` and a linear chirp over ``chirp_seconds`` from
+    ``t_change``, each run started unsynchronised at ``f0``; against the stationary frozen SSE at ``f1``
+    (the same kind of run with the leader at ``f1`` throughout). SSE per 1 / ``f1`` window; reported: the
+    stationary SSE, and per change the mean and max SSE over the windows from ``settle`` = 5 s after
+    the change's end to ``hold`` = 10 s (quick) / 20 s after it, their ratio to stationary, the worst
+    window during the change, and the oscillator's frequency and phase offset at the end."""
+    osc = oscillator or PAFO(**LEADER_OSCILLATOR)
+    hold, settle = (10.0 if quick else 20.0), 5.0
+    stationary = reuse_with_leader(with_oscillator(skill, copy.deepcopy(osc).double()),
+                                   MeasuredLeader((0.0,), (f1,), seed=seed), eval_periods=round(hold * f1))
+    metrics: dict = {"f0_hz": f0, "f1_hz": f1, "stationary_sse": stationary["sse"],
+                     "stationary_sync_time_s": stationary["sync_time_s"], "oscillator_config": osc.config()}
+    for name, knots in (("step", (t_change, t_change)), ("chirp", (t_change, t_change + chirp_seconds))):
+        leader = MeasuredLeader(knots, (f0, f1), seed=seed)
+        runner = Runner(swing_task(), with_oscillator(skill, copy.deepcopy(osc).double()), leader=leader)
+        end = knots[1]
+        recs = runner.execute(leader.freq_hz, seconds=end + hold, learn=False, window=1.0 / f1)
+        during = [r["sse"] for r in recs if knots[0] < r["t"] <= end + settle]
+        after = [r["sse"] for r in recs if r["t"] > end + settle]
+        row = {"change_s": list(knots), "sync_time_s": leader.sync_time,
+               "engaged_before_change": bool(leader.sync_time is not None and leader.sync_time + leader.ramp_seconds < knots[0]),
+               "sse_after_mean": sum(after) / len(after), "sse_after_max": max(after),
+               "sse_during_max": max(during) if during else None,
+               "final_freq_hz": runner.log.omega[-1] / (2 * math.pi), "phase_offset_rad": _offset_over(runner, 2.0)}
+        if stationary["sse"]:
+            row["ratio_after_mean"] = row["sse_after_mean"] / stationary["sse"]
+            row["ratio_after_max"] = row["sse_after_max"] / stationary["sse"]
+        metrics[name] = row
+    metrics["target"] = "frozen SSE after the change within 2x of the stationary frozen SSE at the end frequency"
     return metrics

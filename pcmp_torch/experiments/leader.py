@@ -1,0 +1,193 @@
+"""A measured leader driving the P-CMP in the robot loop, with an unsynchronised start and a sync gate.
+
+In the paper's setting the oscillator's input is a *measured* periodic signal: a leader's joint (a
+human knee, a leader robot). :class:`MeasuredLeader` gives the :class:`~.learning.Runner` such an
+input (:func:`pcmp_torch.signals.leader_signal`: the knee-flexion profile with its harmonics, an
+amplitude and mean offset not known in advance, ~0.5 deg RMS sensor noise, frequency steps and
+chirps), starts the skill's oscillator unsynchronised and gates the robot's motion and learning on
+a synchronisation criterion.
+
+What the task is when the leader is measured
+--------------------------------------------
+The P-CMP's phase ``phi`` (from the oscillator, eqs 2-7) drives the P-DMP and the P-TP (eq 1), so the
+robot executes the task path at ``phi``; the tracking SSE is against the P-DMP output (the
+:class:`~.learning.Runner`'s rule). The *demonstrated* motion, which global RLS anchors the P-DMP to
+(eqs 12-15, the two-layer imitation system of Fig 6), is the task path at the phase of the leader's
+fundamental cosine, ``theta - theta_1`` (``theta`` the leader's own phase, ``theta_1`` =
+:func:`~pcmp_torch.signals.fundamental_phase` of its profile): that is where a P-AFO locks (it has no
+``B_1`` term, so ``A_1 cos(phi)`` carries the fundamental). The oscillator's *phase offset* is
+``phi - (theta - theta_1)`` (wrapped to ``[-pi, pi)``): a skill learned with one offset is reused
+only where the oscillator has the same offset again, the P-AFO's point (measured in ``docs/leader.md``).
+
+Unsynchronised start and the sync gate
+--------------------------------------
+At a reset the oscillator starts from a random phase (uniform on ``[0, 2 pi)``), ``Omega(0)`` off the
+leader's frequency by a uniform relative error in ``[-omega_error, omega_error]`` (default 30 %) and
+zero Fourier coefficients, drawn from ``start_seed``. The robot starts at rest on the task path at the
+leader's demonstrated phase and *holds that pose* under the compliant controller (``tau_f = 0``, no
+learning, no RLS) until the :class:`~pcmp_torch.signals.SyncMonitor` (defaults: 5 s window, 1 %
+frequency deviation, reconstruction error below 0.2 of the input's RMS variation) reports the
+oscillator synchronised for the first time. From then on the motion is ramped in over
+``ramp_seconds`` with the quintic ``r(s) = 10 s^3 - 15 s^4 + 6 s^5``, ``s = (t - t_sync) / ramp``
+(continuous position, velocity and acceleration): the controller's reference is ``hold + r (p_d -
+hold)`` with the matching first and second derivatives, and ``tau_f`` is scaled by ``r``. The motion
+never stops again; FEL and RLS run only when the ramp is complete and, for FEL, only while the monitor
+reports synchronised (it drops out for a few seconds after a frequency step: learning pauses while the
+oscillator re-synchronises, so the transient does not enter the P-TP).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch
+
+from ..oscillator import AdaptiveOscillator, OscillatorState
+from ..primitive import PCMPOutput
+from ..signals import KNEE_FLEXION, SyncMonitor, fundamental_phase, leader_signal
+
+CHUNK_SECONDS = 10.0
+"""The measured signal is generated on demand in chunks of this length (each with its own noise seed)."""
+
+
+class MeasuredLeader:
+    """The measured input of a :class:`~.learning.Runner` and its sync gate (module docstring).
+
+    Parameters
+    ----------
+    knots, freqs_hz : sequences of float
+        The leader's piecewise-linear frequency (:func:`~pcmp_torch.signals.frequency_phase`; a step is
+        two equal knots, a chirp a sloped segment), Hz.
+    seed : int
+        Draws the leader's gain (``[0.5, 1.5]``), mean offset (``[-0.3, 0.3]`` rad) and start phase
+        unless given, and its noise.
+    noise_deg : float
+        Sensor noise RMS, degrees.
+    gain, offset, theta0 : float, optional
+        Fix the amplitude factor, the mean offset (rad) and the start phase instead of drawing them.
+    shape : dict
+        The Fourier profile (:data:`~pcmp_torch.signals.KNEE_FLEXION`).
+    start_seed : int
+        Draws the oscillator's unsynchronised start.
+    omega_error : float
+        Bound on the relative error of ``Omega(0)``, in ``[0, 1)``.
+    monitor : SyncMonitor, optional
+        The synchronisation criterion (default ``SyncMonitor()``).
+    ramp_seconds : float
+        Duration of the ramp-in after synchronisation, > 0.
+    dt : float
+        Sampling period of the measurement = the control period, seconds.
+    """
+
+    def __init__(self, knots: Sequence[float] = (0.0,), freqs_hz: Sequence[float] = (1.0,), *, seed: int = 0,
+                 noise_deg: float = 0.5, gain: float | None = None, offset: float | None = None,
+                 theta0: float | None = None, shape: dict = KNEE_FLEXION, start_seed: int = 0,
+                 omega_error: float = 0.3, monitor: SyncMonitor | None = None, ramp_seconds: float = 2.0,
+                 dt: float = 1e-3) -> None:
+        if not 0.0 <= omega_error < 1.0:
+            raise ValueError(f"omega_error: expected a relative error in [0, 1), got {omega_error}")
+        if not ramp_seconds > 0 or not dt > 0:
+            raise ValueError(f"ramp_seconds/dt: expected > 0, got {ramp_seconds}, {dt}")
+        probe = leader_signal(torch.zeros(1, dtype=torch.float64), knots=knots, freqs_hz=freqs_hz, shape=shape,
+                              gain=gain, offset=offset, noise_deg=noise_deg, theta0=theta0, seed=seed)
+        self.gain, self.offset = probe.gain, probe.offset
+        self.theta0 = float(probe.theta[0])
+        self.knots, self.freqs_hz, self.shape, self.noise_deg = tuple(knots), tuple(freqs_hz), shape, noise_deg
+        self.seed, self.start_seed, self.omega_error = seed, start_seed, omega_error
+        self.theta_1 = fundamental_phase(shape)
+        self.monitor = monitor or SyncMonitor()
+        self.ramp_seconds, self.dt = float(ramp_seconds), float(dt)
+        self._chunks: dict[int, tuple[list[float], list[float], list[float]]] = {}
+        self._n_chunk = round(CHUNK_SECONDS / dt)
+        self.hold: torch.Tensor | None = None
+        self.sync_time: float | None = None
+        self.synced = False
+        self._t = 0.0
+
+    # ------------------------------------------------------------------ the measured signal
+    def _sample(self, t: float) -> tuple[float, float, float]:
+        """``(q, theta, omega)`` at the sample nearest to ``t``."""
+        k = max(round(t / self.dt), 0)
+        c, i = divmod(k, self._n_chunk)
+        if c not in self._chunks:
+            grid = (torch.arange(self._n_chunk, dtype=torch.float64) + c * self._n_chunk) * self.dt
+            s = leader_signal(grid, knots=self.knots, freqs_hz=self.freqs_hz, shape=self.shape, gain=self.gain,
+                              offset=self.offset, noise_deg=self.noise_deg, theta0=self.theta0,
+                              seed=self.seed * 7919 + c + 1)
+            self._chunks = {c: (s.q.tolist(), s.theta.tolist(), s.omega.tolist())}  # the loop only moves forward
+        q, theta, omega = self._chunks[c]
+        return q[i], theta[i], omega[i]
+
+    def measure(self, t: float) -> float:
+        """The measured joint angle at time ``t`` (rad): the oscillator's input."""
+        return self._sample(t)[0]
+
+    def theta(self, t: float) -> float:
+        """The leader's own phase at ``t`` (known in simulation only)."""
+        return self._sample(t)[1]
+
+    def phase(self, t: float) -> float:
+        """The demonstrated phase ``theta - theta_1`` at ``t``, in ``[0, 2 pi)`` (module docstring)."""
+        return (self._sample(t)[1] - self.theta_1) % (2 * math.pi)
+
+    def freq_hz(self, t: float) -> float:
+        """The leader's frequency at ``t``, Hz (pass it to :meth:`~.learning.Runner.execute` as ``freq_hz``)."""
+        return self._sample(t)[2] / (2 * math.pi)
+
+    def offset_to(self, t: Sequence[float], phase: Sequence[float]) -> float:
+        """Circular mean of the oscillator's phase offset ``phi - (theta - theta_1)`` over samples
+        ``(t_k, phi_k)`` (e.g. a :class:`~.learning.Log`'s), rad in ``[-pi, pi)``."""
+        if len(t) != len(phase) or len(t) == 0:
+            raise ValueError("t/phase: expected two non-empty sequences of equal length")
+        d = torch.tensor(phase, dtype=torch.float64) - torch.tensor([self.phase(x) for x in t], dtype=torch.float64)
+        return float(torch.atan2(torch.sin(d).mean(), torch.cos(d).mean()))
+
+    # ------------------------------------------------------------------ start and gate
+    def start(self, oscillator: AdaptiveOscillator, t: float, hold: torch.Tensor) -> OscillatorState:
+        """Reset the gate (hold ``hold``, the robot's start pose) and return the oscillator's random,
+        unsynchronised start at time ``t`` (module docstring)."""
+        g = torch.Generator().manual_seed(self.start_seed)
+        u = torch.rand(2, generator=g, dtype=torch.float64).tolist()
+        omega0 = self._sample(t)[2] * (1.0 + self.omega_error * (2.0 * u[1] - 1.0))
+        state = oscillator.initial_state((), phase=2 * math.pi * u[0], omega=omega0, coef=0.0)
+        self.hold = hold.clone()
+        self.sync_time, self.synced, self._t = None, False, t
+        self._mon = self.monitor.initial_state(state.omega, torch.tensor(self.measure(t), dtype=state.omega.dtype))
+        return state
+
+    @property
+    def engaged(self) -> bool:
+        """The ramp-in is complete: the robot executes the skill (and RLS may anchor its P-DMP)."""
+        return self.sync_time is not None and self.weight(self._t) == 1.0
+
+    def weight(self, t: float) -> float:
+        """The ramp weight ``r`` at ``t`` (0 before synchronisation)."""
+        return self._ramp(t)[0]
+
+    def _ramp(self, t: float) -> tuple[float, float, float]:
+        """``(r, dr/dt, d2r/dt2)`` of the quintic ramp."""
+        if self.sync_time is None:
+            return 0.0, 0.0, 0.0
+        T = self.ramp_seconds
+        s = (t - self.sync_time) / T
+        if s >= 1.0:
+            return 1.0, 0.0, 0.0
+        return (s**3 * (10 - 15 * s + 6 * s * s), 30 * s * s * (1 - s) ** 2 / T,
+                60 * s * (1 - s) * (1 - 2 * s) / (T * T))
+
+    def gate(self, t: float, h: PCMPOutput, q_hat: torch.Tensor, u: float, learning: bool) -> tuple[PCMPOutput, bool]:
+        """One control step of the gate: update the criterion with the input ``u``, the oscillator's
+        estimate ``q_hat`` and ``Omega`` (``h.omega``), and return the P-CMP output the controller
+        should track (held, ramped, or ``h`` itself) and whether the P-TP may learn now."""
+        self._t = t
+        self._mon, ok = self.monitor.step(self._mon, torch.tensor(u, dtype=q_hat.dtype), q_hat, h.omega, self.dt)
+        self.synced = bool(ok)
+        if self.synced and self.sync_time is None:
+            self.sync_time = t
+        r, rd, rdd = self._ramp(t)
+        if r == 1.0:
+            return h, learning and self.synced
+        e = h.p - self.hold
+        return h._replace(p=self.hold + r * e, pd=r * h.pd + rd * e, pdd=r * h.pdd + 2 * rd * h.pd + rdd * e,
+                          tau_f=r * h.tau_f), False
