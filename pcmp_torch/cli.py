@@ -94,7 +94,6 @@ def _reproduce(args: argparse.Namespace) -> int:
     names = EXPERIMENTS if args.experiment == "all" else (args.experiment,)
     out = Path(args.out)
     results = {}
-    skills = None
     for name in names:
         sub = out / name
         sub.mkdir(parents=True, exist_ok=True)
@@ -107,7 +106,7 @@ def _reproduce(args: argparse.Namespace) -> int:
             for f, skill in skills.items():
                 skill.save(sub / f"skill_{f}hz.pt")
         elif name == "phase-shift":
-            m = swing.run_phase_shift(sub, _swing_skill(out, skills, args.quick), 1.0, quick=args.quick)
+            m = swing.run_phase_shift(sub, quick=args.quick)  # measured leader: learns its own skill
         else:
             m = elbow.run(sub, quick=args.quick)
         m["wall_s"] = time.perf_counter() - tic
@@ -118,24 +117,6 @@ def _reproduce(args: argparse.Namespace) -> int:
     (out / "metrics.json").write_text(json.dumps(results, indent=2))
     print(f"wrote {out / 'metrics.json'}")
     return 0
-
-
-def _swing_skill(out: Path, skills: dict | None, quick: bool):
-    """The 1 Hz skill of the swing experiment: from this run, from ``out/swing/skill_1.0hz.pt`` of an
-    earlier one, or learned now."""
-    from .experiments import swing
-    from .primitive import PCMP
-
-    if skills is not None:
-        return skills[1.0]
-    path = out / "swing" / "skill_1.0hz.pt"
-    if path.exists():
-        print(f"reusing {path}")
-        return PCMP.load(path)
-    (out / "swing").mkdir(parents=True, exist_ok=True)
-    _, skills = swing.run(out / "swing", quick=quick)
-    skills[1.0].save(path)
-    return skills[1.0]
 
 
 def _replay(args: argparse.Namespace) -> int:

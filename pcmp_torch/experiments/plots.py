@@ -155,7 +155,7 @@ def phase_shift_plots(traces: dict, out: Path) -> list[Path]:
         for i, ((_, c), lg) in enumerate((k, v) for k, v in traces.items() if k[0] == cls):
             t = torch.tensor(lg.t)
             err = (torch.stack(lg.p_d) - torch.stack(lg.q)).norm(dim=-1)
-            ax[0, col].plot(t, err, lw=0.7, color=f"C{i}", label=f"coef0 = {c}")
+            ax[0, col].plot(t, err, lw=0.7, color=f"C{i}", label=str(c))
             ph = torch.tensor(lg.phase)
             ax[1, col].plot(t, ph, lw=0.5, color=f"C{i}")
         ax[0, col].set_title(cls)

@@ -138,10 +138,31 @@ def run_transfer(quick: bool = False, learner: str = "memory", freq_basis: str =
             "validation": rows, "claim": "a skill learned at some frequencies is reused, learning off, at others"}
 
 
-def run_phase_shift(out: Path, skill, freq_hz: float = 1.0, quick: bool = False) -> dict:
-    """Fig 6: reuse ``skill`` (learned with the P-AFO at ``freq_hz``) under AFO and P-AFO."""
+def run_phase_shift(out: Path, skill: PCMP | None = None, freq_hz: float = 1.0, quick: bool = False,
+                    measured: bool = True) -> dict:
+    """Fig 6: a skill reused under AFO and P-AFO.
+
+    ``measured=True`` (default): :func:`run_phase_shift_measured` with the skill ``skill`` or, without it,
+    one learned by :func:`learn_from_leader` (quick: at ``freq_hz`` only, 3 starts reused at ``freq_hz``;
+    full: :data:`LEADER_FREQS`, 20 starts at ``freq_hz`` and 0.75 Hz); the summary at ``freq_hz`` is also
+    given as ``{AFO,PAFO}_mean_sse`` and ``{AFO,PAFO}_max_abs_offset_rad``. ``measured=False``: the
+    clean-cosine figure: reuse ``skill`` (learned with the P-AFO at ``freq_hz``) with oscillators started
+    near lock at ``freq_hz`` with hand-set Fourier coefficients."""
     from . import plots
 
+    if measured:
+        learned = None
+        if skill is None:
+            skill, learned = learn_from_leader(quick, freqs=(freq_hz,) if quick else LEADER_FREQS)
+        m = run_phase_shift_measured(out, skill, (freq_hz,) if quick else (freq_hz, 0.75), starts=3 if quick else 20,
+                                     learn_metrics=learned)
+        for name in ("AFO", "PAFO"):
+            ok = [r for r in m["runs"] if r["oscillator"] == name and r["freq_hz"] == freq_hz and r["sse"] is not None]
+            m[f"{name}_mean_sse"] = sum(r["sse"] for r in ok) / len(ok) if ok else None
+            m[f"{name}_max_abs_offset_rad"] = max(abs(r["phase_offset_rad"]) for r in ok) if ok else None
+        return m
+    if skill is None:
+        raise ValueError("skill: the clean-cosine figure (measured=False) reuses a given skill")
     task = swing_task()
     seconds = 8.0 if quick else 20.0
     omega = 2 * math.pi * freq_hz
@@ -165,7 +186,7 @@ def run_phase_shift(out: Path, skill, freq_hz: float = 1.0, quick: bool = False)
             last = [r["sse"] for r in recs[-2:]]
             metrics["runs"].append({"oscillator": cls.__name__, "coef0": c, "sse_last_periods": sum(last) / len(last),
                                     "phase_offset_rad": float(offset)})
-            traces[(cls.__name__, c)] = lg
+            traces[(cls.__name__, f"coef0 = {c}")] = lg
     for name in ("AFO", "PAFO"):
         rows = [r for r in metrics["runs"] if r["oscillator"] == name]
         metrics[f"{name}_mean_sse"] = sum(r["sse_last_periods"] for r in rows) / len(rows)
@@ -182,6 +203,10 @@ LEADER_OSCILLATOR = {"kappa": 4.0}
 """Oscillator settings of the measured-leader experiments (both AFO and P-AFO; the rest the library's
 defaults): with the default kappa 8 the P-AFO does not hold a lock at 0.5 Hz on knee-flexion leaders
 (its frequency cycles between 0.75 and 1.33 of the leader's; docs: "Measured leaders")."""
+FIG6_OSCILLATOR: dict = {}
+"""Oscillator settings of the Fig 6 reuse runs at 0.75 and 1 Hz, AFO and P-AFO: the library's defaults
+(kappa 8). With :data:`LEADER_OSCILLATOR` (kappa 4) the AFO kept a 20-30 % frequency error for 60 s
+from 3 of 4 random starts at 1 Hz."""
 FIG6_MONITOR = {"window": 2.0, "freq_tol": 0.02, "error_tol": 0.3}
 """The sync criterion of the Fig 6 reuse runs (:class:`~pcmp_torch.signals.SyncMonitor` arguments): looser
 than the default, so that the 80 runs fit this machine; the evaluation starts 2 periods after the ramp."""
@@ -268,7 +293,7 @@ def run_phase_shift_measured(out: Path | None, skill: PCMP | None = None, freqs:
                              starts: int = 20, quick: bool = False, learn_metrics: dict | None = None,
                              progress: Callable[[dict], None] | None = None) -> dict:
     """Fig 6 as the paper means it: the skill (default: :func:`learn_from_leader`) is reused, learning off,
-    with an AFO and a P-AFO (:data:`LEADER_OSCILLATOR`) started from ``starts`` random initial
+    with an AFO and a P-AFO (:data:`FIG6_OSCILLATOR`) started from ``starts`` random initial
     conditions each (random phase, ``Omega(0)`` off by up to 30 %, zero coefficients; each start with its
     own leader of random gain, offset and start phase), at each of ``freqs``, the P-DMP anchored to the
     demonstrated motion by RLS. Reported per oscillator and frequency: SSE (mean / min / max / spread),
@@ -284,11 +309,11 @@ def run_phase_shift_measured(out: Path | None, skill: PCMP | None = None, freqs:
         for f in freqs:
             for cls in (AFO, PAFO):
                 leader = MeasuredLeader((0.0,), (f,), seed=1000 + i, start_seed=2000 + i, monitor=SyncMonitor(**FIG6_MONITOR))
-                r = reuse_with_leader(with_oscillator(skill, cls(**LEADER_OSCILLATOR).double()), leader, rls=True,
+                r = reuse_with_leader(with_oscillator(skill, cls(**FIG6_OSCILLATOR).double()), leader, rls=True,
                                       keep_log=i < 3)
                 lg = r.pop("log", None)
                 if lg is not None and f == freqs[0]:
-                    traces[(cls.__name__, i)] = lg
+                    traces[(cls.__name__, f"start {i}")] = lg
                 metrics["runs"].append({"oscillator": cls.__name__, "freq_hz": f, "start": i, **r})
                 if progress:
                     progress(metrics["runs"][-1])
@@ -317,29 +342,39 @@ def fig6_summary(runs: list[dict]) -> dict:
 
 
 def run_frequency_change(skill: PCMP, quick: bool = False, f0: float = 0.5, f1: float = 1.0, t_change: float = 45.0,
-                         chirp_seconds: float = 20.0, oscillator: AdaptiveOscillator | None = None, seed: int = 0) -> dict:
+                         chirp_seconds: float = 20.0, oscillator: AdaptiveOscillator | None = None, seed: int = 0,
+                         monitor: dict | None = None, changes: Sequence[str] = ("step", "chirp"),
+                         hold: float | None = None) -> dict:
     """The frozen ``skill`` (learning off, P-DMP not anchored: SSE against its output) under a leader that
     moves from ``f0`` to ``f1``: a step at ``t_change`` and a linear chirp over ``chirp_seconds`` from
     ``t_change``, each run started unsynchronised at ``f0``; against the stationary frozen SSE at ``f1``
     (the same kind of run with the leader at ``f1`` throughout). SSE per 1 / ``f1`` window; reported: the
     stationary SSE, and per change the mean and max SSE over the windows from ``settle`` = 5 s after
     the change's end to ``hold`` = 10 s (quick) / 20 s after it, their ratio to stationary, the worst
-    window during the change, and the oscillator's frequency and phase offset at the end."""
+    window during the change, and the oscillator's frequency and phase offset at the end. ``monitor``:
+    :class:`~pcmp_torch.signals.SyncMonitor` arguments (default its defaults); ``hold`` overrides the
+    seconds after the change; ``changes`` selects the runs."""
     osc = oscillator or PAFO(**LEADER_OSCILLATOR)
-    hold, settle = (10.0 if quick else 20.0), 5.0
-    stationary = reuse_with_leader(with_oscillator(skill, copy.deepcopy(osc).double()),
-                                   MeasuredLeader((0.0,), (f1,), seed=seed), eval_periods=round(hold * f1))
+    hold, settle = hold or (10.0 if quick else 20.0), 5.0
+
+    def leader(knots: Sequence[float], freqs: Sequence[float]) -> MeasuredLeader:
+        return MeasuredLeader(knots, freqs, seed=seed, monitor=SyncMonitor(**(monitor or {})))
+
+    stationary = reuse_with_leader(with_oscillator(skill, copy.deepcopy(osc).double()), leader((0.0,), (f1,)),
+                                   eval_periods=round(hold * f1))
     metrics: dict = {"f0_hz": f0, "f1_hz": f1, "stationary_sse": stationary["sse"],
                      "stationary_sync_time_s": stationary["sync_time_s"], "oscillator_config": osc.config()}
     for name, knots in (("step", (t_change, t_change)), ("chirp", (t_change, t_change + chirp_seconds))):
-        leader = MeasuredLeader(knots, (f0, f1), seed=seed)
-        runner = Runner(swing_task(), with_oscillator(skill, copy.deepcopy(osc).double()), leader=leader)
+        if name not in changes:
+            continue
+        ld = leader(knots, (f0, f1))
+        runner = Runner(swing_task(), with_oscillator(skill, copy.deepcopy(osc).double()), leader=ld)
         end = knots[1]
-        recs = runner.execute(leader.freq_hz, seconds=end + hold, learn=False, window=1.0 / f1)
+        recs = runner.execute(ld.freq_hz, seconds=end + hold, learn=False, window=1.0 / f1)
         during = [r["sse"] for r in recs if knots[0] < r["t"] <= end + settle]
         after = [r["sse"] for r in recs if r["t"] > end + settle]
-        row = {"change_s": list(knots), "sync_time_s": leader.sync_time,
-               "engaged_before_change": bool(leader.sync_time is not None and leader.sync_time + leader.ramp_seconds < knots[0]),
+        row = {"change_s": list(knots), "sync_time_s": ld.sync_time,
+               "engaged_before_change": bool(ld.sync_time is not None and ld.sync_time + ld.ramp_seconds < knots[0]),
                "sse_after_mean": sum(after) / len(after), "sse_after_max": max(after),
                "sse_during_max": max(during) if during else None,
                "final_freq_hz": runner.log.omega[-1] / (2 * math.pi), "phase_offset_rad": _offset_over(runner, 2.0)}
