@@ -128,22 +128,23 @@ def leader_skill():
 @pytest.mark.slow
 def test_fig6_pafo_reuse_is_the_same_from_every_start_the_afo_is_not(leader_skill):
     """Fig 6 reduced: the frozen skill, reused under a measured leader from 3 random oscillator starts
-    with the P-DMP anchored to the demonstrated motion: with the P-AFO the SSE is the same from every start
-    (within 25 %) and its phase offset unique (within 0.05 rad); with the AFO the offsets differ by more
-    than 0.3 rad and the SSE by more than a factor 3."""
+    with the P-DMP anchored to the demonstrated motion. P-AFO: synchronised from every start, the same SSE
+    (within 25 %) and a unique phase offset (within 0.05 rad). AFO: not the same from every start (a start
+    it never synchronises from within 30 s counts as an infinite SSE): SSEs more than a factor 3 apart,
+    offsets of the synchronised starts more than 0.3 rad apart, none better than the P-AFO."""
     sse, offsets = {}, {}
     for cls in (PAFO, AFO):
         rows = [swing.reuse_with_leader(swing.with_oscillator(leader_skill, cls(**swing.FIG6_OSCILLATOR).double()),
                                         MeasuredLeader((0.0,), (1.0,), seed=1000 + i, start_seed=2000 + i,
-                                                       monitor=SyncMonitor(**swing.FIG6_MONITOR)), rls=True)
+                                                       monitor=SyncMonitor(**swing.FIG6_MONITOR)),
+                                        rls=True, max_sync_seconds=30.0)
                 for i in range(3)]
         print(cls.__name__, rows)
-        assert all(r["sse"] is not None for r in rows)
-        sse[cls.__name__] = [r["sse"] for r in rows]
-        offsets[cls.__name__] = [r["phase_offset_rad"] for r in rows]
-    assert max(sse["PAFO"]) < 1.25 * min(sse["PAFO"])
+        sse[cls.__name__] = [math.inf if r["sse"] is None else r["sse"] for r in rows]
+        offsets[cls.__name__] = [r["phase_offset_rad"] for r in rows if r["sse"] is not None]
+    assert math.isfinite(max(sse["PAFO"])) and max(sse["PAFO"]) < 1.25 * min(sse["PAFO"])
     assert max(offsets["PAFO"]) - min(offsets["PAFO"]) < 0.05
-    assert max(offsets["AFO"]) - min(offsets["AFO"]) > 0.3
+    assert len(offsets["AFO"]) >= 2 and max(offsets["AFO"]) - min(offsets["AFO"]) > 0.3
     assert max(sse["AFO"]) > 3 * min(sse["AFO"]) and min(sse["AFO"]) > 0.9 * min(sse["PAFO"])
 
 
