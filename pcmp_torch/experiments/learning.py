@@ -11,7 +11,8 @@ Choices documented here
 * The oscillator starts synchronised (``Omega(0)`` = the frequency, ``A_1 = 1``, other coefficients 0)
   unless an initial oscillator state is given: without it, at low frequency (``kappa |q| >> Omega``)
   the P-AFO's phase stalls while ``A_1`` adapts and the desired trajectory stops and jumps (seen at
-  0.25 Hz on the Panda).
+  0.25 Hz on the Panda). With a measured leader (``Runner(leader=...)``, :mod:`.leader`) it starts
+  unsynchronised instead, and the robot holds its start pose until the sync gate opens.
 * Anti-windup: a joint whose torque saturated in the previous step does not learn from this one
   (``FEL.step(active=...)``); without it the P-TP of a saturated joint integrates a feedback error it
   cannot remove (seen on the Panda's 12 Nm wrist joint 6 in the elbow task).
