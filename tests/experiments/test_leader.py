@@ -148,31 +148,33 @@ def test_fig6_pafo_reuse_is_the_same_from_every_start_the_afo_is_not(leader_skil
     assert max(sse["AFO"]) > 3 * min(sse["AFO"]) and min(sse["AFO"]) > 0.9 * min(sse["PAFO"])
 
 
-def _frequency_change(skill, change):
-    return swing.run_frequency_change(skill, t_change=16.0, chirp_seconds=10.0, monitor=FAST, changes=(change,), hold=10.0)
+@pytest.fixture(scope="module")
+def frequency_change(leader_skill):
+    """The leader-learned skill, frozen, under a 0.5 -> 1 Hz step and a 10 s chirp (both started
+    unsynchronised at 0.5 Hz, change at 16 s), and its stationary frozen SSE at 1 Hz."""
+    m = swing.run_frequency_change(leader_skill, t_change=16.0, chirp_seconds=10.0, monitor=FAST, hold=10.0)
+    print(m)
+    return m
 
 
 @pytest.mark.slow
-def test_frozen_skill_follows_a_chirp_from_half_to_full_frequency(leader_skill):
-    """The leader sweeps 0.5 -> 1 Hz in 10 s: the P-AFO follows (frequency within 0.5 %, the same phase
-    offset as at the start) and the frozen skill's SSE after the sweep is within 2x of its stationary
-    frozen SSE at 1 Hz."""
-    m = _frequency_change(leader_skill, "chirp")
-    print(m)
-    c = m["chirp"]
+def test_frozen_skill_follows_a_chirp_from_half_to_full_frequency(frequency_change):
+    """The leader sweeps 0.5 -> 1 Hz in 10 s: the P-AFO follows (frequency within 0.5 %, its phase offset
+    within 0.1 rad) and the frozen skill's SSE after the sweep is within 2x of its stationary frozen SSE at
+    1 Hz (during the sweep it is much larger: this skill was learned at 1 Hz only)."""
+    c = frequency_change["chirp"]
     assert c["engaged_before_change"] and c["final_freq_hz"] == pytest.approx(1.0, rel=5e-3)
     assert abs(c["phase_offset_rad"]) < 0.1
-    assert c["sse_after_max"] < 2 * m["stationary_sse"]
+    assert c["sse_after_max"] < 2 * frequency_change["stationary_sse"]
 
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="after a frequency doubling the P-AFO stays at Omega = omega / 2, where its "
                    "series reproduces the input with its 2nd harmonic (docs: Measured leaders)")
-def test_frozen_skill_follows_a_step_from_half_to_full_frequency(leader_skill):
+def test_frozen_skill_follows_a_step_from_half_to_full_frequency(frequency_change):
     """The leader steps 0.5 -> 1 Hz: the P-AFO should follow and the frozen SSE after it stay within 2x of
     the stationary frozen SSE at 1 Hz."""
-    m = _frequency_change(leader_skill, "step")
-    print(m)
-    s = m["step"]
+    s = frequency_change["step"]
+    assert s["engaged_before_change"]
     assert s["final_freq_hz"] == pytest.approx(1.0, rel=5e-3)
-    assert s["sse_after_max"] < 2 * m["stationary_sse"]
+    assert s["sse_after_max"] < 2 * frequency_change["stationary_sse"]
