@@ -4,11 +4,13 @@ batched learning runs (:mod:`~pcmp_torch.runtime.batched`) and sweeps (:mod:`~pc
 Modules: :mod:`~pcmp_torch.runtime.plant` (the protocol, its extras and the runner's NumPy port),
 :mod:`~pcmp_torch.runtime.runner` (the loop), :mod:`~pcmp_torch.runtime.records` (what a run records),
 :mod:`~pcmp_torch.runtime.demo` (the demonstrated motion at a phase), :mod:`~pcmp_torch.runtime.deficit`
-(the ``"deficit"`` learning signal), :mod:`~pcmp_torch.runtime.timing` (where a run's time goes).
+(the ``"deficit"`` learning signal), :mod:`~pcmp_torch.runtime.leader` (a measured leader and the sync
+gate), :mod:`~pcmp_torch.runtime.timing` (where a run's time goes).
 """
 
 from .deficit import AccelerationFilter
 from .demo import Demonstration
+from .leader import MeasuredLeader
 from .plant import ArrayPlant, OwnModel, Plant, PlantPort, check_plant
 from .records import Log, PeriodRecord, StepRecord
 from .runner import LEARNERS, SIGNALS, Runner, frequency_schedule, make_learner
@@ -21,6 +23,7 @@ __all__ = [
     "ArrayPlant",
     "Demonstration",
     "Log",
+    "MeasuredLeader",
     "OwnModel",
     "PeriodRecord",
     "Plant",

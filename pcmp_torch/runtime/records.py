@@ -9,8 +9,8 @@ from typing import NamedTuple, TypedDict
 import torch
 
 
-class PeriodRecord(TypedDict):
-    """One SSE window of :meth:`~pcmp_torch.runtime.Runner.execute` (a plain dict: JSON as it is)."""
+class _WindowRecord(TypedDict):
+    """The keys every :class:`PeriodRecord` has."""
 
     t: float
     """Time at the window's end, s."""
@@ -26,6 +26,17 @@ class PeriodRecord(TypedDict):
     """Torque-clipped joint-steps in the window."""
     gated: int
     """FEL samples the learning gate rejected in the window."""
+
+
+class PeriodRecord(_WindowRecord, total=False):
+    """One SSE window of :meth:`~pcmp_torch.runtime.Runner.execute` (a plain dict: JSON as it is): the keys
+    of every window (``t, freq_hz, period, learning, sse, saturations, gated``) and, with a measured leader
+    only, ``engaged`` and ``synced``."""
+
+    engaged: bool
+    """Whether the motion has been engaged (the sync gate opened)."""
+    synced: bool
+    """Whether the sync criterion held at the window's end."""
 
 
 class StepRecord(NamedTuple):

@@ -13,7 +13,8 @@ Choices documented here
 * The oscillator starts synchronised (``Omega(0)`` = the frequency, ``A_1 = 1``, other coefficients 0)
   unless an initial oscillator state is given: without it, at low frequency (``kappa |q| >> Omega``)
   the P-AFO's phase stalls while ``A_1`` adapts and the desired trajectory stops and jumps (seen at
-  0.25 Hz on the Panda).
+  0.25 Hz on the Panda). With a measured leader (``Runner(leader=...)``, :mod:`.leader`) it starts
+  unsynchronised instead, and the robot holds its start pose until the sync gate opens.
 * Anti-windup: a joint whose torque saturated in the previous step does not learn from this one
   (``FEL.step(active=...)``); without it the P-TP of a saturated joint integrates a feedback error it
   cannot remove (seen on the Panda's 12 Nm wrist joint 6 in the elbow task).
@@ -40,6 +41,7 @@ from ..sim import MujocoPlant
 from ..torque import PTP
 from .deficit import AccelerationFilter, inertial_deficit
 from .demo import Demonstration
+from .leader import MeasuredLeader
 from .plant import OwnModel, Plant, PlantPort, check_plant
 from .records import Log, PeriodRecord, StepRecord
 from .timing import Timings
@@ -129,12 +131,18 @@ class Runner:
     plant : Plant, optional
         The robot (:class:`Plant`: ``task.n`` joints, control period ``dt``). Default: a
         :class:`~pcmp_torch.sim.MujocoPlant` of ``task.robot`` with ``task.compensation``.
+    leader : MeasuredLeader, optional
+        A measured leader (:mod:`.leader`; ``"reference"`` back end): its measurement is the oscillator's
+        input instead of ``cos(leader phase)``, each reset starts the oscillator unsynchronised and the
+        robot holding its start pose, and its sync gate ramps the motion in and gates FEL and RLS. Pass
+        ``leader.freq_hz`` as :meth:`execute`'s ``freq_hz``.
     """
 
     def __init__(self, task: Task, skill: PCMP, rate: float = 10.0, dt: float = 1e-3, rls: bool = False,
                  gate: float | None = None, commanded: bool = False, backend: str = "reference",
                  learner: str = "fel", signal: str = "tau_b", accel_cutoff_hz: float = 50.0,
-                 learner_options: dict | None = None, plant: Plant | None = None) -> None:
+                 learner_options: dict | None = None, plant: Plant | None = None,
+                 leader: MeasuredLeader | None = None) -> None:
         if backend not in ("reference", *BACKENDS):
             raise ValueError(f"backend: expected 'reference' or one of {BACKENDS}, got {backend!r}")
         if learner != "fel" and backend != "reference":
@@ -144,6 +152,8 @@ class Runner:
             raise ValueError(f"signal: expected one of {SIGNALS}, got {signal!r}")
         if signal != "tau_b" and backend != "reference":
             raise ValueError(f"backend: signal={signal!r} needs backend='reference'")
+        if leader is not None and (backend != "reference" or commanded):
+            raise ValueError("leader: a measured leader needs backend='reference' and commanded=False")
         check_positive("dt", dt)
         if skill.n_dof != task.n:
             raise ValueError(f"skill: has {skill.n_dof} DOF, the task {task.n}")
@@ -153,6 +163,7 @@ class Runner:
         if signal == "deficit" and not isinstance(plant, OwnModel):
             raise ValueError(f"plant: signal='deficit' needs the plant's own_mass_matrix (runtime.OwnModel); "
                              f"{type(plant).__name__} has none")
+        self.leader = leader
         self.signal = signal
         self.accel = AccelerationFilter(accel_cutoff_hz, dt)
         self.task, self.skill, self.dt = task, skill, dt
@@ -175,8 +186,13 @@ class Runner:
         P-DMP on it, the oscillator synchronised (``Omega`` = the frequency, ``A_1 = 1``) unless
         ``osc_state`` is given, the acceleration estimate cleared. Time and learners are kept."""
         omega = 2 * math.pi * freq_hz
+        if self.leader is not None:
+            self.leader_phase = self.leader.phase(self.t)
         y0, yd0, _ = (v.clone() for v in self.demo.at(self.leader_phase, omega))
         state = self.skill.initial_state((), phase=self.leader_phase, omega=omega, coef=0.0, y0=y0)
+        if self.leader is not None:  # unsynchronised start, the robot at rest holding y0
+            start = self.leader.start(self.skill.oscillator, self.t, y0)
+            osc_state, yd0 = osc_state or start, torch.zeros_like(yd0)
         if osc_state is None:
             a = state.osc.a.clone()
             a[1] = 1.0
@@ -273,13 +289,17 @@ class Runner:
         for _ in range(n_steps):
             f = f_of_t(self.t)
             omega = two_pi * f
-            self.leader_phase = (self.leader_phase + omega * dt) % two_pi
+            if self.leader is None:
+                self.leader_phase = (self.leader_phase + omega * dt) % two_pi
+            else:
+                self.leader_phase = self.leader.phase(self.t + dt)
             q_meas, qd_meas = q, qd
             if gen is not None:
                 q_meas = q + noise_std * torch.randn(q.shape, generator=gen, dtype=torch.float64).numpy()
                 qd_meas = qd + noise_std * torch.randn(qd.shape, generator=gen, dtype=torch.float64).numpy()
             tau_u, p_d, tau_b, tau_f, phase, om = control(omega, learning, q_meas, qd_meas)
-            ref = p_d if self.rls is None else self._anchor(phase, om, omega)
+            anchored = self.rls is not None and (self.leader is None or self.leader.engaged)
+            ref = self._anchor(phase, om, omega) if anchored else p_d
             if hook is not None:
                 hook(self)
             q, qd = step(tau_u)
@@ -291,8 +311,11 @@ class Runner:
                                      torch.from_numpy(tau_b.copy()), torch.from_numpy(tau_f.copy()),
                                      float(phase), float(om)))
         self.q, self.qd = torch.from_numpy(q), torch.from_numpy(qd)
-        return PeriodRecord(t=self.t, freq_hz=f, period=index, learning=learning, sse=sse,
-                            saturations=self._port.saturations() - sat0, gated=int(self.fel.gated) - gated0)
+        rec = PeriodRecord(t=self.t, freq_hz=f, period=index, learning=learning, sse=sse,
+                           saturations=self._port.saturations() - sat0, gated=int(self.fel.gated) - gated0)
+        if self.leader is not None:
+            rec.update(engaged=self.leader.engaged, synced=self.leader.synced)
+        return rec
 
     def _anchor(self, phase, om, omega: float) -> np.ndarray:
         """RLS step towards the demonstrated motion at the leader's phase (eqs 12-15); returns it (the
@@ -308,7 +331,10 @@ class Runner:
         if self.commanded:
             self.state, h = skill.step(self.state, None, dt, omega=omega)
         else:
-            self.state, h = skill.step(self.state, torch.tensor(math.cos(self.leader_phase), dtype=torch.float64), dt)
+            u = math.cos(self.leader_phase) if self.leader is None else self.leader.measure(self.t)
+            self.state, h = skill.step(self.state, torch.tensor(u, dtype=torch.float64), dt)
+            if self.leader is not None:
+                h, learning = self.leader.gate(self.t + dt, h, skill.oscillator.estimate(self.state.osc), u, learning)
         tau_b = self.ctrl(h.p, h.pd, h.pdd, torch.from_numpy(q), torch.from_numpy(qd))
         signal = tau_b
         if self.signal == "deficit":
@@ -341,7 +367,10 @@ class Runner:
     # ------------------------------------------------------------------ checkpointing
     def state_dict(self) -> dict:
         """Everything needed to continue the run exactly: time, leader phase, P-CMP and plant state,
-        skill weights, learner states and the per-period records (the sampled trajectory log is not kept)."""
+        skill weights, learner states and the per-period records (the sampled trajectory log is not kept).
+        Not for a run with a measured leader (``ValueError``: the gate's state is not kept)."""
+        if self.leader is not None:
+            raise ValueError("leader: checkpoints of runs with a measured leader are not supported")
         return {
             "robot": self.task.robot,
             "t": self.t,

@@ -25,9 +25,11 @@ def run():
 def test_period_records_are_typed_dicts(run):
     runner, recs = run
     types = typing.get_type_hints(PeriodRecord)
-    assert list(types) == ["t", "freq_hz", "period", "learning", "sse", "saturations", "gated"]
+    required = ["t", "freq_hz", "period", "learning", "sse", "saturations", "gated"]
+    assert sorted(PeriodRecord.__required_keys__) == sorted(required)
+    assert sorted(PeriodRecord.__optional_keys__) == ["engaged", "synced"]  # measured-leader runs only
     for i, rec in enumerate(recs):
-        assert type(rec) is dict and list(rec) == list(types)
+        assert type(rec) is dict and list(rec) == required
         for key, value in rec.items():
             assert type(value) is types[key], key
         assert rec["period"] == i and rec["learning"] == (i >= 1)
