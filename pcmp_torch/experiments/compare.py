@@ -54,6 +54,9 @@ def _no_ff(task: Task, freqs) -> dict[float, float]:
 def _online(task, skill, freqs, iters, **runner_kwargs):
     curve = []
     runners = {f: Runner(task, skill, **runner_kwargs) for f in freqs}
+    shared = runners[freqs[0]].fel  # one learner for the one P-TP: MemoryFEL's frequency memory sees every frequency
+    for r in runners.values():
+        r.fel = shared
     for it in range(iters):
         for f in freqs:
             rec = runners[f].execute(f, periods=1, reset=it == 0)[0]

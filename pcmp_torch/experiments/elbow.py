@@ -1,12 +1,12 @@
 """Section 4.3, Figs 7-8: Panda elbow-rehabilitation stretching with a frequency sweep.
 
-Kp = 20 Nm/rad, iota = 10, P-TP with M = 25 phase and K = 6 frequency kernels on [0, pi] rad/s, the
-Franka's own gravity compensation; the forearm (its weight, the passive elbow) is what is learned. The
-stretching motion comes from IK of the wrist along the elbow arc (a kinesthetic-like demonstration).
-Three stages, each over the same frequency sweep (up and down through the range): (1) no feed-forward,
-(2) learning over two sweeps, (3) validation with learning off. As in Fig 8 (top, "the
-desired motion frequency") the frequency is commanded: the P-CMP's phase integrates it. Reported:
-SSE per window, ``|v - v_final| / |v_final|`` over time, snapshots of one joint's weight matrix.
+Kp = 20 Nm/rad, P-TP with M = 25 phase and K = 6 frequency kernels on [0, pi] rad/s (eq 18), FEL (eq 21) on
+``tau_b`` at iota = 5 (paper: 10; see :func:`run`), the Franka's own gravity compensation; the forearm (its
+weight, the passive elbow) is what is learned. The stretching motion comes from IK of the wrist along the
+elbow arc (a kinesthetic-like demonstration). Three stages, each over the same frequency sweep (up and down
+through the range): (1) no feed-forward, (2) learning over two sweeps, (3) validation with learning off. As in
+Fig 8 (top, "the desired motion frequency") the frequency is commanded: the P-CMP's phase integrates it.
+Reported: SSE per window, ``|v - v_final| / |v_final|`` over time, snapshots of one joint's weight matrix.
 """
 
 from __future__ import annotations
@@ -32,15 +32,18 @@ def sweep(t0: float, duration: float) -> Callable[[float], float]:
 
 
 def run(out: Path, quick: bool = False, learner: str = "fel", freq_basis: str = "gaussian",
-        signal: str = "tau_b") -> dict:
+        signal: str = "tau_b", rate: float = 5.0, learner_options: dict | None = None) -> dict:
     """Run the three stages; write figures into ``out``; return the metrics.
 
-    Default: the paper's configuration (:data:`~pcmp_torch.experiments.learning.PAPER`), not the swing's
-    recommended one. Measured at full length (two 200 s learning sweeps) with poly + MemoryFEL
-    (resolution 1e-2) + deficit: SSE per 5 s 1.02 at the end of learning, but 910 frozen (no feed-forward:
-    976), with 15343 saturated steps of the shoulder (joint 2, 87 Nm) in the validation sweep: learning on,
-    that learner tracks like an integral feedback at every frequency without holding a frequency-consistent
-    map of the forearm task. The paper's configuration: 2.6 at the end of learning, 29.7 frozen.
+    Default: the paper's structure (:data:`~pcmp_torch.experiments.learning.PAPER`: Gaussian frequency
+    kernels, FEL, ``tau_b``) at ``rate`` iota = 5 instead of the paper's 10 (``rate=10.0`` runs the paper's
+    configuration), not the swing's recommended one. Measured at full length (two 200 s learning sweeps),
+    SSE per 5 s frozen / at the end of learning and frozen / no feed-forward (976): iota 5: 8.1 / 9.1 = 0.88x,
+    0.8%; iota 10: 29.7 / 2.6 = 11.6x, 3%; poly + MemoryFEL (resolution 1e-2) + deficit: 910 / 1.02, 93%,
+    with the shoulder (joint 2, 87 Nm) saturated for 15343 steps of the validation sweep. Why, and the
+    quick-run measurements behind the choice: docs, "Skill transfer" ('The Panda elbow sweep').
+    ``rate``: FEL's iota (``learner="fel"``); ``learner_options``: further learner arguments (default
+    ``{"resolution": 1e-2}`` for ``"memory"``).
     """
     from . import plots
 
@@ -49,14 +52,20 @@ def run(out: Path, quick: bool = False, learner: str = "fel", freq_basis: str = 
     window = 5.0
     skill = make_skill(task, 2 * math.pi * F_LO, freq_basis=freq_basis)
     # a continuous sweep: MemoryFEL updates nearby frequencies together (its docstring, 'Resolution')
-    options = {"resolution": 1e-2} if learner == "memory" else None
-    runner = Runner(task, skill, commanded=True, learner=learner, signal=signal, learner_options=options)
+    if learner_options is None and learner == "memory":
+        learner_options = {"resolution": 1e-2}
+    runner = Runner(task, skill, rate=rate, commanded=True, learner=learner, signal=signal,
+                    learner_options=learner_options)
     stage1 = runner.execute(sweep(0.0, sweep_s), seconds=sweep_s, learn=False, window=window)
     t1 = runner.t
+    counts = [0 * runner.plant.saturation_count, runner.plant.saturation_count.copy()]  # per joint, cumulative
     stage2 = runner.execute(sweep(t1, sweep_s), seconds=sweep_s, window=window, reset=False)
+    counts.append(runner.plant.saturation_count.copy())
     stage2 += runner.execute(sweep(t1 + sweep_s, sweep_s), seconds=sweep_s, window=window, reset=False)
     t2 = runner.t
+    counts.append(runner.plant.saturation_count.copy())
     stage3 = runner.execute(sweep(t2, sweep_s), seconds=sweep_s, learn=False, window=window, reset=False)
+    counts.append(runner.plant.saturation_count.copy())
     weights = runner.log.weights
     v_final = weights[len(stage1) + len(stage2) - 1]
     rel = [float((w - v_final).norm() / v_final.norm()) for w in weights]
@@ -78,6 +87,10 @@ def run(out: Path, quick: bool = False, learner: str = "fel", freq_basis: str = 
         "learner": learner,
         "signal": signal,
         "freq_basis": freq_basis,
+        "rate": rate,
+        "learner_options": learner_options,
+        # saturated steps of each joint in each sweep: no-FF, learning 1 and 2, validation
+        "saturations_per_joint_per_sweep": [(b - a).tolist() for a, b in zip(counts, counts[1:], strict=False)],
         "saturations_per_stage": [sum(r["saturations"] for r in st) for st in (stage1, stage2, stage3)],
         "weights_rel_to_final_after_first_sweep": rel[first_sweep_end],
         "saturations": int(runner.plant.saturation_count.sum()),

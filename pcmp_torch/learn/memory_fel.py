@@ -85,23 +85,27 @@ class MemoryFEL(FeedbackLearner):
         to be kept apart; 0 for frequencies visited one after another, ~1e-2 for a continuous sweep.
     gate : float, optional
         Learning gate on ``|tau_b|`` (Nm), as in :class:`~pcmp_torch.learn.FEL`.
+    leak : float
+        sigma >= 0 of the leakage (module docstring, 'Leakage'): the rule learns from
+        ``tau_b - sigma tau_f``; 0 (default) is the plain rule.
     """
 
     _state_names = ("C", "updates", "gated")
 
     def __init__(self, ptp: PTP, gain: float = 2.0, memory: float = 20.0, resolution: float = 0.0,
-                 gate: float | None = None) -> None:
+                 gate: float | None = None, leak: float = 0.0) -> None:
         super().__init__(ptp, gate)
         check_positive("gain", gain)
         check_positive("memory", memory)
         check_positive("resolution", resolution, allow_zero=True)
-        self.gain, self.memory, self.resolution = float(gain), float(memory), float(resolution)
+        check_positive("leak", leak, allow_zero=True)
+        self.gain, self.memory, self.resolution, self.leak = float(gain), float(memory), float(resolution), float(leak)
         w = ptp.weight.detach()
         self.C = torch.eye(ptp.n_freq, dtype=w.dtype, device=w.device)
 
     def _config(self) -> dict[str, Any]:
         return {"gain": self.gain, "memory": self.memory, "resolution": self.resolution, "gate": self.gate,
-                "shape": tuple(self.ptp.weight.shape)}
+                "leak": self.leak, "shape": tuple(self.ptp.weight.shape)}
 
     def _apply(self, omega, tau_b: torch.Tensor, basis, dt: float) -> None:
         if not isinstance(basis, tuple):
@@ -118,6 +122,8 @@ class MemoryFEL(FeedbackLearner):
         for i in range(f.shape[0]):
             g[i], self.C = direction_update(self.C, f[i], lam[i], self.resolution)
         tb = tau_b.reshape(-1, d)
+        if self.leak:
+            tb = tb - self.leak * self.ptp.evaluate_factors(p, f)
         scale = (dt * self.gain * m / (2 * math.pi)) * omega / tb.shape[0]
         x = ((scale[:, None] * tb)[:, :, None] * g[:, None, :]).reshape(-1, d * k)
         w.add_((p.T @ x).reshape(m, d, k).permute(1, 0, 2))

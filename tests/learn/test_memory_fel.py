@@ -135,3 +135,22 @@ def test_batched_update_is_the_mean_of_single_updates(truth):
         C_seq = single.C
     assert torch.allclose(batched.ptp.weight, torch.stack(moves).mean(0), atol=1e-15)
     assert torch.allclose(batched.C, C_seq, atol=1e-15)
+
+
+def test_leak_bounds_learning_from_a_deficit_it_cannot_remove():
+    """A constant tau_b that tau_f does not reduce (a torque direction a closed kinematic chain absorbs):
+    the plain rule integrates it without bound; with leak sigma, tau_f settles at tau_b / sigma."""
+    om = torch.tensor(2 * math.pi, dtype=torch.float64)
+    tau_b = torch.tensor([0.5, -1.0], dtype=torch.float64)
+    out = {}
+    for leak in (0.0, 0.25):
+        ptp = pc.PTP(2, 12).double()
+        learner = pc.learn.MemoryFEL(ptp, leak=leak)
+        for k in range(round(20 / DT)):  # 20 periods at 1 Hz
+            learner.step((k * DT * float(om)) % (2 * math.pi), om, tau_b, DT)
+        with torch.no_grad():
+            out[leak] = ptp(torch.linspace(0, 6.2, 50, dtype=torch.float64), om)
+    assert torch.allclose(out[0.25], (tau_b / 0.25).expand(50, 2), rtol=0.05)
+    assert bool((out[0.0].abs() > 10 * tau_b.abs()).all())  # 2 per period for 20 periods: ~40 tau_b
+    with pytest.raises(ValueError, match="leak"):
+        pc.learn.MemoryFEL(pc.PTP(2, 12).double(), leak=-0.1)
