@@ -44,7 +44,18 @@ saturated steps at ``rho = 1e-3``, and settled at 0-1 rad^2 from the second swee
 Factors closer than ``~sqrt(rho) |f|`` are then updated together, like eq 21. The price is retention
 between nearby discrete frequencies: learning 0.5, 0.75, 1 Hz one after another on the LWR-4, the
 frozen SSE at 0.5 Hz afterwards was 0.94 / 0.43 of no-FF at ``rho = 1e-2 / 1e-3``, 0.0006 at ``rho = 0``.
-Default 0; the elbow experiment uses ``1e-2``.
+Default 0; the elbow experiment uses ``1e-2`` when run with this learner.
+
+**Leakage.** With ``leak = sigma > 0`` the rule learns from ``tau_b - sigma tau_f`` (``tau_f`` the P-TP's
+own output at the sample; the sigma-modification of adaptive control, Ioannou and Kokotovic 1984): a
+feedback torque that ``tau_f`` cannot remove no longer integrates without bound but settles at
+``tau_f = tau_b / sigma``, and a deficit that it can remove is learned to ``1 / (1 + sigma)``. Such a torque
+exists in a closed kinematic chain: on the Panda elbow the cuff absorbs joint torques of the form
+``J^T lambda`` (2 of the 7 directions at each pose), and the Kp-weighted tracking error there persists.
+Measured on the elbow sweep (quick run, resolution 1e-2, deficit): ``|tau_f|`` of the shoulder up to 70 Nm
+at ``sigma = 0`` (the paper's learner tracks the sweep with at most 15) with 721 saturated steps in the second
+learning sweep; 18.5 Nm and none at ``sigma = 0.05``, but the frozen skill then tracked worse (docs:
+"Skill transfer"). Default 0.
 
 With the Gaussian kernels of eq 18 the same rule applies to the normalised kernel vector ``f``.
 

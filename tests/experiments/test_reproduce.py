@@ -73,10 +73,13 @@ def test_reused_skill_tracks_worse_with_afo(results):
 
 
 def test_elbow_validation_stays_near_end_of_learning(results):
+    """The elbow target (frozen <= 1.5x the end of learning and <= 5% of no-FF), on the quick sweep; the
+    frozen skill saturates no joint."""
     m = results["elbow"]
-    assert m["validation_over_end_of_learning"] <= 2.0
+    assert m["validation_over_end_of_learning"] <= 1.5
     assert m["sse_end_of_learning"] < m["sse_no_feedforward"]
     assert m["validation_over_no_feedforward"] <= 0.05
+    assert m["saturations_per_joint_per_sweep"][3] == [0] * 7
 
 
 def test_figures_written(results):
