@@ -73,13 +73,14 @@ def test_reused_skill_tracks_worse_with_afo(results):
 
 
 def test_elbow_validation_stays_near_end_of_learning(results):
-    """The elbow target (frozen <= 1.5x the end of learning and <= 5% of no-FF), on the quick sweep; the
-    frozen skill saturates no joint."""
+    """The elbow target (frozen <= 1.5x the end of learning and <= 5% of no-FF), on the quick sweep (measured
+    0.35x, 1.5%); no joint saturates after the first learning sweep (measured: joint 6, 1084 steps, in the
+    first sweep only)."""
     m = results["elbow"]
     assert m["validation_over_end_of_learning"] <= 1.5
     assert m["sse_end_of_learning"] < m["sse_no_feedforward"]
     assert m["validation_over_no_feedforward"] <= 0.05
-    assert m["saturations_per_joint_per_sweep"][3] == [0] * 7
+    assert m["saturations_per_joint_per_sweep"][2:] == [[0] * 7] * 2
 
 
 def test_figures_written(results):
