@@ -23,6 +23,10 @@ def test_online_vs_gradient_quick(tmp_path, monkeypatch):
         # every learning route improves on no feed-forward at the training frequencies
         assert all(v < 1.0 for v in lwr[name]["final_sse_ratio"].values()), name
     assert lwr["online"]["periods_executed"] == lwr["memory"]["periods_executed"] == 4
+    # one MemoryFEL shared by both frequencies' runners keeps 0.5 Hz while learning 1 Hz (measured 0.001 / 0.008,
+    # unseen 0.75 Hz 0.005; with a learner per runner, 0.86 at 0.5 Hz)
+    assert all(v < 0.05 for v in lwr["memory"]["final_sse_ratio"].values())
+    assert lwr["memory"]["unseen_sse_ratio"] < 0.05
     assert (out / "table.md").read_text().count("| lwr4 |") == 5
     assert (out / "sse_vs_periods.png").stat().st_size > 5000
     assert os.environ["PCMP_ROOT"] == str(ROOT)
