@@ -55,7 +55,8 @@ exists in a closed kinematic chain: on the Panda elbow the cuff absorbs joint to
 Measured on the elbow sweep (quick run, resolution 1e-2, deficit): ``|tau_f|`` of the shoulder up to 70 Nm
 at ``sigma = 0`` (the paper's learner tracks the sweep with at most 15) with 721 saturated steps in the second
 learning sweep; 18.5 Nm and none at ``sigma = 0.05``, but the frozen skill then tracked worse (docs:
-"Skill transfer"). Default 0.
+"Skill transfer"). The leak also acts on the joints that ``active`` masks (a saturated joint's ``tau_f``
+decays instead of holding), not on samples the gate rejects. Default 0.
 
 With the Gaussian kernels of eq 18 the same rule applies to the normalised kernel vector ``f``.
 
