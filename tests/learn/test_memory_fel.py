@@ -143,14 +143,14 @@ def test_leak_bounds_learning_from_a_deficit_it_cannot_remove():
     om = torch.tensor(2 * math.pi, dtype=torch.float64)
     tau_b = torch.tensor([0.5, -1.0], dtype=torch.float64)
     out = {}
-    for leak in (0.0, 0.25):
+    for leak in (0.0, 0.5):
         ptp = pc.PTP(2, 12).double()
         learner = pc.learn.MemoryFEL(ptp, leak=leak)
-        for k in range(round(20 / DT)):  # 20 periods at 1 Hz
+        for k in range(round(10 / DT)):  # 10 periods at 1 Hz
             learner.step((k * DT * float(om)) % (2 * math.pi), om, tau_b, DT)
         with torch.no_grad():
             out[leak] = ptp(torch.linspace(0, 6.2, 50, dtype=torch.float64), om)
-    assert torch.allclose(out[0.25], (tau_b / 0.25).expand(50, 2), rtol=0.05)
-    assert bool((out[0.0].abs() > 10 * tau_b.abs()).all())  # 2 per period for 20 periods: ~40 tau_b
+    assert torch.allclose(out[0.5], (tau_b / 0.5).expand(50, 2), rtol=0.05)
+    assert bool((out[0.0].abs() > 10 * tau_b.abs()).all())  # 2 per period for 10 periods: ~20 tau_b
     with pytest.raises(ValueError, match="leak"):
         pc.learn.MemoryFEL(pc.PTP(2, 12).double(), leak=-0.1)
