@@ -39,7 +39,8 @@ def run(out: Path, quick: bool = False, learner: str = "fel", freq_basis: str = 
     kernels, FEL, ``tau_b``) at ``rate`` iota = 5 instead of the paper's 10 (``rate=10.0`` runs the paper's
     configuration), not the swing's recommended one. Measured at full length (two 200 s learning sweeps),
     SSE per 5 s frozen / at the end of learning and frozen / no feed-forward (976): iota 5: 8.1 / 9.1 = 0.88x,
-    0.8%; iota 10: 29.7 / 2.6 = 11.6x, 3%; poly + MemoryFEL (resolution 1e-2) + deficit: 910 / 1.02, 93%,
+    0.8%; iota 2: 4.2 / 12.3 = 0.34x, 0.4% (slower: 493 over the first learning sweep against 193); iota 10:
+    29.7 / 2.6 = 11.6x, 3%; poly + MemoryFEL (resolution 1e-2) + deficit: 910 / 1.02, 93%,
     with the shoulder (joint 2, 87 Nm) saturated for 15343 steps of the validation sweep. Why, and the
     quick-run measurements behind the choice: docs, "Skill transfer" ('The Panda elbow sweep').
     ``rate``: FEL's iota (``learner="fel"``); ``learner_options``: further learner arguments (default
