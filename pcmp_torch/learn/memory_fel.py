@@ -44,7 +44,19 @@ saturated steps at ``rho = 1e-3``, and settled at 0-1 rad^2 from the second swee
 Factors closer than ``~sqrt(rho) |f|`` are then updated together, like eq 21. The price is retention
 between nearby discrete frequencies: learning 0.5, 0.75, 1 Hz one after another on the LWR-4, the
 frozen SSE at 0.5 Hz afterwards was 0.94 / 0.43 of no-FF at ``rho = 1e-2 / 1e-3``, 0.0006 at ``rho = 0``.
-Default 0; the elbow experiment uses ``1e-2``.
+Default 0; the elbow experiment uses ``1e-2`` when run with this learner.
+
+**Leakage.** With ``leak = sigma > 0`` the rule learns from ``tau_b - sigma tau_f`` (``tau_f`` the P-TP's
+own output at the sample; the sigma-modification of adaptive control, Ioannou and Kokotovic 1984): a
+feedback torque that ``tau_f`` cannot remove no longer integrates without bound but settles at
+``tau_f = tau_b / sigma``, and a deficit that it can remove is learned to ``1 / (1 + sigma)``. Such a torque
+exists in a closed kinematic chain: on the Panda elbow the cuff absorbs joint torques of the form
+``J^T lambda`` (2 of the 7 directions at each pose), and the Kp-weighted tracking error there persists.
+Measured on the elbow sweep (quick run, resolution 1e-2, deficit): ``|tau_f|`` of the shoulder up to 70 Nm
+at ``sigma = 0`` (the paper's learner tracks the sweep with at most 15) with 721 saturated steps in the second
+learning sweep; 18.5 Nm and none at ``sigma = 0.05``, but the frozen skill then tracked worse (docs:
+"Skill transfer"). The leak also acts on the joints that ``active`` masks (a saturated joint's ``tau_f``
+decays instead of holding), not on samples the gate rejects. Default 0.
 
 With the Gaussian kernels of eq 18 the same rule applies to the normalised kernel vector ``f``.
 
@@ -85,23 +97,27 @@ class MemoryFEL(FeedbackLearner):
         to be kept apart; 0 for frequencies visited one after another, ~1e-2 for a continuous sweep.
     gate : float, optional
         Learning gate on ``|tau_b|`` (Nm), as in :class:`~pcmp_torch.learn.FEL`.
+    leak : float
+        sigma >= 0 of the leakage (module docstring, 'Leakage'): the rule learns from
+        ``tau_b - sigma tau_f``; 0 (default) is the plain rule.
     """
 
     _state_names = ("C", "updates", "gated")
 
     def __init__(self, ptp: PTP, gain: float = 2.0, memory: float = 20.0, resolution: float = 0.0,
-                 gate: float | None = None) -> None:
+                 gate: float | None = None, leak: float = 0.0) -> None:
         super().__init__(ptp, gate)
         check_positive("gain", gain)
         check_positive("memory", memory)
         check_positive("resolution", resolution, allow_zero=True)
-        self.gain, self.memory, self.resolution = float(gain), float(memory), float(resolution)
+        check_positive("leak", leak, allow_zero=True)
+        self.gain, self.memory, self.resolution, self.leak = float(gain), float(memory), float(resolution), float(leak)
         w = ptp.weight.detach()
         self.C = torch.eye(ptp.n_freq, dtype=w.dtype, device=w.device)
 
     def _config(self) -> dict[str, Any]:
         return {"gain": self.gain, "memory": self.memory, "resolution": self.resolution, "gate": self.gate,
-                "shape": tuple(self.ptp.weight.shape)}
+                "leak": self.leak, "shape": tuple(self.ptp.weight.shape)}
 
     def _apply(self, omega, tau_b: torch.Tensor, basis, dt: float) -> None:
         if not isinstance(basis, tuple):
@@ -118,6 +134,8 @@ class MemoryFEL(FeedbackLearner):
         for i in range(f.shape[0]):
             g[i], self.C = direction_update(self.C, f[i], lam[i], self.resolution)
         tb = tau_b.reshape(-1, d)
+        if self.leak:
+            tb = tb - self.leak * self.ptp.evaluate_factors(p, f)
         scale = (dt * self.gain * m / (2 * math.pi)) * omega / tb.shape[0]
         x = ((scale[:, None] * tb)[:, :, None] * g[:, None, :]).reshape(-1, d * k)
         w.add_((p.T @ x).reshape(m, d, k).permute(1, 0, 2))
