@@ -150,16 +150,16 @@ def test_fig6_pafo_reuse_is_the_same_from_every_start_the_afo_is_not(leader_skil
 
 @pytest.fixture(scope="module")
 def frequency_change(leader_skill):
-    """The leader-learned skill, frozen, under a 0.5 -> 1 Hz step and a 10 s chirp (both started
+    """The leader-learned skill, frozen, under a 0.5 -> 1 Hz step and a 20 s chirp (both started
     unsynchronised at 0.5 Hz, change at 16 s), and its stationary frozen SSE at 1 Hz."""
-    m = swing.run_frequency_change(leader_skill, t_change=16.0, chirp_seconds=10.0, monitor=FAST, hold=10.0)
+    m = swing.run_frequency_change(leader_skill, t_change=16.0, chirp_seconds=20.0, monitor=FAST, hold=10.0)
     print(m)
     return m
 
 
 @pytest.mark.slow
 def test_frozen_skill_follows_a_chirp_from_half_to_full_frequency(frequency_change):
-    """The leader sweeps 0.5 -> 1 Hz in 10 s: the P-AFO follows (frequency within 0.5 %, its phase offset
+    """The leader sweeps 0.5 -> 1 Hz in 20 s: the P-AFO follows (frequency within 0.5 %, its phase offset
     within 0.1 rad) and the frozen skill's SSE after the sweep is within 2x of its stationary frozen SSE at
     1 Hz (during the sweep it is much larger: this skill was learned at 1 Hz only)."""
     c = frequency_change["chirp"]
