@@ -249,6 +249,29 @@ def test_detector_moves_a_half_frequency_lock_to_the_fundamental():
 
 
 @pytest.mark.slow
+def test_detector_follows_a_leader_step_from_half_to_full_frequency():
+    """A knee-flexion leader (2nd harmonic 0.79 of the fundamental) steps from 0.5 to 1 Hz after the
+    P-AFO (kappa 4, the measured-leader setting) has locked at 0.5 Hz for 30 s: the series' even
+    harmonics take over the input (a half-frequency lock), the doubling rule fires, and 30 s after the
+    step every one of 8 leaders is followed within 1 %. With the doubling rule off (``detect_odd`` so
+    small that it never fires) 5 of 8 stay within 2 % of 0.5 Hz, the other 3 drift on to 1 Hz."""
+    from pcmp_torch.signals import leader_signal
+
+    dt, t_step, seeds = 2e-3, 30.0, range(8)
+    t = torch.arange(0, 2 * t_step, dt, dtype=torch.float64)
+    q = torch.stack([leader_signal(t, knots=(t_step, t_step), freqs_hz=(0.5, 1.0), seed=s).q for s in seeds], -1)
+    final = {}
+    for name, osc in (("default", pc.PAFO(kappa=4.0)), ("no doubling", pc.PAFO(kappa=4.0, detect_odd=1e-6))):
+        osc = osc.double()
+        trace = osc.forward(q, dt, osc.initial_state((len(seeds),), omega=math.pi))
+        locked = trace.omega[round(t_step / dt) - 1] / (2 * math.pi)
+        final[name] = trace.omega[-1] / (2 * math.pi)
+        print(name, "before the step", locked.tolist(), "30 s after", final[name].tolist())
+    assert float((final["default"] - 1.0).abs().max()) < 0.01
+    assert int(((final["no doubling"] - 0.5).abs() < 0.02).sum()) >= len(seeds) // 2
+
+
+@pytest.mark.slow
 def test_input_scale_does_not_ripple_at_the_leader_harmonics():
     """The two-stage mean-square filter behind ``s``: on a knee-flexion leader at 0.7 Hz (mean, strong
     fundamental and 2nd harmonic: ``q^2`` has components at every harmonic) ``s`` varies by 0.35 % peak
