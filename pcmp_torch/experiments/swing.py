@@ -344,18 +344,24 @@ def fig6_summary(runs: list[dict]) -> dict:
 def run_frequency_change(skill: PCMP, quick: bool = False, f0: float = 0.5, f1: float = 1.0, t_change: float = 45.0,
                          chirp_seconds: float = 20.0, oscillator: AdaptiveOscillator | None = None, seed: int = 0,
                          monitor: dict | None = None, changes: Sequence[str] = ("step", "chirp"),
-                         hold: float | None = None) -> dict:
+                         hold: float | None = None, settle: float = 10.0) -> dict:
     """The frozen ``skill`` (learning off, P-DMP not anchored: SSE against its output) under a leader that
     moves from ``f0`` to ``f1``: a step at ``t_change`` and a linear chirp over ``chirp_seconds`` from
     ``t_change``, each run started unsynchronised at ``f0``; against the stationary frozen SSE at ``f1``
     (the same kind of run with the leader at ``f1`` throughout). SSE per 1 / ``f1`` window; reported: the
-    stationary SSE, and per change the mean and max SSE over the windows from ``settle`` = 5 s after
-    the change's end to ``hold`` = 10 s (quick) / 20 s after it, their ratio to stationary, the worst
-    window during the change, and the oscillator's frequency and phase offset at the end. ``monitor``:
+    stationary SSE, and per change the mean and max SSE over the windows from ``settle`` s after the
+    change's end to ``hold`` = 15 s (quick) / 20 s after it, their ratio to stationary, the worst window
+    during the change, ``relock_s`` (when, after the change's end, the oscillator's frequency last left
+    1 % of ``f1``), and the oscillator's frequency and phase offset at the end. ``settle`` = 10 s: after a
+    step the P-AFO first sits at ``f1 / 2`` (the input is reproduced by its 2nd harmonic) until the
+    harmonic-lock detector doubles it, 4-7 s later (its residual-power filter, ``detect_time`` 3 s,
+    still remembers the step's transient; docs: "Measured leaders"). ``monitor``:
     :class:`~pcmp_torch.signals.SyncMonitor` arguments (default its defaults); ``hold`` overrides the
     seconds after the change; ``changes`` selects the runs."""
     osc = oscillator or PAFO(**LEADER_OSCILLATOR)
-    hold, settle = hold or (10.0 if quick else 20.0), 5.0
+    hold = hold or (15.0 if quick else 20.0)
+    if not 0 <= settle < hold:
+        raise ValueError(f"settle: expected 0 <= settle < hold = {hold} s, got {settle}")
 
     def leader(knots: Sequence[float], freqs: Sequence[float]) -> MeasuredLeader:
         return MeasuredLeader(knots, freqs, seed=seed, monitor=SyncMonitor(**(monitor or {})))
@@ -378,6 +384,10 @@ def run_frequency_change(skill: PCMP, quick: bool = False, f0: float = 0.5, f1: 
                "sse_after_mean": sum(after) / len(after), "sse_after_max": max(after),
                "sse_during_max": max(during) if during else None,
                "final_freq_hz": runner.log.omega[-1] / (2 * math.pi), "phase_offset_rad": _offset_over(runner, 2.0)}
+        off = [t for t, w in zip(runner.log.t, runner.log.omega, strict=True)
+               if t > knots[0] and abs(w / (2 * math.pi) - f1) > 0.01 * f1]
+        row["relock_s"] = (off[-1] if off else knots[0]) - end
+        row["settle_s"] = settle
         if stationary["sse"]:
             row["ratio_after_mean"] = row["sse_after_mean"] / stationary["sse"]
             row["ratio_after_max"] = row["sse_after_max"] / stationary["sse"]

@@ -151,8 +151,9 @@ def test_fig6_pafo_reuse_is_the_same_from_every_start_the_afo_is_not(leader_skil
 @pytest.fixture(scope="module")
 def frequency_change(leader_skill):
     """The leader-learned skill, frozen, under a 0.5 -> 1 Hz step and a 20 s chirp (both started
-    unsynchronised at 0.5 Hz, change at 16 s), and its stationary frozen SSE at 1 Hz."""
-    m = swing.run_frequency_change(leader_skill, t_change=16.0, chirp_seconds=20.0, monitor=FAST, hold=10.0)
+    unsynchronised at 0.5 Hz, change at 16 s, scored from 10 s after the change's end for 6 s), and its
+    stationary frozen SSE at 1 Hz."""
+    m = swing.run_frequency_change(leader_skill, t_change=16.0, chirp_seconds=20.0, monitor=FAST, hold=16.0)
     print(m)
     return m
 
@@ -169,12 +170,12 @@ def test_frozen_skill_follows_a_chirp_from_half_to_full_frequency(frequency_chan
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="after a frequency doubling the P-AFO stays at Omega = omega / 2, where its "
-                   "series reproduces the input with its 2nd harmonic (docs: Measured leaders)")
 def test_frozen_skill_follows_a_step_from_half_to_full_frequency(frequency_change):
-    """The leader steps 0.5 -> 1 Hz: the P-AFO should follow and the frozen SSE after it stay within 2x of
-    the stationary frozen SSE at 1 Hz."""
+    """The leader steps 0.5 -> 1 Hz: the P-AFO first reproduces the 1 Hz input with its 2nd harmonic at
+    0.5 Hz, then the harmonic-lock detector doubles it (within 10 s), and from 10 s after the step the
+    frozen SSE stays within 2x of the stationary frozen SSE at 1 Hz."""
     s = frequency_change["step"]
     assert s["engaged_before_change"]
     assert s["final_freq_hz"] == pytest.approx(1.0, rel=5e-3)
+    assert 0 < s["relock_s"] < 10.0
     assert s["sse_after_max"] < 2 * frequency_change["stationary_sse"]
