@@ -60,12 +60,13 @@ N_DOF, N_KERNELS, N_PHASE, N_FREQ, DT = 7, 25, 25, 6, 1e-3
 
 def system(seed: int = 0):
     """The benchmarked 7-DOF P-CMP: default P-AFO (m 4), P-DMP with 25 kernels, P-TP 25 x 6, compliant
-    controller (Kp 50, Kd 5), FEL (iota 10); random non-zero weights."""
+    controller (Kp 50, Kd 5), FEL (iota 10); random non-zero weights. The P-TP has the paper's Gaussian
+    frequency kernels (eq 18), which the NumPy twin of `step.py` implements."""
     import pcmp_torch as pc
     from pcmp_torch.learn import FEL
 
     gen = torch.Generator().manual_seed(seed)
-    skill = pc.PCMP(pc.PAFO(), pc.PDMP(N_DOF, N_KERNELS), pc.PTP(N_DOF, N_PHASE, N_FREQ))
+    skill = pc.PCMP(pc.PAFO(), pc.PDMP(N_DOF, N_KERNELS), pc.PTP(N_DOF, N_PHASE, N_FREQ, freq_basis="gaussian"))
     with torch.no_grad():
         skill.dmp.weight.copy_(torch.randn(skill.dmp.weight.shape, generator=gen))
         skill.ptp.weight.copy_(torch.randn(skill.ptp.weight.shape, generator=gen))
