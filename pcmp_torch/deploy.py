@@ -16,7 +16,7 @@
 4. writes ``DIR/latency.json``: percentiles of the C++ step call and loop iteration and the largest
    joint-position difference between the C++ and the Python trajectories.
 
-The loop is the one of :class:`pcmp_torch.experiments.learning.Runner` (leader input
+The loop is the one of :class:`pcmp_torch.runtime.Runner` (leader input
 ``cos(phi_leader)``, the robot starting on the task path, oscillator synchronised), with the safe step.
 """
 
@@ -38,6 +38,7 @@ from .fast import FusedStep
 from .learn import FEL
 from .primitive import PCMP, PCMPState
 from .robots import model_path
+from .runtime.demo import Demonstration
 from .safety import robot_limits
 from .sim import MujocoPlant
 from .sim.plant import own_model
@@ -53,14 +54,9 @@ SOURCE_DIR = Path(__file__).resolve().parents[1] / "deploy"
 
 
 def _start(skill: PCMP, task, omega: float) -> tuple[PCMPState, np.ndarray, np.ndarray]:
-    """The initial P-CMP state and robot state of the loop (as :class:`~pcmp_torch.experiments.learning.Runner`)."""
-    d1 = task.derivatives()[0]
-    y0 = task.path[0]
-    state = skill.initial_state((), phase=0.0, omega=omega, coef=0.0, y0=y0)
-    a = state.osc.a.clone()
-    a[1] = 1.0
-    state = PCMPState(state.osc._replace(a=a), state.dmp._replace(z=d1[0].clone()))
-    return state, y0.numpy(), (omega * d1[0]).numpy()
+    """The initial P-CMP state and robot state of the loop at phase 0 (as :meth:`pcmp_torch.runtime.Runner.reset`)."""
+    state, q0, qd0 = Demonstration.from_task(task).start(skill, 0.0, omega)
+    return state, q0.numpy(), qd0.numpy()
 
 
 def _fused(skill: PCMP, task, dt: float, backend: str, package: Path | None = None,

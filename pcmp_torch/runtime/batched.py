@@ -27,18 +27,23 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
 from ..control import CompliantController
 from ..dmp import DMPState
-from ..experiments.tasks import Task
 from ..fast import BACKENDS, FusedStep
 from ..learn import FEL
 from ..oscillator import OscillatorState
 from ..primitive import PCMP, PCMPState
 from ..sim import BatchedMujocoPlant
+from .demo import Demonstration
+from .records import PeriodRecord
+
+if TYPE_CHECKING:
+    from ..experiments.tasks import Task
 
 _PER_RUN = ("ptp.weight", "dmp.weight", "dmp.goal")  # what may differ between the runs' skills
 Schedule = float | Callable[[float], float]
@@ -124,22 +129,16 @@ class BatchedRunner:
         self.fel = fel
         self.fused = FusedStep(skills[0], ctrl, dt, fel, drive="omega" if commanded else "input", backend=backend,
                                runs=None if self.shared else self.runs)
-        self.d1 = task.derivatives()[0]
+        self.demo = Demonstration.from_task(task)
         self.t = 0.0
         self.leader_phase = np.zeros(self.runs)
-        self.records: list[list[dict]] = [[] for _ in range(self.runs)]
+        self.records: list[list[PeriodRecord]] = [[] for _ in range(self.runs)]
 
     def _start(self, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Every run from a fresh start at its leader phase: the oscillator synchronised (``A_1 = 1``),
         the P-DMP and the robot on the task path (nearest sample)."""
-        path, K = self.task.path, self.task.path.shape[0]
-        idx = [round(p / (2 * math.pi) * K) % K for p in self.leader_phase]
-        states = []
-        for r, (skill, i) in enumerate(zip(self.skills, idx, strict=True)):
-            s = skill.initial_state((), phase=float(self.leader_phase[r]), omega=float(omega[r]), coef=0.0, y0=path[i].clone())
-            a = s.osc.a.clone()
-            a[1] = 1.0
-            states.append(s._replace(osc=s.osc._replace(a=a), dmp=s.dmp._replace(z=self.d1[i].clone())))
+        states, q0, qd0 = zip(*(self.demo.start(skill, float(p), float(w))
+                                for skill, p, w in zip(self.skills, self.leader_phase, omega, strict=True)), strict=True)
         f = self.fused
         if not self.shared:  # the runs' own weights into the step's per-run buffers
             for r, skill in enumerate(self.skills):
@@ -147,13 +146,13 @@ class BatchedRunner:
                                                                                     skill.dmp.goal))
             f.rate.copy_(torch.tensor(self.rates, dtype=f.rate.dtype))
         f.reset(stack_states(states))
-        q, qd = self.plant.reset(path[idx], torch.from_numpy(omega)[:, None] * self.d1[idx])
+        q, qd = self.plant.reset(torch.stack(q0), torch.stack(qd0))
         return q.numpy().copy(), qd.numpy().copy()
 
     @torch.no_grad()
     def execute(self, freq_hz: Schedule | Sequence[Schedule], periods: int | Sequence[int],
                 baseline_periods: int | Sequence[int] = 0, learn: bool = True,
-                progress: Callable[[int], None] | None = None) -> list[list[dict]]:
+                progress: Callable[[int], None] | None = None) -> list[list[PeriodRecord]]:
         """Run every run ``r`` for ``periods[r]`` periods at ``freq_hz[r]`` (Hz, or a function of time), the
         first ``baseline_periods[r]`` without learning, from a fresh start. Returns the per-period records
         of each run (``t, freq_hz, period, learning, sse, saturations, gated``, as the single runner's),
@@ -171,7 +170,7 @@ class BatchedRunner:
             raise ValueError(f"freq_hz: expected frequencies > 0, got {f0.tolist()}")
         q, qd = self._start(2 * math.pi * f0)
         n_win = np.array([round(1.0 / f / dt) for f in f0])  # steps per record
-        total = n_win * np.array([round((p / f) / (1.0 / f)) for p, f in zip(n_per, f0, strict=True)])
+        total = n_win * np.array(n_per)  # steps of each run
         base = np.array(n_base)
         if self.shared and len(set(total.tolist())) > 1:
             raise ValueError("periods/freq_hz: the runs of a shared skill must have one length")
@@ -222,9 +221,9 @@ class BatchedRunner:
                 sat, gat = self.plant.saturation_count.sum(1), gated()
                 for r in ends:
                     w = k // n_win[r]
-                    rec = dict(t=self.t, freq_hz=float(fk[r]), period=int(w),
-                               learning=bool(learn and w >= base[r]), sse=float(sse[r]), saturations=int(sat[r] - sat0[r]),
-                               gated=int(gat[r] - gated0[r]))
+                    rec = PeriodRecord(t=self.t, freq_hz=float(fk[r]), period=int(w),
+                                       learning=bool(learn and w >= base[r]), sse=float(sse[r]),
+                                       saturations=int(sat[r] - sat0[r]), gated=int(gat[r] - gated0[r]))
                     new[r].append(rec)
                     sse[r], sat0[r], gated0[r] = 0.0, sat[r], gat[r]
                     if k + 1 == total[r]:

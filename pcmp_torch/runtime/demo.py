@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import math
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import torch
+
+if TYPE_CHECKING:
+    from ..primitive import PCMP, PCMPState
 
 
 class _PeriodicPath(Protocol):
@@ -47,3 +50,16 @@ class Demonstration:
         """``(q, qd, qdd)`` ``[n]`` of the motion at ``phase`` executed at frequency ``omega`` (rad/s)."""
         i = self.index(phase)
         return self.path[i], omega * self.d1[i], omega**2 * self.d2[i]
+
+    def start(self, skill: PCMP, phase: float, omega: float) -> tuple[PCMPState, torch.Tensor, torch.Tensor]:
+        """A closed loop's fresh start on the motion at ``phase`` and frequency ``omega`` (rad/s): ``skill``'s
+        state with the oscillator synchronised (phase ``phase``, ``Omega = omega``, ``A_1 = 1``, the other
+        coefficients 0) and the P-DMP on the motion (``y = q(phase)``, ``z = dq/dphi``), and the robot's
+        ``(q, qd)`` ``[n]`` on it (copies)."""
+        i = self.index(phase)
+        y0 = self.path[i].clone()
+        state = skill.initial_state((), phase=phase, omega=omega, coef=0.0, y0=y0)
+        a = state.osc.a.clone()
+        a[1] = 1.0
+        state = state._replace(osc=state.osc._replace(a=a), dmp=state.dmp._replace(z=self.d1[i].clone()))
+        return state, y0, omega * self.d1[i]

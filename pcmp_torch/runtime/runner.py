@@ -174,8 +174,7 @@ class Runner:
         self.ctrl = CompliantController(task.kp, task.kd()).double()
         self.fel = make_learner(skill.ptp, learner, rate, gate, **(learner_options or {}))
         self.rls = RLS(skill.dmp, forgetting=0.998, mode="global") if rls else None
-        self.d1, self.d2 = task.derivatives()
-        self.demo = Demonstration(task.path, self.d1, self.d2)
+        self.demo = Demonstration.from_task(task)
         self.log = Log()
         self.t = 0.0
         self.leader_phase = 0.0
@@ -188,17 +187,11 @@ class Runner:
         omega = 2 * math.pi * freq_hz
         if self.leader is not None:
             self.leader_phase = self.leader.phase(self.t)
-        y0, yd0, _ = (v.clone() for v in self.demo.at(self.leader_phase, omega))
-        state = self.skill.initial_state((), phase=self.leader_phase, omega=omega, coef=0.0, y0=y0)
+        state, y0, yd0 = self.demo.start(self.skill, self.leader_phase, omega)
         if self.leader is not None:  # unsynchronised start, the robot at rest holding y0
             start = self.leader.start(self.skill.oscillator, self.t, y0)
             osc_state, yd0 = osc_state or start, torch.zeros_like(yd0)
-        if osc_state is None:
-            a = state.osc.a.clone()
-            a[1] = 1.0
-            osc_state = state.osc._replace(a=a)
-        z0 = self.d1[self.demo.index(self.leader_phase)].clone()
-        self.state = state._replace(osc=osc_state, dmp=state.dmp._replace(z=z0))
+        self.state = state if osc_state is None else state._replace(osc=osc_state)
         self.q, self.qd = self._port.reset(y0, yd0)  # the robot starts on the trajectory
         self.accel.reset()
 
