@@ -23,9 +23,9 @@ import torch
 from _common import per_call, setup, write
 
 import pcmp_torch as pc
-from pcmp_torch.experiments.lock import circular_mean, offset_spread
+from pcmp_torch.experiments.lock import offset_spread
 from pcmp_torch.oscillator import PAPER_OSCILLATOR
-from pcmp_torch.signals import leader_signal
+from pcmp_torch.signals import circular_deviation, leader_signal
 
 FREQS = (0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3)
 
@@ -60,7 +60,7 @@ def peer_offsets(n: int, seconds: float, dt: float = 0.01, seed: int = 0) -> dic
             finals.append(ao.omega / (2 * math.pi * f))
         offsets.append(row)
     off = torch.tensor(offsets)
-    centred = torch.remainder(off - circular_mean(off.flatten()) + math.pi, 2 * math.pi) - math.pi
+    centred = circular_deviation(off)
     return {"spread": float(centred.max() - centred.min()), "spread_per_freq": [float(r.max() - r.min()) for r in centred],
             "offsets": centred.tolist(), "omega_ratio_final": finals, "us_per_sample": 1e6 * wall / samples,
             "dt": dt, "runs": len(FREQS) * n}

@@ -45,6 +45,7 @@ from typing import NamedTuple
 import torch
 
 from ._checks import as_tensor, check_positive
+from .kernels import wrap_phase
 
 KNEE_FLEXION = {
     "mean": 22.21,
@@ -84,6 +85,17 @@ def fourier_profile(theta: torch.Tensor, shape: dict = KNEE_FLEXION) -> torch.Te
     k = torch.arange(1, cos_c.numel() + 1, dtype=theta.dtype, device=theta.device)
     x = theta.unsqueeze(-1) * k
     return shape["mean"] + (cos_c * torch.cos(x) + sin_c * torch.sin(x)).sum(-1)
+
+
+def circular_mean(x: torch.Tensor, dim: int = -1) -> torch.Tensor:
+    """Circular mean of angles ``x`` (rad) along ``dim``: ``atan2(mean sin x, mean cos x)``, in ``(-pi, pi]``."""
+    return torch.atan2(torch.sin(x).mean(dim), torch.cos(x).mean(dim))
+
+
+def circular_deviation(x: torch.Tensor) -> torch.Tensor:
+    """Angles ``x`` (rad, any shape) relative to the circular mean of all of them, wrapped to ``[-pi, pi)``
+    (a phase offset's scatter: its spread is ``max - min``)."""
+    return wrap_phase(x - circular_mean(x.flatten()) + math.pi) - math.pi
 
 
 def fundamental_phase(shape: dict = KNEE_FLEXION) -> float:

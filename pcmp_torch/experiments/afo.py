@@ -15,6 +15,7 @@ import torch
 
 from ..kernels import wrap_phase
 from ..oscillator import AFO, PAFO, PAPER_OSCILLATOR
+from ..signals import circular_deviation
 
 W = 2 * math.pi  # 1 Hz
 
@@ -74,8 +75,7 @@ def offset_grid(cls, n: int, seconds: float, dt: float = 2e-3, seed: int = 0) ->
 
 def circular_spread(x: torch.Tensor) -> float:
     """Largest deviation (rad) from the circular mean."""
-    mean = torch.atan2(torch.sin(x).mean(), torch.cos(x).mean())
-    return float((wrap_phase(x - mean + math.pi) - math.pi).abs().max())
+    return float(circular_deviation(x).abs().max())
 
 
 def run(out: Path, quick: bool = False) -> dict:

@@ -19,7 +19,7 @@ from collections.abc import Callable, Sequence
 import torch
 
 from ..oscillator import AdaptiveOscillator
-from ..signals import KNEE_FLEXION, fourier_profile, leader_signal
+from ..signals import KNEE_FLEXION, circular_deviation, circular_mean, fourier_profile, leader_signal
 
 SIGNALS: dict[str, Callable[[torch.Tensor, torch.Tensor], torch.Tensor]] = {
     "cosine": lambda x, u: torch.cos(x).expand_as(u),
@@ -91,11 +91,6 @@ def lock_rates(
     }
 
 
-def circular_mean(x: torch.Tensor, dim: int = -1) -> torch.Tensor:
-    """Circular mean of angles ``x`` along ``dim``, in ``(-pi, pi]``."""
-    return torch.atan2(torch.sin(x).mean(dim), torch.cos(x).mean(dim))
-
-
 @torch.no_grad()
 def offset_spread(
     oscillator: AdaptiveOscillator,
@@ -146,7 +141,7 @@ def offset_spread(
             sin_sum = sin_sum + torch.sin(d) * on
             cos_sum = cos_sum + torch.cos(d) * on
     offset = torch.atan2(sin_sum, cos_sum)
-    centred = torch.remainder(offset - circular_mean(offset.flatten()) + math.pi, 2 * math.pi) - math.pi
+    centred = circular_deviation(offset)
     locked = (state.omega - w).abs() / w < 0.02
     return {
         "offset_mean": float(circular_mean(offset.flatten())),

@@ -45,7 +45,7 @@ import torch
 
 from ..oscillator import AdaptiveOscillator, OscillatorState
 from ..primitive import PCMPOutput
-from ..signals import KNEE_FLEXION, SyncMonitor, fundamental_phase, leader_signal
+from ..signals import KNEE_FLEXION, SyncMonitor, circular_mean, fundamental_phase, leader_signal
 
 CHUNK_SECONDS = 10.0
 """The measured signal is generated on demand in chunks of this length (each with its own noise seed)."""
@@ -141,7 +141,7 @@ class MeasuredLeader:
         if len(t) != len(phase) or len(t) == 0:
             raise ValueError("t/phase: expected two non-empty sequences of equal length")
         d = torch.tensor(phase, dtype=torch.float64) - torch.tensor([self.phase(x) for x in t], dtype=torch.float64)
-        return float(torch.atan2(torch.sin(d).mean(), torch.cos(d).mean()))
+        return float(circular_mean(d))
 
     # ------------------------------------------------------------------ start and gate
     def start(self, oscillator: AdaptiveOscillator, t: float, hold: torch.Tensor) -> OscillatorState:
