@@ -12,6 +12,7 @@ from pathlib import Path
 
 from .experiments.learning import LEARNERS, SIGNALS
 from .fast import BACKENDS
+from .runtime.records import sse_ratio
 from .runtime.sweep import ENGINES
 from .torque import FREQ_BASES
 
@@ -42,10 +43,9 @@ def _learn(args: argparse.Namespace) -> int:
     metrics = {"robot": args.robot, "freqs_hz": args.freq, "periods": args.periods, "wall_s": wall,
                "sim_s": log.t[-1], "per_period": log.periods, "sse_ratio": {}}
     for f in args.freq:
-        rows = [r for r in log.periods if r["freq_hz"] == f]
-        base = [r["sse"] for r in rows if not r["learning"]]
-        if base:
-            metrics["sse_ratio"][str(f)] = base[-1] / rows[-1]["sse"]
+        ratio = sse_ratio([r for r in log.periods if r["freq_hz"] == f])
+        if ratio is not None:
+            metrics["sse_ratio"][str(f)] = ratio
     for f, ratio in metrics["sse_ratio"].items():
         print(f"{f} Hz: SSE without learning / after learning = {ratio:.1f}x")
     _no_ff_and_validation(args, task, skill, log, metrics)

@@ -12,7 +12,7 @@ from .deficit import AccelerationFilter
 from .demo import Demonstration
 from .leader import MeasuredLeader
 from .plant import ArrayPlant, OwnModel, Plant, PlantPort, check_plant
-from .records import Log, PeriodRecord, StepRecord
+from .records import Log, PeriodRecord, StepRecord, sse_ratio
 from .runner import LEARNERS, SIGNALS, Runner, frequency_schedule, make_learner
 from .timing import Timings
 
@@ -34,4 +34,5 @@ __all__ = [
     "check_plant",
     "frequency_schedule",
     "make_learner",
+    "sse_ratio",
 ]

@@ -3,6 +3,7 @@ per SSE window, collected in a :class:`Log`."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple, TypedDict
 
@@ -37,6 +38,14 @@ class PeriodRecord(_WindowRecord, total=False):
     """Whether the motion has been engaged (the sync gate opened)."""
     synced: bool
     """Whether the sync criterion held at the window's end."""
+
+
+def sse_ratio(records: Sequence[PeriodRecord]) -> float | None:
+    """The improvement of one learning run: SSE of its last window without learning over the SSE of its
+    last window (``None`` without a baseline window); ``sse_ratio`` of ``learn``'s ``metrics.json`` and of
+    ``sweep``'s ``results.json``."""
+    base = [r["sse"] for r in records if not r["learning"]]
+    return base[-1] / records[-1]["sse"] if base else None
 
 
 class StepRecord(NamedTuple):

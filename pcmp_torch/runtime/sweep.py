@@ -21,6 +21,8 @@ from pathlib import Path
 
 import torch
 
+from .records import sse_ratio
+
 ENGINES = ("local", "ray")
 
 
@@ -53,7 +55,7 @@ def run_points(robot: str, points: Sequence[tuple[float, float]], periods: int, 
     results = []
     for f, r, recs, skill in zip(freqs, rates, records, skills, strict=True):
         base = [x["sse"] for x in recs if not x["learning"]]
-        results.append({"freq_hz": f, "rate": r, "sse_ratio": base[-1] / recs[-1]["sse"], "sse_baseline": base[-1],
+        results.append({"freq_hz": f, "rate": r, "sse_ratio": sse_ratio(recs), "sse_baseline": base[-1],
                         "sse_last": recs[-1]["sse"], "saturations": sum(x["saturations"] for x in recs),
                         "sim_s": recs[-1]["t"], "per_period": recs, "weights": skill.ptp.weight.detach().tolist()})
     return results
