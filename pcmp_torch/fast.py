@@ -445,7 +445,7 @@ class FusedStep:
         if self.runs is not None and tuple(batch) != (self.runs,):
             raise ValueError(f"state: expected batch shape ({self.runs},) (one state per run), got {tuple(batch)}")
         self.meas = self._state.new_zeros(*batch, self.layout.meas)
-        self.out = self._state.new_zeros(*batch, 4 * n + (0 if self.limits is None else 2))
+        self.out = self._state.new_zeros(*batch, self.layout.out + (0 if self.limits is None else 2))
         self.tau_prev = self._state.new_zeros(*batch, n)
         if tau0 is not None:
             self.tau_prev.copy_(tau0)

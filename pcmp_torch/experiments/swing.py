@@ -201,12 +201,12 @@ LEADER_FREQS = (1.0, 0.75, 0.5)
 """The leader-driven learning run's plateaus, Hz: it synchronises at the first (module :mod:`.leader`)."""
 LEADER_OSCILLATOR = {"kappa": 4.0}
 """Oscillator settings of the measured-leader experiments (both AFO and P-AFO; the rest the library's
-defaults): with the default kappa 8 the P-AFO does not hold a lock at 0.5 Hz on knee-flexion leaders
-(its frequency cycles between 0.75 and 1.33 of the leader's; docs: "Measured leaders")."""
+defaults): with kappa 8 (the default when this was measured) the P-AFO did not hold a lock at 0.5 Hz on
+knee-flexion leaders (its frequency cycled between 0.75 and 1.33 of the leader's; docs: "Measured leaders")."""
 FIG6_OSCILLATOR: dict = {}
 """Oscillator settings of the Fig 6 reuse runs at 0.75 and 1 Hz, AFO and P-AFO: the library's defaults
-(kappa 8). With :data:`LEADER_OSCILLATOR` (kappa 4) the AFO kept a 20-30 % frequency error for 60 s
-from 3 of 4 random starts at 1 Hz."""
+(kappa 8 when the figures of docs: "Measured leaders" were measured). With :data:`LEADER_OSCILLATOR`
+(kappa 4) the AFO kept a 20-30 % frequency error for 60 s from 3 of 4 random starts at 1 Hz."""
 FIG6_MONITOR = {"window": 2.0, "freq_tol": 0.02, "error_tol": 0.3}
 """The sync criterion of the Fig 6 reuse runs (:class:`~pcmp_torch.signals.SyncMonitor` arguments): looser
 than the default, so that the 80 runs fit this machine; the evaluation starts 2 periods after the ramp."""

@@ -132,12 +132,12 @@ class MeasuredLeader:
         return (self._sample(t)[1] - self.theta_1) % (2 * math.pi)
 
     def freq_hz(self, t: float) -> float:
-        """The leader's frequency at ``t``, Hz (pass it to :meth:`~.learning.Runner.execute` as ``freq_hz``)."""
+        """The leader's frequency at ``t``, Hz (pass it to :meth:`~pcmp_torch.runtime.Runner.execute` as ``freq_hz``)."""
         return self._sample(t)[2] / (2 * math.pi)
 
     def offset_to(self, t: Sequence[float], phase: Sequence[float]) -> float:
         """Circular mean of the oscillator's phase offset ``phi - (theta - theta_1)`` over samples
-        ``(t_k, phi_k)`` (e.g. a :class:`~.learning.Log`'s), rad in ``[-pi, pi)``."""
+        ``(t_k, phi_k)`` (e.g. a :class:`~pcmp_torch.runtime.Log`'s), rad in ``[-pi, pi)``."""
         if len(t) != len(phase) or len(t) == 0:
             raise ValueError("t/phase: expected two non-empty sequences of equal length")
         d = torch.tensor(phase, dtype=torch.float64) - torch.tensor([self.phase(x) for x in t], dtype=torch.float64)

@@ -214,9 +214,10 @@ class BatchedMujocoPlant:
     def step(self, tau, qdd_ref=None) -> tuple[torch.Tensor, torch.Tensor]:
         """Apply joint torques ``tau [B, n]`` (plus compensation) for one step; ``qdd_ref [B, n]``: reference
         acceleration of ``compensation="full"``. Returns ``(q, qd)`` ``[B, n]``."""
-        tau_np = self._rows("tau", tau)
-        if tau_np.shape != (self.batch, self.n) or as_tensor("tau", tau, _F64).dim() != 2:
+        t = as_tensor("tau", tau, _F64)
+        if t.shape != (self.batch, self.n):
             raise ValueError(f"tau: expected shape [{self.batch}, {self.n}]")
+        tau_np = np.array(t.detach().cpu().numpy())
         ref = None if qdd_ref is None else self._rows("qdd_ref", qdd_ref)
         q, qd = self.step_array(tau_np, ref)
         return torch.from_numpy(q), torch.from_numpy(qd)
