@@ -37,13 +37,16 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import shutil
 import tempfile
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import NamedTuple
 
 import torch
 
+from . import package_cache
 from ._checks import check_dt
 from .control import CompliantController
 from .dmp import DMPState
@@ -358,6 +361,13 @@ class _InPlace(torch.nn.Module):
         return ()
 
 
+def _load(package: Path) -> Callable[[list[torch.Tensor]], object]:
+    """The compiled call of an AOTInductor package: its C++ loader's ``run`` (what ``deploy/`` calls from
+    C++; ``torch._inductor.aoti_load_package`` wraps the same loader after a CPU check that compiles
+    probe programs, a second per load, which the package cache's key makes redundant)."""
+    return torch._C._aoti.AOTIModelPackageLoader(str(package), "model", False, 1, -1).run
+
+
 class FusedStep:
     """Stateful convenience around :func:`make_step`: keeps the packed state and measurement buffers
     between calls and writes the learned P-TP weights and FEL counters back into the modules.
@@ -384,6 +394,11 @@ class FusedStep:
         step's own buffers, initialised from the modules (write per-run values into them in place); the
         modules' parameters are not changed. :meth:`reset` takes a state of batch shape ``(R,)``.
         ``None`` (default): one P-TP shared by the batch (the FEL update is the batch average).
+    cache : bool
+        ``"aoti"``: take the package from the on-disk cache of :mod:`pcmp_torch.package_cache` when it
+        holds one of this configuration (checked against the eager step on first use; :attr:`cached`
+        says whether it did) and put a new build there. The package is copied to ``package_path`` when
+        one is given. Default True.
 
     Use :meth:`reset` with a :class:`~pcmp_torch.PCMPState`, then :meth:`__call__` once per control
     period (or fill :attr:`meas` and :attr:`flags` in place, call :meth:`run` and read :attr:`out`, the
@@ -409,6 +424,7 @@ class FusedStep:
         limits: Limits | None = None,
         inductor_configs: dict | None = None,
         runs: int | None = None,
+        cache: bool = True,
     ) -> None:
         if backend not in BACKENDS:
             raise ValueError(f"backend: expected one of {BACKENDS}, got {backend!r}")
@@ -419,8 +435,10 @@ class FusedStep:
         self.limits = limits
         self._step = _InPlace(make_step(skill, controller, dt, fel, drive, limits, runs is not None), fel is not None,
                               limits is not None, runs is not None)
-        self._package_path, self._inductor_configs = package_path, inductor_configs
+        self._config = (skill, controller, fel, float(dt), drive, limits, runs)  # what the compiled step is made of
+        self._package_path, self._inductor_configs, self._cache = package_path, inductor_configs, cache
         self.package: Path | None = None  # the AOTInductor .pt2, once built
+        self.cached = False  # the "aoti" package came from the on-disk cache
         self._run: Callable | None = None
         self._state: torch.Tensor | None = None
         like = skill.ptp.weight.detach()
@@ -500,16 +518,7 @@ class FusedStep:
 
     def _compile(self) -> Callable:
         if self.backend == "aoti":
-            path = Path(self._package_path) if self._package_path else Path(tempfile.mkdtemp(prefix="pcmp_aoti_")) / "step.pt2"
-            try:
-                example = [a.clone() for a in self._args()]
-                ep = torch.export.export(self._step, tuple(example), strict=False)
-                self.package = Path(torch._inductor.aoti_compile_and_package(ep, package_path=str(path),
-                                                                             inductor_configs=self._inductor_configs))
-                return torch._inductor.aoti_load_package(str(self.package)).loader.run
-            except Exception as exc:  # compiler missing or failing: say which back ends need none
-                raise RuntimeError(f"backend 'aoti': AOTInductor could not build the step ({type(exc).__name__}: {exc}); "
-                                   "it needs a working C++ compiler; backend='eager' needs none") from exc
+            return self._aoti()
         fn = self._step if self.backend == "eager" else torch.compile(self._step, fullgraph=True, dynamic=False)
 
         def run(args: list[torch.Tensor]) -> tuple[()]:
@@ -517,6 +526,55 @@ class FusedStep:
                 return fn(*args)
 
         return run
+
+    def _aoti(self) -> Callable:
+        """The ``"aoti"`` step: from the package cache (verified) or built (and cached)."""
+        args = self._args()
+        skill, fel = self.skill, self.fel
+        inputs = [skill.ptp.weight, skill.dmp.weight, skill.dmp.goal] + ([] if fel is None else [fel.updates, fel.gated])
+        k = package_cache.key(self._config, inputs, args, self._inductor_configs) if self._cache else None
+        path = Path(self._package_path) if self._package_path else None
+        if k is not None and package_cache.entry(k).is_file():
+            run = _load(package_cache.entry(k))
+            if self._agrees(run):
+                if path is not None:
+                    path.parent.mkdir(parents=True, exist_ok=True)
+                    shutil.copyfile(package_cache.entry(k), path)
+                self.package, self.cached = path or package_cache.entry(k), True
+                return run
+            warnings.warn(f"the cached package {package_cache.entry(k)} does not compute this step; rebuilding it",
+                          RuntimeWarning, stacklevel=3)
+        path = path or Path(tempfile.mkdtemp(prefix="pcmp_aoti_")) / "step.pt2"
+        try:
+            ep = torch.export.export(self._step, tuple(a.clone() for a in args), strict=False)
+            self.package = Path(torch._inductor.aoti_compile_and_package(ep, package_path=str(path),
+                                                                         inductor_configs=self._inductor_configs))
+            run = _load(self.package)
+        except Exception as exc:  # compiler missing or failing: say which back ends need none
+            raise RuntimeError(f"backend 'aoti': AOTInductor could not build the step ({type(exc).__name__}: {exc}); "
+                               "it needs a working C++ compiler; backend='eager' needs none") from exc
+        if k is not None:
+            package_cache.store(k, self.package)
+        return run
+
+    def _agrees(self, run: Callable) -> bool:
+        """Whether the compiled ``run`` computes what the eager step computes from the current arguments
+        (on copies; floating point to ``rtol`` 1e-7, or 1e-3 below float64)."""
+        mine, ref = [a.clone() for a in self._args()], [a.clone() for a in self._args()]
+        try:
+            run(mine)
+        except Exception:  # a package for other shapes or devices
+            return False
+        with torch.no_grad():
+            self._step(*ref)
+        for a, b in zip(mine, ref, strict=True):
+            if a.is_floating_point():
+                tol = 1e-7 if a.dtype == torch.float64 else 1e-3
+                if not torch.allclose(a, b, rtol=tol, atol=tol, equal_nan=True):
+                    return False
+            elif not torch.equal(a, b):
+                return False
+        return True
 
     def run(self) -> torch.Tensor:
         """One control period from the current :attr:`meas` and :attr:`flags`; returns :attr:`out`,
