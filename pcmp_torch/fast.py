@@ -547,8 +547,8 @@ class FusedStep:
         path = path or Path(tempfile.mkdtemp(prefix="pcmp_aoti_")) / "step.pt2"
         try:
             ep = torch.export.export(self._step, tuple(a.clone() for a in args), strict=False)
-            self.package = Path(torch._inductor.aoti_compile_and_package(ep, package_path=str(path),
-                                                                         inductor_configs=self._inductor_configs))
+            options = dict(self._inductor_configs or {})  # (Inductor adds its own entries to the dict it is given)
+            self.package = Path(torch._inductor.aoti_compile_and_package(ep, package_path=str(path), inductor_configs=options))
             run = _load(self.package)
         except Exception as exc:  # compiler missing or failing: say which back ends need none
             raise RuntimeError(f"backend 'aoti': AOTInductor could not build the step ({type(exc).__name__}: {exc}); "

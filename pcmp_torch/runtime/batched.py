@@ -46,6 +46,13 @@ if TYPE_CHECKING:
     from ..experiments.tasks import Task
 
 _PER_RUN = ("ptp.weight", "dmp.weight", "dmp.goal")  # what may differ between the runs' skills
+
+INDUCTOR_CONFIGS: dict = {"cpp.simdlen": 1}
+"""Inductor options of the batched ``"aoti"`` step: scalar C++ loops. The step's inner dimensions are
+small (3-25: harmonics, kernels, joints), and Inductor's AVX-512 code runs them as masked 16-wide vectors
+with tail copies; the scalar loops are faster at every batch size and build faster. Measured on the LWR-4
+step in the closed loop (this project's 2-core machine, 1 torch thread; docs/sweeps.md): per call 9 / 24 /
+78 / 298 us at B = 1 / 8 / 32 / 128 against 11 / 30 / 97 / 352 us with Inductor's defaults."""
 Schedule = float | Callable[[float], float]
 
 
@@ -93,11 +100,14 @@ class BatchedRunner:
         Threads of the MuJoCo batch.
     runs : int, optional
         Number of simulations of a shared skill (``skills`` one PCMP); ``None`` otherwise.
+    inductor_configs : dict, optional
+        Inductor options of the ``"aoti"`` build (:class:`~pcmp_torch.fast.FusedStep`; default
+        :data:`INDUCTOR_CONFIGS`).
     """
 
     def __init__(self, task: Task, skills: Sequence[PCMP] | PCMP, rates: float | Sequence[float] = 10.0,
                  dt: float = 1e-3, backend: str = "eager", commanded: bool = False, nthread: int = 1,
-                 runs: int | None = None) -> None:
+                 runs: int | None = None, inductor_configs: dict | None = None) -> None:
         if backend not in BACKENDS:
             raise ValueError(f"backend: expected one of {BACKENDS}, got {backend!r}")
         self.shared = isinstance(skills, PCMP)
@@ -128,7 +138,8 @@ class BatchedRunner:
         fel = FEL(skills[0].ptp, rate=self.rates[0])
         self.fel = fel
         self.fused = FusedStep(skills[0], ctrl, dt, fel, drive="omega" if commanded else "input", backend=backend,
-                               runs=None if self.shared else self.runs)
+                               runs=None if self.shared else self.runs,
+                               inductor_configs=INDUCTOR_CONFIGS if inductor_configs is None else inductor_configs)
         self.demo = Demonstration.from_task(task)
         self.t = 0.0
         self.leader_phase = np.zeros(self.runs)
@@ -203,18 +214,21 @@ class BatchedRunner:
         running = None  # the simulations still stepped (None: all)
         set_learning(learn & (base <= 0))  # changes at the ends of periods only
         next_end = int(n_win.min())  # the next step after which some period ends
+        col_u, col_q, col_qd, col_tau, col_pd = lay.u, lay.q, lay.qd, lay.tau_u, lay.p_d
+        phase, two_pi = self.leader_phase, 2 * math.pi
         for k in range(int(total.max())):
             if not constant:
                 fk = np.array([fn(self.t) for fn in fns])
                 omega = 2 * math.pi * fk
-            self.leader_phase = (self.leader_phase + omega * dt) % (2 * math.pi)
-            meas[:, lay.u] = omega if self.commanded else np.cos(self.leader_phase)
-            meas[:, lay.q], meas[:, lay.qd] = q, qd
+            phase += omega * dt
+            np.remainder(phase, two_pi, out=phase)
+            meas[:, col_u] = omega if self.commanded else np.cos(phase)
+            meas[:, col_q], meas[:, col_qd] = q, qd
             set_active(self.plant.last_saturated)
             f.run()
-            q, qd = self.plant.step_array(out[:, lay.tau_u], ids=running)
+            q, qd = self.plant.step_array(out[:, col_tau], ids=running)
             self.t += dt
-            e = out[:, lay.p_d] - q
+            e = out[:, col_pd] - q
             sse += np.einsum("ij,ij->i", e, e)
             if k + 1 == next_end:
                 ends = np.flatnonzero(((k + 1) % n_win == 0) & (k < total))

@@ -227,14 +227,17 @@ class BatchedMujocoPlant:
         """:meth:`step` on float64 arrays ``[B, n]`` without input checks; returns copies of ``(q, qd)``.
         ``ids``: sorted indices (or a boolean mask) of the simulations to step; the others keep their state
         and saturation record (their rows of ``tau`` are not used). Default: all."""
-        if ids is not None:
+        total = np.add(tau, self.compensation_torque(qdd_ref))
+        if ids is None:  # all simulations: clip straight into the controls
+            clipped = np.clip(total, self.tau_min, self.tau_max, out=self._ctrl)
+            sat = clipped != total
+        else:
             keep = np.ones(self.batch, dtype=bool)
             keep[ids] = False
-        total = tau + self.compensation_torque(qdd_ref)
-        clipped = np.minimum(np.maximum(total, self.tau_min), self.tau_max)
-        sat = clipped != total
-        if ids is not None:
+            clipped = np.clip(total, self.tau_min, self.tau_max)
+            sat = clipped != total
             sat[keep] = self.last_saturated[keep]  # the simulations not stepped keep their record
+            self._ctrl[~keep] = clipped[~keep]
         self.last_saturated = sat
         if ids is not None:
             sat = sat & ~keep[:, None]
@@ -243,10 +246,6 @@ class BatchedMujocoPlant:
             if self._one.warn_saturation:
                 rows = np.flatnonzero(sat.any(1)).tolist()
                 warnings.warn(f"torque saturated in simulations {rows} at step {self.steps}", RuntimeWarning, stacklevel=2)
-        if ids is None:
-            self._ctrl[:] = clipped
-        else:
-            self._ctrl[~keep] = clipped[~keep]
         self._sim.step(ids, stage=_VEL)  # position and velocity stages at the new state (qfrc_bias), reused by the next step
         self.steps += 1
         return self._qpos[:, self._qpos_ix], self._qvel[:, self._dof_ix]
