@@ -2,8 +2,10 @@
 
 1. A sweep of 32 runs (8 frequencies 0.5-1.0 Hz x 4 FEL rates, 12 periods each, the first 2 without
    learning: ``pcmp_torch.runtime.sweep.sweep``, engine local), wall time from the call (skills fitted,
-   plant built, step compiled: start-up included), once per fused back end; target >= 100 robot-s per
-   wall second.
+   plant built, step compiled or loaded: start-up included), once per fused back end; target >= 100
+   robot-s per wall second. ``aoti`` twice: ``cold`` with an empty package cache (the step is built, as
+   on a machine's first sweep; :mod:`pcmp_torch.package_cache`) and ``warm`` (the package of the cold
+   run is loaded, as in every later sweep of this configuration).
 2. Scaling: B = 1, 8, 32, 128 runs at 1 Hz with ``--scaling-backend`` (default aoti, the cheapest per
    step: benchmarks/batch.py), each ``--seconds`` simulated seconds per run after a one-period warm-up
    (compile excluded here, reported apart): robot-s per wall s (all runs) and per run (the real-time
@@ -17,13 +19,14 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import tempfile
 import time
 
 import torch
 from _common import setup, write
 
 
-def sweep_32(backend: str, periods: int) -> dict:
+def sweep_32(backend: str, periods: int, cache: str = "") -> dict:
     """Part 1 with one back end: wall time including start-up, simulated robot-seconds."""
     from pcmp_torch.runtime.sweep import sweep
 
@@ -32,8 +35,9 @@ def sweep_32(backend: str, periods: int) -> dict:
     res = sweep("lwr4", freqs, [2.5, 5.0, 10.0, 20.0], periods, backend=backend)
     wall = time.perf_counter() - tic
     stepped = len(res["runs"]) * max(r["sim_s"] for r in res["runs"])  # every run is stepped until the longest ends
-    return {"backend": backend, "runs": len(res["runs"]), "wall_s": wall, "sim_s": res["sim_s"], "stepped_s": stepped,
-            "robot_s_per_wall_s": res["sim_s"] / wall, "median_sse_ratio": sorted(r["sse_ratio"] for r in res["runs"])[16]}
+    return {"backend": backend, "cache": cache, "runs": len(res["runs"]), "wall_s": wall, "sim_s": res["sim_s"],
+            "stepped_s": stepped, "robot_s_per_wall_s": res["sim_s"] / wall,
+            "median_sse_ratio": sorted(r["sse_ratio"] for r in res["runs"])[16]}
 
 
 def scaling(batch: int, backend: str, seconds: int, nthread: int) -> dict:
@@ -46,7 +50,7 @@ def scaling(batch: int, backend: str, seconds: int, nthread: int) -> dict:
     tic = time.perf_counter()
     skills = [make_skill(task, 2 * math.pi, freq_basis="poly") for _ in range(batch)]
     runner = BatchedRunner(task, skills, rates=[2.5 * (1 + i % 8) for i in range(batch)], backend=backend, nthread=nthread)
-    runner.execute(1.0, periods=1)  # compiles the step (compile, aoti)
+    runner.execute(1.0, periods=1)  # compiles the step (compile; aoti: built once per batch size, then cached)
     start = time.perf_counter() - tic
     tic = time.perf_counter()
     runner.execute(1.0, periods=seconds, baseline_periods=1)
@@ -67,14 +71,17 @@ def main(argv=None) -> dict:
     args = parser.parse_args(argv)
     setup()
     load = [os.getloadavg()[0]]  # the machine is shared: its load beside the figures
+    os.environ["PCMP_TORCH_CACHE"] = tempfile.mkdtemp(prefix="pcmp_bench_cache_")  # empty: the first aoti sweep builds
     part1 = []
-    for backend in args.backends:
-        r = sweep_32(backend, args.periods)
+    for backend, cache in [(b, c) for b in args.backends for c in (("cold", "warm") if b == "aoti" else ("",))]:
+        r = sweep_32(backend, args.periods, cache)
         part1.append(r)
-        print(f"sweep of {r['runs']} runs, {backend:8s}: {r['sim_s']:.0f} robot-s in {r['wall_s']:.1f} s wall "
+        name = f"{backend} {cache}".strip()
+        print(f"sweep of {r['runs']} runs, {name:10s}: {r['sim_s']:.0f} robot-s in {r['wall_s']:.1f} s wall "
               f"(start-up included) = {r['robot_s_per_wall_s']:.1f} robot-s per wall s (target >= 100)", flush=True)
-    best = max(part1, key=lambda r: r["robot_s_per_wall_s"])["backend"]
-    print(f"fastest back end including start-up: {best}")
+    top = max(part1, key=lambda r: r["robot_s_per_wall_s"])
+    best = top["backend"]
+    print(f"fastest back end including start-up: {best} {top['cache']}".rstrip())
     part2 = []
     print(f"scaling with back end {args.scaling_backend}")
     print(f"{'B':>4} {'start [s]':>9} {'us/step':>9} {'robot-s/wall-s':>15} {'per run (x real time)':>22}")

@@ -364,6 +364,8 @@ class Runner:
         Not for a run with a measured leader (``ValueError``: the gate's state is not kept)."""
         if self.leader is not None:
             raise ValueError("leader: checkpoints of runs with a measured leader are not supported")
+        if not hasattr(self, "state"):
+            raise RuntimeError("Runner.state_dict: nothing to checkpoint before the first reset() or execute()")
         return {
             "robot": self.task.robot,
             "t": self.t,

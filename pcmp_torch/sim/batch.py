@@ -92,6 +92,7 @@ class BatchedMujocoPlant:
         self.last_saturated = np.zeros((batch, self.n), dtype=bool)
         self.steps = 0
         self._state = np.empty(mujoco.mj_stateSize(one.model, _STATE))
+        self._fields: list[str] = []  # the model fields given per-simulation values
 
     def _own_batch(self) -> None:
         """The batch on the robot's own model that computes the compensation."""
@@ -119,6 +120,8 @@ class BatchedMujocoPlant:
         if not np.isfinite(v).all():
             raise ValueError(f"values: {field} must be finite")
         rows[:, index] = v
+        if field not in self._fields:
+            self._fields.append(field)
         self._sim.set_const()
         if self._bias is not None:  # the plant's model is no longer the own model: compensate with the own batch
             self._bias = None
@@ -252,17 +255,27 @@ class BatchedMujocoPlant:
 
     # ------------------------------------------------------------------ checkpointing
     def state_dict(self) -> dict:
-        """Every simulation's integration state ``[B, nstate]`` and the saturation records."""
+        """Every simulation's integration state ``[B, nstate]``, the saturation records and the
+        per-simulation model fields (:meth:`set_model_field`; the dynamics the state belongs to)."""
         return {"model": self.name or "", "batch": self.batch, "mj_state": torch.from_numpy(self._sim.state.copy()),
                 "saturation_count": torch.from_numpy(self.saturation_count.copy()),
-                "last_saturated": torch.from_numpy(self.last_saturated.copy()), "steps": self.steps}
+                "last_saturated": torch.from_numpy(self.last_saturated.copy()), "steps": self.steps,
+                "model_fields": self._model_fields()}
+
+    def _model_fields(self) -> dict[str, torch.Tensor]:
+        return {f: torch.from_numpy(np.array(self._sim.expand(f))) for f in sorted(self._fields)}
 
     def load_state_dict(self, sd: dict) -> None:
-        """Restore a :meth:`state_dict`; ``ValueError`` if it is of another model or batch size."""
+        """Restore a :meth:`state_dict`; ``ValueError`` if it is of another model or batch size, or of
+        other per-simulation model fields (a state of other dynamics)."""
         if sd.get("model") != (self.name or "") or sd.get("batch") != self.batch or \
                 tuple(sd["mj_state"].shape) != self._sim.state.shape:
             raise ValueError(f"state_dict: plant state of model {sd.get('model')!r} x {sd.get('batch')} does not fit "
                              f"{self.name!r} x {self.batch}")
+        theirs, mine = sd.get("model_fields", {}), self._model_fields()
+        if theirs.keys() != mine.keys() or any(not torch.equal(theirs[f], mine[f]) for f in mine):
+            raise ValueError(f"state_dict: per-simulation model fields {sorted(theirs)} differ from this plant's "
+                             f"{sorted(mine)} (set_model_field before loading)")
         self._sim.state[:] = sd["mj_state"].numpy()
         self._sim.forward(stage=_VEL)
         self.saturation_count = sd["saturation_count"].numpy().copy()

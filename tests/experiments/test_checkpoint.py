@@ -43,6 +43,8 @@ def test_resume_is_bit_identical(tmp_path, rls):
 def test_corrupted_and_mismatched_checkpoints_refused(tmp_path):
     task = swing_task()
     r = _runner(task)
+    with pytest.raises(RuntimeError, match="before the first"):
+        r.state_dict()  # nothing to checkpoint yet
     r.execute(1.0, periods=1, learn=False)
     path = checkpoint.save(r.state_dict(), tmp_path / "good.ckpt")
     raw = bytearray(path.read_bytes())

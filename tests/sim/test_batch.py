@@ -96,6 +96,25 @@ def test_state_dict_round_trip_continues_exactly():
         BatchedMujocoPlant("lwr4", 3).load_state_dict(sd)
 
 
+def test_state_dict_carries_the_per_simulation_fields():
+    """A state of other patients (other per-simulation masses) is refused; the same patients load."""
+    def patients(scale):
+        p = BatchedMujocoPlant("panda_elbow", 2, compensation="full")
+        m = p.model
+        p.set_body("forearm", mass=m.body_mass[m.body("forearm").id] * np.asarray(scale))
+        p.reset()
+        return p
+
+    sd = patients([0.8, 1.2]).state_dict()
+    assert set(sd["model_fields"]) == {"body_mass"}
+    patients([0.8, 1.2]).load_state_dict(sd)
+    with pytest.raises(ValueError, match="model fields"):
+        patients([0.8, 1.3]).load_state_dict(sd)
+    nominal = BatchedMujocoPlant("panda_elbow", 2, compensation="full")
+    with pytest.raises(ValueError, match="model fields"):
+        nominal.load_state_dict(sd)
+
+
 def test_bad_arguments():
     with pytest.raises(ValueError, match="batch"):
         BatchedMujocoPlant("lwr4", 0)
