@@ -212,7 +212,8 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Learn a P-CMP on-line on a simulated robot. Default: the poly P-TP, MemoryFEL and "
                        "the deficit signal, on the reference back end. With --learner fel --signal tau_b (eq 21) the "
                        "control step runs through the fused path compiled ahead of time by AOTInductor (--backend "
-                       "aoti: ~7 s to compile, needs a C++ compiler).")
+                       "aoti: ~7 s to compile once per configuration and machine, then loaded from the package cache; needs a C++ "
+                       "compiler).")
     p.add_argument("--robot", choices=robots, default="lwr4", help="robot and its task")
     p.add_argument("--freq", type=float, nargs="+", default=[0.5, 0.75, 1.0], help="motion frequencies in Hz")
     p.add_argument("--periods", type=int, default=12, help="periods per frequency (the first 2 without learning)")
@@ -228,11 +229,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="after learning, execute the frozen skill at these frequencies (Hz) and report SSE vs no feed-forward")
     p.add_argument("--out", default="runs/learn", help="output directory")
     p.add_argument("--backend", default=None, choices=["reference", "eager", "compile", "aoti"],
-                   help="control-step path (pcmp_torch.fast): aoti compiles the fused step with AOTInductor (needs a "
-                   "C++ compiler, ~7 s, then ~20x real time); compile uses torch.compile; eager runs the fused step "
-                   "uncompiled; reference runs the modules' public API (no compilation and no C++ compiler, ~3x real "
-                   "time, same numbers). Default (None): aoti with the learner fel and the signal tau_b, else reference "
-                   "(the fused step runs eq 21 only)")
+                   help="control-step path (pcmp_torch.fast): aoti compiles the fused step with AOTInductor (needs a C++ "
+                   "compiler, ~7 s once, then cached on disk; ~20x real time); compile uses torch.compile; eager runs "
+                   "the fused step uncompiled; reference runs the modules' public API (no compilation and no C++ "
+                   "compiler, ~3x real time, same numbers). Default (None): aoti with the learner fel and the signal "
+                   "tau_b, else reference (the fused step runs eq 21 only)")
     p.set_defaults(func=_learn)
     p = sub.add_parser("sweep", help="learn on a grid of frequencies x learning rates, all runs batched",
                        description="Learn a P-CMP (eq 21, the fused step) at every point of the grid of motion frequencies "
@@ -251,9 +252,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--chunks", type=int, default=None,
                    help="number of Ray tasks (engine ray); None: the Ray cluster's CPUs")
     p.add_argument("--backend", choices=BACKENDS, default="aoti",
-                   help="fused-step back end (pcmp_torch.fast): aoti (AOTInductor, ~10-20 s to compile, needs a C++ "
-                   "compiler) steps the batch fastest, and was as fast as or faster than compile including start-up in "
-                   "benchmarks/sweep.py; compile uses torch.compile; eager needs no compiler but is ~3x slower")
+                   help="fused-step back end (pcmp_torch.fast): aoti (AOTInductor, needs a C++ compiler; ~7-12 s to "
+                   "build once per grid size and machine, then loaded from the package cache) steps the batch fastest "
+                   "and was the fastest including start-up in benchmarks/sweep.py; compile uses torch.compile; eager "
+                   "needs no compiler but is ~3x slower")
     p.add_argument("--freq-basis", choices=FREQ_BASES, default="poly",
                    help="P-TP frequency structure: poly (1, Omega, Omega^2) or gaussian (eq 18, the paper's)")
     p.add_argument("--threads", type=int, default=1, help="threads of the MuJoCo batch (0: all CPUs)")
