@@ -30,11 +30,18 @@ def make_skill(task: Task, omega: float, oscillator: AdaptiveOscillator | None =
                freq_basis: str | None = None) -> PCMP:
     """P-CMP for ``task``: P-AFO (:data:`PAPER_OSCILLATOR`), P-DMP fitted to the path, empty P-TP
     (frequency structure ``freq_basis``, default the task's; ``n_freq`` the task's for the Gaussian
-    kernels of eq 18, the P-TP's default for ``"poly"``)."""
-    osc = oscillator or PAFO(**PAPER_OSCILLATOR)
-    basis = freq_basis or task.freq_basis
-    ptp = PTP(task.n, task.n_phase, task.n_freq if basis == "gaussian" else None, task.freq_range, freq_basis=basis)
-    return PCMP(osc, task.fit_dmp(omega), ptp).double()
+    kernels of eq 18, the P-TP's default for ``"poly"``). Built in float64 whatever torch's default
+    dtype (kernel centres, widths and the P-DMP fit computed in float64, not cast from float32), so the
+    skill is the same in every process: the ``learn`` command, a sweep, a Ray worker."""
+    default = torch.get_default_dtype()
+    torch.set_default_dtype(torch.float64)
+    try:
+        osc = oscillator or PAFO(**PAPER_OSCILLATOR)
+        basis = freq_basis or task.freq_basis
+        ptp = PTP(task.n, task.n_phase, task.n_freq if basis == "gaussian" else None, task.freq_range, freq_basis=basis)
+        return PCMP(osc, task.fit_dmp(omega), ptp).double()
+    finally:
+        torch.set_default_dtype(default)
 
 
 PAPER = {"freq_basis": "gaussian", "learner": "fel", "signal": "tau_b"}

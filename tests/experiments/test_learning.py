@@ -67,3 +67,22 @@ def test_experiments_learning_re_exports_the_runtime_runner(task):
     explicit = Runner(task, make_skill(task, 4 * math.pi), plant=MujocoPlant(task.robot, compensation=task.compensation))
     assert default.execute(2.0, periods=2) == explicit.execute(2.0, periods=2)
     assert torch.equal(default.q, explicit.q)
+
+
+@pytest.mark.parametrize("freq_basis", ["poly", "gaussian"])
+def test_make_skill_is_float64_whatever_the_default_dtype(task, freq_basis):
+    """The skill of a float32-default process (the ``learn`` command, a Ray worker) equals the one of a
+    float64-default process bit for bit: constants and the P-DMP fit are computed in float64."""
+    ref = make_skill(task, 2 * math.pi, freq_basis=freq_basis).state_dict()
+    torch.set_default_dtype(torch.float32)
+    try:
+        other = make_skill(task, 2 * math.pi, freq_basis=freq_basis).state_dict()
+        assert torch.get_default_dtype() == torch.float32  # restored
+    finally:
+        torch.set_default_dtype(torch.float64)
+    assert ref.keys() == other.keys()
+    for k, v in ref.items():
+        if isinstance(v, torch.Tensor):
+            assert v.dtype == other[k].dtype and torch.equal(v, other[k]), k
+        else:
+            assert v == other[k], k
