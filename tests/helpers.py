@@ -39,3 +39,21 @@ def demo_3dof(phi: torch.Tensor, omega: float = OMEGA):
 def amplitude(y: torch.Tensor) -> torch.Tensor:
     """Half the peak-to-peak range per DOF of a ``[T, n_dof]`` signal."""
     return (y.max(0).values - y.min(0).values) / 2
+
+
+def fused_system(n: int = 7, n_dmp: int = 25, n_phase: int = 25, n_freq: int = 6, kp=None, kd=None,
+                 rate: float = 10.0, gate: float | None = None, seed: int = 0):
+    """A P-CMP with random weights and goal, a compliant controller (default gains rising from 20 to 60
+    and 1 to 4 over the joints) and FEL on its P-TP: the system of the fused-step tests."""
+    import pcmp_torch as pc
+    from pcmp_torch.learn import FEL
+
+    torch.manual_seed(seed)
+    skill = pc.PCMP(pc.PAFO(), pc.PDMP(n, n_dmp), pc.PTP(n, n_phase, n_freq))
+    with torch.no_grad():
+        skill.dmp.weight.normal_()
+        skill.dmp.goal.normal_()
+        skill.ptp.weight.normal_()
+    kp = torch.linspace(20.0, 60.0, n) if kp is None else torch.full((n,), float(kp))
+    kd = torch.linspace(1.0, 4.0, n) if kd is None else torch.full((n,), float(kd))
+    return skill, pc.CompliantController(kp, kd), FEL(skill.ptp, rate=rate, gate=gate)

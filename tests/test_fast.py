@@ -9,18 +9,13 @@ import pcmp_torch as pc
 from pcmp_torch.fast import FusedStep, layout, make_step
 from pcmp_torch.learn import FEL
 
+from .helpers import fused_system
+
 N = 7
 
 
 def _system(gate=None, seed=0):
-    torch.manual_seed(seed)
-    skill = pc.PCMP(pc.PAFO(), pc.PDMP(N, 25), pc.PTP(N, 25, 6))
-    with torch.no_grad():
-        skill.dmp.weight.normal_()
-        skill.dmp.goal.normal_()
-        skill.ptp.weight.normal_()
-    ctrl = pc.CompliantController(torch.linspace(20.0, 60.0, N), torch.linspace(1.0, 4.0, N))
-    return skill, ctrl, FEL(skill.ptp, rate=10.0, gate=gate)
+    return fused_system(N, gate=gate, seed=seed)
 
 
 def _inputs(k, batch=()):

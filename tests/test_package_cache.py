@@ -7,23 +7,16 @@ import sys
 import pytest
 import torch
 
-import pcmp_torch as pc
 from pcmp_torch import package_cache
 from pcmp_torch.fast import FusedStep
-from pcmp_torch.learn import FEL
+
+from .helpers import fused_system
 
 N = 3
 
 
 def _system(seed=0, kp=30.0, rate=10.0):
-    torch.manual_seed(seed)
-    skill = pc.PCMP(pc.PAFO(), pc.PDMP(N, 10), pc.PTP(N, 10, 4))
-    with torch.no_grad():
-        skill.dmp.weight.normal_()
-        skill.dmp.goal.normal_()
-        skill.ptp.weight.normal_()
-    ctrl = pc.CompliantController(torch.full((N,), kp), torch.full((N,), 2.0))
-    return skill, ctrl, FEL(skill.ptp, rate=rate)
+    return fused_system(N, 10, 10, 4, kp=kp, kd=2.0, rate=rate, seed=seed)
 
 
 def _key(skill, ctrl, fel, runs=None, configs=None):
