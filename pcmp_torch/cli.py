@@ -92,8 +92,13 @@ def _sweep(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(1)
     n = len(args.freq) * len(args.rate)
-    if args.backend in ("compile", "aoti"):
-        print(f"compiling the per-run fused control step ({args.backend}) ...", file=sys.stderr)
+    if args.backend == "compile":
+        print("compiling the per-run fused control step (torch.compile) ...", file=sys.stderr)
+    elif args.backend == "aoti":
+        from .package_cache import cache_dir
+
+        print(f"the per-run fused control step (aoti): loaded from the package cache {cache_dir()} or, the first time "
+              "for this robot and grid size, built (~7-12 s) ...", file=sys.stderr)
     with tqdm(total=n * args.periods, unit="period", desc=f"sweep of {n} runs on {args.robot}", file=sys.stderr) as bar:
         res = sweep.sweep(args.robot, args.freq, args.rate, args.periods, engine=args.engine, chunks=args.chunks,
                           backend=args.backend, freq_basis=args.freq_basis, nthread=args.threads, progress=bar.update)
