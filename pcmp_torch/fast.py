@@ -190,7 +190,14 @@ class Layout(NamedTuple):
         if self.n_sub:
             fresh = torch.nn.functional.pad(0.5 * o.phase[..., None], (0, self.n_sub - 1))  # psi = phi / 2, filters 0
             parts.append(o.sub if o.sub is not None else fresh)
-        return torch.cat(parts, -1)
+        # written column block by column block, not torch.cat: vmap's rule for cat reads concrete batch sizes,
+        # which would pin the per-run step's export to one number of runs
+        x = o.phase.new_empty(*o.phase.shape, self.state)
+        i = 0
+        for part in parts:
+            x[..., i : i + part.shape[-1]] = part
+            i += part.shape[-1]
+        return x
 
     def unpack(self, x: torch.Tensor) -> PCMPState:
         """Inverse of :meth:`pack` (views into ``x``)."""
@@ -279,7 +286,7 @@ def make_step(
             inc = fel.increment(tau_b * flags[lay.active].to(tau_b.dtype), h.factors, dt, rate)
             ptp_weight = ptp_weight + torch.where(apply, inc, torch.zeros_like(inc))
             counters = counters + torch.stack([apply, learning & ~ok]).to(counters.dtype)
-        out = torch.cat([tau_b + h.tau_f, tau_b, h.tau_f, h.p], -1)
+        out = torch.stack([tau_b + h.tau_f, tau_b, h.tau_f, h.p], -2).flatten(-2)  # (not cat: see Layout.pack)
         return lay.pack(new, skill.oscillator.input_scale), ptp_weight, counters, out
 
     if runs:
@@ -435,7 +442,8 @@ class FusedStep:
         self.limits = limits
         self._step = _InPlace(make_step(skill, controller, dt, fel, drive, limits, runs is not None), fel is not None,
                               limits is not None, runs is not None)
-        self._config = (skill, controller, fel, float(dt), drive, limits, runs)  # what the compiled step is made of
+        # what the compiled step is made of (the per-run step's package takes any number of runs)
+        self._config = (skill, controller, fel, float(dt), drive, limits, runs is not None)
         self._package_path, self._inductor_configs, self._cache = package_path, inductor_configs, cache
         self.package: Path | None = None  # the AOTInductor .pt2, once built
         self.cached = False  # the "aoti" package came from the on-disk cache
@@ -448,10 +456,7 @@ class FusedStep:
         self._views: tuple[torch.Tensor | None, ...] = (None, None)  # the FEL counters as views of _counters
         self._arglist: list[torch.Tensor] | None = None
         if runs is not None:
-            per_run = (p.detach().expand(runs, *p.shape).clone() for p in (skill.ptp.weight, skill.dmp.weight, skill.dmp.goal))
-            self.ptp_weight, self.dmp_weight, self.goal = per_run
-            self.rate = torch.full((runs,), fel.rate if fel is not None else 0.0, dtype=like.dtype, device=like.device)
-            self.counters = self._counters
+            self.resize(runs)
 
     def reset(self, state: PCMPState, tau0: torch.Tensor | None = None) -> None:
         """Start from ``state``; allocates :attr:`meas` ``[..., 1 + 2 n_dof]`` and :attr:`out`
@@ -474,6 +479,46 @@ class FusedStep:
         self._arglist = None  # new buffers
         if self._run is None:
             self._run = self._compile()
+
+    def resize(self, runs: int) -> None:
+        """Per-run step: new per-run buffers for ``runs`` runs (:attr:`ptp_weight`, :attr:`dmp_weight`,
+        :attr:`goal` from the modules, :attr:`rate` FEL's, :attr:`counters` zero, :attr:`flags` set), as at
+        construction; call :meth:`reset` with a state of ``runs`` runs next."""
+        if self.runs is None:
+            raise RuntimeError("FusedStep.resize: only the per-run step (runs=R) has a number of runs")
+        if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
+            raise ValueError(f"runs: expected an int >= 1, got {runs!r}")
+        skill, like = self.skill, self.skill.ptp.weight.detach()
+        per_run = (p.detach().expand(runs, *p.shape).clone() for p in (skill.ptp.weight, skill.dmp.weight, skill.dmp.goal))
+        self.ptp_weight, self.dmp_weight, self.goal = per_run
+        rate = self.fel.rate if self.fel is not None else 0.0
+        self.rate = torch.full((runs,), rate, dtype=like.dtype, device=like.device)
+        self.flags = torch.ones(runs, self.layout.flags, dtype=torch.bool, device=like.device)
+        self._counters = self.counters = torch.zeros(runs, 2, dtype=torch.int64, device=like.device)
+        self.runs, self._state, self._arglist = runs, None, None
+
+    def select(self, rows) -> None:
+        """Keep only the runs ``rows`` (sorted or not; the new run ``i`` is the old run ``rows[i]``) of the
+        per-run step (``runs=R``): the packed state, :attr:`meas`, :attr:`flags`, :attr:`out`,
+        :attr:`ptp_weight`, :attr:`dmp_weight`, :attr:`goal`, :attr:`rate` and :attr:`counters` become new
+        tensors of those rows (take new references to them) and :attr:`runs` their number. The compiled
+        step is kept: the ``"aoti"`` package of the per-run step takes any number of runs (``"compile"``
+        compiles again for the new size)."""
+        if self.runs is None:
+            raise RuntimeError("FusedStep.select: only the per-run step (runs=R) has runs to select")
+        if self._state is None:
+            raise RuntimeError("FusedStep: call reset(state) first")
+        idx = torch.as_tensor(rows, dtype=torch.long).reshape(-1)
+        if idx.numel() < 1 or int(idx.min()) < 0 or int(idx.max()) >= self.runs or idx.unique().numel() != idx.numel():
+            raise ValueError(f"rows: expected distinct run indices in [0, {self.runs}), at least one, got {idx.tolist()}")
+        self._state, self.meas, self.out, self.flags, self.tau_prev = (
+            t[idx] for t in (self._state, self.meas, self.out, self.flags, self.tau_prev))
+        self.ptp_weight, self.dmp_weight, self.goal, self.rate = (t[idx] for t in (self.ptp_weight, self.dmp_weight,
+                                                                                   self.goal, self.rate))
+        self._counters = self.counters = self._counters[idx]
+        self._ptp_w, self._dmp_w, self._goal = self.ptp_weight, self.dmp_weight, self.goal
+        self.runs = int(idx.numel())
+        self._arglist = None
 
     @property
     def state(self) -> PCMPState:
@@ -532,7 +577,8 @@ class FusedStep:
         args = self._args()
         skill, fel = self.skill, self.fel
         inputs = [skill.ptp.weight, skill.dmp.weight, skill.dmp.goal] + ([] if fel is None else [fel.updates, fel.gated])
-        k = package_cache.key(self._config, inputs, args, self._inductor_configs) if self._cache else None
+        dynamic = self.runs is not None
+        k = package_cache.key(self._config, inputs, args, self._inductor_configs, dynamic) if self._cache else None
         path = Path(self._package_path) if self._package_path else None
         if k is not None and package_cache.entry(k).is_file():
             run = _load(package_cache.entry(k))
@@ -546,7 +592,9 @@ class FusedStep:
                           RuntimeWarning, stacklevel=3)
         path = path or Path(tempfile.mkdtemp(prefix="pcmp_aoti_")) / "step.pt2"
         try:
-            ep = torch.export.export(self._step, tuple(a.clone() for a in args), strict=False)
+            runs = torch.export.Dim("runs", min=1, max=1 << 20)  # the per-run step: any number of runs
+            shapes = tuple({0: runs} for _ in args) if dynamic else None
+            ep = torch.export.export(self._step, tuple(a.clone() for a in args), dynamic_shapes=shapes, strict=False)
             options = dict(self._inductor_configs or {})  # (Inductor adds its own entries to the dict it is given)
             self.package = Path(torch._inductor.aoti_compile_and_package(ep, package_path=str(path), inductor_configs=options))
             run = _load(self.package)
@@ -579,7 +627,7 @@ class FusedStep:
     def run(self) -> torch.Tensor:
         """One control period from the current :attr:`meas` and :attr:`flags`; returns :attr:`out`,
         the packed ``[tau_u, tau_b, tau_f, p_d]`` ``[..., 4 n_dof]`` (:meth:`__call__` splits it)."""
-        if self._run is None:
+        if self._run is None or self._state is None:
             raise RuntimeError("FusedStep: call reset(state) first")
         self._run(self._args())
         return self.out

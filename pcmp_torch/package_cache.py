@@ -16,7 +16,8 @@ The key of an entry (:func:`key`) is a SHA-256 over
 * the step's configuration: the pickled skill, controller and FEL (every buffer by value, every
   setting), the control period, the drive, the safety limits and the number of runs, with the tensors
   that are the step's inputs (P-TP and P-DMP weights, goal, FEL counters) reduced to their shape and dtype;
-* shape, dtype and device of every argument of the compiled call.
+* shape, dtype and device of every argument of the compiled call (without the number of runs for the
+  per-run step, whose package takes any: one build serves every batch size).
 
 Options set on ``torch._inductor.config`` in the process are not part of the key (Inductor changes
 some itself while it builds): give them as the build's ``inductor_configs``, or build with
@@ -113,10 +114,11 @@ class _ConfigPickler(pickle.Pickler):
 
 
 def key(config: tuple, inputs: Iterable[torch.Tensor], args: Iterable[torch.Tensor],
-        inductor_configs: dict | None) -> str | None:
+        inductor_configs: dict | None, dynamic_batch: bool = False) -> str | None:
     """The cache key of a build (module docstring): ``config`` is everything the step was made from
     (modules, floats, strings), ``inputs`` the tensors of ``config`` that are inputs of the step, ``args``
-    the compiled call's arguments. ``None`` when ``config`` cannot be pickled."""
+    the compiled call's arguments; ``dynamic_batch``: the build takes any size of the arguments' first
+    dimension (the key holds the other dimensions only). ``None`` when ``config`` cannot be pickled."""
     inputs, args = list(inputs), list(args)
     buf = io.BytesIO()
     try:
@@ -129,7 +131,8 @@ def key(config: tuple, inputs: Iterable[torch.Tensor], args: Iterable[torch.Tens
         h.update(b"\0")
     h.update(buf.getvalue())
     for a in args:
-        h.update(f"{tuple(a.shape)} {a.dtype} {a.device};".encode())
+        shape = ("*", *a.shape[1:]) if dynamic_batch else tuple(a.shape)
+        h.update(f"{shape} {a.dtype} {a.device};".encode())
     return h.hexdigest()[:32]
 
 

@@ -174,3 +174,38 @@ def test_layout_views_name_the_packed_columns():
     state = skill.initial_state((), phase=1.0, omega=3.0, y0=torch.arange(float(n)))
     x = lay.pack(state, 1.0)
     assert (x[lay.phase], x[lay.omega]) == (1.0, 3.0) and torch.equal(x[lay.y], torch.arange(float(n)))
+
+
+def test_select_keeps_runs_and_resize_starts_over():
+    """select([2, 0]) keeps those runs in that order: the next step of each equals its step in the full
+    batch; resize gives fresh per-run buffers; bad rows are refused."""
+    R = 3
+    skill, ctrl, fel = _system(gate=None, seed=5)
+    full = FusedStep(skill, ctrl, 1e-3, fel, runs=R)
+    part = FusedStep(skill, ctrl, 1e-3, fel, runs=R)
+    for fs in (full, part):
+        fs.rate.copy_(torch.tensor([10.0, 3.0, 25.0]))
+        fs.reset(skill.initial_state((R,), phase=torch.tensor([0.1, 0.7, 1.9]), omega=5.0, coef=0.1))
+    u, q, qd, active, _ = _inputs(3, (R,))
+    part.select([2, 0])
+    assert part.runs == 2 and part.ptp_weight.shape[0] == 2 and part.rate.tolist() == [25.0, 10.0]
+    lay = full.layout
+    for fs, rows in ((full, [0, 1, 2]), (part, [2, 0])):
+        fs.meas[:, lay.u], fs.meas[:, lay.q], fs.meas[:, lay.qd] = u[rows], q[rows], qd[rows]
+        fs.flags[:, lay.active] = active
+        fs.run()
+    torch.testing.assert_close(part.out, full.out[[2, 0]], rtol=0, atol=0)
+    torch.testing.assert_close(part.ptp_weight, full.ptp_weight[[2, 0]], rtol=0, atol=0)
+    for bad in ([], [3], [0, 0], [-1]):
+        with pytest.raises(ValueError, match="rows"):
+            part.select(bad)
+    part.resize(4)
+    assert part.runs == 4 and int(part.counters.sum()) == 0
+    torch.testing.assert_close(part.ptp_weight[3], skill.ptp.weight.detach(), rtol=0, atol=0)
+    with pytest.raises(RuntimeError, match="reset"):
+        part.run()  # no state for 4 runs yet
+    one = FusedStep(skill, ctrl, 1e-3, fel)
+    with pytest.raises(RuntimeError, match="per-run"):
+        one.select([0])
+    with pytest.raises(RuntimeError, match="per-run"):
+        one.resize(2)

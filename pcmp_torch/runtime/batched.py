@@ -13,9 +13,11 @@ SSE and learned weights to 1e-9).
 Choices documented here
 -----------------------
 * All runs start at the same time and step together until the longest has finished. A run that has
-  finished keeps its plant state (MuJoCo no longer steps it) while the control step, compiled for the
-  whole batch, still computes its row (unused). Its learned P-TP weights are copied into its skill at
-  the end of its own last period.
+  finished keeps its plant state (MuJoCo no longer steps it) and leaves the control step
+  (:meth:`FusedStep.select`: the step computes the runs still going only; the ``"aoti"`` package of the
+  per-run step takes any number of runs, so no second build; with ``"compile"``, which would compile
+  again for each size, the finished rows are still computed, unused). Its learned P-TP weights are
+  copied into its skill at the end of its own last period.
 * A run's records are windows of one period of its frequency at the start (as the single runner's),
   ``sse = sum_k |p_d - q|^2`` over the window (rad^2).
 * One skill learned across the runs (``BatchedRunner(task, skill, runs=B)``, e.g. across patients) is the
@@ -152,6 +154,8 @@ class BatchedRunner:
                                 for skill, p, w in zip(self.skills, self.leader_phase, omega, strict=True)), strict=True)
         f = self.fused
         if not self.shared:  # the runs' own weights into the step's per-run buffers
+            if f.runs != self.runs:  # selected down by the last execute
+                f.resize(self.runs)
             for r, skill in enumerate(self.skills):
                 f.ptp_weight[r], f.dmp_weight[r], f.goal[r] = (p.detach() for p in (skill.ptp.weight, skill.dmp.weight,
                                                                                     skill.dmp.goal))
@@ -186,7 +190,8 @@ class BatchedRunner:
         if self.shared and len(set(total.tolist())) > 1:
             raise ValueError("periods/freq_hz: the runs of a shared skill must have one length")
         f = self.fused
-        meas, flags, out = f.meas.numpy(), f.flags.numpy(), f.out.numpy()
+        shrink = not self.shared and self.fused.backend != "compile"  # (torch.compile would compile each new size)
+        live = np.arange(B)  # the runs still stepped, in the order of the step's rows
         if self.shared:  # one skill: one learning flag, a joint saturated in any run does not learn (FEL.step's mask)
             def set_learning(v: np.ndarray) -> None:
                 flags[lay.learn] = bool(v[0])
@@ -197,21 +202,23 @@ class BatchedRunner:
             def gated() -> np.ndarray:
                 return np.full(B, int(self.fel.gated))
         else:
-            counters = f.counters.numpy()
-
             def set_learning(v: np.ndarray) -> None:
-                flags[:, lay.learn] = v
+                flags[:, lay.learn] = v[live]
 
             def set_active(sat: np.ndarray) -> None:
-                np.logical_not(sat, out=flags[:, lay.active])
+                np.logical_not(sat[live], out=flags[:, lay.active])
 
             def gated() -> np.ndarray:
-                return counters[:, 1]
+                g = np.zeros(B, dtype=np.int64)
+                g[live] = f.counters[:, 1].numpy()
+                return g
+        meas, flags, out = f.meas.numpy(), f.flags.numpy(), f.out.numpy()
         fk, omega = f0, 2 * math.pi * f0
         sse = np.zeros(B)
         sat0, gated0 = self.plant.saturation_count.sum(1), gated().copy()
         new = [[] for _ in range(B)]
         running = None  # the simulations still stepped (None: all)
+        tau = np.zeros((B, lay.n_dof))  # the torques of all simulations (rows of finished runs unused)
         set_learning(learn & (base <= 0))  # changes at the ends of periods only
         next_end = int(n_win.min())  # the next step after which some period ends
         col_u, col_q, col_qd, col_tau, col_pd = lay.u, lay.q, lay.qd, lay.tau_u, lay.p_d
@@ -222,17 +229,30 @@ class BatchedRunner:
                 omega = 2 * math.pi * fk
             phase += omega * dt
             np.remainder(phase, two_pi, out=phase)
-            meas[:, col_u] = omega if self.commanded else np.cos(phase)
-            meas[:, col_q], meas[:, col_qd] = q, qd
+            if running is None:
+                meas[:, col_u] = omega if self.commanded else np.cos(phase)
+                meas[:, col_q], meas[:, col_qd] = q, qd
+            else:
+                meas[:, col_u] = (omega if self.commanded else np.cos(phase))[live]
+                meas[:, col_q], meas[:, col_qd] = q[live], qd[live]
             set_active(self.plant.last_saturated)
             f.run()
-            q, qd = self.plant.step_array(out[:, col_tau], ids=running)
+            if running is None or not shrink:
+                q, qd = self.plant.step_array(out[:, col_tau], ids=running)
+                e = out[:, col_pd] - (q if running is None else q[live])
+            else:
+                tau[live] = out[:, col_tau]
+                q, qd = self.plant.step_array(tau, ids=running)
+                e = out[:, col_pd] - q[live]
             self.t += dt
-            e = out[:, col_pd] - q
-            sse += np.einsum("ij,ij->i", e, e)
+            if running is None:
+                sse += np.einsum("ij,ij->i", e, e)
+            else:
+                sse[live] += np.einsum("ij,ij->i", e, e)
             if k + 1 == next_end:
                 ends = np.flatnonzero(((k + 1) % n_win == 0) & (k < total))
                 sat, gat = self.plant.saturation_count.sum(1), gated()
+                finished = []
                 for r in ends:
                     w = k // n_win[r]
                     rec = PeriodRecord(t=self.t, freq_hz=float(fk[r]), period=int(w),
@@ -241,9 +261,17 @@ class BatchedRunner:
                     new[r].append(rec)
                     sse[r], sat0[r], gated0[r] = 0.0, sat[r], gat[r]
                     if k + 1 == total[r]:
+                        finished.append(r)
                         if not self.shared:  # (a shared skill is trained in place)
-                            self.skills[r].ptp.weight.copy_(f.ptp_weight[r])
-                        running = np.flatnonzero(total > k + 1)
+                            self.skills[r].ptp.weight.copy_(f.ptp_weight[int(np.flatnonzero(live == r)[0])])
+                if finished:
+                    running = np.flatnonzero(total > k + 1)
+                    if shrink and running.size:  # the step computes the runs still going only
+                        f.select(np.flatnonzero(np.isin(live, running)))
+                        live = running
+                        meas, flags, out = f.meas.numpy(), f.flags.numpy(), f.out.numpy()
+                    elif not shrink:
+                        live = np.arange(B)
                 set_learning(learn & ((k + 1) // n_win >= base))
                 next_end = int((((k + 1) // n_win + 1) * n_win).min())
                 if progress:

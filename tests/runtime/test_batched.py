@@ -110,3 +110,30 @@ def test_one_skill_learned_across_identical_runs_equals_a_single_run():
         BatchedRunner(task, skill, runs=2).execute([1.0, 2.0], periods=3)
     with pytest.raises(ValueError, match="runs"):
         BatchedRunner(task, skill)
+
+
+@pytest.mark.slow
+def test_aoti_batch_leaves_finished_runs_and_serves_every_batch_size():
+    """The AOTInductor per-run step takes any number of runs: runs of unequal lengths leave the step as
+    they finish (records equal the eager batch's to 1e-12), a second execute starts the whole batch
+    again, and a batch of another size loads the same package from the cache."""
+    task = TASKS["lwr4"]()
+    freqs, rates, periods = [1.0, 2.0, 1.25], [10.0, 25.0, 4.0], [2, 3, 2]  # finish at 2 s, 1.5 s, 1.6 s
+
+    def batch(backend, n=3):
+        skills = [learning.make_skill(task, 2 * math.pi * f) for f in freqs[:n]]
+        return BatchedRunner(task, skills, rates=rates[:n], backend=backend), skills
+
+    (ref, ref_skills), (fast, fast_skills) = batch("eager"), batch("aoti")
+    for _ in range(2):  # the second execute: all runs again from a fresh start, the step resized back
+        a = fast.execute(freqs, periods=periods, baseline_periods=1)
+        b = ref.execute(freqs, periods=periods, baseline_periods=1)
+        assert fast.fused.runs == 1  # the longest run alone at the end
+        for ra, rb in zip(a, b, strict=True):
+            assert [x["sse"] for x in ra] == pytest.approx([x["sse"] for x in rb], rel=1e-12, abs=1e-15)
+            assert [x["gated"] for x in ra] == [x["gated"] for x in rb]
+        for sa, sb in zip(fast_skills, ref_skills, strict=True):
+            torch.testing.assert_close(sa.ptp.weight, sb.ptp.weight, rtol=0, atol=1e-12)
+    two, _ = batch("aoti", 2)
+    two.execute(freqs[:2], periods=1)
+    assert two.fused.cached and not fast.fused.cached
