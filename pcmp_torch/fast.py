@@ -399,7 +399,10 @@ class FusedStep:
         ``[R, n, M, K]``, :attr:`dmp_weight` ``[R, n, N]``, :attr:`goal` ``[R, n]``, :attr:`rate` ``[R]``
         (FEL's iota per run) and :attr:`counters` ``[R, 2]`` (FEL ``[updates, gated]`` per run) are the
         step's own buffers, initialised from the modules (write per-run values into them in place); the
-        modules' parameters are not changed. :meth:`reset` takes a state of batch shape ``(R,)``.
+        modules' parameters are not changed. :meth:`reset` takes a state of batch shape ``(R,)``;
+        :meth:`select` keeps some of the runs, :meth:`resize` starts over with another number. The
+        ``"aoti"`` package of the per-run step is exported with a symbolic number of runs: one build
+        serves every ``R``.
         ``None`` (default): one P-TP shared by the batch (the FEL update is the batch average).
     cache : bool
         ``"aoti"``: take the package from the on-disk cache of :mod:`pcmp_torch.package_cache` when it
