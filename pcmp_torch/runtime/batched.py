@@ -270,8 +270,6 @@ class BatchedRunner:
                         f.select(np.flatnonzero(np.isin(live, running)))
                         live = running
                         meas, flags, out = f.meas.numpy(), f.flags.numpy(), f.out.numpy()
-                    elif not shrink:
-                        live = np.arange(B)
                 set_learning(learn & ((k + 1) // n_win >= base))
                 next_end = int((((k + 1) // n_win + 1) * n_win).min())
                 if progress:
