@@ -576,37 +576,53 @@ class FusedStep:
         return run
 
     def _aoti(self) -> Callable:
-        """The ``"aoti"`` step: from the package cache (verified) or built (and cached)."""
+        """The ``"aoti"`` step: from the package cache (verified) or built (and cached). The per-run step
+        is exported with a symbolic number of runs where its configuration allows (one package for every
+        ``R``), else for this ``R``."""
         args = self._args()
         skill, fel = self.skill, self.fel
         inputs = [skill.ptp.weight, skill.dmp.weight, skill.dmp.goal] + ([] if fel is None else [fel.updates, fel.gated])
-        dynamic = self.runs is not None
-        k = package_cache.key(self._config, inputs, args, self._inductor_configs, dynamic) if self._cache else None
+        forms = [True, False] if self.runs is not None else [False]  # symbolic number of runs first
+        keys = {d: package_cache.key(self._config, inputs, args, self._inductor_configs, d) if self._cache else None
+                for d in forms}
         path = Path(self._package_path) if self._package_path else None
-        if k is not None and package_cache.entry(k).is_file():
-            run = _load(package_cache.entry(k))
-            if self._agrees(run):
-                if path is not None:
-                    path.parent.mkdir(parents=True, exist_ok=True)
-                    shutil.copyfile(package_cache.entry(k), path)
-                self.package, self.cached = path or package_cache.entry(k), True
-                return run
-            warnings.warn(f"the cached package {package_cache.entry(k)} does not compute this step; rebuilding it",
-                          RuntimeWarning, stacklevel=3)
+        for k in keys.values():
+            if k is not None and package_cache.entry(k).is_file():
+                run = _load(package_cache.entry(k))
+                if self._agrees(run):
+                    if path is not None:
+                        path.parent.mkdir(parents=True, exist_ok=True)
+                        shutil.copyfile(package_cache.entry(k), path)
+                    self.package, self.cached = path or package_cache.entry(k), True
+                    return run
+                warnings.warn(f"the cached package {package_cache.entry(k)} does not compute this step; rebuilding it",
+                              RuntimeWarning, stacklevel=3)
         path = path or Path(tempfile.mkdtemp(prefix="pcmp_aoti_")) / "step.pt2"
         try:
-            runs = torch.export.Dim("runs", min=1, max=1 << 20)  # the per-run step: any number of runs
-            shapes = tuple({0: runs} for _ in args) if dynamic else None
-            ep = torch.export.export(self._step, tuple(a.clone() for a in args), dynamic_shapes=shapes, strict=False)
+            ep, dynamic = self._export(args, forms)
             options = dict(self._inductor_configs or {})  # (Inductor adds its own entries to the dict it is given)
             self.package = Path(torch._inductor.aoti_compile_and_package(ep, package_path=str(path), inductor_configs=options))
             run = _load(self.package)
         except Exception as exc:  # compiler missing or failing: say which back ends need none
             raise RuntimeError(f"backend 'aoti': AOTInductor could not build the step ({type(exc).__name__}: {exc}); "
                                "it needs a working C++ compiler; backend='eager' needs none") from exc
-        if k is not None:
-            package_cache.store(k, self.package)
+        if keys[dynamic] is not None:
+            package_cache.store(keys[dynamic], self.package)
         return run
+
+    def _export(self, args: list[torch.Tensor], forms: list[bool]) -> tuple[torch.export.ExportedProgram, bool]:
+        """``torch.export`` of the step, with a symbolic number of runs if ``forms`` starts with True and the
+        step allows it (a configuration whose math reads the batch size, e.g. a ``torch.cat`` under vmap,
+        pins it: then for this number); returns the program and whether it is symbolic."""
+        example = tuple(a.clone() for a in args)
+        if forms[0]:
+            runs = torch.export.Dim("runs", min=1, max=1 << 20)
+            try:
+                return torch.export.export(self._step, example, dynamic_shapes=tuple({0: runs} for _ in args),
+                                           strict=False), True
+            except torch._dynamo.exc.UserError:  # the batch size was pinned
+                pass
+        return torch.export.export(self._step, example, strict=False), False
 
     def _agrees(self, run: Callable) -> bool:
         """Whether the compiled ``run`` computes what the eager step computes from the current arguments

@@ -16,8 +16,8 @@ The key of an entry (:func:`key`) is a SHA-256 over
 * the step's configuration: the pickled skill, controller and FEL (every buffer by value, every
   setting), the control period, the drive, the safety limits and the number of runs, with the tensors
   that are the step's inputs (P-TP and P-DMP weights, goal, FEL counters) reduced to their shape and dtype;
-* shape, dtype and device of every argument of the compiled call (without the number of runs for the
-  per-run step, whose package takes any: one build serves every batch size).
+* shape, dtype and device of every argument of the compiled call (without the number of runs for a
+  per-run step exported with a symbolic one: one build serves every batch size).
 
 Options set on ``torch._inductor.config`` in the process are not part of the key (Inductor changes
 some itself while it builds): give them as the build's ``inductor_configs``, or build with

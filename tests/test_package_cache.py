@@ -23,7 +23,8 @@ def _key(skill, ctrl, fel, runs=None, configs=None):
     fs = FusedStep(skill, ctrl, 1e-3, fel, runs=runs)
     fs.reset(skill.initial_state(() if runs is None else (runs,), phase=0.2, omega=5.0, coef=0.1))
     inputs = [skill.ptp.weight, skill.dmp.weight, skill.dmp.goal, fel.updates, fel.gated]
-    return package_cache.key((skill, ctrl, fel, 1e-3, "input", None, runs), inputs, fs.arguments(), configs)
+    return package_cache.key((skill, ctrl, fel, 1e-3, "input", None, runs is not None), inputs, fs.arguments(), configs,
+                             runs is not None)
 
 
 def test_key_follows_the_configuration_not_the_weights():
@@ -31,7 +32,8 @@ def test_key_follows_the_configuration_not_the_weights():
     assert base == _key(*_system(seed=1))  # other weights, goal and state: inputs of the step
     assert base != _key(*_system(kp=31.0))  # a controller gain is a constant of the compiled step
     assert base != _key(*_system(rate=5.0))  # FEL's iota
-    assert base != _key(*_system(), runs=2)  # other argument shapes
+    assert base != _key(*_system(), runs=2)  # the per-run step: other arguments
+    assert _key(*_system(), runs=2) == _key(*_system(), runs=5)  # whose package takes any number of runs
     assert base != _key(*_system(), configs={"cpp.simdlen": 1})
     skill, ctrl, fel = _system()
     skill.dmp.alpha_z = skill.dmp.alpha_z + 1.0  # a setting of a module
@@ -80,7 +82,8 @@ def test_hit_computes_the_step_and_a_stale_entry_is_rebuilt(monkeypatch, tmp_pat
     a = _system(seed=0)
     first = FusedStep(*a[:2], 1e-3, a[2], backend="aoti")
     _run(first, a[0])
-    assert not first.cached and package_cache.entry(_key(*_system(seed=0))).is_file()
+    (entry_a,) = _entries()
+    assert not first.cached and entry_a == package_cache.entry(_key(*_system(seed=0)))
     b = _system(seed=1)  # same configuration, other weights
     hit = FusedStep(*b[:2], 1e-3, b[2], backend="aoti", package_path=tmp_path / "copy.pt2")
     eager_sys = _system(seed=1)
@@ -92,8 +95,7 @@ def test_hit_computes_the_step_and_a_stale_entry_is_rebuilt(monkeypatch, tmp_pat
 
     other = _system(kp=45.0)  # another configuration: its own entry
     FusedStep(*other[:2], 1e-3, other[2], backend="aoti").reset(other[0].initial_state((), phase=0.2, omega=5.0))
-    entry_a, entry_other = package_cache.entry(_key(*a)), package_cache.entry(_key(*other))
-    assert entry_other.is_file() and entry_other != entry_a
+    (entry_other,) = _entries() - {entry_a}
     entry_a.write_bytes(entry_other.read_bytes())  # a stale or foreign file under a's key
     c = _system(seed=2)
     with pytest.warns(RuntimeWarning, match="does not compute this step"):
@@ -110,5 +112,9 @@ def test_hit_computes_the_step_and_a_stale_entry_is_rebuilt(monkeypatch, tmp_pat
     off = FusedStep(*e[:2], 1e-3, e[2], backend="aoti", cache=False)  # built, the cache neither read nor written
     before = entry_a.stat().st_mtime_ns
     off.reset(e[0].initial_state((), phase=0.2, omega=5.0))
-    assert not off.cached and entry_a.stat().st_mtime_ns == before
+    assert not off.cached and entry_a.stat().st_mtime_ns == before and _entries() == {entry_a, entry_other}
+
+
+def _entries() -> set:
+    return set(package_cache.cache_dir().glob("*.pt2"))
 
