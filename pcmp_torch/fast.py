@@ -450,6 +450,7 @@ class FusedStep:
         self._package_path, self._inductor_configs, self._cache = package_path, inductor_configs, cache
         self.package: Path | None = None  # the AOTInductor .pt2, once built
         self.cached = False  # the "aoti" package came from the on-disk cache
+        self._symbolic = False  # the "aoti" package takes any number of runs
         self._run: Callable | None = None
         self._state: torch.Tensor | None = None
         like = skill.ptp.weight.detach()
@@ -499,6 +500,15 @@ class FusedStep:
         self.flags = torch.ones(runs, self.layout.flags, dtype=torch.bool, device=like.device)
         self._counters = self.counters = torch.zeros(runs, 2, dtype=torch.int64, device=like.device)
         self.runs, self._state, self._arglist = runs, None, None
+        if not self.flexible_runs:
+            self._run = None  # an "aoti" package of a fixed number of runs: the next reset builds (or loads) another
+
+    @property
+    def flexible_runs(self) -> bool:
+        """Whether the step, once compiled, takes another number of runs without being compiled again:
+        eager, and an ``"aoti"`` package exported with a symbolic number of runs (the per-run step where
+        its configuration allows; :meth:`select`). ``"compile"``: False (torch.compile compiles again)."""
+        return self.backend == "eager" or (self.backend == "aoti" and (self._run is None or self._symbolic))
 
     def select(self, rows) -> None:
         """Keep only the runs ``rows`` (sorted or not; the new run ``i`` is the old run ``rows[i]``) of the
@@ -511,6 +521,9 @@ class FusedStep:
             raise RuntimeError("FusedStep.select: only the per-run step (runs=R) has runs to select")
         if self._state is None:
             raise RuntimeError("FusedStep: call reset(state) first")
+        if self.backend == "aoti" and not self._symbolic:
+            raise RuntimeError(f"FusedStep.select: this aoti package was built for {self.runs} runs (its configuration "
+                               "pins the number); resize and reset instead")
         idx = torch.as_tensor(rows, dtype=torch.long).reshape(-1)
         if idx.numel() < 1 or int(idx.min()) < 0 or int(idx.max()) >= self.runs or idx.unique().numel() != idx.numel():
             raise ValueError(f"rows: expected distinct run indices in [0, {self.runs}), at least one, got {idx.tolist()}")
@@ -594,12 +607,14 @@ class FusedStep:
                         path.parent.mkdir(parents=True, exist_ok=True)
                         shutil.copyfile(package_cache.entry(k), path)
                     self.package, self.cached = path or package_cache.entry(k), True
+                    self._symbolic = k == keys.get(True)
                     return run
                 warnings.warn(f"the cached package {package_cache.entry(k)} does not compute this step; rebuilding it",
                               RuntimeWarning, stacklevel=3)
         path = path or Path(tempfile.mkdtemp(prefix="pcmp_aoti_")) / "step.pt2"
         try:
             ep, dynamic = self._export(args, forms)
+            self._symbolic = dynamic
             options = dict(self._inductor_configs or {})  # (Inductor adds its own entries to the dict it is given)
             self.package = Path(torch._inductor.aoti_compile_and_package(ep, package_path=str(path), inductor_configs=options))
             run = _load(self.package)

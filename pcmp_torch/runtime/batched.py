@@ -15,8 +15,9 @@ Choices documented here
 * All runs start at the same time and step together until the longest has finished. A run that has
   finished keeps its plant state (MuJoCo no longer steps it) and leaves the control step
   (:meth:`FusedStep.select`: the step computes the runs still going only; the ``"aoti"`` package of the
-  per-run step takes any number of runs, so no second build; with ``"compile"``, which would compile
-  again for each size, the finished rows are still computed, unused). Its learned P-TP weights are
+  per-run step takes any number of runs, so no second build. With ``"compile"``, which would compile
+  again for each size, and with an ``"aoti"`` package whose configuration pins the number of runs
+  (:attr:`FusedStep.flexible_runs`), the finished rows are still computed, unused). Its learned P-TP weights are
   copied into its skill at the end of its own last period.
 * A run's records are windows of one period of its frequency at the start (as the single runner's),
   ``sse = sum_k |p_d - q|^2`` over the window (rad^2).
@@ -190,7 +191,7 @@ class BatchedRunner:
         if self.shared and len(set(total.tolist())) > 1:
             raise ValueError("periods/freq_hz: the runs of a shared skill must have one length")
         f = self.fused
-        shrink = not self.shared and self.fused.backend != "compile"  # (torch.compile would compile each new size)
+        shrink = not self.shared and f.flexible_runs  # (not with torch.compile, which would compile each new size)
         live = np.arange(B)  # the runs still stepped, in the order of the step's rows
         if self.shared:  # one skill: one learning flag, a joint saturated in any run does not learn (FEL.step's mask)
             def set_learning(v: np.ndarray) -> None:

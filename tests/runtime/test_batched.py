@@ -137,3 +137,26 @@ def test_aoti_batch_leaves_finished_runs_and_serves_every_batch_size():
     two, _ = batch("aoti", 2)
     two.execute(freqs[:2], periods=1)
     assert two.fused.cached and not fast.fused.cached
+
+
+@pytest.mark.slow
+def test_aoti_batch_of_a_pinned_configuration_keeps_its_rows():
+    """The default P-AFO (its harmonic-lock detector) pins the number of runs of the exported step: the
+    package is built for this batch, the batch does not shrink (select refuses) and still equals eager."""
+    from pcmp_torch import PAFO
+
+    task = TASKS["lwr4"]()
+    freqs, periods = [1.0, 2.0], [2, 3]
+
+    def batch(backend):
+        skills = [learning.make_skill(task, 2 * math.pi * f, oscillator=PAFO()) for f in freqs]
+        return BatchedRunner(task, skills, rates=[10.0, 25.0], backend=backend)
+
+    fast, ref = batch("aoti"), batch("eager")
+    a = fast.execute(freqs, periods=periods, baseline_periods=1)
+    b = ref.execute(freqs, periods=periods, baseline_periods=1)
+    assert not fast.fused.flexible_runs and fast.fused.runs == 2 and ref.fused.runs == 1
+    for ra, rb in zip(a, b, strict=True):
+        assert [x["sse"] for x in ra] == pytest.approx([x["sse"] for x in rb], rel=1e-12, abs=1e-15)
+    with pytest.raises(RuntimeError, match="built for 2 runs"):
+        fast.fused.select([0])
