@@ -192,7 +192,11 @@ class BatchedRunner:
             raise ValueError("periods/freq_hz: the runs of a shared skill must have one length")
         f = self.fused
         shrink = not self.shared and f.flexible_runs  # (not with torch.compile, which would compile each new size)
-        live = np.arange(B)  # the runs still stepped, in the order of the step's rows
+        rows = None  # the runs in the step's rows, in order, once finished ones have left it (None: all B)
+
+        def pick(x: np.ndarray) -> np.ndarray:
+            return x if rows is None else x[rows]
+
         if self.shared:  # one skill: one learning flag, a joint saturated in any run does not learn (FEL.step's mask)
             def set_learning(v: np.ndarray) -> None:
                 flags[lay.learn] = bool(v[0])
@@ -204,14 +208,14 @@ class BatchedRunner:
                 return np.full(B, int(self.fel.gated))
         else:
             def set_learning(v: np.ndarray) -> None:
-                flags[:, lay.learn] = v[live]
+                flags[:, lay.learn] = pick(v)
 
             def set_active(sat: np.ndarray) -> None:
-                np.logical_not(sat[live], out=flags[:, lay.active])
+                np.logical_not(pick(sat), out=flags[:, lay.active])
 
             def gated() -> np.ndarray:
                 g = np.zeros(B, dtype=np.int64)
-                g[live] = f.counters[:, 1].numpy()
+                g[slice(None) if rows is None else rows] = f.counters[:, 1].numpy()
                 return g
         meas, flags, out = f.meas.numpy(), f.flags.numpy(), f.out.numpy()
         fk, omega = f0, 2 * math.pi * f0
@@ -219,7 +223,7 @@ class BatchedRunner:
         sat0, gated0 = self.plant.saturation_count.sum(1), gated().copy()
         new = [[] for _ in range(B)]
         running = None  # the simulations still stepped (None: all)
-        tau = np.zeros((B, lay.n_dof))  # the torques of all simulations (rows of finished runs unused)
+        tau = np.zeros((B, lay.n_dof))  # the torques of all simulations once the step has fewer rows
         set_learning(learn & (base <= 0))  # changes at the ends of periods only
         next_end = int(n_win.min())  # the next step after which some period ends
         col_u, col_q, col_qd, col_tau, col_pd = lay.u, lay.q, lay.qd, lay.tau_u, lay.p_d
@@ -230,30 +234,25 @@ class BatchedRunner:
                 omega = 2 * math.pi * fk
             phase += omega * dt
             np.remainder(phase, two_pi, out=phase)
-            if running is None:
-                meas[:, col_u] = omega if self.commanded else np.cos(phase)
-                meas[:, col_q], meas[:, col_qd] = q, qd
-            else:
-                meas[:, col_u] = (omega if self.commanded else np.cos(phase))[live]
-                meas[:, col_q], meas[:, col_qd] = q[live], qd[live]
+            meas[:, col_u] = pick(omega if self.commanded else np.cos(phase))
+            meas[:, col_q], meas[:, col_qd] = pick(q), pick(qd)
             set_active(self.plant.last_saturated)
             f.run()
-            if running is None or not shrink:
+            if rows is None:
                 q, qd = self.plant.step_array(out[:, col_tau], ids=running)
-                e = out[:, col_pd] - (q if running is None else q[live])
             else:
-                tau[live] = out[:, col_tau]
+                tau[rows] = out[:, col_tau]
                 q, qd = self.plant.step_array(tau, ids=running)
-                e = out[:, col_pd] - q[live]
             self.t += dt
-            if running is None:
+            e = out[:, col_pd] - pick(q)
+            if rows is None:
                 sse += np.einsum("ij,ij->i", e, e)
             else:
-                sse[live] += np.einsum("ij,ij->i", e, e)
+                sse[rows] += np.einsum("ij,ij->i", e, e)
             if k + 1 == next_end:
                 ends = np.flatnonzero(((k + 1) % n_win == 0) & (k < total))
                 sat, gat = self.plant.saturation_count.sum(1), gated()
-                finished = []
+                finished = False
                 for r in ends:
                     w = k // n_win[r]
                     rec = PeriodRecord(t=self.t, freq_hz=float(fk[r]), period=int(w),
@@ -262,14 +261,14 @@ class BatchedRunner:
                     new[r].append(rec)
                     sse[r], sat0[r], gated0[r] = 0.0, sat[r], gat[r]
                     if k + 1 == total[r]:
-                        finished.append(r)
+                        finished = True
                         if not self.shared:  # (a shared skill is trained in place)
-                            self.skills[r].ptp.weight.copy_(f.ptp_weight[int(np.flatnonzero(live == r)[0])])
+                            self.skills[r].ptp.weight.copy_(f.ptp_weight[r if rows is None else int(np.searchsorted(rows, r))])
                 if finished:
                     running = np.flatnonzero(total > k + 1)
                     if shrink and running.size:  # the step computes the runs still going only
-                        f.select(np.flatnonzero(np.isin(live, running)))
-                        live = running
+                        f.select(running if rows is None else np.searchsorted(rows, running))
+                        rows = running
                         meas, flags, out = f.meas.numpy(), f.flags.numpy(), f.out.numpy()
                 set_learning(learn & ((k + 1) // n_win >= base))
                 next_end = int((((k + 1) // n_win + 1) * n_win).min())

@@ -233,17 +233,14 @@ class BatchedMujocoPlant:
         total = np.add(tau, self.compensation_torque(qdd_ref))
         if ids is None:  # all simulations: clip straight into the controls
             clipped = np.clip(total, self.tau_min, self.tau_max, out=self._ctrl)
-            sat = clipped != total
+            sat = self.last_saturated = clipped != total
         else:
-            keep = np.ones(self.batch, dtype=bool)
-            keep[ids] = False
+            stepped = np.zeros(self.batch, dtype=bool)
+            stepped[ids] = True
             clipped = np.clip(total, self.tau_min, self.tau_max)
-            sat = clipped != total
-            sat[keep] = self.last_saturated[keep]  # the simulations not stepped keep their record
-            self._ctrl[~keep] = clipped[~keep]
-        self.last_saturated = sat
-        if ids is not None:
-            sat = sat & ~keep[:, None]
+            self._ctrl[stepped] = clipped[stepped]
+            sat = (clipped != total) & stepped[:, None]
+            self.last_saturated = np.where(stepped[:, None], sat, self.last_saturated)  # the others keep their record
         if sat.any():
             self.saturation_count += sat
             if self._one.warn_saturation:
