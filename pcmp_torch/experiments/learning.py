@@ -7,8 +7,9 @@ it is re-exported here.
 
 from __future__ import annotations
 
+import contextlib
 import copy
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 
 import torch
 
@@ -23,7 +24,7 @@ from ..torque import PTP
 from .tasks import Task
 
 # this module's own helpers; Runner, Log, make_learner, LEARNERS and SIGNALS are pcmp_torch.runtime's, re-exported
-__all__ = ["PAPER", "RECOMMENDED", "frozen_sse", "make_skill", "run", "validate", "without_feedforward"]
+__all__ = ["PAPER", "RECOMMENDED", "float64_default", "frozen_sse", "make_skill", "run", "validate", "without_feedforward"]
 
 
 def make_skill(task: Task, omega: float, oscillator: AdaptiveOscillator | None = None,
@@ -33,13 +34,22 @@ def make_skill(task: Task, omega: float, oscillator: AdaptiveOscillator | None =
     kernels of eq 18, the P-TP's default for ``"poly"``). Built in float64 whatever torch's default
     dtype (kernel centres, widths and the P-DMP fit computed in float64, not cast from float32), so the
     skill is the same in every process: the ``learn`` command, a sweep, a Ray worker."""
-    default = torch.get_default_dtype()
-    torch.set_default_dtype(torch.float64)
-    try:
+    with float64_default():
         osc = oscillator or PAFO(**PAPER_OSCILLATOR)
         basis = freq_basis or task.freq_basis
         ptp = PTP(task.n, task.n_phase, task.n_freq if basis == "gaussian" else None, task.freq_range, freq_basis=basis)
         return PCMP(osc, task.fit_dmp(omega), ptp).double()
+
+
+@contextlib.contextmanager
+def float64_default() -> Iterator[None]:
+    """torch's default dtype float64 inside the block, the caller's again after it: what is built there
+    (tasks, skills, controllers) is the same in a float32-default process (the ``learn`` command, a Ray
+    worker) as in a float64 one."""
+    default = torch.get_default_dtype()
+    torch.set_default_dtype(torch.float64)
+    try:
+        yield
     finally:
         torch.set_default_dtype(default)
 

@@ -37,21 +37,17 @@ def run_points(robot: str, points: Sequence[tuple[float, float]], periods: int, 
     """One batched simulation of the runs ``points`` (``(freq_hz, rate)`` each); one result per run:
     ``freq_hz``, ``rate``, ``sse_ratio``, ``sse_baseline`` and ``sse_last`` (rad^2), ``saturations``,
     ``per_period`` (the runner's records) and ``weights`` (the learned P-TP weights, nested lists)."""
-    from ..experiments.learning import make_skill
+    from ..experiments.learning import float64_default, make_skill
     from ..experiments.tasks import TASKS
     from .batched import BatchedRunner
 
     torch.set_num_threads(1)
-    default = torch.get_default_dtype()
-    torch.set_default_dtype(torch.float64)  # the skills' constants in float64 in every process (Ray workers too)
-    try:
+    with float64_default():  # the task, skills and runner in float64 in every process (Ray workers too)
         task = TASKS[robot]()
         freqs, rates = [p[0] for p in points], [p[1] for p in points]
         skills = [make_skill(task, 2 * math.pi * f, freq_basis=freq_basis) for f in freqs]
         runner = BatchedRunner(task, skills, rates=rates, backend=backend, nthread=nthread)
         records = runner.execute(freqs, periods=periods, baseline_periods=baseline_periods, progress=progress)
-    finally:
-        torch.set_default_dtype(default)
     results = []
     for f, r, recs, skill in zip(freqs, rates, records, skills, strict=True):
         base = [x["sse"] for x in recs if not x["learning"]]
