@@ -98,7 +98,7 @@ def _sweep(args: argparse.Namespace) -> int:
         from .package_cache import cache_dir
 
         print(f"the per-run fused control step (aoti): loaded from the package cache {cache_dir()} or, the first time "
-              "for this robot and grid size, built (~7-12 s) ...", file=sys.stderr)
+              "for this robot, built (~7-12 s) ...", file=sys.stderr)
     with tqdm(total=n * args.periods, unit="period", desc=f"sweep of {n} runs on {args.robot}", file=sys.stderr) as bar:
         res = sweep.sweep(args.robot, args.freq, args.rate, args.periods, engine=args.engine, chunks=args.chunks,
                           backend=args.backend, freq_basis=args.freq_basis, nthread=args.threads, progress=bar.update)
@@ -258,7 +258,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="number of Ray tasks (engine ray); None: the Ray cluster's CPUs")
     p.add_argument("--backend", choices=BACKENDS, default="aoti",
                    help="fused-step back end (pcmp_torch.fast): aoti (AOTInductor, needs a C++ compiler; ~7-12 s to "
-                   "build once per grid size and machine, then loaded from the package cache) steps the batch fastest "
+                   "build once per robot and machine, then loaded from the package cache) steps the batch fastest "
                    "and was the fastest including start-up in benchmarks/sweep.py; compile uses torch.compile; eager "
                    "needs no compiler but is ~3x slower")
     p.add_argument("--freq-basis", choices=FREQ_BASES, default="poly",
