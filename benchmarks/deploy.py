@@ -19,7 +19,7 @@ from _common import machine
 
 from pcmp_torch.deploy import deploy
 from pcmp_torch.experiments import learning
-from pcmp_torch.experiments.tasks import swing_task
+from pcmp_torch.tasks import swing_task
 
 
 def main(argv=None) -> dict:

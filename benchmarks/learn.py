@@ -21,9 +21,9 @@ def main(argv=None) -> dict:
     parser.add_argument("--out", default="runs/bench_learn.json")
     args = parser.parse_args(argv)
     setup()
-    from pcmp_torch.experiments.learning import make_skill
-    from pcmp_torch.experiments.tasks import swing_task
+    from pcmp_torch.presets import make_skill
     from pcmp_torch.runtime import Runner, Timings
+    from pcmp_torch.tasks import swing_task
 
     task = swing_task()
     res: dict[str, dict] = {}

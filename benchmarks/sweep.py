@@ -42,9 +42,9 @@ def sweep_32(backend: str, periods: int, cache: str = "") -> dict:
 
 def scaling(batch: int, backend: str, seconds: int, nthread: int) -> dict:
     """Part 2 for one batch size."""
-    from pcmp_torch.experiments.learning import make_skill
-    from pcmp_torch.experiments.tasks import TASKS
+    from pcmp_torch.presets import make_skill
     from pcmp_torch.runtime.batched import BatchedRunner
+    from pcmp_torch.tasks import TASKS
 
     task = TASKS["lwr4"]()
     tic = time.perf_counter()

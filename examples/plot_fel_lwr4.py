@@ -15,8 +15,9 @@ import math
 import matplotlib.pyplot as plt
 import torch
 
-from pcmp_torch.experiments.learning import Runner, make_skill
-from pcmp_torch.experiments.tasks import swing_task
+from pcmp_torch.presets import make_skill
+from pcmp_torch.runtime import Runner
+from pcmp_torch.tasks import swing_task
 
 torch.set_num_threads(1)
 

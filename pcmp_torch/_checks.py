@@ -1,4 +1,4 @@
-"""Input validation shared by every public function.
+"""Input validation shared by every public function, and the float64 block in which skills are built.
 
 Every check raises a :class:`ValueError` or :class:`TypeError` whose message starts with the
 argument's name, so that a user sees *which* input was wrong and what was expected.
@@ -6,12 +6,26 @@ argument's name, so that a user sees *which* input was wrong and what was expect
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 
 import torch
 
 Tensorish = torch.Tensor | float | int | Sequence[float]
+
+
+@contextlib.contextmanager
+def float64_default() -> Iterator[None]:
+    """torch's default dtype float64 inside the block, the caller's again after it: what is built there
+    (tasks, skills, controllers) is the same in a float32-default process (the ``learn`` command, a Ray
+    worker) as in a float64 one."""
+    default = torch.get_default_dtype()
+    torch.set_default_dtype(torch.float64)
+    try:
+        yield
+    finally:
+        torch.set_default_dtype(default)
 
 
 def as_tensor(name: str, value: Tensorish, like: torch.Tensor | None = None) -> torch.Tensor:

@@ -22,7 +22,7 @@ def _learn(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from .experiments import learning, plots
-    from .experiments.tasks import TASKS
+    from .tasks import TASKS
 
     torch.set_num_threads(1)
     task = TASKS[args.robot]()
@@ -153,7 +153,7 @@ def _replay(args: argparse.Namespace) -> int:
     import torch
 
     from .experiments import learning
-    from .experiments.tasks import TASKS
+    from .tasks import TASKS
 
     torch.set_num_threads(1)
     task = TASKS[args.robot]()
@@ -200,13 +200,13 @@ def _deploy(args: argparse.Namespace) -> int:
 
 
 def _robot_dof(robot: str) -> int:
-    from .experiments.tasks import TASKS
+    from .tasks import TASKS
 
     return TASKS[robot]().n
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .experiments.tasks import TASKS
+    from .tasks import TASKS
 
     robots = tuple(TASKS)
     parser = argparse.ArgumentParser(prog="python -m pcmp_torch", description="P-CMP experiments on MuJoCo robots")

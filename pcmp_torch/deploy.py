@@ -153,7 +153,7 @@ def _percentiles(ns: np.ndarray) -> dict[str, float]:
 def deploy(robot: str, skill_path: str | Path, freq_hz: float, steps: int, out: str | Path,
            build_dir: str | Path | None = None, inductor_configs: dict | None = None) -> dict:
     """Steps 1-4 of the module docstring; returns (and writes to ``out/latency.json``) the figures."""
-    from .experiments.tasks import TASKS
+    from .tasks import TASKS
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -86,7 +86,7 @@ def _help(argv, capsys) -> str:
 
 def test_every_help_shows_the_defaults_and_every_robot(capsys, monkeypatch):
     from pcmp_torch import robots
-    from pcmp_torch.experiments.tasks import TASKS
+    from pcmp_torch.tasks import TASKS
 
     monkeypatch.setenv("COLUMNS", "250")
     models = {d.name for d in robots.MODELS_DIR.iterdir() if any(d.glob("*.xml"))}

@@ -5,10 +5,10 @@ import math
 
 import pytest
 
+from pcmp_torch import presets
 from pcmp_torch.cli import main
 from pcmp_torch.deploy import build
-from pcmp_torch.experiments import learning
-from pcmp_torch.experiments.tasks import swing_task
+from pcmp_torch.tasks import swing_task
 
 
 @pytest.mark.slow
@@ -16,7 +16,7 @@ def test_deploy_builds_runs_and_agrees_with_python(tmp_path, capsys):
     """``python -m pcmp_torch deploy`` on the LWR-4 (500 steps, FEL on): the C++ loop's joint trajectory
     equals the Python one to 1e-9 rad, latency.json holds the documented figures, and a second build
     reuses the first (~1.5 min: AOTInductor compile and the C++ build)."""
-    skill = learning.make_skill(swing_task(), 2 * math.pi)
+    skill = presets.make_skill(swing_task(), 2 * math.pi)
     skill.save(tmp_path / "skill.pt")
     out, build_dir = tmp_path / "out", tmp_path / "build"
     assert main(["deploy", "--robot", "lwr4", "--skill", str(tmp_path / "skill.pt"), "--freq", "1.0", "--steps", "500",

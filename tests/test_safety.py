@@ -7,12 +7,11 @@ import pytest
 import torch
 
 import pcmp_torch as pc
-from pcmp_torch import safety
-from pcmp_torch.experiments import learning
-from pcmp_torch.experiments.tasks import swing_task
+from pcmp_torch import presets, safety
 from pcmp_torch.fast import FusedStep
 from pcmp_torch.learn import FEL
 from pcmp_torch.sim import MujocoPlant
+from pcmp_torch.tasks import swing_task
 
 N = 7
 DT = 1e-3
@@ -149,7 +148,7 @@ def fuzz(steps: int, backend: str = "eager", seed: int = 0, package_path=None) -
     """The LWR-4 swinging task at 1 Hz with FEL through the safe fused step, measurements corrupted by
     :func:`_faulty`; returns the figures the tests assert."""
     task = swing_task()
-    skill = learning.make_skill(task, 2 * math.pi)
+    skill = presets.make_skill(task, 2 * math.pi)
     ctrl = pc.CompliantController(task.kp, task.kd()).double()
     fel = FEL(skill.ptp, rate=10.0)
     lim = safety.robot_limits("lwr4")

@@ -95,8 +95,8 @@ def test_poly_gradient_finite_at_zero_frequency():
 @pytest.fixture(scope="module")
 def lwr4_torque_targets():
     """LWR-4 swing: (phase, Omega, ID(q_d, qd_d, qdd_d) - compensation) at 0.4-1.2 Hz, from mj_inverse."""
-    from pcmp_torch.experiments.tasks import swing_task
     from pcmp_torch.sim import MujocoPlant
+    from pcmp_torch.tasks import swing_task
 
     task = swing_task()
     plant = MujocoPlant("lwr4", compensation="full")

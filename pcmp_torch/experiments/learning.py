@@ -1,64 +1,33 @@
-"""Experiment-level helpers of on-line learning: a task's skill, the paper's and the recommended
-configuration, the ``learn`` command's run and the frozen validation of a learned skill.
+"""Experiment-level helpers of on-line learning: the ``learn`` command's run and the frozen validation of a
+learned skill.
 
-The closed loop itself (:class:`~pcmp_torch.runtime.Runner`) is library code in :mod:`pcmp_torch.runtime`;
-it is re-exported here.
+The closed loop itself (:class:`~pcmp_torch.runtime.Runner`) is library code in :mod:`pcmp_torch.runtime`, a
+task's skill and the configurations (:func:`make_skill`, :data:`PAPER`, :data:`RECOMMENDED`) are in
+:mod:`pcmp_torch.presets` and :func:`float64_default` in the library's input checks; all are re-exported here.
 """
 
 from __future__ import annotations
 
-import contextlib
 import copy
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 
 import torch
 
-from ..oscillator import PAFO, PAPER_OSCILLATOR, AdaptiveOscillator
+from .._checks import float64_default as float64_default
+from ..presets import PAPER as PAPER
+from ..presets import RECOMMENDED as RECOMMENDED
+from ..presets import make_skill as make_skill
 from ..primitive import PCMP
 from ..runtime.records import Log as Log
 from ..runtime.runner import LEARNERS as LEARNERS
 from ..runtime.runner import SIGNALS as SIGNALS
 from ..runtime.runner import Runner as Runner
 from ..runtime.runner import make_learner as make_learner
-from ..torque import PTP
-from .tasks import Task
+from ..tasks import Task
 
-# this module's own helpers; Runner, Log, make_learner, LEARNERS and SIGNALS are pcmp_torch.runtime's, re-exported
+# this module's own helpers and the presets' names; Runner, Log, make_learner, LEARNERS and SIGNALS are
+# pcmp_torch.runtime's, re-exported
 __all__ = ["PAPER", "RECOMMENDED", "float64_default", "frozen_sse", "make_skill", "run", "validate", "without_feedforward"]
-
-
-def make_skill(task: Task, omega: float, oscillator: AdaptiveOscillator | None = None,
-               freq_basis: str | None = None) -> PCMP:
-    """P-CMP for ``task``: P-AFO (:data:`PAPER_OSCILLATOR`), P-DMP fitted to the path, empty P-TP
-    (frequency structure ``freq_basis``, default the task's; ``n_freq`` the task's for the Gaussian
-    kernels of eq 18, the P-TP's default for ``"poly"``). Built in float64 whatever torch's default
-    dtype (kernel centres, widths and the P-DMP fit computed in float64, not cast from float32), so the
-    skill is the same in every process: the ``learn`` command, a sweep, a Ray worker."""
-    with float64_default():
-        osc = oscillator or PAFO(**PAPER_OSCILLATOR)
-        basis = freq_basis or task.freq_basis
-        ptp = PTP(task.n, task.n_phase, task.n_freq if basis == "gaussian" else None, task.freq_range, freq_basis=basis)
-        return PCMP(osc, task.fit_dmp(omega), ptp).double()
-
-
-@contextlib.contextmanager
-def float64_default() -> Iterator[None]:
-    """torch's default dtype float64 inside the block, the caller's again after it: what is built there
-    (tasks, skills, controllers) is the same in a float32-default process (the ``learn`` command, a Ray
-    worker) as in a float64 one."""
-    default = torch.get_default_dtype()
-    torch.set_default_dtype(torch.float64)
-    try:
-        yield
-    finally:
-        torch.set_default_dtype(default)
-
-
-PAPER = {"freq_basis": "gaussian", "learner": "fel", "signal": "tau_b"}
-"""The paper's configuration (eqs 18, 21): the defaults of :class:`Task`, :func:`make_skill` and :class:`Runner`."""
-RECOMMENDED = {"freq_basis": "poly", "learner": "memory", "signal": "deficit"}
-"""What the experiments and the ``learn`` command use, chosen from measurements on the LWR-4 swing
-(docs: "Skill transfer"): the ``"poly"`` P-TP, :class:`~pcmp_torch.learn.MemoryFEL`, the ``"deficit"`` signal."""
 
 
 def run(task: Task, skill: PCMP, freqs_hz: Sequence[float], periods: int, learn: bool = True,

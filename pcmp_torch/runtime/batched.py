@@ -46,7 +46,7 @@ from .demo import Demonstration
 from .records import PeriodRecord
 
 if TYPE_CHECKING:
-    from ..experiments.tasks import Task
+    from ..tasks import Task
 
 _PER_RUN = ("ptp.weight", "dmp.weight", "dmp.goal")  # what may differ between the runs' skills
 

@@ -38,7 +38,7 @@ class Demonstration:
 
     @classmethod
     def from_task(cls, task: _PeriodicPath) -> Demonstration:
-        """The motion of a :class:`~pcmp_torch.experiments.tasks.Task` (its path and spectral derivatives)."""
+        """The motion of a :class:`~pcmp_torch.tasks.Task` (its path and spectral derivatives)."""
         return cls(task.path, *task.derivatives())
 
     def index(self, phase: float) -> int:

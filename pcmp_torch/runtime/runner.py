@@ -47,7 +47,7 @@ from .records import Log, PeriodRecord, StepRecord
 from .timing import Timings
 
 if TYPE_CHECKING:
-    from ..experiments.tasks import Task
+    from ..tasks import Task
 
 LEARNERS = ("fel", "memory")
 SIGNALS = ("tau_b", "deficit")

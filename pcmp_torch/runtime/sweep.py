@@ -21,6 +21,9 @@ from pathlib import Path
 
 import torch
 
+from .._checks import float64_default
+from ..presets import make_skill
+from ..tasks import TASKS
 from .records import sse_ratio
 
 ENGINES = ("local", "ray")
@@ -37,8 +40,6 @@ def run_points(robot: str, points: Sequence[tuple[float, float]], periods: int, 
     """One batched simulation of the runs ``points`` (``(freq_hz, rate)`` each); one result per run:
     ``freq_hz``, ``rate``, ``sse_ratio``, ``sse_baseline`` and ``sse_last`` (rad^2), ``saturations``,
     ``per_period`` (the runner's records) and ``weights`` (the learned P-TP weights, nested lists)."""
-    from ..experiments.learning import float64_default, make_skill
-    from ..experiments.tasks import TASKS
     from .batched import BatchedRunner
 
     torch.set_num_threads(1)

@@ -8,8 +8,9 @@ import pytest
 import torch
 
 from pcmp_torch import checkpoint
-from pcmp_torch.experiments.learning import Runner, make_skill
-from pcmp_torch.experiments.tasks import swing_task
+from pcmp_torch.presets import make_skill
+from pcmp_torch.runtime import Runner
+from pcmp_torch.tasks import swing_task
 
 
 def _runner(task, rls=False):

@@ -8,12 +8,13 @@ import pytest
 import torch
 
 from pcmp_torch.experiments import swing
-from pcmp_torch.experiments.learning import Runner, make_skill
-from pcmp_torch.experiments.tasks import swing_task
 from pcmp_torch.oscillator import AFO, PAFO
+from pcmp_torch.presets import make_skill
 from pcmp_torch.primitive import PCMPOutput
+from pcmp_torch.runtime import Runner
 from pcmp_torch.runtime.leader import MeasuredLeader
 from pcmp_torch.signals import SyncMonitor, fundamental_phase, leader_signal
+from pcmp_torch.tasks import swing_task
 
 FAST = {"window": 1.0, "freq_tol": 0.05, "error_tol": 0.6}  # a quick criterion for short test runs
 

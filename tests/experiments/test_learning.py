@@ -7,8 +7,9 @@ import math
 import pytest
 import torch
 
-from pcmp_torch.experiments.learning import Runner, make_skill
-from pcmp_torch.experiments.tasks import swing_task
+from pcmp_torch.presets import make_skill
+from pcmp_torch.runtime import Runner
+from pcmp_torch.tasks import swing_task
 
 pytestmark = pytest.mark.slow  # long tests (pytest --durations=0): not in the inner loop
 

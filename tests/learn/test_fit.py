@@ -4,7 +4,7 @@ import pytest
 import torch
 
 import pcmp_torch as pc
-from pcmp_torch.experiments.tasks import swing_task
+from pcmp_torch.tasks import swing_task
 from pcmp_torch.kernels import wrap_phase
 from pcmp_torch.sim import DifferentiableStep, MujocoPlant
 

@@ -6,14 +6,15 @@ import mujoco
 import pytest
 import torch
 
-from pcmp_torch.experiments import learning
-from pcmp_torch.experiments.tasks import TASKS
+from pcmp_torch import presets
+from pcmp_torch.runtime import Runner
 from pcmp_torch.runtime.batched import BatchedRunner
+from pcmp_torch.tasks import TASKS
 
 
 def _single(task, freq, rate, periods, baseline, edit=None):
-    skill = learning.make_skill(task, 2 * math.pi * freq)
-    runner = learning.Runner(task, skill, rate=rate, backend="eager")
+    skill = presets.make_skill(task, 2 * math.pi * freq)
+    runner = Runner(task, skill, rate=rate, backend="eager")
     if edit is not None:
         edit(runner.plant.model)
         mujoco.mj_setConst(runner.plant.model, runner.plant.data)
@@ -39,7 +40,7 @@ def test_batched_runs_equal_single_runs():
     weights equal a single Runner's (backend "eager") to 1e-9."""
     task = TASKS["lwr4"]()
     freqs, rates, periods = [1.0, 1.25, 2.0], [10.0, 4.0, 25.0], [3, 3, 4]
-    skills = [learning.make_skill(task, 2 * math.pi * f) for f in freqs]
+    skills = [presets.make_skill(task, 2 * math.pi * f) for f in freqs]
     runner = BatchedRunner(task, skills, rates=rates)
     recs = runner.execute(freqs, periods=periods, baseline_periods=1)
     singles = [_single(task, f, r, p, 1) for f, r, p in zip(freqs, rates, periods, strict=True)]
@@ -54,7 +55,7 @@ def test_batched_patients_equal_single_runs_with_edited_models():
     single runs whose plant models are edited the same way."""
     task = TASKS["panda_elbow"]()
     scales = [0.7, 1.3]
-    skills = [learning.make_skill(task, 2 * math.pi * 0.5) for _ in scales]
+    skills = [presets.make_skill(task, 2 * math.pi * 0.5) for _ in scales]
     runner = BatchedRunner(task, skills, rates=10.0)
     m = runner.plant.model
     fid, jid = m.body("forearm").id, m.joint("elbow").id
@@ -78,14 +79,14 @@ def test_batched_patients_equal_single_runs_with_edited_models():
 
 def test_batched_runner_refuses_bad_arguments():
     task = TASKS["lwr4"]()
-    skill = learning.make_skill(task, 2 * math.pi)
+    skill = presets.make_skill(task, 2 * math.pi)
     with pytest.raises(ValueError, match="rates"):
         BatchedRunner(task, [skill, skill], rates=[1.0])
     with pytest.raises(ValueError, match="rates"):
         BatchedRunner(task, [skill], rates=-1.0)
     with pytest.raises(TypeError, match="skills"):
         BatchedRunner(task, [])
-    other = learning.make_skill(task, 2 * math.pi, freq_basis="poly")
+    other = presets.make_skill(task, 2 * math.pi, freq_basis="poly")
     with pytest.raises(ValueError, match="skill 1"):
         BatchedRunner(task, [skill, other])
     runner = BatchedRunner(task, [skill])
@@ -99,7 +100,7 @@ def test_one_skill_learned_across_identical_runs_equals_a_single_run():
     """A shared skill over two identical simulations learns what a single run learns (the average of two
     equal updates is that update): SSE per period and the learned weights to 1e-9."""
     task = TASKS["lwr4"]()
-    skill = learning.make_skill(task, 2 * math.pi)
+    skill = presets.make_skill(task, 2 * math.pi)
     runner = BatchedRunner(task, skill, rates=10.0, runs=2)
     recs = runner.execute(1.0, periods=3, baseline_periods=1)
     ref, w_ref = _single(task, 1.0, 10.0, 3, 1)
@@ -121,7 +122,7 @@ def test_aoti_batch_leaves_finished_runs_and_serves_every_batch_size():
     freqs, rates, periods = [1.0, 2.0, 1.25], [10.0, 25.0, 4.0], [2, 3, 2]  # finish at 2 s, 1.5 s, 1.6 s
 
     def batch(backend, n=3):
-        skills = [learning.make_skill(task, 2 * math.pi * f) for f in freqs[:n]]
+        skills = [presets.make_skill(task, 2 * math.pi * f) for f in freqs[:n]]
         return BatchedRunner(task, skills, rates=rates[:n], backend=backend), skills
 
     (ref, ref_skills), (fast, fast_skills) = batch("eager"), batch("aoti")
@@ -149,7 +150,7 @@ def test_aoti_batch_of_a_pinned_configuration_keeps_its_rows():
     freqs, periods = [1.0, 2.0], [2, 3]
 
     def batch(backend):
-        skills = [learning.make_skill(task, 2 * math.pi * f, oscillator=PAFO()) for f in freqs]
+        skills = [presets.make_skill(task, 2 * math.pi * f, oscillator=PAFO()) for f in freqs]
         return BatchedRunner(task, skills, rates=[10.0, 25.0], backend=backend)
 
     fast, ref = batch("aoti"), batch("eager")

@@ -5,8 +5,8 @@ import math
 import pytest
 import torch
 
-from pcmp_torch.experiments.tasks import swing_task
 from pcmp_torch.runtime import Demonstration
+from pcmp_torch.tasks import swing_task
 
 
 def test_demonstration_at_phase_and_frequency():

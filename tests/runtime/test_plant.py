@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 import torch
 
-from pcmp_torch.experiments.learning import make_skill
-from pcmp_torch.experiments.tasks import swing_task
+from pcmp_torch.presets import make_skill
 from pcmp_torch.runtime import ArrayPlant, OwnModel, Plant, PlantPort, Runner, check_plant
 from pcmp_torch.sim import MujocoPlant
+from pcmp_torch.tasks import swing_task
 
 from .torch_plant import torch_plant
 

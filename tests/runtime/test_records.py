@@ -8,7 +8,7 @@ import typing
 import pytest
 import torch
 
-from pcmp_torch.experiments.learning import make_skill
+from pcmp_torch.presets import make_skill
 from pcmp_torch.runtime import Log, PeriodRecord, Runner, StepRecord
 
 from .torch_plant import point_task, torch_plant

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from pcmp_torch import CompliantController
-from pcmp_torch.experiments.learning import make_skill
+from pcmp_torch.presets import make_skill
 from pcmp_torch.runtime import Runner, Timings
 
 from .torch_plant import point_task, torch_plant

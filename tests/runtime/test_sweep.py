@@ -5,9 +5,9 @@ import math
 
 import pytest
 
-from pcmp_torch.experiments import learning
-from pcmp_torch.experiments.tasks import TASKS
-from pcmp_torch.runtime import sweep
+from pcmp_torch import presets
+from pcmp_torch.runtime import Runner, sweep
+from pcmp_torch.tasks import TASKS
 
 FREQS, RATES, PERIODS = [1.0, 2.0], [5.0, 20.0], 3
 
@@ -29,8 +29,8 @@ def test_local_sweep_equals_single_runs(local):
     assert [(r["freq_hz"], r["rate"]) for r in local["runs"]] == sweep.grid(FREQS, RATES)
     task = TASKS["lwr4"]()
     for run in local["runs"][1:3]:  # a different rate and a different frequency from the first
-        skill = learning.make_skill(task, 2 * math.pi * run["freq_hz"], freq_basis="poly")
-        ref = learning.Runner(task, skill, rate=run["rate"], backend="eager").execute(
+        skill = presets.make_skill(task, 2 * math.pi * run["freq_hz"], freq_basis="poly")
+        ref = Runner(task, skill, rate=run["rate"], backend="eager").execute(
             run["freq_hz"], periods=PERIODS, baseline_periods=1)
         assert [p["sse"] for p in run["per_period"]] == pytest.approx([p["sse"] for p in ref], rel=1e-9)
         assert run["sse_ratio"] == pytest.approx(ref[0]["sse"] / ref[-1]["sse"], rel=1e-9)

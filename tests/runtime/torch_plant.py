@@ -7,11 +7,10 @@ that tracks a motion ``(q_d, qd_d, qdd_d)`` is ``m qdd_d + b qd_d + g`` (what a 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import torch
 
-from pcmp_torch.experiments.tasks import Task
+from pcmp_torch.tasks import Task
 
 
 class TorchPlant:
@@ -80,25 +79,17 @@ class TorchPlant:
         self._saturated, self._count = sd["saturated"].clone(), sd["count"].clone()
 
 
-@dataclass
-class PointTask(Task):
-    """A :class:`Task` on :class:`TorchPlant` joints of mass ``mass``: the damping from the plant's mass
-    instead of a MuJoCo model (``kd = 2 * 0.7 * sqrt(kp m)``, as ``Task.kd``)."""
-
-    mass: tuple[float, ...] = (1.0, 1.0)
-
-    def kd(self) -> torch.Tensor:
-        return 2 * 0.7 * torch.sqrt(self.kp * torch.tensor(self.mass, dtype=torch.float64))
-
-
 MASS, FRICTION, LOAD = (0.8, 0.5), (1.5, 0.8), (2.0, -1.0)
 
 
-def point_task(samples: int = 100) -> PointTask:
-    """Two joints: ``0.5 sin(phi) + 0.2``, ``0.3 cos(phi) + 0.1 sin(2 phi)``; Kp = 30."""
+def point_task(samples: int = 100) -> Task:
+    """Two joints: ``0.5 sin(phi) + 0.2``, ``0.3 cos(phi) + 0.1 sin(2 phi)``; Kp = 30. A plain :class:`Task`
+    (no model): the damping from the plant's mass, ``kd = 2 * 0.7 * sqrt(kp m)`` (as ``Task.kd``'s default)."""
     phi = torch.arange(samples, dtype=torch.float64) * (2 * math.pi / samples)
     path = torch.stack([0.5 * torch.sin(phi) + 0.2, 0.3 * torch.cos(phi) + 0.1 * torch.sin(2 * phi)], -1)
-    return PointTask("point2", "none", 30.0, path, (0.0, 4 * math.pi), mass=MASS)
+    kp = 30.0
+    damping = 2 * 0.7 * torch.sqrt(kp * torch.tensor(MASS, dtype=torch.float64))
+    return Task("point2", "none", kp, path, (0.0, 4 * math.pi), damping=damping)
 
 
 def torch_plant(tau_max=(200.0, 200.0), **kwargs) -> TorchPlant:

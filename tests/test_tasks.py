@@ -6,8 +6,9 @@ import pytest
 import torch
 
 from pcmp_torch import robots
-from pcmp_torch.experiments.learning import Runner, make_skill
-from pcmp_torch.experiments.tasks import TASKS, panda_task
+from pcmp_torch.presets import make_skill
+from pcmp_torch.runtime import Runner
+from pcmp_torch.tasks import TASKS, panda_task
 
 
 # the elbow task's IK takes seconds
