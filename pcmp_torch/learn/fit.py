@@ -17,7 +17,7 @@ from collections.abc import Callable
 
 import torch
 
-from .._checks import as_tensor, check_count, check_dt
+from .._checks import as_tensor, check_count, check_dt, check_positive
 from ..control import CompliantController
 from ..dmp import PDMP, DMPState
 from ..torque import PTP
@@ -35,7 +35,10 @@ def _run(
     loss_fn: Callable[[], torch.Tensor],
     iters: int,
     progress: Callable[[int, float], None] | None = None,
+    tol: float | None = None,
 ) -> list[float]:
+    """Up to ``iters`` optimizer steps; the loss at the start of each. With ``tol``, stop after the first step
+    that starts at a loss ``<= tol`` (converged: the step can only lower it further)."""
     history = []
 
     def closure():
@@ -48,6 +51,8 @@ def _run(
         history.append(float(optimizer.step(closure).detach()))
         if progress is not None:
             progress(i, history[-1])
+        if tol is not None and history[-1] <= tol:
+            break
     return history
 
 
@@ -66,6 +71,7 @@ def fit_dmp_rollout(
     ydd: torch.Tensor | None = None,
     warm_start: bool = True,
     progress: bool | Callable[[int, float], None] = False,
+    tol: float | None = None,
 ) -> list[float]:
     """Fit ``dmp.weight`` and ``dmp.goal`` so that the integrated P-DMP (eqs 8-9) reproduces a demonstration.
 
@@ -105,6 +111,9 @@ def fit_dmp_rollout(
     progress : bool or callable
         ``True`` shows a tqdm bar (loss, rollouts so far); a callable is called as
         ``progress(iteration, loss)`` after each optimizer step. Default: silent.
+    tol : float, optional
+        Convergence tolerance on the loss: stop after the first optimizer step that starts at a loss
+        ``<= tol`` (``iters`` is then the most steps taken). Default: always ``iters`` steps.
 
     Returns
     -------
@@ -127,6 +136,8 @@ def fit_dmp_rollout(
     check_dt(dt)
     check_count("iters", iters)
     check_count("skip", skip, minimum=0)
+    if tol is not None:
+        check_positive("tol", tol)
     y = as_tensor("y", y, dmp.weight)
     phase = as_tensor("phase", phase, dmp.weight)
     if phase.dim() != 1 or phase.shape[0] < 2:
@@ -159,7 +170,7 @@ def fit_dmp_rollout(
 
     opt = optimizer([dmp.weight, dmp.goal])
     if progress is not True:
-        return _run(opt, loss, iters, progress or None)
+        return _run(opt, loss, iters, progress or None, tol)
     try:
         from tqdm.auto import tqdm
     except ImportError as exc:
@@ -170,7 +181,7 @@ def fit_dmp_rollout(
             bar.set_postfix(loss=f"{value:.3g}", rollouts=rollouts)
             bar.update()
 
-        return _run(opt, loss, iters, show)
+        return _run(opt, loss, iters, show, tol)
 
 
 def fit_ptp(
@@ -181,10 +192,16 @@ def fit_ptp(
     iters: int = 10,
     optimizer: OptimizerFactory = _lbfgs,
     weight_decay: float = 0.0,
+    *,
+    tol: float | None = None,
 ) -> list[float]:
     """Fit ``ptp.weight`` to logged torques: minimise ``mean |ptp(phase, omega) - tau|^2`` (+ an optional
-    ``weight_decay * mean v^2``). ``phase, omega`` ``[N]``, ``tau`` ``[N, n_dof]``."""
+    ``weight_decay * mean v^2``). ``phase, omega`` ``[N]``, ``tau`` ``[N, n_dof]``. ``tol``: stop after the
+    first optimizer step that starts at a loss ``<= tol`` (as :func:`fit_dmp_rollout`); returns the loss at
+    the start of each step."""
     check_count("iters", iters)
+    if tol is not None:
+        check_positive("tol", tol)
     tau = as_tensor("tau", tau, ptp.weight)
     if tau.shape != (phase.shape[0], ptp.n_dof):
         raise ValueError(f"tau: expected shape [{phase.shape[0]}, {ptp.n_dof}], got {tuple(tau.shape)}")
@@ -195,7 +212,7 @@ def fit_ptp(
         err = (ptp.evaluate(basis) - tau).pow(2).mean()
         return err + weight_decay * ptp.weight.pow(2).mean() if weight_decay else err
 
-    return _run(opt, loss, iters)
+    return _run(opt, loss, iters, tol=tol)
 
 
 def closed_loop_loss(
