@@ -2,12 +2,17 @@
 batched learning runs (:mod:`~pcmp_torch.runtime.batched`) and sweeps (:mod:`~pcmp_torch.runtime.sweep`).
 
 Modules: :mod:`~pcmp_torch.runtime.plant` (the protocol, its extras and the runner's NumPy port),
-:mod:`~pcmp_torch.runtime.runner` (the loop), :mod:`~pcmp_torch.runtime.records` (what a run records),
+:mod:`~pcmp_torch.runtime.runner` (the loop), :mod:`~pcmp_torch.runtime.controller` (one control period,
+the step a user's own loop calls), :mod:`~pcmp_torch.runtime.backends` (the back ends and what each
+supports), :mod:`~pcmp_torch.runtime.records` (what a run records),
 :mod:`~pcmp_torch.runtime.demo` (the demonstrated motion at a phase), :mod:`~pcmp_torch.runtime.deficit`
 (the ``"deficit"`` learning signal), :mod:`~pcmp_torch.runtime.leader` (a measured leader and the sync
 gate), :mod:`~pcmp_torch.runtime.timing` (where a run's time goes).
 """
 
+from .backends import REGISTRY as BACKENDS
+from .backends import Backend, check_backend
+from .controller import StepController
 from .deficit import AccelerationFilter
 from .demo import Demonstration
 from .leader import MeasuredLeader
@@ -17,6 +22,10 @@ from .runner import LEARNERS, SIGNALS, Runner, frequency_schedule, make_learner
 from .timing import Timings
 
 __all__ = [
+    "BACKENDS",
+    "Backend",
+    "StepController",
+    "check_backend",
     "LEARNERS",
     "SIGNALS",
     "AccelerationFilter",

@@ -37,11 +37,12 @@ import torch
 
 from ..control import CompliantController
 from ..dmp import DMPState
-from ..fast import BACKENDS, FusedStep
+from ..fast import FusedStep
 from ..learn import FEL
 from ..oscillator import OscillatorState
 from ..primitive import PCMP, PCMPState
 from ..sim import BatchedMujocoPlant
+from .backends import check_backend
 from .demo import Demonstration
 from .records import PeriodRecord
 
@@ -111,8 +112,7 @@ class BatchedRunner:
     def __init__(self, task: Task, skills: Sequence[PCMP] | PCMP, rates: float | Sequence[float] = 10.0,
                  dt: float = 1e-3, backend: str = "eager", commanded: bool = False, nthread: int = 1,
                  runs: int | None = None, inductor_configs: dict | None = None) -> None:
-        if backend not in BACKENDS:
-            raise ValueError(f"backend: expected one of {BACKENDS}, got {backend!r}")
+        check_backend(backend, batched=True)
         self.shared = isinstance(skills, PCMP)
         if self.shared:
             if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:

@@ -33,13 +33,12 @@ import torch
 
 from .._checks import check_count, check_positive
 from ..control import CompliantController
-from ..fast import BACKENDS, FusedStep
 from ..learn import FEL, RLS, MemoryFEL
 from ..oscillator import OscillatorState
-from ..primitive import PCMP
+from ..primitive import PCMP, PCMPOutput, PCMPState
 from ..sim import MujocoPlant
-from ..torque import PTP
-from .deficit import AccelerationFilter, inertial_deficit
+from .backends import LEARNERS, SIGNALS, check_backend
+from .controller import StepController, make_learner
 from .demo import Demonstration
 from .leader import MeasuredLeader
 from .plant import OwnModel, Plant, PlantPort, check_plant
@@ -49,18 +48,7 @@ from .timing import Timings
 if TYPE_CHECKING:
     from ..tasks import Task
 
-LEARNERS = ("fel", "memory")
-SIGNALS = ("tau_b", "deficit")
-
-
-def make_learner(ptp: PTP, learner: str, rate: float = 10.0, gate: float | None = None, **options) -> FEL | MemoryFEL:
-    """The P-TP's on-line learner: ``"fel"`` (eq 21, rate ``iota``) or ``"memory"`` (:class:`MemoryFEL`, its
-    defaults; ``options`` are further keyword arguments of the learner's constructor)."""
-    if learner == "fel":
-        return FEL(ptp, rate=rate, gate=gate, **options)
-    if learner == "memory":
-        return MemoryFEL(ptp, gate=gate, **options)
-    raise ValueError(f"learner: expected one of {LEARNERS}, got {learner!r}")
+__all__ = ["LEARNERS", "SIGNALS", "Runner", "frequency_schedule", "make_learner"]
 
 
 def frequency_schedule(freq_hz: float | Callable[[float], float]) -> Callable[[float], float]:
@@ -109,7 +97,8 @@ class Runner:
         Drive the phase by the commanded frequency (``PCMP.step(..., omega=...)``) instead of the
         oscillator synchronising to the leader's signal.
     backend : {"reference", "eager", "compile", "aoti"}
-        ``"reference"``: the modules' public, validated API (``PCMP.step``, the controller,
+        What each supports: :data:`~pcmp_torch.runtime.backends.REGISTRY`. ``"reference"``: the modules'
+        public, validated API (``PCMP.step``, the controller,
         ``FEL.step``). Otherwise the fused step of :mod:`pcmp_torch.fast` with that back end (same
         math, measured equal; ``"aoti"`` is the fastest, after a compile of ~10-30 s). With a fused
         back end ``runner.state`` is brought up to date at the end of each :meth:`execute`.
@@ -143,17 +132,9 @@ class Runner:
                  learner: str = "fel", signal: str = "tau_b", accel_cutoff_hz: float = 50.0,
                  learner_options: dict | None = None, plant: Plant | None = None,
                  leader: MeasuredLeader | None = None) -> None:
-        if backend not in ("reference", *BACKENDS):
-            raise ValueError(f"backend: expected 'reference' or one of {BACKENDS}, got {backend!r}")
-        if learner != "fel" and backend != "reference":
-            raise ValueError(f"backend: the fused step supports the 'fel' learner only; use backend='reference' "
-                             f"with learner={learner!r}")
-        if signal not in SIGNALS:
-            raise ValueError(f"signal: expected one of {SIGNALS}, got {signal!r}")
-        if signal != "tau_b" and backend != "reference":
-            raise ValueError(f"backend: signal={signal!r} needs backend='reference'")
-        if leader is not None and (backend != "reference" or commanded):
-            raise ValueError("leader: a measured leader needs backend='reference' and commanded=False")
+        check_backend(backend, learner=learner, signal=signal, leader=leader is not None)
+        if leader is not None and commanded:
+            raise ValueError("leader: a measured leader drives the oscillator's input; it needs commanded=False")
         check_positive("dt", dt)
         if skill.n_dof != task.n:
             raise ValueError(f"skill: has {skill.n_dof} DOF, the task {task.n}")
@@ -165,20 +146,45 @@ class Runner:
                              f"{type(plant).__name__} has none")
         self.leader = leader
         self.signal = signal
-        self.accel = AccelerationFilter(accel_cutoff_hz, dt)
         self.task, self.skill, self.dt = task, skill, dt
         self.commanded = commanded
         self.backend = backend
         self.plant = plant
         self._port = PlantPort(plant)
         self.ctrl = CompliantController(task.kp, task.kd()).double()
-        self.fel = make_learner(skill.ptp, learner, rate, gate, **(learner_options or {}))
+        self.control = StepController(
+            skill, self.ctrl, dt, backend=backend, learner=learner, signal=signal, rate=rate, gate=gate,
+            learner_options=learner_options, commanded=commanded, accel_cutoff_hz=accel_cutoff_hz,
+            mass_matrix=self._port.own_mass_matrix if signal == "deficit" else None,
+            sync_gate=None if leader is None else self._sync_gate)
+        self.accel = self.control.accel
         self.rls = RLS(skill.dmp, forgetting=0.998, mode="global") if rls else None
         self.demo = Demonstration.from_task(task)
         self.log = Log()
         self.t = 0.0
         self.leader_phase = 0.0
-        self._fused: FusedStep | None = None
+
+    @property
+    def fel(self) -> FEL | MemoryFEL:
+        """The P-TP's learner (:attr:`StepController.learner`; assign to share one between runners)."""
+        return self.control.learner
+
+    @fel.setter
+    def fel(self, value: FEL | MemoryFEL) -> None:
+        self.control.learner = value
+
+    @property
+    def state(self) -> PCMPState:
+        """The P-CMP's state (the step controller's)."""
+        return self.control.state
+
+    @state.setter
+    def state(self, value: PCMPState) -> None:
+        self.control.reset(value)
+
+    def _sync_gate(self, h: PCMPOutput, state: PCMPState, u: float, learning: bool) -> tuple[PCMPOutput, bool]:
+        """The measured leader's sync gate at the end of this step (:meth:`MeasuredLeader.gate`)."""
+        return self.leader.gate(self.t + self.dt, h, self.skill.oscillator.estimate(state.osc), u, learning)
 
     def reset(self, freq_hz: float, osc_state: OscillatorState | None = None) -> None:
         """A fresh start at the leader's phase: the robot on the demonstrated motion at ``freq_hz``, the
@@ -235,10 +241,7 @@ class Runner:
                 raise TypeError(f"{name}: expected a callable or None, got {type(fn).__name__}")
         if reset:
             self.reset(f_of_t(self.t), osc_state)
-        control = self._control_reference if self.backend == "reference" else self._control_fused
-        if self.backend != "reference":
-            self._start_fused()
-        step = self._port.step
+        control, step = self._control, self._port.step
         if timings is not None:
             control, step = timings.timed("control", control), timings.timed("plant", step)
         gen = torch.Generator().manual_seed(noise_seed) if noise_std > 0 else None
@@ -251,8 +254,6 @@ class Runner:
             self.log.weights.append(self.skill.ptp.weight.detach().clone())
             if progress:
                 progress(1)
-        if self._fused is not None:
-            self.state = self._fused.state
         return records
 
     def _windows(self, freq_hz: float, periods: int | None, seconds: float | None,
@@ -317,45 +318,16 @@ class Runner:
         self.rls.step(phase, om, y_d, yd_d, ydd_d)
         return y_d.numpy()
 
-    def _control_reference(self, omega: float, learning: bool, q: np.ndarray, qd: np.ndarray) -> tuple:
-        """One control period through the modules' public API: ``(tau_u, p_d, tau_b, tau_f)`` as arrays
-        and the phase and frequency (tensors)."""
-        skill, dt = self.skill, self.dt
+    def _control(self, omega: float, learning: bool, q: np.ndarray, qd: np.ndarray) -> tuple:
+        """One control period (:meth:`StepController.step`) from the leader's input: ``(tau_u, p_d, tau_b,
+        tau_f)`` as arrays, the phase and the frequency."""
         if self.commanded:
-            self.state, h = skill.step(self.state, None, dt, omega=omega)
+            u = omega
         else:
             u = math.cos(self.leader_phase) if self.leader is None else self.leader.measure(self.t)
-            self.state, h = skill.step(self.state, torch.tensor(u, dtype=torch.float64), dt)
-            if self.leader is not None:
-                h, learning = self.leader.gate(self.t + dt, h, skill.oscillator.estimate(self.state.osc), u, learning)
-        tau_b = self.ctrl(h.p, h.pd, h.pdd, torch.from_numpy(q), torch.from_numpy(qd))
-        signal = tau_b
-        if self.signal == "deficit":
-            signal = tau_b + inertial_deficit(self._port.own_mass_matrix(q), h.pdd.numpy(), self.accel.update(qd))
-        if learning:
-            self.fel.step(h.phase, h.omega, signal, dt, basis=h.factors, active=torch.from_numpy(~self._port.saturated()))
-        return (tau_b + h.tau_f).numpy(), h.p.numpy(), tau_b.numpy(), h.tau_f.numpy(), h.phase, h.omega
-
-    def _start_fused(self) -> None:
-        if self._fused is None:
-            self._fused = FusedStep(self.skill, self.ctrl, self.dt, self.fel,
-                                    drive="omega" if self.commanded else "input", backend=self.backend)
-        self._fused.reset(self.state)
-        f = self._fused
-        self._meas, self._flags, self._out, self._packed = f.meas.numpy(), f.flags.numpy(), f.out.numpy(), f.packed_state.numpy()
-
-    def _control_fused(self, omega: float, learning: bool, q: np.ndarray, qd: np.ndarray) -> tuple:
-        """:meth:`_control_reference` through the fused step (buffers filled in place, indexed by the
-        packed layout's names)."""
-        lay, m, fl = self._fused.layout, self._meas, self._flags
-        m[lay.u] = omega if self.commanded else math.cos(self.leader_phase)
-        m[lay.q] = q
-        m[lay.qd] = qd
-        fl[lay.learn] = learning
-        fl[lay.active] = ~self._port.saturated()
-        self._fused.run()
-        out, state = self._out, self._packed  # views of the step's in-place buffers
-        return out[lay.tau_u], out[lay.p_d], out[lay.tau_b], out[lay.tau_f], state[lay.phase], state[lay.omega]
+        c = self.control
+        tau_u = c.step(u, q, qd, learning, ~self._port.saturated())
+        return tau_u, c.p_d, c.tau_b, c.tau_f, c.phase, c.omega
 
     # ------------------------------------------------------------------ checkpointing
     def state_dict(self) -> dict:
@@ -364,13 +336,15 @@ class Runner:
         Not for a run with a measured leader (``ValueError``: the gate's state is not kept)."""
         if self.leader is not None:
             raise ValueError("leader: checkpoints of runs with a measured leader are not supported")
-        if not hasattr(self, "state"):
-            raise RuntimeError("Runner.state_dict: nothing to checkpoint before the first reset() or execute()")
+        try:
+            state = self.state
+        except RuntimeError:
+            raise RuntimeError("Runner.state_dict: nothing to checkpoint before the first reset() or execute()") from None
         return {
             "robot": self.task.robot,
             "t": self.t,
             "leader_phase": self.leader_phase,
-            "pcmp_state": {"osc": self.state.osc._asdict(), "dmp": self.state.dmp._asdict()},
+            "pcmp_state": {"osc": state.osc._asdict(), "dmp": state.dmp._asdict()},
             "q": self.q,
             "qd": self.qd,
             "skill": self.skill.state_dict(),
@@ -385,7 +359,6 @@ class Runner:
     def load_state_dict(self, sd: dict) -> None:
         """Restore a :meth:`state_dict`; ``ValueError`` if it comes from another task or skill layout."""
         from ..dmp import DMPState
-        from ..primitive import PCMPState
 
         if not isinstance(sd, dict) or sd.get("robot") != self.task.robot:
             raise ValueError(f"state_dict: checkpoint is for robot {sd.get('robot') if isinstance(sd, dict) else None!r}, "

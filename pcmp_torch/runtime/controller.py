@@ -1,0 +1,221 @@
+"""One control period at a time: the step a robot's own loop calls (a libfranka torque callback, a
+ros2_control ``update()``), on any back end.
+
+Per call of :meth:`StepController.step` (Fig. 1, section 3.3): the oscillator takes the input ``u`` (or the
+phase integrates a commanded frequency), the P-CMP gives ``p_d, pd_d, pdd_d`` and ``tau_f`` (eq 1), the
+compliant controller ``tau_b`` (eq 20), the command is ``tau_u = tau_b + tau_f`` (eq 19) and the P-TP's
+learner takes one step (FEL, eq 21, or :class:`~pcmp_torch.learn.MemoryFEL`) from the learning signal.
+:class:`~pcmp_torch.runtime.Runner`'s loop is built on it.
+
+Back ends (:mod:`.backends`): ``"reference"`` runs the modules' public API; the fused back ends run
+:class:`~pcmp_torch.fused.FusedStep` (the same math, measured equal). With ``limits``
+(:mod:`pcmp_torch.safety`) every back end is the safe step: an invalid measurement (non-finite or out of
+range), or a step whose result is not finite, outputs the hold torque and changes no state and no weight;
+``tau_u`` is rate- and torque-limited, and a limited joint does not learn from that step.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import torch
+
+from ..control import CompliantController
+from ..fast import FusedStep
+from ..learn import FEL, MemoryFEL
+from ..primitive import PCMP, PCMPOutput, PCMPState
+from ..safety import Limits, hold_torque, limit_torque, measurement_ok
+from .backends import check_backend
+from .deficit import AccelerationFilter, inertial_deficit
+
+SyncGate = Callable[[PCMPOutput, PCMPState, float, bool], tuple[PCMPOutput, bool]]
+"""``gate(h, state, u, learning) -> (h, learning)``: shapes the P-CMP's output and the learning flag after
+each step (a measured leader's sync gate, :meth:`~pcmp_torch.runtime.MeasuredLeader.gate`)."""
+
+EVENTS = ("invalid", "rate_limited", "torque_limited")
+
+
+def make_learner(ptp, learner: str, rate: float = 10.0, gate: float | None = None, **options) -> FEL | MemoryFEL:
+    """The P-TP's on-line learner: ``"fel"`` (eq 21, rate ``iota``) or ``"memory"`` (:class:`MemoryFEL`, its
+    defaults; ``options`` are further keyword arguments of the learner's constructor)."""
+    if learner == "fel":
+        return FEL(ptp, rate=rate, gate=gate, **options)
+    if learner == "memory":
+        return MemoryFEL(ptp, gate=gate, **options)
+    raise ValueError(f"learner: expected one of ('fel', 'memory'), got {learner!r}")
+
+
+class StepController:
+    """A skill's control step for a user's own loop (module docstring).
+
+    Parameters
+    ----------
+    skill : PCMP
+        Its P-TP is learned in place.
+    controller : CompliantController
+        The feedback law of eq 20 (gains Kp, Kd; ``Ki`` 0 on the fused back ends).
+    dt : float
+        Control period, s.
+    backend : {"reference", "eager", "compile", "aoti"}
+        :data:`~pcmp_torch.runtime.backends.REGISTRY` says what each supports.
+    learner : {"fel", "memory"}
+        The P-TP's learner (:func:`make_learner`; :attr:`learner`).
+    signal : {"tau_b", "deficit"}
+        What the learner learns from: the feedback torque (eq 21) or ``tau_b + M(q) (pdd_d - qdd)``
+        (:mod:`.deficit`; needs ``mass_matrix``).
+    rate, gate, learner_options
+        The learner's rate iota, gate on ``|tau_b|`` (Nm) and further options.
+    commanded : bool
+        ``u`` is a commanded frequency (rad/s) instead of the oscillator's input.
+    limits : Limits, optional
+        The safe step (module docstring); :attr:`events` counts what it did. ``None``: the plain step.
+    mass_matrix : callable, optional
+        ``q [n] -> M(q) [n, n]`` (float64 arrays), the robot's own-model inertia, for ``signal="deficit"``.
+    accel_cutoff_hz : float
+        Cut-off of the acceleration estimate's low-pass (``signal="deficit"``).
+    sync_gate : SyncGate, optional
+        Called after each P-CMP step (the ``"reference"`` back end).
+    inductor_configs : dict, optional
+        Inductor options of the ``"aoti"`` build.
+
+    Use :meth:`reset` with a :class:`~pcmp_torch.PCMPState`, then :meth:`step` once per control period.
+    Measurements and outputs are float64 NumPy arrays ``[n]``; the outputs of a step (:attr:`p_d`,
+    :attr:`tau_b`, :attr:`tau_f`, and the returned ``tau_u``) are valid until the next step.
+    """
+
+    def __init__(self, skill: PCMP, controller: CompliantController, dt: float = 1e-3, *, backend: str = "reference",
+                 learner: str = "fel", signal: str = "tau_b", rate: float = 10.0, gate: float | None = None,
+                 learner_options: dict | None = None, commanded: bool = False, limits: Limits | None = None,
+                 mass_matrix: Callable[[np.ndarray], np.ndarray] | None = None, accel_cutoff_hz: float = 50.0,
+                 sync_gate: SyncGate | None = None, inductor_configs: dict | None = None) -> None:
+        self.entry = check_backend(backend, learner=learner, signal=signal, leader=sync_gate is not None)
+        if signal == "deficit" and mass_matrix is None:
+            raise ValueError("mass_matrix: signal='deficit' needs the robot's own-model inertia M(q)")
+        if limits is not None and not isinstance(limits, Limits):
+            raise TypeError(f"limits: expected pcmp_torch.safety.Limits or None, got {type(limits).__name__}")
+        self.skill, self.controller, self.dt, self.backend = skill, controller, dt, backend
+        self.signal, self.commanded, self.sync_gate = signal, commanded, sync_gate
+        self.limits = None if limits is None else limits.to(skill.ptp.weight.detach())
+        self.mass_matrix = mass_matrix
+        self.accel = AccelerationFilter(accel_cutoff_hz, dt)
+        self._learner = make_learner(skill.ptp, learner, rate, gate, **(learner_options or {}))
+        self._inductor_configs = inductor_configs
+        self._fused: FusedStep | None = None
+        self._state: PCMPState | None = None
+        self._events = dict.fromkeys(EVENTS, 0)
+        self._tau_prev: torch.Tensor | None = None
+
+    @property
+    def learner(self) -> FEL | MemoryFEL:
+        """The P-TP's on-line learner (replaceable, e.g. one learner shared by several controllers)."""
+        return self._learner
+
+    @learner.setter
+    def learner(self, value: FEL | MemoryFEL) -> None:
+        if value.ptp is not self.skill.ptp:
+            raise ValueError("learner: must learn this controller's skill.ptp")
+        self._learner, self._fused = value, None  # a fused step is built around its learner: rebuilt at reset
+
+    @property
+    def events(self) -> dict[str, int]:
+        """Safe-step counts since construction: ``invalid`` samples, ``rate_limited`` and ``torque_limited``
+        samples (empty without limits)."""
+        if self.limits is None:
+            return {}
+        return self._fused.events if self.entry.fused and self._fused is not None else dict(self._events)
+
+    @property
+    def state(self) -> PCMPState:
+        """The current :class:`~pcmp_torch.PCMPState`."""
+        if self._state is None and self._fused is None:
+            raise RuntimeError("StepController: call reset(state) first")
+        return self._fused.state if self.entry.fused else self._state
+
+    def reset(self, state: PCMPState, tau0: torch.Tensor | None = None) -> None:
+        """Start (or go on) from ``state``; ``tau0``: the torque applied before the first step (the rate
+        limit's start, default 0; with limits only). The learner and the acceleration estimate are kept."""
+        if self.entry.fused:
+            if self._fused is None:
+                self._fused = FusedStep(self.skill, self.controller, self.dt, self._learner,
+                                        drive="omega" if self.commanded else "input", backend=self.backend,
+                                        limits=self.limits, inductor_configs=self._inductor_configs)
+            self._fused.reset(state, tau0)
+            f = self._fused  # views of the step's in-place buffers
+            self._meas, self._flags, self._out = f.meas.numpy(), f.flags.numpy(), f.out.numpy()
+            self._packed = f.packed_state.numpy()
+        else:
+            self._state = state
+            if self.limits is not None:
+                zero = torch.zeros(self.skill.n_dof, dtype=torch.float64)
+                self._tau_prev = zero if tau0 is None else torch.as_tensor(tau0, dtype=torch.float64).clone()
+
+    @torch.no_grad()
+    def step(self, u: float, q: np.ndarray, qd: np.ndarray, learn: bool = True,
+             active: np.ndarray | None = None) -> np.ndarray:
+        """One control period from the input ``u`` (or commanded frequency, rad/s) and the measured joint
+        state ``q, qd [n]``; returns ``tau_u [n]`` (eq 19). ``learn``: the learner takes its step; ``active``
+        ``bool [n]``: the joints that may learn (anti-windup; default all). Sets :attr:`p_d`, :attr:`tau_b`,
+        :attr:`tau_f`, :attr:`phase`, :attr:`omega`. Runs without autograd (the learner updates the P-TP's
+        weights in place)."""
+        if self.entry.fused:
+            return self._step_fused(u, q, qd, learn, active)
+        if self._state is None:
+            raise RuntimeError("StepController: call reset(state) first")
+        return self._step_reference(u, q, qd, learn, active)
+
+    def _step_fused(self, u, q, qd, learn, active) -> np.ndarray:
+        lay, m, fl = self._fused.layout, self._meas, self._flags
+        m[lay.u] = u
+        m[lay.q] = q
+        m[lay.qd] = qd
+        fl[lay.learn] = learn
+        fl[lay.active] = True if active is None else active
+        self._fused.run()
+        out, state = self._out, self._packed  # views of the step's in-place buffers
+        self.p_d, self.tau_b, self.tau_f = out[lay.p_d], out[lay.tau_b], out[lay.tau_f]
+        self.phase, self.omega = state[lay.phase], state[lay.omega]
+        return out[lay.tau_u]
+
+    def _step_reference(self, u, q, qd, learn, active) -> np.ndarray:
+        skill, dt, lim = self.skill, self.dt, self.limits
+        q_t, qd_t = torch.from_numpy(q), torch.from_numpy(qd)
+        u_t = torch.tensor(float(u), dtype=torch.float64)
+        valid = lim is None or bool(measurement_ok(u_t, q_t, qd_t, lim))
+        if valid:
+            if self.commanded:
+                state, h = skill.step(self._state, None, dt, omega=u_t)
+            else:
+                state, h = skill.step(self._state, u_t, dt)
+                if self.sync_gate is not None:
+                    h, learn = self.sync_gate(h, state, float(u), learn)
+            tau_b = self.controller(h.p, h.pd, h.pdd, q_t, qd_t)
+            tau_u = tau_b + h.tau_f
+            finite = (tau_u, *state.dmp, state.osc.phase, state.osc.omega)
+            valid = lim is None or all(bool(torch.isfinite(t).all()) for t in finite)
+        if lim is not None:
+            if not valid:  # the hold torque; no state change, nothing learned
+                self._events["invalid"] += 1
+                tau_u = hold_torque(self._tau_prev, lim, dt)
+            tau_u, rate_hit, torque_hit = limit_torque(tau_u, self._tau_prev, lim, dt)
+            self._events["rate_limited"] += int(rate_hit.any())
+            self._events["torque_limited"] += int(torque_hit.any())
+            self._tau_prev = tau_u
+            hit = (rate_hit | torque_hit).numpy()
+            active = ~hit if active is None else active & ~hit
+            if not valid:
+                zero = np.zeros(skill.n_dof)
+                self.p_d, self.tau_b, self.tau_f = self._state.dmp.y.numpy(), zero, zero.copy()
+                self.phase, self.omega = self._state.osc.phase, self._state.osc.omega
+                return tau_u.numpy()
+        self._state = state
+        signal = tau_b
+        if self.signal == "deficit":
+            signal = tau_b + inertial_deficit(self.mass_matrix(q), h.pdd.numpy(), self.accel.update(qd))
+        if learn:
+            mask = None if active is None else torch.from_numpy(np.asarray(active, dtype=bool))
+            self._learner.step(h.phase, h.omega, signal, dt, basis=h.factors, active=mask)
+        self.p_d, self.tau_b, self.tau_f = h.p.numpy(), tau_b.numpy(), h.tau_f.numpy()
+        self.phase, self.omega = h.phase, h.omega
+        return tau_u.numpy()
+

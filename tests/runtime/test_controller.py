@@ -1,0 +1,138 @@
+"""The step-wise controller: a user's own loop over a plant, every back end equal to the reference, the
+safe step on every back end, and the back-end registry's one argument check."""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from pcmp_torch import CompliantController
+from pcmp_torch.presets import make_skill
+from pcmp_torch.runtime import BACKENDS, StepController, check_backend
+from pcmp_torch.safety import limits
+from pcmp_torch.sim import MujocoPlant
+from pcmp_torch.tasks import swing_task
+
+from .torch_plant import point_task, torch_plant
+
+
+def _user_loop(ctl: StepController, plant, task, steps: int, freq_hz: float = 1.0, learn: bool = True,
+               corrupt: dict | None = None):
+    """What a robot's torque callback does, written by hand: the leader's cosine in, one ``step``, the torque
+    out. ``corrupt``: ``{step index: (q, qd)}`` measurements replaced at those steps. Returns per-step
+    ``tau_u`` and the tracking error ``p_d - q`` after the step."""
+    omega = 2 * math.pi * freq_hz
+    ctl.reset(ctl.skill.initial_state(phase=0.0, omega=omega, coef=0.0, y0=task.path[0])
+              ._replace(osc=ctl.skill.oscillator.initial_state((), 0.0, omega, 0.0)))
+    q, qd = (x.numpy().copy() for x in plant.reset(task.path[0], torch.zeros(task.n, dtype=torch.float64)))
+    taus, errors = [], []
+    for k in range(steps):
+        q_meas, qd_meas = (corrupt or {}).get(k, (q, qd))
+        tau = ctl.step(math.cos(omega * k * ctl.dt), q_meas, qd_meas, learn)
+        taus.append(tau.copy())
+        p_d = ctl.p_d.copy()
+        q, qd = (x.numpy().copy() for x in plant.step(torch.from_numpy(tau.copy())))
+        errors.append(p_d - q)
+    return np.array(taus), np.array(errors)
+
+
+def _system(task):
+    skill = make_skill(task, 2 * math.pi)
+    return skill, CompliantController(task.kp, task.kd()).double()
+
+
+def test_a_user_loop_on_a_torch_plant_learns():
+    """A hand-written loop around ``StepController.step`` on a plant without MuJoCo: FEL (eq 21) takes the
+    tracking error down (measured: last-second SSE 0.094x the first second's, 4.46 / 47.5 rad^2)."""
+    task = point_task()
+    skill, ctrl = _system(task)
+    _, err = _user_loop(StepController(skill, ctrl, 1e-3, rate=20.0), torch_plant(), task, 6000)
+    first, last = (float((e**2).sum()) for e in (err[:1000], err[-1000:]))
+    assert last < 0.2 * first, (first, last)
+
+
+@pytest.mark.parametrize("backend", [b for b, entry in BACKENDS.items() if entry.fused and b != "compile"])
+def test_every_fused_backend_equals_the_reference_in_a_user_loop(backend):
+    """Torques and learned weights of the fused step equal the reference modules' over 400 steps of the LWR-4
+    (MuJoCo), learning on."""
+    task = swing_task()
+    runs = {}
+    for name in ("reference", backend):
+        skill, ctrl = _system(task)
+        ctl = StepController(skill, ctrl, 1e-3, backend=name)
+        taus, _ = _user_loop(ctl, MujocoPlant("lwr4", compensation="full"), task, 400)
+        runs[name] = taus, skill.ptp.weight.detach().clone(), int(ctl.learner.updates)
+    (t_ref, w_ref, n_ref), (t_f, w_f, n_f) = runs["reference"], runs[backend]
+    np.testing.assert_allclose(t_f, t_ref, rtol=0, atol=1e-9)
+    torch.testing.assert_close(w_f, w_ref, rtol=0, atol=1e-10)
+    assert n_ref == n_f == 400
+
+
+def test_the_safe_step_is_the_same_on_the_reference_and_the_fused_path():
+    """With limits, a NaN and an out-of-range measurement give the hold torque and change nothing, and the
+    rate limit bites (start from rest): the reference path's safe step equals the fused guard's, event counts
+    included, and no torque is ever non-finite (measured: 2 invalid, 91 rate-limited samples)."""
+    task = point_task()
+    lim = limits(-200.0, 200.0, -3.0, 3.0, n_dof=task.n, rate_max=200.0)
+    nan = np.full(task.n, np.nan)
+    corrupt = {50: (nan, np.zeros(task.n)), 51: (np.full(task.n, 5.0), np.zeros(task.n))}
+    runs = {}
+    for name in ("reference", "eager"):
+        skill, ctrl = _system(task)
+        ctl = StepController(skill, ctrl, 1e-3, backend=name, limits=lim)
+        taus, _ = _user_loop(ctl, torch_plant(), task, 300, corrupt=corrupt)
+        runs[name] = taus, skill.ptp.weight.detach().clone(), ctl.events
+    (t_ref, w_ref, e_ref), (t_f, w_f, e_f) = runs["reference"], runs["eager"]
+    assert np.isfinite(t_ref).all() and np.isfinite(w_ref).all()
+    np.testing.assert_allclose(t_ref, t_f, rtol=0, atol=1e-9)
+    torch.testing.assert_close(w_ref, w_f, rtol=0, atol=1e-10)
+    assert e_ref == e_f and e_ref["invalid"] == 2 and e_ref["rate_limited"] >= 30, (e_ref, e_f)
+    hold = math.exp(-1e-3 / lim.hold_time)
+    np.testing.assert_allclose(t_ref[50], hold * t_ref[49], rtol=0, atol=1e-12)  # decayed last torque
+
+
+def test_without_limits_a_bad_measurement_is_refused_on_the_reference_path():
+    task = point_task()
+    skill, ctrl = _system(task)
+    ctl = StepController(skill, ctrl, 1e-3)
+    ctl.reset(skill.initial_state(y0=task.path[0]))
+    with pytest.raises(ValueError, match="^p: contains NaN"):  # eq 20's name of the measured position
+        ctl.step(1.0, np.full(task.n, np.nan), np.zeros(task.n))
+    assert ctl.events == {}
+
+
+def test_the_controller_checks_its_arguments():
+    task = point_task()
+    skill, ctrl = _system(task)
+    with pytest.raises(ValueError, match="^mass_matrix"):
+        StepController(skill, ctrl, signal="deficit")
+    with pytest.raises(ValueError, match="^backend: 'eager' does not support learner='memory'"):
+        StepController(skill, ctrl, backend="eager", learner="memory")
+    with pytest.raises(TypeError, match="^limits"):
+        StepController(skill, ctrl, limits=(1.0, 2.0))
+    with pytest.raises(RuntimeError, match="reset"):
+        StepController(skill, ctrl).step(1.0, np.zeros(task.n), np.zeros(task.n))
+    ctl = StepController(skill, ctrl)
+    other = copy.deepcopy(skill)
+    with pytest.raises(ValueError, match="^learner"):
+        ctl.learner = StepController(other, ctrl).learner
+
+
+def test_the_registry_names_what_each_backend_supports():
+    assert set(BACKENDS) == {"reference", "eager", "compile", "aoti"}
+    assert BACKENDS["reference"].leader and not BACKENDS["reference"].batched
+    assert all(BACKENDS[b].batched and BACKENDS[b].learners == ("fel",) for b in ("eager", "compile", "aoti"))
+    assert check_backend("reference", learner="memory", signal="deficit", leader=True) is BACKENDS["reference"]
+    refused = r"^backend: 'aoti' does not support signal='deficit'; back ends that do: \('reference',\)"
+    with pytest.raises(ValueError, match=refused):
+        check_backend("aoti", signal="deficit")
+    with pytest.raises(ValueError, match="^backend: 'reference' does not support batched runs"):
+        check_backend("reference", batched=True)
+    with pytest.raises(ValueError, match="^backend: expected one of"):
+        check_backend("fast")
+    with pytest.raises(ValueError, match="^learner: expected one of"):
+        check_backend("reference", learner="sgd")
