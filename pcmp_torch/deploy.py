@@ -38,6 +38,7 @@ from .fast import FusedStep
 from .learn import FEL
 from .primitive import PCMP, PCMPState
 from .robots import model_path
+from .runtime.controller import StepController
 from .runtime.demo import Demonstration
 from .safety import robot_limits
 from .sim import MujocoPlant
@@ -48,6 +49,9 @@ INDUCTOR_CONFIGS: dict = {"post_grad_fusion_options": {"decompose_mm_pass": {}},
 (no GEMM calls through the ATen dispatcher) and the intermediates planned into one pooled buffer. Measured
 on the LWR-4 step (20000 steps, this project's loaded 2-core machine): p50 12.1 us with the defaults,
 10.6 us with the decomposition, 9.6 us with both (README, "Deployment")."""
+
+RATE = 10.0
+"""FEL's learning rate iota in the deployed step (eq 21; the paper's value)."""
 
 SOURCE_DIR = Path(__file__).resolve().parents[1] / "deploy"
 """The CMake project (in the source tree; not part of an installed wheel)."""
@@ -62,7 +66,7 @@ def _start(skill: PCMP, task, omega: float) -> tuple[PCMPState, np.ndarray, np.n
 def _fused(skill: PCMP, task, dt: float, backend: str, package: Path | None = None,
            inductor_configs: dict | None = None) -> FusedStep:
     ctrl = CompliantController(task.kp, task.kd()).double()
-    return FusedStep(skill, ctrl, dt, FEL(skill.ptp, rate=10.0), backend=backend, package_path=package,
+    return FusedStep(skill, ctrl, dt, FEL(skill.ptp, rate=RATE), backend=backend, package_path=package,
                      limits=robot_limits(task.robot), inductor_configs=inductor_configs)
 
 
@@ -93,26 +97,22 @@ def export(skill_path: str | Path, task, freq_hz: float, steps: int, out: Path, 
 
 
 def python_loop(skill_path: str | Path, task, freq_hz: float, steps: int, dt: float = 1e-3) -> np.ndarray:
-    """Step 3's Python run: joint positions after each step, ``[steps, n]``."""
+    """Step 3's Python run: joint positions after each step, ``[steps, n]``. The same safe step in eager mode
+    through :class:`~pcmp_torch.runtime.StepController` (what a Python real-time loop calls)."""
     skill = PCMP.load(skill_path)
     omega = 2 * math.pi * freq_hz
-    fs = _fused(skill, task, dt, "eager")
+    ctrl = CompliantController(task.kp, task.kd()).double()
+    control = StepController(skill, ctrl, dt, backend="eager", rate=RATE, limits=robot_limits(task.robot))
     state, q0, qd0 = _start(skill, task, omega)
-    fs.reset(state)
+    control.reset(state)
     plant = MujocoPlant(task.robot, compensation=task.compensation, timestep=dt)
     q, qd = (t.numpy() for t in plant.reset(q0, qd0))
-    n, meas, flags, out = plant.n, fs.meas.numpy(), fs.flags.numpy(), fs.out.numpy()
-    qs = np.empty((steps, n))
+    qs = np.empty((steps, plant.n))
     phase = 0.0
     for k in range(steps):
         phase = (phase + omega * dt) % (2 * math.pi)
-        meas[0] = math.cos(phase)
-        meas[1 : 1 + n] = q
-        meas[1 + n :] = qd
-        flags[0] = True
-        flags[1:] = ~plant.last_saturated
-        fs.run()
-        q, qd = plant.step_array(out[:n].copy())
+        tau = control.step(math.cos(phase), q, qd, True, ~plant.last_saturated)
+        q, qd = plant.step_array(tau.copy())
         qs[k] = q
     return qs
 

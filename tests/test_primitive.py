@@ -58,6 +58,27 @@ def test_commanded_frequency_mode():
         cmp.step(s, 0.0, 1e-3, omega=OMEGA)
 
 
+def test_forward_is_step_through_module_call():
+    """``skill(state, q, dt)`` equals ``skill.step`` bit for bit (both drives), runs the module's forward hooks,
+    and ``torch.func.functional_call`` with other P-TP weights changes ``tau_f`` only."""
+    cmp = _skill()
+    s0 = cmp.initial_state((2,), coef=0.5)
+    q = torch.tensor([0.3, -0.2], dtype=torch.float64)
+    calls = []
+    handle = cmp.register_forward_hook(lambda _m, _args, _out: calls.append(1))
+    (s1, h1), (s2, h2) = cmp(s0, q, 1e-3), cmp.step(s0, q, 1e-3)
+    (_, h3), (_, h4) = cmp(s0, None, 1e-3, omega=OMEGA), cmp.step(s0, None, 1e-3, omega=OMEGA)
+    handle.remove()
+    assert calls == [1, 1]
+    for a, b in ((h1, h2), (h3, h4)):
+        assert all(torch.equal(x, y) for x, y in zip(a, b, strict=True))
+    assert all(torch.equal(x, y) for x, y in zip(s1.dmp, s2.dmp, strict=True))
+    doubled = {"ptp.weight": 2 * cmp.ptp.weight.detach()}
+    _, h5 = torch.func.functional_call(cmp, doubled, (s0, q, 1e-3))
+    torch.testing.assert_close(h5.tau_f, 2 * h1.tau_f, rtol=1e-12, atol=1e-12)
+    assert torch.equal(h5.p, h1.p)
+
+
 def test_state_dict_round_trip_reproduces_outputs():
     cmp = _skill()
     buf = io.BytesIO()

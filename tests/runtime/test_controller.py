@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import copy
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -136,3 +137,18 @@ def test_the_registry_names_what_each_backend_supports():
         check_backend("fast")
     with pytest.raises(ValueError, match="^learner: expected one of"):
         check_backend("reference", learner="sgd")
+
+
+def test_the_documented_user_loop_runs_as_written():
+    """docs/runtime.md, "Your own loop": the block runs as printed there (5 s of the LWR-4 at 1 Hz, safe eager
+    step, FEL learning from no feed-forward); no sample invalid or limited, and the last error is that of the
+    learning run (measured: max |p_d - q| 0.237 rad; the runner's per-period SSE over the same 5 s falls
+    210.7 -> 74.6 rad^2, learning takes tens of periods at the paper's rate)."""
+    text = (Path(__file__).parents[2] / "docs" / "runtime.md").read_text()
+    section = text[text.index("## Your own loop"):]
+    block = section[section.index("```python") + len("```python"):section.index("```\n", section.index("```python") + 9)]
+    scope: dict = {}
+    exec(compile(block, "docs/runtime.md", "exec"), scope)
+    control, q = scope["control"], scope["q"]
+    assert control.events == {"invalid": 0, "rate_limited": 0, "torque_limited": 0}
+    assert 0.08 < float(np.abs(control.p_d - q).max()) < 0.5
