@@ -16,22 +16,20 @@ parameters (docs/design.md, section 'AFO invariant').
 
 Numerical choices the paper leaves open
 ---------------------------------------
+The measurements behind these choices are in docs/design.md (the sections named below and
+'Oscillator measurements').
+
 * Integration: explicit Euler on all of (2)-(7) from the same old state, ``dt`` as given.
 * ``Omega(0)`` is an argument of :meth:`initial_state` (default ``2 pi`` rad/s, i.e. 1 Hz).
 * The paper's "mu = 2" is ``eta`` (docs/design.md, section 'Learning rate mu').
 * Negative-frequency guard ``omega_min``: eqs 2-7 are invariant under ``(phi, Omega, B) -> (-phi, -Omega,
   -B)``, so a run can lock onto ``-omega`` and a P-CMP driven by it would replay backwards. With
   ``omega_min`` set, ``Omega`` is clamped from below after each step. Default ``0.2 Hz = 0.4 pi rad/s``
-  (it fixed every case tried; docs/design.md, section 'Negative frequency guard'). ``omega_min=None``
-  gives the paper-faithful system. Measured (P-AFO, kappa 20, eta 2, m 4, Euler dt 1-2 ms, 1 Hz cosine
-  input, random phase, Omega(0) in [pi, 3 pi], coefficients uniform in [-1, 1]): paper-faithful, 11 of 60
-  runs (and 34 of 200 on a second grid, 17%) locked onto -omega; with the default guard none of them did,
-  and all 200 runs locked onto +omega with phase-offset spread 1e-5 rad after 120 s (runs that sat on the
-  bound for a while take up to ~90 s to converge). See tests/test_oscillator.py.
-* Amplitude: only ``kappa * amplitude`` and ``A(0)/amplitude`` matter (exact scaling invariance): with
-  kappa 20 an input of amplitude 0.1 does not lock within 100 s and one of amplitude 10 ripples
-  (docs/design.md, section 'Input normalisation'). The input therefore enters (4) as ``q / s`` and
-  ``q_hat`` is reported as ``s q_hat``.
+  (docs/design.md, section 'Negative frequency guard'). ``omega_min=None`` gives the paper-faithful
+  system. See tests/test_oscillator.py.
+* Amplitude: only ``kappa * amplitude`` and ``A(0)/amplitude`` matter (exact scaling invariance), so
+  a fixed kappa suits a narrow range of input amplitudes (docs/design.md, section 'Input normalisation'). The
+  input therefore enters (4) as ``q / s`` and ``q_hat`` is reported as ``s q_hat``.
   ``normalize=True`` (default) makes ``s`` (a state variable, ``OscillatorState.scale``) track the
   amplitude of a cosine with the input's running mean square, through two cascaded first-order
   filters of time constant ``scale_time`` each (the first stage ``r_1`` is ``OscillatorState.level``)::
@@ -45,75 +43,26 @@ Numerical choices the paper leaves open
   the fundamental), and whatever of them passes the filter modulates ``q / s`` at the input's own
   harmonics, which shifts the locked phase by an amount that depends on the input's gain, offset and
   frequency. One stage passes them with relative size ``~ 1 / (k omega scale_time)``, two stages with
-  ``~ 1 / (k omega scale_time)^2``. Measured on a knee-flexion leader at 0.7 Hz, 5 s: one stage 8 %
-  peak-to-peak ripple on ``s``, two stages 0.35 % (``tests/test_oscillator.py``). On the phase-offset
-  protocol of ``benchmarks/phase_offset.py`` (knee leaders at 0.7-1.3 Hz, 6 per frequency, random gain,
-  offset and start, 60 s), with kappa 8 in both cases, the offset spread within one frequency at
-  0.8-1.3 Hz dropped from 0.008-0.024 rad (one stage) to 0.0008-0.0012 rad (two stages); with the
-  default kappa 6 it is 0.0007-0.0021 rad at every frequency and 0.0051 rad over all 42 runs
-  (``docs/phase_offset.json``). The cost is a slower settling of ``s`` (mean delay ``2 scale_time``
-  instead of ``scale_time``). The
-  experiments of section 4 (unit-amplitude inputs) use ``normalize=False``: it keeps
-  ``s = input_scale`` fixed, and with ``input_scale=1`` that is the paper-faithful system. Measured
-  lock rates: :mod:`pcmp_torch.experiments.lock`.
+  ``~ 1 / (k omega scale_time)^2``. The cost is a slower settling of ``s`` (mean delay ``2 scale_time``
+  instead of ``scale_time``). The experiments of section 4 (unit-amplitude inputs) use
+  ``normalize=False``: it keeps ``s = input_scale`` fixed, and with ``input_scale=1`` that is the
+  paper-faithful system. Measured lock rates: :mod:`pcmp_torch.experiments.lock`.
+* Coupling strength: default ``kappa = 6`` (normalised units: the input's amplitude is ~1), below the
+  paper's 20. When the second harmonic dominates and kappa is large, the fundamental lock of eqs 2-3 is
+  not stable: the coupling's ripple (``kappa eps sin(phi)`` carries the harmonics of ``eps`` at
+  ``kappa`` times their amplitude, against an averaged restoring rate of only ``kappa a_1 / 2``) drives
+  the phase off, and the harmonic-lock detector below needs that lock stable. Its doubling rule covers
+  the ``omega / 2`` locks that the weaker coupling lets through.
 
 Deviation from eqs 2-7: the harmonic-lock detector (``subharmonic=True``, default)
 ----------------------------------------------------------------------------------
-Eqs 2-3 can lock onto any component of ``q``: at ``Omega = 2 omega`` the series represents the input's
-even harmonics, the coupling ``eps sin(phi)`` cannot see the odd ones (they average out against every
-function of ``phi``), and that harmonic lock is as stable as the fundamental one. Where the second
-harmonic dominates the fundamental (knee flexion in gait comes close) most starts end there. No
-coupling that is a function of ``phi`` alone can remove that fixed point, so the oscillator watches its
-residual at *half* its frequency: a half-rate phase ``psi`` (``psi_dot = phi_dot / 2``, wrapped) and
-two cascaded first-order low-pass filters (time constant ``detect_time`` each, explicit Euler)::
-
-    c_1_dot = (eps cos(psi) - c_1) / detect_time,   c_dot = (c_1 - c) / detect_time   (d: sin(psi))
-
-and the residual's power ``p`` (``p_dot = (eps^2 - p) / detect_time``). If ``|A_1| > detect_min`` (the
-oscillator has locked onto *something*), the half-rate amplitude ``r = 2 sqrt(c^2 + d^2)`` exceeds
-``detect_ratio |A_1|`` and ``detect_min``, and its power ``r^2 / 2`` is at least half of ``p`` (the
-residual *is* that component, not a mixture leaking through the filters), the input has a steady
-component at ``Omega / 2``: the oscillator was locked onto its second harmonic, and the
-state is replaced, in one step, by the one at ``Omega / 2`` that reproduces the same ``q_hat`` plus the
-detected component as its fundamental cosine (``_halve``). That lands on the
-P-AFO's own lock (phase offset 0 to the fundamental cosine, ``A_1 > 0``), so the unique phase is kept;
-eqs 2-7 are unchanged between such events. At the fundamental lock the residual has no component at
-``omega / 2`` (no input has one) and the detector stays silent.
-
-The opposite mistake, a lock at ``Omega = omega / 2`` (the series' harmonics 2 and 4 represent the
-input's 1st and 2nd, its odd ones vanish), is also a fixed point of eqs 2-7 and with a weak coupling
-it is reached from some starts (kappa 6 without this rule: 4 of 30 knee-profile runs of the lock grid
-ended at ``omega / 2``). The detector therefore also *doubles*: where the odd harmonics' power
-``sum_{i odd} (A_i^2 + B_i^2)`` is below ``detect_odd^2`` times the even ones' (``i >= 2``) minus
-``(detect_odd detect_min)^2`` (so the even amplitude exceeds ``detect_min``), and the series explains
-the input (``p < detect_ratio^2`` times the series' power ``sum_{i >= 1} (A_i^2 + B_i^2)``; without this
-condition it fired during acquisition, on coefficients still decaying from their random start), the
-state is replaced by the one at ``2 Omega`` with the same ``q_hat`` (``_double``): old harmonic ``2 k``
-becomes harmonic ``k``, and the new phase ``2 phi - atan2(B_2, A_2)`` puts the old second harmonic on
-the fundamental cosine, again the P-AFO's own lock. At the fundamental lock of any input with a
-fundamental ``a_1`` the odd power is at least ``a_1^2`` (0.16 of the 2nd harmonic's for the hardest
-input of the lock grid, 2nd/1st ratio 2.5, against ``detect_odd^2 = 0.01``), so the rule stays silent.
-
-The detector needs the fundamental lock to be stable, and with eqs 2-3 it is not when the second
-harmonic dominates and kappa is large: the coupling's ripple (``kappa eps sin(phi)`` carries the
-harmonics of ``eps`` at ``kappa`` times their amplitude, against an averaged restoring rate of only
-``kappa a_1 / 2``) drives the phase off. Measured (normalised input ``0.4 cos x + cos(2 x + 0.5)``,
-1 % noise, started exactly on the fundamental lock): kappa 4 and 8 hold it for 40 s, kappa 12 drifts
-to 0.96-0.97 omega, kappa 20 ends at 2.05 omega. The same instability appears at low stride
-frequencies on knee-flexion leaders whose normalised amplitude is large (small mean): with kappa 8,
-1 of 3 starts at 0.7 Hz kept wandering between 0.61 and 0.79 Hz after 60 s (kappa 7: 1 of 6; kappa 6:
-none of 6, ``benchmarks/phase_offset.py``). The default is therefore ``kappa = 6`` (normalised units:
-the input's amplitude is ~1); the doubling rule above covers the ``omega / 2`` locks that the weaker
-coupling lets through. Measured with the defaults: ``benchmarks/lock_rates.py``, ``docs/lock_rates.json``
-(module :mod:`pcmp_torch.experiments.lock`) and ``docs/phase_offset.json``. The coupling
-``sin(phi) - d q_hat / d phi`` (eq 2 plus the gradient of the reconstruction error, so that every
-harmonic of the series pulls the phase) was tried first and rejected: it holds the fundamental lock
-but also makes the series' own subharmonic locks (``Omega = omega / k`` reconstructs the input too)
-attracting, and random starts ended at 0.2-0.5 omega; by linearisation it would also stabilise the
-P-AFO's wrong-sign lock (``A_1 < 0``, offset pi) once ``sum_{i>=2} i^2 a_i^2 > a_1``, losing the
-unique phase. A coupling proportional to ``Omega`` (kappa at 1 Hz, weaker below) was tried for the
-low-frequency instability and rejected: 23 % of the knee-profile lock runs ended at 1/2 or 1/3 of the
-input's frequency.
+Eqs 2-3 can lock onto the input's second harmonic (``Omega = 2 omega``) or onto half its frequency
+(``Omega = omega / 2``), fixed points as stable as the fundamental lock, which no coupling that is a
+function of ``phi`` alone removes. The detector (:mod:`pcmp_torch.harmonic_lock`, which has the rule)
+watches the residual ``eps`` at half the oscillator's frequency and the series' odd harmonics and, on
+such a lock, replaces the state in one step by the one at half or twice the frequency with the same
+``q_hat``, on the P-AFO's own lock of the fundamental cosine, so the unique phase is kept; eqs 2-7 are
+unchanged between such events. ``subharmonic=False`` is paper-faithful.
 """
 
 from __future__ import annotations
@@ -124,7 +73,8 @@ from typing import NamedTuple
 import torch
 from torch import nn
 
-from ._checks import as_tensor, check_count, check_dt, check_finite, check_positive, is_traced
+from . import harmonic_lock
+from ._checks import as_tensor, check_count, check_dt, check_finite, check_positive
 from ._config import Configurable
 from .kernels import TWO_PI, wrap_phase
 
@@ -152,8 +102,8 @@ class OscillatorState(NamedTuple):
         Input normalisation ``s`` (module docstring); ``None`` means the oscillator's ``input_scale``.
     sub : Tensor ``[..., 6]`` or None
         Harmonic-lock detector ``(psi, c_1, d_1, c, d, p)``: the half-rate phase, the two filter stages
-        of the residual's components at it and the residual's filtered power (module docstring);
-        ``None`` with the detector off, or a fresh detector.
+        of the residual's components at it and the residual's filtered power
+        (:mod:`pcmp_torch.harmonic_lock`); ``None`` with the detector off, or a fresh detector.
     level : Tensor ``[...]`` or None
         First stage ``r_1`` of the input's mean square behind ``scale`` (module docstring); ``None``
         means ``scale^2 / 2`` (the filter at rest).
@@ -200,9 +150,9 @@ class AdaptiveOscillator(Configurable, nn.Module):
     scale_time : float
         Time constant of each of the two stages of the scale adaptation, seconds, > 0.
     subharmonic : bool
-        Run the harmonic-lock detector (module docstring): when the residual holds a steady component
-        at half the oscillator's frequency, the oscillator was locked onto a harmonic and is moved
-        to half the frequency; when the series' odd harmonics vanish, it was locked at half the
+        Run the harmonic-lock detector (:mod:`pcmp_torch.harmonic_lock`): when the residual holds a
+        steady component at half the oscillator's frequency, the oscillator was locked onto a harmonic
+        and is moved to half the frequency; when the series' odd harmonics vanish, it was locked at half the
         input's frequency and is moved to twice the frequency. ``False`` is paper-faithful.
     detect_time : float
         Time constant of the detector's low-pass filters, seconds, > 0.
@@ -210,7 +160,7 @@ class AdaptiveOscillator(Configurable, nn.Module):
         The detector fires when the half-rate amplitude exceeds ``detect_ratio |A_1|`` ...
     detect_min : float
         ... and ``detect_min``, and ``|A_1| > detect_min`` (units of the normalised input ``q / s``),
-        > 0 (module docstring has the full rule).
+        > 0 (:mod:`pcmp_torch.harmonic_lock` has the full rule).
     detect_odd : float
         The detector doubles the frequency when the odd harmonics' amplitude is below ``detect_odd``
         times the even ones' (and the series explains the input), > 0.
@@ -262,12 +212,8 @@ class AdaptiveOscillator(Configurable, nn.Module):
         self.detect_odd = float(detect_odd)
         self.register_buffer("cos_index", torch.arange(0, order + 1, dtype=torch.get_default_dtype()))
         self.register_buffer("sin_index", torch.arange(sine_start, order + 1, dtype=torch.get_default_dtype()))
-        self.register_buffer("quarter_turn", torch.tensor([0.0, 0.5 * math.pi]), persistent=False)
-        # doubling test sum_odd c^2 - detect_odd^2 sum_even c^2 (harmonics >= 1) as a weighted sum of squares
-        odd_w = [(1.0 if i % 2 else -detect_odd**2) if i else 0.0 for i in range(order + 1)]
-        self.register_buffer("odd_weight_a", torch.tensor(odd_w), persistent=False)
-        self.register_buffer("odd_weight_b", torch.tensor(odd_w[sine_start:]), persistent=False)
-        self.register_buffer("power_weight_a", (torch.arange(order + 1) > 0).to(torch.get_default_dtype()), persistent=False)
+        for name, value in harmonic_lock.buffers(order, sine_start, detect_odd).items():
+            self.register_buffer(name, value, persistent=False)
 
     sine_start: int = 2
 
@@ -326,10 +272,7 @@ class AdaptiveOscillator(Configurable, nn.Module):
         return OscillatorState(ph, om, av, bv, scale, self._fresh_sub(ph), 0.5 * scale * scale)
 
     def _fresh_sub(self, phase: torch.Tensor) -> torch.Tensor | None:
-        if not self.subharmonic:
-            return None
-        zero = torch.zeros_like(phase)
-        return torch.stack([0.5 * phase, zero, zero, zero, zero, zero], -1)
+        return harmonic_lock.fresh(phase) if self.subharmonic else None
 
     def estimate(self, state: OscillatorState) -> torch.Tensor:
         """``q_hat`` of eq 5 (in input units), shape ``[...]``."""
@@ -384,94 +327,7 @@ class AdaptiveOscillator(Configurable, nn.Module):
         else:
             level, scale = state.level, state.scale
         new = OscillatorState(phase, omega, a, b, scale, None, level)
-        return self._detect(state, new, eps, dphase, dt) if self.subharmonic else new
-
-    def _detect(self, old: OscillatorState, new: OscillatorState, eps: torch.Tensor, dphase: torch.Tensor,
-                dt: float) -> OscillatorState:
-        """Harmonic-lock detector (module docstring): filter the residual ``eps`` at the half-rate phase
-        ``psi`` and, where its amplitude passes the thresholds, replace the state by :meth:`_halve`'s;
-        where the odd harmonics vanish (and not halving), by :meth:`_double`'s."""
-        sub = old.sub if old.sub is not None else self._fresh_sub(old.phase)
-        psi, z1, z, p = sub[..., 0], sub[..., 1:3], sub[..., 3:5], sub[..., 5]
-        w = dt / self.detect_time
-        # (cos psi, sin psi) as cos(psi - (0, pi / 2)): one op
-        z1 = torch.lerp(z1, eps.unsqueeze(-1) * torch.cos(psi.unsqueeze(-1) - self.quarter_turn), w)  # (c_1, d_1)
-        z = torch.lerp(z, z1, w)  # (c, d)
-        p = torch.lerp(p, eps * eps, w)
-        psi = wrap_phase(psi + 0.5 * dphase)
-        amp2 = 4.0 * torch.linalg.vecdot(z, z)
-        a1 = new.a[..., 1].abs()
-        # power amp2 / 2 at least half of p: amp2 >= p
-        bound = torch.maximum((self.detect_ratio * a1).clamp(min=self.detect_min) ** 2, p)
-        fire = (amp2 > bound) & (a1 > self.detect_min)
-        # locked at half the frequency: odd harmonics below detect_odd times the even ones (and the even
-        # amplitude above detect_min, implied by the margin), and the series explains the input (residual
-        # power p below detect_ratio^2 times the series' power)
-        aa, bb = new.a * new.a, new.b * new.b
-        odd = torch.linalg.vecdot(aa, self.odd_weight_a) + torch.linalg.vecdot(bb, self.odd_weight_b)
-        power = torch.linalg.vecdot(aa, self.power_weight_a) + bb.sum(-1)
-        dbl = (odd < -(self.detect_odd * self.detect_min) ** 2) & (p < self.detect_ratio**2 * power)
-        kept = new._replace(sub=torch.cat([psi.unsqueeze(-1), z1, z, p.unsqueeze(-1)], -1))
-        if not is_traced(fire) and not bool((fire | dbl).any()):
-            return kept  # eager fast path: the halving and doubling below would select nothing
-        moves = [(fire, self._halve(new, psi, z[..., 0], z[..., 1], torch.sqrt(amp2)))]
-        if self.order >= 2:  # order 1 has no even harmonic to double from
-            moves.append((dbl & ~fire, self._double(new)))
-        out = kept
-        for sel, moved in moves:
-            f = sel.unsqueeze(-1)
-            out = OscillatorState(
-                torch.where(sel, moved.phase, out.phase), torch.where(sel, moved.omega, out.omega),
-                torch.where(f, moved.a, out.a), torch.where(f, moved.b, out.b), out.scale, torch.where(f, moved.sub, out.sub),
-                out.level,
-            )
-        return out
-
-    def _full_b(self, b: torch.Tensor) -> torch.Tensor:
-        """``B_0 .. B_m`` (zeros below ``sine_start``)."""
-        return torch.nn.functional.pad(b, (self.sine_start, 0))
-
-    @staticmethod
-    def _rotate(a: torch.Tensor, b: torch.Tensor, angle: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """``(A', B')`` with ``A cos(x + angle) + B sin(x + angle) = A' cos(x) + B' sin(x)``."""
-        ca, sa = torch.cos(angle), torch.sin(angle)
-        return a * ca + b * sa, b * ca - a * sa
-
-    def _double(self, state: OscillatorState) -> OscillatorState:
-        """The state at twice the frequency with the same ``q_hat``, for an oscillator locked at half the
-        input's frequency (its odd harmonics vanish): old harmonic ``2 k`` becomes harmonic ``k`` and the
-        new phase ``2 phi - beta``, ``beta = atan2(B_2, A_2)``, puts the old second harmonic on the
-        fundamental *cosine* (the P-AFO's own lock); harmonics above ``m / 2`` start at 0."""
-        m, n_half = self.order, self.order // 2
-        b_full = self._full_b(state.b)
-        beta = torch.atan2(b_full[..., 2], state.a[..., 2])
-        phase = wrap_phase(2.0 * state.phase - beta)
-        k = self.cos_index[1 : n_half + 1]
-        a_k, b_k = self._rotate(state.a[..., 2 : 2 * n_half + 1 : 2], b_full[..., 2 : 2 * n_half + 1 : 2], k * beta.unsqueeze(-1))
-        pad = (0, m - n_half)
-        a_new = torch.cat([state.a[..., :1], torch.nn.functional.pad(a_k, pad)], -1)
-        b_new = torch.cat([torch.zeros_like(state.a[..., :1]), torch.nn.functional.pad(b_k, pad)], -1)[..., self.sine_start :]
-        return OscillatorState(phase, 2.0 * state.omega, a_new, b_new, state.scale, self._fresh_sub(phase), state.level)
-
-    def _halve(self, state: OscillatorState, psi: torch.Tensor, c: torch.Tensor, d: torch.Tensor,
-               amp: torch.Tensor) -> OscillatorState:
-        """The state at half the frequency that reproduces the same ``q_hat`` plus the detected half-rate
-        component ``amp cos(psi - alpha)``, ``alpha = atan2(d, c)``, as its fundamental *cosine*: new phase
-        ``psi - alpha``, ``Omega / 2``, ``A_1 = amp``; old harmonic ``i`` becomes harmonic ``2 i``
-        (rotated by ``2 i alpha``); harmonics above ``m`` are dropped, the other odd ones start at 0."""
-        alpha = torch.atan2(d, c)
-        phase = wrap_phase(psi - alpha)
-        m, s = self.order, self.sine_start
-        n_even = m // 2
-        zeros = torch.zeros_like(state.a[..., :1])
-        b_full = self._full_b(state.b)
-        i = self.cos_index[1 : n_even + 1]
-        a_even, b_even = self._rotate(state.a[..., 1 : n_even + 1], b_full[..., 1 : n_even + 1], 2.0 * i * alpha.unsqueeze(-1))
-        z = zeros.expand_as(a_even)
-        tail = m - 1  # harmonics 2 .. m, as (even, odd) pairs
-        a_new = torch.cat([state.a[..., :1], amp.unsqueeze(-1), torch.stack([a_even, z], -1).flatten(-2)[..., :tail]], -1)
-        b_new = torch.cat([zeros, zeros, torch.stack([b_even, z], -1).flatten(-2)[..., :tail]], -1)[..., s:]
-        return OscillatorState(phase, 0.5 * state.omega, a_new, b_new, state.scale, self._fresh_sub(phase), state.level)
+        return harmonic_lock.detect(self, state, new, eps, dphase, dt) if self.subharmonic else new
 
     def _next_scale(self, scale: torch.Tensor | float, level: torch.Tensor | None, q: torch.Tensor,
                     dt: float) -> tuple[torch.Tensor, torch.Tensor]:

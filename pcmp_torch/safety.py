@@ -1,7 +1,7 @@
 """Safety of the real-time control path: measurement validation and torque / torque-rate limits.
 
 A real robot's 1 kHz loop must never raise and never send a non-finite or unbounded torque. This module
-holds the pieces, written once and used by the fused step (:mod:`pcmp_torch.fast`, ``limits=...``) and
+holds the pieces, written once and used by the fused step (:mod:`pcmp_torch.fused`, ``limits=...``) and
 by the C++ loop (which runs the exported fused step):
 
 * :class:`Limits`: per-joint bounds on the measurement (``q`` in ``[q_min, q_max]``, ``|qd| <= qd_max``),

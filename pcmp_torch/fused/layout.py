@@ -1,0 +1,190 @@
+"""Where each quantity sits in the packed tensors of the fused step (:mod:`pcmp_torch.fused.step`).
+
+The fused step takes and returns a few packed tensors instead of the modules' named tuples: each
+argument costs the compiled call about a microsecond (docs/performance.md). :class:`Layout` names the
+positions in them (state, measurement, flags, output), packs a :class:`~pcmp_torch.PCMPState` into one
+state tensor and unpacks it into views; :class:`Counters` names the columns of the counter tensor
+(the FEL's ``updates`` and ``gated`` of eq 21's gate, and the safe step's event counts).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import torch
+
+from .. import harmonic_lock
+from ..dmp import DMPState
+from ..oscillator import OscillatorState
+from ..primitive import PCMP, PCMPState
+
+
+class Counters(NamedTuple):
+    """Column indices of the step's int64 counters: the FEL's ``[updates, gated]`` (the plain and per-run
+    step have these two), then the safe step's ``[invalid, rate_limited, torque_limited]`` events."""
+
+    updates: int = 0
+    gated: int = 1
+    invalid: int = 2
+    rate_limited: int = 3
+    torque_limited: int = 4
+
+    @property
+    def learner(self) -> slice:
+        """The FEL's counters ``[updates, gated]``."""
+        return slice(self.updates, self.gated + 1)
+
+    @property
+    def events(self) -> slice:
+        """The safe step's event counters ``[invalid, rate_limited, torque_limited]`` (the rest)."""
+        return slice(self.invalid, None)
+
+
+COUNTERS = Counters()
+"""The counter columns by name: ``counters[..., COUNTERS.gated]``, ``counters[..., COUNTERS.events]``."""
+
+N_LEARNER_COUNTERS = COUNTERS.gated + 1
+"""Counters of the plain and the per-run step: ``[updates, gated]``."""
+
+N_COUNTERS = len(COUNTERS)
+"""Counters of the safe step: ``[updates, gated, invalid, rate_limited, torque_limited]``."""
+
+EVENTS = Counters._fields[COUNTERS.events]
+"""Names of the safe step's event counters, in column order (:attr:`FusedStep.events`)."""
+
+
+class Layout(NamedTuple):
+    """Sizes of the packed tensors of :func:`make_step` (last dimension)."""
+
+    n_dof: int
+    n_cos: int
+    n_sin: int
+    n_sub: int = 0
+
+    @property
+    def state(self) -> int:
+        """``[phase, omega, A_0..A_m, B_s..B_m, scale, level, y (n_dof), z (n_dof), sub (n_sub)]``; ``n_sub``
+        is 6 (:data:`pcmp_torch.harmonic_lock.SIZE`) with the oscillator's harmonic-lock detector on, else 0;
+        ``level`` is the first stage of its input-scale filter."""
+        return 4 + self.n_cos + self.n_sin + 2 * self.n_dof + self.n_sub
+
+    @property
+    def meas(self) -> int:
+        """``[u, q (n_dof), qd (n_dof)]``."""
+        return 1 + 2 * self.n_dof
+
+    # named positions in the packed tensors (index the last dimension: ``meas[..., lay.q]``)
+    @property
+    def phase(self) -> int:
+        """Index of the phase phi in the state."""
+        return 0
+
+    @property
+    def omega(self) -> int:
+        """Index of the frequency Omega in the state."""
+        return 1
+
+    @property
+    def y(self) -> slice:
+        """The P-DMP position ``y`` (the desired ``p_d``) in the state."""
+        return slice(self.state - 2 * self.n_dof - self.n_sub, self.state - self.n_dof - self.n_sub)
+
+    @property
+    def u(self) -> int:
+        """Index of the oscillator input (or commanded frequency) in the measurement."""
+        return 0
+
+    @property
+    def q(self) -> slice:
+        """The measured joint positions in the measurement."""
+        return slice(1, 1 + self.n_dof)
+
+    @property
+    def qd(self) -> slice:
+        """The measured joint velocities in the measurement."""
+        return slice(1 + self.n_dof, 1 + 2 * self.n_dof)
+
+    @property
+    def learn(self) -> int:
+        """Index of the learning flag (apply FEL this step) in the flags."""
+        return 0
+
+    @property
+    def active(self) -> slice:
+        """The per-joint anti-windup mask in the flags (a joint learns from this step)."""
+        return slice(1, 1 + self.n_dof)
+
+    @property
+    def flags(self) -> int:
+        """Length of the flags, ``[learning, active (n_dof)]``."""
+        return 1 + self.n_dof
+
+    @property
+    def tau_u(self) -> slice:
+        """``tau_u = tau_b + tau_f`` (eq 19) in the output."""
+        return slice(0, self.n_dof)
+
+    @property
+    def tau_b(self) -> slice:
+        """The feedback torque ``tau_b`` (eq 20) in the output."""
+        return slice(self.n_dof, 2 * self.n_dof)
+
+    @property
+    def tau_f(self) -> slice:
+        """The feed-forward torque ``tau_f`` (eq 16) in the output."""
+        return slice(2 * self.n_dof, 3 * self.n_dof)
+
+    @property
+    def p_d(self) -> slice:
+        """The desired position ``p_d`` in the output."""
+        return slice(3 * self.n_dof, 4 * self.n_dof)
+
+    @property
+    def out(self) -> int:
+        """Length of the plain step's output ``[tau_u, tau_b, tau_f, p_d]`` (the safe step adds the
+        columns :attr:`invalid` and :attr:`limited`)."""
+        return 4 * self.n_dof
+
+    @property
+    def invalid(self) -> int:
+        """Index of the safe step's "sample invalid" column in the output."""
+        return 4 * self.n_dof
+
+    @property
+    def limited(self) -> int:
+        """Index of the safe step's "``tau_u`` limited" column in the output."""
+        return 4 * self.n_dof + 1
+
+    def pack(self, state: PCMPState, input_scale: float) -> torch.Tensor:
+        """A :class:`~pcmp_torch.PCMPState` as one ``[..., state]`` tensor."""
+        o = state.osc
+        scale = o.scale if o.scale is not None else torch.full_like(o.phase, input_scale)
+        level = o.level if o.level is not None else 0.5 * scale * scale
+        parts = [o.phase[..., None], o.omega[..., None], o.a, o.b, scale[..., None], level[..., None], state.dmp.y,
+                 state.dmp.z]
+        if self.n_sub:
+            fresh = torch.nn.functional.pad(0.5 * o.phase[..., None], (0, self.n_sub - 1))  # psi = phi / 2, filters 0
+            parts.append(o.sub if o.sub is not None else fresh)
+        # written column block by column block, not torch.cat: vmap's rule for cat reads concrete batch sizes,
+        # which would pin the per-run step's export to one number of runs
+        x = o.phase.new_empty(*o.phase.shape, self.state)
+        i = 0
+        for part in parts:
+            x[..., i : i + part.shape[-1]] = part
+            i += part.shape[-1]
+        return x
+
+    def unpack(self, x: torch.Tensor) -> PCMPState:
+        """Inverse of :meth:`pack` (views into ``x``)."""
+        n, c, s = self.n_dof, self.n_cos, self.n_sin
+        i = 2 + c + s
+        j = i + 2 + 2 * n
+        sub = x[..., j : j + self.n_sub] if self.n_sub else None
+        osc = OscillatorState(x[..., 0], x[..., 1], x[..., 2 : 2 + c], x[..., 2 + c : i], x[..., i], sub, x[..., i + 1])
+        return PCMPState(osc, DMPState(x[..., i + 2 : i + 2 + n], x[..., i + 2 + n : j]))
+
+
+def layout(skill: PCMP) -> Layout:
+    """The packed layout of ``skill``'s fused step."""
+    osc = skill.oscillator
+    return Layout(skill.n_dof, osc.order + 1, osc.n_sine, harmonic_lock.SIZE if osc.subharmonic else 0)

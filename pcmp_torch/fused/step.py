@@ -1,0 +1,164 @@
+"""The fused control step as a pure function of packed tensors: P-CMP + compliant controller + FEL.
+
+:func:`make_step` builds it from the modules' own step methods (``PCMP._step``,
+``CompliantController.feedback``, ``FEL.admits`` / ``FEL.increment``), so there is one source of truth
+for the math: the fused step is the reference modules minus input validation, autograd and Python
+dispatch between them. Its output is ``tau_u = tau_b + tau_f`` (eq 19) with the feedback torque
+``tau_b`` (eq 20), the feed-forward torque ``tau_f`` (eq 16) and ``p_d``; with a learner it applies
+the FEL update of eq 21 to the P-TP weights. The positions in the packed tensors are those of
+:class:`~pcmp_torch.fused.layout.Layout`.
+
+:func:`guard` wraps a step into the safe one (``limits=``, :mod:`pcmp_torch.safety`) for a real robot:
+an invalid measurement or input gives a defined hold torque and changes no state or weight, and
+``tau_u`` is rate- and torque-limited. Every selection is a ``torch.where``: the step has no Python
+branching on data, so it exports and compiles (:mod:`pcmp_torch.fused.stepper` runs it, docs/performance.md).
+
+``Ki`` (acceleration-error gain) must be 0: the fused step takes no acceleration measurement.
+Equality with the reference (``PCMP.step`` + ``CompliantController`` + ``FEL.step``): tests/test_fast.py
+(every back end, float64, 1e-12).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+import torch
+
+from .._checks import check_dt
+from ..control import CompliantController
+from ..learn.fel import FEL
+from ..primitive import PCMP
+from ..safety import Limits, hold_torque, limit_torque, measurement_ok
+from .layout import COUNTERS, Layout, layout
+
+DRIVES = ("input", "omega")
+"""What drives the oscillator: its input signal (``"input"``) or a commanded frequency (``"omega"``)."""
+
+
+class FusedOutput(NamedTuple):
+    """Torques and desired position of one fused step, ``[..., n_dof]``."""
+
+    tau_u: torch.Tensor
+    tau_b: torch.Tensor
+    tau_f: torch.Tensor
+    p_d: torch.Tensor
+
+
+def make_step(
+    skill: PCMP,
+    controller: CompliantController,
+    dt: float,
+    fel: FEL | None = None,
+    drive: str = "input",
+    limits: Limits | None = None,
+    runs: bool = False,
+) -> Callable[..., tuple[torch.Tensor, ...]]:
+    """The pure fused step on packed tensors (few inputs and outputs: each costs the compiled call
+    about a microsecond).
+
+    Signature (``L = layout(skill)``, ``n = n_dof``)::
+
+        step(state [..., L.state], ptp_weight [n, M, K], counters int64 [2],
+             dmp_weight [n, N], goal [n], meas [..., L.meas], flags bool [1 + n])
+          -> (state [..., L.state], ptp_weight, counters, out [..., 4 n])
+
+    ``meas = [u, q, qd]``: ``u`` is the oscillator's input signal (``drive="input"``) or the commanded
+    frequency (``drive="omega"``), ``q, qd`` the measured joint state. ``flags = [learning, active_1 ..
+    active_n]``: apply FEL this step, and the per-joint anti-windup mask of :meth:`FEL.step`.
+    ``counters = [updates, gated]`` of the FEL (:data:`~pcmp_torch.fused.layout.COUNTERS` names the
+    columns). ``out = [tau_u, tau_b, tau_f, p_d]``.
+
+    With ``limits`` (:mod:`pcmp_torch.safety`) the step is the safe one of :func:`guard`: one more input
+    and output ``tau_prev [..., n]`` (the last applied torque), ``counters`` of length
+    :data:`~pcmp_torch.fused.layout.N_COUNTERS` and ``out [..., 4 n + 2]``.
+
+    With ``runs=True`` the step is that of ``R`` independent runs (:func:`torch.func.vmap` of the one-run
+    step over a leading run dimension of *every* argument): each run has its own P-TP and P-DMP
+    weights, goal, FEL counters and learning rate iota, so its FEL update is its own sample's (not an
+    average over the batch)::
+
+        step(state [R, L.state], ptp_weight [R, n, M, K], counters [R, 2], dmp_weight [R, n, N],
+             goal [R, n], meas [R, L.meas], flags [R, 1 + n], rate [R])
+          -> (state, ptp_weight, counters, out [R, 4 n])
+
+    Run ``r`` computes exactly what the one-run step computes on its slices (tests/test_fast.py).
+    """
+    check_dt(dt)
+    if drive not in DRIVES:
+        raise ValueError(f"drive: expected one of {DRIVES}, got {drive!r}")
+    if bool((controller.ki != 0).any()):
+        raise ValueError("controller: the fused step needs ki == 0 (it takes no acceleration measurement)")
+    if fel is not None and fel.ptp is not skill.ptp:
+        raise ValueError("fel: must train skill.ptp")
+    if runs and limits is not None:
+        raise ValueError("limits: the safe step shares one update over its batch; it has no per-run form (runs=True)")
+    by_input = drive == "input"
+    lay = layout(skill)
+
+    def step(state, ptp_weight, counters, dmp_weight, goal, meas, flags, rate=None):
+        u, q, qd = meas[..., lay.u], meas[..., lay.q], meas[..., lay.qd]
+        new, h = skill._step(lay.unpack(state), u if by_input else None, None if by_input else u, dt, dmp_weight, goal,
+                             ptp_weight)
+        tau_b = controller.feedback(h.p, h.pd, q, qd)
+        if fel is not None:
+            ok = fel.admits(tau_b)
+            learning = flags[lay.learn]
+            apply = learning & ok
+            inc = fel.increment(tau_b * flags[lay.active].to(tau_b.dtype), h.factors, dt, rate)
+            ptp_weight = ptp_weight + torch.where(apply, inc, torch.zeros_like(inc))
+            counters = counters + torch.stack([apply, learning & ~ok]).to(counters.dtype)  # [updates, gated]
+        out = torch.stack([tau_b + h.tau_f, tau_b, h.tau_f, h.p], -2).flatten(-2)  # (not cat: see Layout.pack)
+        return lay.pack(new, skill.oscillator.input_scale), ptp_weight, counters, out
+
+    if runs:
+        return torch.func.vmap(step)
+    return step if limits is None else guard(step, lay, limits.to(skill.ptp.weight.detach()), dt)
+
+
+def guard(
+    step: Callable[..., tuple[torch.Tensor, ...]], lay: Layout, lim: Limits, dt: float
+) -> Callable[..., tuple[torch.Tensor, ...]]:
+    """The safe form of a :func:`make_step` step (:mod:`pcmp_torch.safety`).
+
+    Signature: ``step(state, ptp_weight, counters [N_COUNTERS], dmp_weight, goal, meas, flags, tau_prev)
+    -> (state, ptp_weight, counters, out [..., 4 n + 2], tau_prev)``.
+
+    A sample whose measurement is invalid (:func:`~pcmp_torch.safety.measurement_ok`), or whose step
+    would give a non-finite state or output, keeps its state and outputs the hold torque; the P-TP
+    weights and FEL counters are updated only when every sample of the batch is valid (the update is
+    one average over the batch). ``tau_u`` is then rate- and torque-limited
+    (:func:`~pcmp_torch.safety.limit_torque`), and a joint whose torque was limited (in any sample)
+    keeps its P-TP weights this step: anti-windup, as for actuator saturation in :meth:`FEL.step`
+    (each joint's weights learn from that joint's ``tau_b`` only, so this is exactly "the joint did not
+    learn from this sample"; without it FEL integrates the error the limit causes and winds up - seen on
+    the LWR-4's shoulder joint, whose learned torque asks for up to 3000 Nm/s after ~45 s at 1 Hz).
+    On an invalid sample ``tau_b = tau_f = 0`` and ``p_d``
+    is the held P-DMP position. ``out``'s last two columns are 1.0 where the sample was invalid and
+    where ``tau_u`` was limited; ``counters[COUNTERS.events]`` add up the invalid, rate-limited and torque-limited
+    samples. Every selection is a ``torch.where`` (no Python branching: it exports and compiles).
+    """
+    n, y = lay.n_dof, lay.y
+    learner, events = COUNTERS.learner, COUNTERS.events
+
+    def safe(state, ptp_weight, counters, dmp_weight, goal, meas, flags, tau_prev):
+        ok = measurement_ok(meas[..., lay.u], meas[..., lay.q], meas[..., lay.qd], lim)
+        new, w, c, out = step(state, ptp_weight, counters[learner], dmp_weight, goal, meas, flags)
+        ok = ok & torch.isfinite(new).all(-1) & torch.isfinite(out).all(-1)
+        every = ok.all() & torch.isfinite(w).all()
+        w, c = torch.where(every, w, ptp_weight), torch.where(every, c, counters[learner])
+        okc = ok[..., None]
+        new = torch.where(okc, new, state)
+        tau = torch.where(okc, out[..., :n], hold_torque(tau_prev, lim, dt))
+        tau, rate_hit, torque_hit = limit_torque(tau, tau_prev, lim, dt)
+        hit = rate_hit | torque_hit
+        held = hit.reshape(-1, n).any(0)[:, None, None]  # [n, 1, 1]: joints limited in some sample
+        w = torch.where(held, ptp_weight, w)
+        rate_hit, torque_hit = rate_hit.any(-1), torque_hit.any(-1)
+        parts = torch.where(okc, out[..., n : 3 * n], torch.zeros_like(out[..., n : 3 * n]))
+        p_d = torch.where(okc, out[..., 3 * n :], new[..., y])
+        counts = torch.stack([(~ok).sum(), rate_hit.sum(), torque_hit.sum()]).to(counters.dtype)  # COUNTERS.events' order
+        flags_out = torch.stack([~ok, hit.any(-1)], -1).to(out.dtype)
+        return new, w, torch.cat([c, counters[events] + counts]), torch.cat([tau, parts, p_d, flags_out], -1), tau
+
+    return safe

@@ -1,0 +1,319 @@
+"""The fused step's runner: :class:`FusedStep` keeps its buffers and runs it with one of three back ends.
+
+:class:`FusedStep` holds the packed state, measurement, flag and output buffers of the pure step of
+:mod:`pcmp_torch.fused.step` between calls, for 1 kHz loops (docs/performance.md), and writes the
+learned P-TP weights (eq 21) and FEL counters back into the modules. The step writes its results into
+its input buffers (:class:`InPlace`), so the compiled call allocates and returns nothing. Back ends
+(:data:`BACKENDS`):
+
+``"eager"``
+    the pure function in PyTorch eager mode (no validation, no autograd);
+``"compile"``
+    ``torch.compile(fullgraph=True, dynamic=False)`` (Inductor C++ kernels; its Python guards and
+    wrappers cost tens of microseconds per call, which dominates at batch 1);
+``"aoti"``
+    the function exported (``torch.export``) and compiled ahead of time by AOTInductor into a shared
+    library, called through its C++ runner: no guards, no Python in the step. The package
+    (:attr:`FusedStep.package`) is the kind PyTorch's C++ API loads for a real-time loop
+    (:mod:`pcmp_torch.fused.aoti`, :mod:`pcmp_torch.deploy`, ``deploy/``).
+
+Kernel centres, widths and gains are constants of the compiled step; weights, the goal and all state
+are inputs, so on-line learning (FEL) and weight changes from elsewhere (RLS, gradient fitting,
+``load_state_dict``) are seen by every back end. Rebuild the step after changing a module's
+configuration, dtype or device.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import torch
+
+from ..control import CompliantController
+from ..learn.fel import FEL
+from ..primitive import PCMP, PCMPState
+from ..safety import Limits
+from . import aoti
+from .layout import COUNTERS, EVENTS, N_COUNTERS, N_LEARNER_COUNTERS, layout
+from .step import FusedOutput, make_step
+
+BACKENDS = ("eager", "compile", "aoti")
+"""The back ends of :class:`FusedStep` (module docstring)."""
+
+
+class InPlace(torch.nn.Module):
+    """The pure step writing its results into its input buffers (state, P-TP weights, counters, out):
+    the compiled call then allocates and returns nothing (each output costs about a microsecond).
+    ``extra`` is the safe step's ``tau_prev`` (updated in place) or the per-run step's ``rate``."""
+
+    def __init__(self, fn: Callable[..., tuple[torch.Tensor, ...]], learns: bool, guarded: bool, runs: bool = False) -> None:
+        super().__init__()
+        self.fn, self.learns, self.guarded, self.runs = fn, learns, guarded, runs
+
+    def forward(self, state, ptp_weight, counters, dmp_weight, goal, meas, flags, out, extra=None) -> tuple[()]:
+        args = (extra,) if self.guarded or self.runs else ()
+        new, w, c, o, *held = self.fn(state, ptp_weight, counters, dmp_weight, goal, meas, flags, *args)
+        state.copy_(new)
+        out.copy_(o)
+        if self.learns:
+            ptp_weight.copy_(w)
+        if self.learns or self.guarded:
+            counters.copy_(c)
+        if self.guarded:
+            extra.copy_(held[0])
+        return ()
+
+
+class FusedStep:
+    """Stateful convenience around :func:`make_step`: keeps the packed state and measurement buffers
+    between calls and writes the learned P-TP weights and FEL counters back into the modules.
+
+    Parameters
+    ----------
+    skill, controller, dt, fel, drive
+        As :func:`make_step`. ``fel=None`` executes without learning.
+    backend : {"eager", "compile", "aoti"}
+        See the module docstring. ``"compile"`` and ``"aoti"`` compile on the first step (seconds).
+    package_path : str or Path, optional
+        Where the ``"aoti"`` back end writes its ``.pt2`` package (default: a temporary directory).
+    limits : Limits, optional
+        Run the safe step of :func:`guard` (:mod:`pcmp_torch.safety`): invalid samples give the hold
+        torque and change nothing, ``tau_u`` is rate- and torque-limited; :attr:`events` counts both,
+        :attr:`tau_prev` is the last applied torque (zero after :meth:`reset` unless ``tau0`` is given)
+        and :attr:`out` has two more columns (invalid, limited). ``None`` (default): the plain step.
+    inductor_configs : dict, optional
+        Inductor options of the ``"aoti"`` build (``torch._inductor.aoti_compile_and_package``).
+    runs : int, optional
+        ``R`` independent runs in one step (``make_step(..., runs=True)``): :attr:`ptp_weight`
+        ``[R, n, M, K]``, :attr:`dmp_weight` ``[R, n, N]``, :attr:`goal` ``[R, n]``, :attr:`rate` ``[R]``
+        (FEL's iota per run) and :attr:`counters` ``[R, 2]`` (FEL ``[updates, gated]`` per run) are the
+        step's own buffers, initialised from the modules (write per-run values into them in place); the
+        modules' parameters are not changed. :meth:`reset` takes a state of batch shape ``(R,)``;
+        :meth:`select` keeps some of the runs, :meth:`resize` starts over with another number. The
+        ``"aoti"`` package of the per-run step is exported with a symbolic number of runs: one build
+        serves every ``R``.
+        ``None`` (default): one P-TP shared by the batch (the FEL update is the batch average).
+    cache : bool
+        ``"aoti"``: take the package from the on-disk cache of :mod:`pcmp_torch.package_cache` when it
+        holds one of this configuration (checked against the eager step on first use; :attr:`cached`
+        says whether it did) and put a new build there. The package is copied to ``package_path`` when
+        one is given. Default True.
+
+    Use :meth:`reset` with a :class:`~pcmp_torch.PCMPState`, then :meth:`__call__` once per control
+    period (or fill :attr:`meas` and :attr:`flags` in place, call :meth:`run` and read :attr:`out`, the
+    lowest-overhead form); :attr:`state` returns the current :class:`~pcmp_torch.PCMPState`. The step
+    writes its results in place: the packed state, the P-TP weights (the parameter's own storage), the
+    FEL counters (``fel.updates`` / ``fel.gated`` become views of one buffer) and :attr:`out`.
+
+    The P-TP and P-DMP weights (through views taken at :meth:`reset`) and the FEL counters are read
+    at every call, so in-place changes made to them between calls (``load_state_dict``, RLS, an
+    optimizer step) take effect; call :meth:`reset` again after replacing a parameter tensor.
+    """
+
+    def __init__(
+        self,
+        skill: PCMP,
+        controller: CompliantController,
+        dt: float,
+        fel: FEL | None = None,
+        *,
+        drive: str = "input",
+        backend: str = "eager",
+        package_path: str | Path | None = None,
+        limits: Limits | None = None,
+        inductor_configs: dict | None = None,
+        runs: int | None = None,
+        cache: bool = True,
+    ) -> None:
+        if backend not in BACKENDS:
+            raise ValueError(f"backend: expected one of {BACKENDS}, got {backend!r}")
+        if runs is not None and (isinstance(runs, bool) or not isinstance(runs, int) or runs < 1):
+            raise ValueError(f"runs: expected None or an int >= 1, got {runs!r}")
+        self.skill, self.fel, self.backend, self.runs = skill, fel, backend, runs
+        self.layout = layout(skill)
+        self.limits = limits
+        self._step = InPlace(make_step(skill, controller, dt, fel, drive, limits, runs is not None), fel is not None,
+                             limits is not None, runs is not None)
+        # what the compiled step is made of (the per-run step's package takes any number of runs)
+        self._config = (skill, controller, fel, float(dt), drive, limits, runs is not None)
+        self._package_path, self._inductor_configs, self._cache = package_path, inductor_configs, cache
+        self.package: Path | None = None  # the AOTInductor .pt2, once built
+        self.cached = False  # the "aoti" package came from the on-disk cache
+        self._symbolic = False  # the "aoti" package takes any number of runs
+        self._run: Callable | None = None
+        self._state: torch.Tensor | None = None
+        like = skill.ptp.weight.detach()
+        lead = () if runs is None else (runs,)
+        self.flags = torch.ones(*lead, self.layout.flags, dtype=torch.bool, device=like.device)
+        n_counters = N_LEARNER_COUNTERS if limits is None else N_COUNTERS
+        self._counters = torch.zeros(*lead, n_counters, dtype=torch.int64, device=like.device)
+        self._views: tuple[torch.Tensor | None, ...] = (None, None)  # the FEL counters as views of _counters
+        self._arglist: list[torch.Tensor] | None = None
+        if runs is not None:
+            self.resize(runs)
+
+    def reset(self, state: PCMPState, tau0: torch.Tensor | None = None) -> None:
+        """Start from ``state``; allocates :attr:`meas` ``[..., 1 + 2 n_dof]`` and :attr:`out`
+        ``[..., 4 n_dof]`` (``+ 2`` with limits) for its batch shape. ``tau0``: the torque applied
+        before the first step (rate-limit start, default 0; with limits only)."""
+        skill, n = self.skill, self.layout.n_dof
+        self._state = self.layout.pack(state, skill.oscillator.input_scale)
+        batch = self._state.shape[:-1]
+        if self.runs is not None and tuple(batch) != (self.runs,):
+            raise ValueError(f"state: expected batch shape ({self.runs},) (one state per run), got {tuple(batch)}")
+        self.meas = self._state.new_zeros(*batch, self.layout.meas)
+        self.out = self._state.new_zeros(*batch, self.layout.out + (0 if self.limits is None else 2))
+        self.tau_prev = self._state.new_zeros(*batch, n)
+        if tau0 is not None:
+            self.tau_prev.copy_(tau0)
+        # detached views share the parameters' storage (valid while they are updated in place)
+        params = (skill.ptp.weight, skill.dmp.weight, skill.dmp.goal) if self.runs is None else \
+            (self.ptp_weight, self.dmp_weight, self.goal)
+        self._ptp_w, self._dmp_w, self._goal = (p.detach() for p in params)
+        self._arglist = None  # new buffers
+        if self._run is None:
+            self._run = self._compile()
+
+    def resize(self, runs: int) -> None:
+        """Per-run step: new per-run buffers for ``runs`` runs (:attr:`ptp_weight`, :attr:`dmp_weight`,
+        :attr:`goal` from the modules, :attr:`rate` FEL's, :attr:`counters` zero, :attr:`flags` set), as at
+        construction; call :meth:`reset` with a state of ``runs`` runs next."""
+        if self.runs is None:
+            raise RuntimeError("FusedStep.resize: only the per-run step (runs=R) has a number of runs")
+        if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
+            raise ValueError(f"runs: expected an int >= 1, got {runs!r}")
+        skill, like = self.skill, self.skill.ptp.weight.detach()
+        per_run = (p.detach().expand(runs, *p.shape).clone() for p in (skill.ptp.weight, skill.dmp.weight, skill.dmp.goal))
+        self.ptp_weight, self.dmp_weight, self.goal = per_run
+        rate = self.fel.rate if self.fel is not None else 0.0
+        self.rate = torch.full((runs,), rate, dtype=like.dtype, device=like.device)
+        self.flags = torch.ones(runs, self.layout.flags, dtype=torch.bool, device=like.device)
+        self._counters = self.counters = torch.zeros(runs, N_LEARNER_COUNTERS, dtype=torch.int64, device=like.device)
+        self.runs, self._state, self._arglist = runs, None, None
+        if not self.flexible_runs:
+            self._run = None  # an "aoti" package of a fixed number of runs: the next reset builds (or loads) another
+
+    @property
+    def flexible_runs(self) -> bool:
+        """Whether the step, once compiled, takes another number of runs without being compiled again:
+        eager, and an ``"aoti"`` package exported with a symbolic number of runs (the per-run step where
+        its configuration allows; :meth:`select`). ``"compile"``: False (torch.compile compiles again)."""
+        return self.backend == "eager" or (self.backend == "aoti" and (self._run is None or self._symbolic))
+
+    def select(self, rows) -> None:
+        """Keep only the runs ``rows`` (sorted or not; the new run ``i`` is the old run ``rows[i]``) of the
+        per-run step (``runs=R``): the packed state, :attr:`meas`, :attr:`flags`, :attr:`out`,
+        :attr:`ptp_weight`, :attr:`dmp_weight`, :attr:`goal`, :attr:`rate` and :attr:`counters` become new
+        tensors of those rows (take new references to them) and :attr:`runs` their number. The compiled
+        step is kept: the ``"aoti"`` package of the per-run step takes any number of runs (``"compile"``
+        compiles again for the new size)."""
+        if self.runs is None:
+            raise RuntimeError("FusedStep.select: only the per-run step (runs=R) has runs to select")
+        if self._state is None:
+            raise RuntimeError("FusedStep: call reset(state) first")
+        if self.backend == "aoti" and not self._symbolic:
+            raise RuntimeError(f"FusedStep.select: this aoti package was built for {self.runs} runs (its configuration "
+                               "pins the number); resize and reset instead")
+        idx = torch.as_tensor(rows, dtype=torch.long).reshape(-1)
+        if idx.numel() < 1 or int(idx.min()) < 0 or int(idx.max()) >= self.runs or idx.unique().numel() != idx.numel():
+            raise ValueError(f"rows: expected distinct run indices in [0, {self.runs}), at least one, got {idx.tolist()}")
+        self._state, self.meas, self.out, self.flags, self.tau_prev = (
+            t[idx] for t in (self._state, self.meas, self.out, self.flags, self.tau_prev))
+        self.ptp_weight, self.dmp_weight, self.goal, self.rate = (t[idx] for t in (self.ptp_weight, self.dmp_weight,
+                                                                                   self.goal, self.rate))
+        self._counters = self.counters = self._counters[idx]
+        self._ptp_w, self._dmp_w, self._goal = self.ptp_weight, self.dmp_weight, self.goal
+        self.runs = int(idx.numel())
+        self._arglist = None
+
+    @property
+    def state(self) -> PCMPState:
+        """The current P-CMP state (a copy)."""
+        return self.layout.unpack(self.packed_state.clone())
+
+    @property
+    def packed_state(self) -> torch.Tensor:
+        """The packed state buffer ``[..., layout.state]`` the step updates in place (not a copy)."""
+        if self._state is None:
+            raise RuntimeError("FusedStep: call reset(state) first")
+        return self._state
+
+    def arguments(self) -> list[torch.Tensor]:
+        """The step's tensor arguments in call order (``state, ptp_weight, counters, dmp_weight, goal,
+        meas, flags, out`` and, with limits, ``tau_prev``): the in-place buffers a C++ caller of
+        :attr:`package` passes to ``AOTIModelPackageLoader::run`` (see ``deploy/``)."""
+        if self._state is None:
+            raise RuntimeError("FusedStep: call reset(state) first")
+        return self._args()
+
+    def _args(self) -> list[torch.Tensor]:
+        fel = self.fel
+        if fel is not None and self.runs is None and not (fel.updates is self._views[0] and fel.gated is self._views[1]):
+            # (re)bind the FEL counters to views of the one buffer the step updates in place
+            self._counters = torch.cat([torch.stack([fel.updates, fel.gated]), self._counters[COUNTERS.events]])
+            self._views = fel.updates, fel.gated = self._counters[COUNTERS.learner].unbind()
+            self._arglist = None
+        if self._arglist is None:
+            extra = [self.tau_prev] if self.limits is not None else [self.rate] if self.runs is not None else []
+            self._arglist = [self._state, self._ptp_w, self._counters, self._dmp_w, self._goal, self.meas, self.flags,
+                             self.out] + extra
+        return self._arglist
+
+    @property
+    def events(self) -> dict[str, int]:
+        """Safe-step event counts since construction: ``invalid`` samples (hold torque, nothing learned
+        or updated), ``rate_limited`` and ``torque_limited`` samples (empty without limits)."""
+        if self.limits is None:
+            return {}
+        return dict(zip(EVENTS, self._counters[COUNTERS.events].tolist(), strict=True))
+
+    def _compile(self) -> Callable:
+        if self.backend == "aoti":
+            args = self._args()  # (first: it binds the FEL counters to views, which are inputs)
+            skill, fel = self.skill, self.fel
+            inputs = [skill.ptp.weight, skill.dmp.weight, skill.dmp.goal] + ([] if fel is None else [fel.updates, fel.gated])
+            built = aoti.build(self._step, args, self._config, inputs, per_run=self.runs is not None,
+                               package_path=self._package_path, inductor_configs=self._inductor_configs, cache=self._cache)
+            self.package, self._symbolic = built.path, built.symbolic
+            self.cached = self.cached or built.cached  # (set by a cache hit, not cleared by a later build)
+            return built.run
+        fn = self._step if self.backend == "eager" else torch.compile(self._step, fullgraph=True, dynamic=False)
+
+        def run(args: list[torch.Tensor]) -> tuple[()]:
+            with torch.no_grad():
+                return fn(*args)
+
+        return run
+
+    def run(self) -> torch.Tensor:
+        """One control period from the current :attr:`meas` and :attr:`flags`; returns :attr:`out`,
+        the packed ``[tau_u, tau_b, tau_f, p_d]`` ``[..., 4 n_dof]`` (:meth:`__call__` splits it)."""
+        if self._run is None or self._state is None:
+            raise RuntimeError("FusedStep: call reset(state) first")
+        self._run(self._args())
+        return self.out
+
+    def __call__(
+        self,
+        u: torch.Tensor | float,
+        q: torch.Tensor,
+        qd: torch.Tensor,
+        learning: bool = True,
+        active: torch.Tensor | None = None,
+    ) -> FusedOutput:
+        """One control period: ``tau_u = tau_b + tau_f`` (eq 19), its parts and ``p_d``.
+
+        ``u``: oscillator input or commanded frequency (batch shape); ``q, qd``: measured joint state
+        ``[..., n_dof]``; ``learning``: apply FEL; ``active``: boolean ``[n_dof]`` anti-windup mask
+        (default all joints). Shapes are checked by the buffer assignment only (fast path).
+        """
+        if self._run is None:
+            raise RuntimeError("FusedStep: call reset(state) first")
+        lay, m = self.layout, self.meas
+        m[..., lay.u] = u
+        m[..., lay.q] = q
+        m[..., lay.qd] = qd
+        self.flags[..., lay.learn] = learning
+        self.flags[..., lay.active] = True if active is None else active
+        return FusedOutput(*self.run()[..., : lay.out].clone().split(lay.n_dof, -1))
