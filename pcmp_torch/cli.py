@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 from .experiments.learning import LEARNERS, SIGNALS
-from .fast import BACKENDS
+from .fused import BACKENDS
 from .runtime.records import sse_ratio
 from .runtime.sweep import ENGINES
 from .torque import FREQ_BASES
@@ -234,7 +234,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="after learning, execute the frozen skill at these frequencies (Hz) and report SSE vs no feed-forward")
     p.add_argument("--out", default="runs/learn", help="output directory")
     p.add_argument("--backend", default=None, choices=["reference", "eager", "compile", "aoti"],
-                   help="control-step path (pcmp_torch.fast): aoti compiles the fused step with AOTInductor (needs a C++ "
+                   help="control-step path (pcmp_torch.fused): aoti compiles the fused step with AOTInductor (needs a C++ "
                    "compiler, ~7 s once, then cached on disk; ~20x real time); compile uses torch.compile; eager runs "
                    "the fused step uncompiled; reference runs the modules' public API (no compilation and no C++ "
                    "compiler, ~3x real time, same numbers). Default (None): aoti with the learner fel and the signal "
@@ -257,7 +257,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--chunks", type=int, default=None,
                    help="number of Ray tasks (engine ray); None: the Ray cluster's CPUs")
     p.add_argument("--backend", choices=BACKENDS, default="aoti",
-                   help="fused-step back end (pcmp_torch.fast): aoti (AOTInductor, needs a C++ compiler; ~7-12 s to "
+                   help="fused-step back end (pcmp_torch.fused): aoti (AOTInductor, needs a C++ compiler; ~7-12 s to "
                    "build once per robot and machine, then loaded from the package cache) steps the batch fastest "
                    "and was the fastest including start-up in benchmarks/sweep.py; compile uses torch.compile; eager "
                    "needs no compiler but is ~3x slower")

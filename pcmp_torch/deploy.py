@@ -2,7 +2,7 @@
 
 :func:`deploy` (``python -m pcmp_torch deploy``) does everything:
 
-1. exports the safe fused control step of the skill (:class:`~pcmp_torch.fast.FusedStep` with
+1. exports the safe fused control step of the skill (:class:`~pcmp_torch.fused.FusedStep` with
    :func:`~pcmp_torch.safety.robot_limits`, FEL on) as an AOTInductor package ``DIR/step.pt2`` and
    writes its initial arguments, the plant's initial state and the loop's settings to ``DIR/init.txt``;
 2. builds the CMake project ``deploy/`` against the libtorch of the installed torch wheel
@@ -34,7 +34,7 @@ import numpy as np
 import torch
 
 from .control import CompliantController
-from .fast import FusedStep
+from .fused import FusedStep
 from .learn import FEL
 from .primitive import PCMP, PCMPState
 from .robots import model_path

@@ -191,7 +191,7 @@ class PCMP(nn.Module):
         ptp_weight: torch.Tensor | None = None,
     ) -> tuple[PCMPState, PCMPOutput]:
         """:meth:`step` on validated tensors; the weights, when given, replace the modules' own
-        (the functional form used by :mod:`pcmp_torch.fast`)."""
+        (the functional form used by :mod:`pcmp_torch.fused`)."""
         osc = state.osc
         if q is not None:
             osc = self.oscillator._step(osc, q, dt)

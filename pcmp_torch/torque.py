@@ -180,5 +180,5 @@ class PTP(Configurable, nn.Module):
 
     def evaluate(self, basis: torch.Tensor, weight: torch.Tensor | None = None) -> torch.Tensor:
         """``tau_f`` from a precomputed :meth:`basis` (lets a learner reuse the activations); ``weight``
-        ``[n_dof, M, K]`` replaces ``self.weight`` (functional use, see :mod:`pcmp_torch.fast`)."""
+        ``[n_dof, M, K]`` replaces ``self.weight`` (functional use, see :mod:`pcmp_torch.fused`)."""
         return torch.einsum("...mk,dmk->...d", basis, self.weight if weight is None else weight)

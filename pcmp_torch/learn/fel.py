@@ -120,7 +120,7 @@ class FEL(FeedbackLearner):
         """The weight change ``[n_dof, M, K]`` of one update of eq 21 (averaged over batch dims; no checks).
 
         ``rate``: iota for this update instead of :attr:`rate` (a 0-dim tensor in the per-run fused step of
-        :mod:`pcmp_torch.fast`, where every run of a batch has its own learning rate).
+        :mod:`pcmp_torch.fused`, where every run of a batch has its own learning rate).
 
         With the basis given as factors ``(p, f)`` the weighted rule is ``sum_b p^T (tau_b f)``, an
         ``[M, B] x [B, n_dof K]`` product that never forms the ``[B, M, K]`` basis; for one sample

@@ -62,7 +62,7 @@ With the Gaussian kernels of eq 18 the same rule applies to the normalised kerne
 
 Other choices: the learning gate and the anti-windup mask ``active`` are :class:`FEL`'s; with batched
 ``tau_b`` the updates are averaged (one shared primitive) and ``C`` sees the samples in order. The fused
-step (:mod:`pcmp_torch.fast`) supports :class:`FEL` only; runs with this learner use the modules'
+step (:mod:`pcmp_torch.fused`) supports :class:`FEL` only; runs with this learner use the modules'
 reference API.
 """
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from ..fast import BACKENDS as FUSED
+from ..fused import BACKENDS as FUSED
 
 LEARNERS = ("fel", "memory")
 """The P-TP's on-line learners: ``"fel"`` (eq 21) and ``"memory"`` (:class:`~pcmp_torch.learn.MemoryFEL`)."""

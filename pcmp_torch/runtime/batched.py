@@ -6,7 +6,7 @@ Each run is what :class:`pcmp_torch.experiments.learning.Runner` does with ``lea
 with anti-windup on saturated joints), with its own skill, frequency schedule, number of periods and
 learning rate iota, and optionally its own model parameters (:attr:`BatchedRunner.plant`,
 :class:`~pcmp_torch.sim.BatchedMujocoPlant`). One loop steps all runs: the control step is
-:class:`~pcmp_torch.fast.FusedStep` with ``runs=B`` (the modules' own math, vmapped over the runs) and the
+:class:`~pcmp_torch.fused.FusedStep` with ``runs=B`` (the modules' own math, vmapped over the runs) and the
 plant is MuJoCo's thread pool. Results equal ``B`` single runs (tests/runtime/test_batched.py: per-period
 SSE and learned weights to 1e-9).
 
@@ -37,7 +37,7 @@ import torch
 
 from ..control import CompliantController
 from ..dmp import DMPState
-from ..fast import FusedStep
+from ..fused import COUNTERS, FusedStep
 from ..learn import FEL
 from ..oscillator import OscillatorState
 from ..primitive import PCMP, PCMPState
@@ -97,7 +97,7 @@ class BatchedRunner:
     dt : float
         Control period = plant step (1 ms).
     backend : {"eager", "compile", "aoti"}
-        The fused step's back end (:mod:`pcmp_torch.fast`).
+        The fused step's back end (:mod:`pcmp_torch.fused`).
     commanded : bool
         Drive the phase by the commanded frequency instead of the oscillator's input.
     nthread : int
@@ -105,7 +105,7 @@ class BatchedRunner:
     runs : int, optional
         Number of simulations of a shared skill (``skills`` one PCMP); ``None`` otherwise.
     inductor_configs : dict, optional
-        Inductor options of the ``"aoti"`` build (:class:`~pcmp_torch.fast.FusedStep`; default
+        Inductor options of the ``"aoti"`` build (:class:`~pcmp_torch.fused.FusedStep`; default
         :data:`INDUCTOR_CONFIGS`).
     """
 
@@ -215,7 +215,7 @@ class BatchedRunner:
 
             def gated() -> np.ndarray:
                 g = np.zeros(B, dtype=np.int64)
-                g[slice(None) if rows is None else rows] = f.counters[:, 1].numpy()
+                g[slice(None) if rows is None else rows] = f.counters[:, COUNTERS.gated].numpy()
                 return g
         meas, flags, out = f.meas.numpy(), f.flags.numpy(), f.out.numpy()
         fk, omega = f0, 2 * math.pi * f0

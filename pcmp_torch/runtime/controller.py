@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from ..control import CompliantController
-from ..fast import FusedStep
+from ..fused import FusedStep
 from ..learn import FEL, MemoryFEL
 from ..primitive import PCMP, PCMPOutput, PCMPState
 from ..safety import Limits, hold_torque, limit_torque, measurement_ok

@@ -99,7 +99,7 @@ class Runner:
     backend : {"reference", "eager", "compile", "aoti"}
         What each supports: :data:`~pcmp_torch.runtime.backends.REGISTRY`. ``"reference"``: the modules'
         public, validated API (``PCMP.step``, the controller,
-        ``FEL.step``). Otherwise the fused step of :mod:`pcmp_torch.fast` with that back end (same
+        ``FEL.step``). Otherwise the fused step of :mod:`pcmp_torch.fused` with that back end (same
         math, measured equal; ``"aoti"`` is the fastest, after a compile of ~10-30 s). With a fused
         back end ``runner.state`` is brought up to date at the end of each :meth:`execute`.
     learner : {"fel", "memory"}
