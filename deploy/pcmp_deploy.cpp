@@ -3,11 +3,14 @@
 // a MuJoCo plant through MuJoCo's C API, with the plant-side own-model compensation and actuator clipping
 // of pcmp_torch.sim.MujocoPlant. Every buffer is allocated before the loop.
 //
-//   pcmp_deploy INIT_FILE OUT_DIR
+//   pcmp_deploy MANIFEST OUT_DIR
 //
-// INIT_FILE (written by pcmp_torch.deploy) holds, one entry per line, "key value..." with numbers in
-// round-trip decimal: package, model, own_model, compensation, dt, steps, omega, leader_phase,
-// learning, qpos, qvel, and "arg I DTYPE NDIM SHAPE... VALUES..." for each tensor argument of the step.
+// MANIFEST (written by pcmp_torch.deploy beside the package; its docstring, "The manifest") holds, one
+// entry per line, "key value..." with numbers in round-trip decimal: first "pcmp_torch-deploy-manifest 1",
+// then package, robot, n_dof, model, own_model, compensation, dt, steps, omega, leader_phase, learning,
+// qpos, qvel, "offset NAME START LENGTH" for each position the loop uses in the step's buffers (meas.u,
+// meas.q, meas.qd, flags.learn, flags.active, out.tau_u, counters.*), and "arg NAME DTYPE NDIM SHAPE...
+// VALUES..." for each tensor argument of the step, in call order. Buffers and positions are found by name.
 // OUT_DIR receives q.bin (steps x n float64, the joint positions after each step), step_ns.bin and
 // iter_ns.bin (int64 wall-clock of the step call and of the whole loop iteration), step_cpu_ns.bin
 // (the calling thread's CPU time in the step call: the cost without time spent descheduled on a loaded
@@ -86,24 +89,44 @@ class PoolAllocator final : public c10::Allocator {
   std::unordered_map<size_t, std::vector<void*>> free_;
 };
 
-struct Init {
+constexpr const char* kFormat = "pcmp_torch-deploy-manifest";
+constexpr int kVersion = 1;
+
+struct Offset {
+  int64_t start, length;
+};
+
+struct Manifest {
   std::map<std::string, std::vector<std::string>> fields;
+  std::map<std::string, Offset> offsets;
+  std::vector<std::string> names;  // the step's arguments, in call order
   std::vector<torch::Tensor> args;
 };
 
-Init read_init(const std::string& path) {
+Manifest read_manifest(const std::string& path) {
   std::ifstream in(path);
   if (!in) throw std::runtime_error("cannot open " + path);
-  Init init;
-  std::string line;
+  Manifest init;
+  std::string line, format;
+  int version = 0;
+  if (!std::getline(in, line) || !(std::istringstream(line) >> format >> version) || format != kFormat)
+    throw std::runtime_error(path + ": not a " + std::string(kFormat) + " file");
+  if (version != kVersion)
+    throw std::runtime_error(path + ": manifest version " + std::to_string(version) + ", this loop reads " +
+                             std::to_string(kVersion));
   while (std::getline(in, line)) {
     std::istringstream ss(line);
     std::string key;
     if (!(ss >> key)) continue;
-    if (key == "arg") {
-      size_t index, ndim;
-      std::string dtype;
-      ss >> index >> dtype >> ndim;
+    if (key == "offset") {
+      std::string name;
+      Offset o{};
+      if (!(ss >> name >> o.start >> o.length)) throw std::runtime_error("malformed offset line: " + line);
+      init.offsets[name] = o;
+    } else if (key == "arg") {
+      size_t ndim;
+      std::string name, dtype;
+      ss >> name >> dtype >> ndim;
       std::vector<int64_t> shape(ndim);
       for (auto& s : shape) ss >> s;
       auto dt = dtype == "f64" ? torch::kFloat64 : dtype == "i64" ? torch::kInt64 : torch::kBool;
@@ -116,8 +139,8 @@ Init read_init(const std::string& path) {
         else if (dt == torch::kInt64) t.data_ptr<int64_t>()[i] = std::stoll(v);
         else t.data_ptr<bool>()[i] = v == "1";
       }
-      if (!ss) throw std::runtime_error("malformed arg line " + std::to_string(index));
-      if (index != init.args.size()) throw std::runtime_error("args out of order");
+      if (!ss) throw std::runtime_error("malformed arg line " + name);
+      init.names.push_back(name);
       init.args.push_back(t);
     } else {
       std::string v;
@@ -127,10 +150,25 @@ Init read_init(const std::string& path) {
   return init;
 }
 
-const std::vector<std::string>& field(const Init& init, const std::string& key) {
+const std::vector<std::string>& field(const Manifest& init, const std::string& key) {
   auto it = init.fields.find(key);
-  if (it == init.fields.end()) throw std::runtime_error("init file lacks " + key);
+  if (it == init.fields.end()) throw std::runtime_error("manifest lacks " + key);
   return it->second;
+}
+
+Offset offset(const Manifest& init, const std::string& name, int64_t length) {
+  auto it = init.offsets.find(name);
+  if (it == init.offsets.end()) throw std::runtime_error("manifest lacks offset " + name);
+  if (it->second.length != length)
+    throw std::runtime_error("offset " + name + ": length " + std::to_string(it->second.length) + ", expected " +
+                             std::to_string(length));
+  return it->second;
+}
+
+torch::Tensor& arg(Manifest& init, const std::string& name) {
+  for (size_t i = 0; i < init.names.size(); ++i)
+    if (init.names[i] == name) return init.args[i];
+  throw std::runtime_error("manifest lacks argument " + name);
 }
 
 mjModel* load(const std::string& path) {
@@ -150,13 +188,13 @@ void write_bin(const std::string& path, const std::vector<T>& v) {
 
 int main(int argc, char** argv) {
   if (argc != 3) {
-    std::cerr << "usage: pcmp_deploy INIT_FILE OUT_DIR\n";
+    std::cerr << "usage: pcmp_deploy MANIFEST OUT_DIR\n";
     return 2;
   }
   try {
     at::set_num_threads(1);
     c10::SetCPUAllocator(&PoolAllocator::instance(), /*priority=*/100);
-    Init init = read_init(argv[1]);
+    Manifest init = read_manifest(argv[1]);
     const std::string out_dir = argv[2];
     const double dt = std::stod(field(init, "dt")[0]);
     const int64_t steps = std::stoll(field(init, "steps")[0]);
@@ -175,6 +213,8 @@ int main(int argc, char** argv) {
     own->opt.timestep = dt;
     mjData* od = mj_makeData(own);
     const int n = m->nu;
+    if (std::stoi(field(init, "n_dof")[0]) != n)
+      throw std::runtime_error("the skill's n_dof differs from the model's actuators");
     std::vector<int> qadr(n), vadr(n), oqadr(n), ovadr(n);
     for (int i = 0; i < n; ++i) {
       qadr[i] = m->jnt_qposadr[m->actuator_trnid[2 * i]];
@@ -191,13 +231,20 @@ int main(int argc, char** argv) {
     for (int i = 0; i < m->nv; ++i) d->qvel[i] = std::stod(qvel[i]);
     mj_forward(m, d);
 
-    // the step's tensor arguments, in call order: state, ptp_weight, counters, dmp_weight, goal, meas,
-    // flags, out, tau_prev (written in place by the package)
+    // the step's tensor arguments in call order (written in place by the package), and the positions in
+    // them, all by the manifest's names
     std::vector<torch::Tensor>& args = init.args;
-    if (args.size() != 9) throw std::runtime_error("expected the 9 arguments of the safe fused step");
-    double* meas = args[5].data_ptr<double>();
-    bool* flags = args[6].data_ptr<bool>();
-    const double* out = args[7].data_ptr<double>();
+    arg(init, "tau_prev");  // the safe step (its last argument): refuse a plain one
+    double* meas = arg(init, "meas").data_ptr<double>();
+    bool* flags = arg(init, "flags").data_ptr<bool>();
+    const double* out = arg(init, "out").data_ptr<double>();
+    const int64_t* counters = arg(init, "counters").data_ptr<int64_t>();
+    const Offset u_at = offset(init, "meas.u", 1), q_at = offset(init, "meas.q", n), qd_at = offset(init, "meas.qd", n);
+    const Offset learn_at = offset(init, "flags.learn", 1), active_at = offset(init, "flags.active", n);
+    const Offset tau_at = offset(init, "out.tau_u", n);
+    const char* events[] = {"updates", "gated", "invalid", "rate_limited", "torque_limited"};
+    std::vector<int64_t> event_at;
+    for (const char* e : events) event_at.push_back(offset(init, std::string("counters.") + e, 1).start);
     torch::inductor::AOTIModelPackageLoader loader(field(init, "package")[0], "model", /*run_single_threaded=*/true);
     {  // warm-up on copies (first-call initialisation, pool filling); the loop's buffers are untouched
       std::vector<torch::Tensor> scratch;
@@ -215,20 +262,21 @@ int main(int argc, char** argv) {
     for (int64_t k = 0; k < steps; ++k) {
       const auto t0 = clock::now();
       leader_phase = std::fmod(leader_phase + omega * dt, two_pi);
-      meas[0] = std::cos(leader_phase);
+      meas[u_at.start] = std::cos(leader_phase);
       for (int i = 0; i < n; ++i) {
-        meas[1 + i] = d->qpos[qadr[i]];
-        meas[1 + n + i] = d->qvel[vadr[i]];
-        flags[1 + i] = !saturated[i];
+        meas[q_at.start + i] = d->qpos[qadr[i]];
+        meas[qd_at.start + i] = d->qvel[vadr[i]];
+        flags[active_at.start + i] = !saturated[i];
       }
-      flags[0] = learning;
+      flags[learn_at.start] = learning;
       clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c1);
       const auto t1 = clock::now();
       loader.run(args);
       const auto t2 = clock::now();
       clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c2);
       // own-model compensation (pcmp_torch.sim.MujocoPlant.compensation_torque), then actuator clipping
-      for (int i = 0; i < n; ++i) total[i] = out[i];
+      const double* tau_u = out + tau_at.start;
+      for (int i = 0; i < n; ++i) total[i] = tau_u[i];
       if (comp != "none") {
         const bool full = comp == "full";
         for (int i = 0; i < n; ++i) {
@@ -237,7 +285,7 @@ int main(int argc, char** argv) {
           od->qacc[ovadr[i]] = 0.0;
         }
         mj_inverse(own, od);
-        for (int i = 0; i < n; ++i) total[i] = out[i] + od->qfrc_inverse[ovadr[i]];
+        for (int i = 0; i < n; ++i) total[i] = tau_u[i] + od->qfrc_inverse[ovadr[i]];
       }
       for (int i = 0; i < n; ++i) {
         const double lo = m->actuator_ctrlrange[2 * i], hi = m->actuator_ctrlrange[2 * i + 1];
@@ -258,9 +306,8 @@ int main(int argc, char** argv) {
     write_bin(out_dir + "/iter_ns.bin", iter_ns);
     write_bin(out_dir + "/step_cpu_ns.bin", step_cpu_ns);
     std::ofstream ev(out_dir + "/events.txt");
-    const int64_t* counters = args[2].data_ptr<int64_t>();
-    ev << "updates " << counters[0] << "\ngated " << counters[1] << "\ninvalid " << counters[2] << "\nrate_limited "
-       << counters[3] << "\ntorque_limited " << counters[4] << "\nsaturations " << saturations << "\n";
+    for (size_t e = 0; e < event_at.size(); ++e) ev << events[e] << " " << counters[event_at[e]] << "\n";
+    ev << "saturations " << saturations << "\n";
     mj_deleteData(od);
     mj_deleteModel(own);
     mj_deleteData(d);

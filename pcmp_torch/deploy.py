@@ -4,7 +4,7 @@
 
 1. exports the safe fused control step of the skill (:class:`~pcmp_torch.fused.FusedStep` with
    :func:`~pcmp_torch.safety.robot_limits`, FEL on) as an AOTInductor package ``DIR/step.pt2`` and
-   writes its initial arguments, the plant's initial state and the loop's settings to ``DIR/init.txt``;
+   writes the manifest ``DIR/manifest.txt`` beside it (below);
 2. builds the CMake project ``deploy/`` against the libtorch of the installed torch wheel
    (``torch/share/cmake/Torch``) and the ``libmujoco`` and headers of the installed mujoco wheel (nothing
    downloaded; the build directory is kept and reused while the sources and versions are unchanged);
@@ -18,6 +18,18 @@
 
 The loop is the one of :class:`pcmp_torch.runtime.Runner` (leader input
 ``cos(phi_leader)``, the robot starting on the task path, oscillator synchronised), with the safe step.
+
+The manifest
+------------
+A text file, one entry per line, ``key value...``, numbers in round-trip decimal. The first line is
+``pcmp_torch-deploy-manifest VERSION`` (:data:`MANIFEST_VERSION`; the C++ loop refuses another). Then
+``package``, ``robot``, ``n_dof``, ``model``, ``own_model``, ``compensation``, ``dt``, ``steps``, ``omega``,
+``leader_phase``, ``learning``, the plant's start ``qpos`` and ``qvel``; ``offset NAME START LENGTH`` for
+each quantity the loop reads or writes in the step's buffers (``meas.u``, ``meas.q``, ``meas.qd``,
+``flags.learn``, ``flags.active``, ``out.tau_u``, ``counters.updates`` ... ``counters.torque_limited``: the
+:class:`~pcmp_torch.fused.Layout`'s and :data:`~pcmp_torch.fused.COUNTERS`' positions); and ``arg NAME
+DTYPE NDIM SHAPE... VALUES...`` for each tensor argument of the step in call order
+(:attr:`~pcmp_torch.fused.FusedStep.argument_names`). The C++ side finds every buffer and position by name.
 """
 
 from __future__ import annotations
@@ -34,7 +46,7 @@ import numpy as np
 import torch
 
 from .control import CompliantController
-from .fused import FusedStep
+from .fused import COUNTERS, FusedStep
 from .learn import FEL
 from .primitive import PCMP, PCMPState
 from .robots import model_path
@@ -49,6 +61,9 @@ INDUCTOR_CONFIGS: dict = {"post_grad_fusion_options": {"decompose_mm_pass": {}},
 (no GEMM calls through the ATen dispatcher) and the intermediates planned into one pooled buffer. Measured
 on the LWR-4 step (20000 steps, this project's loaded 2-core machine): p50 12.1 us with the defaults,
 10.6 us with the decomposition, 9.6 us with both (README, "Deployment")."""
+
+MANIFEST, MANIFEST_VERSION = "pcmp_torch-deploy-manifest", 1
+"""First line of the manifest the C++ loop reads (``deploy/pcmp_deploy.cpp`` refuses another format or version)."""
 
 RATE = 10.0
 """FEL's learning rate iota in the deployed step (eq 21; the paper's value)."""
@@ -75,9 +90,23 @@ def _fmt(t: torch.Tensor) -> str:
     return " ".join(repr(float(v)) if t.is_floating_point() else str(int(v)) for v in flat)
 
 
+def _offsets(fs: FusedStep) -> list[str]:
+    """The manifest's ``offset NAME START LENGTH`` lines: where the C++ loop reads and writes each quantity in
+    the step's buffers (the Layout's and the counters' names; no offset is written by hand on either side)."""
+    lay = fs.layout
+    named = {"meas.u": lay.u, "meas.q": lay.q, "meas.qd": lay.qd, "flags.learn": lay.learn, "flags.active": lay.active,
+             "out.tau_u": lay.tau_u, **{f"counters.{k}": v for k, v in COUNTERS._asdict().items()}}
+    lines = []
+    for name, at in named.items():
+        start, length = (at, 1) if isinstance(at, int) else (at.start, at.stop - at.start)
+        lines.append(f"offset {name} {start} {length}")
+    return lines
+
+
 def export(skill_path: str | Path, task, freq_hz: float, steps: int, out: Path, dt: float = 1e-3,
            inductor_configs: dict | None = None) -> Path:
-    """Step 1 of the module docstring; returns the path of ``init.txt``."""
+    """Step 1 of the module docstring; returns the path of the manifest ``manifest.txt`` (module docstring,
+    "The manifest")."""
     skill = PCMP.load(skill_path)
     omega = 2 * math.pi * freq_hz
     fs = _fused(skill, task, dt, "aoti", out / "step.pt2", INDUCTOR_CONFIGS if inductor_configs is None else inductor_configs)
@@ -86,12 +115,14 @@ def export(skill_path: str | Path, task, freq_hz: float, steps: int, out: Path, 
     plant = MujocoPlant(task.robot, compensation=task.compensation, timestep=dt)
     plant.reset(q0, qd0)
     codes = {torch.float64: "f64", torch.int64: "i64", torch.bool: "bool"}
-    lines = [f"package {fs.package}", f"model {model_path(task.robot)}", f"own_model {model_path(own_model(task.robot))}",
+    lines = [f"{MANIFEST} {MANIFEST_VERSION}", f"package {fs.package}", f"robot {task.robot}", f"n_dof {fs.layout.n_dof}",
+             f"model {model_path(task.robot)}", f"own_model {model_path(own_model(task.robot))}",
              f"compensation {task.compensation}", f"dt {dt!r}", f"steps {steps}", f"omega {omega!r}", "leader_phase 0.0",
-             "learning 1", f"qpos {_fmt(torch.from_numpy(plant.data.qpos))}", f"qvel {_fmt(torch.from_numpy(plant.data.qvel))}"]
-    for i, a in enumerate(fs.arguments()):
-        lines.append(f"arg {i} {codes[a.dtype]} {a.dim()} {' '.join(map(str, a.shape))} {_fmt(a)}")
-    path = out / "init.txt"
+             "learning 1", f"qpos {_fmt(torch.from_numpy(plant.data.qpos))}", f"qvel {_fmt(torch.from_numpy(plant.data.qvel))}",
+             *_offsets(fs)]
+    for name, a in zip(fs.argument_names, fs.arguments(), strict=True):
+        lines.append(f"arg {name} {codes[a.dtype]} {a.dim()} {' '.join(map(str, a.shape))} {_fmt(a)}")
+    path = out / "manifest.txt"
     path.write_text("\n".join(lines) + "\n")
     return path
 
@@ -158,10 +189,10 @@ def deploy(robot: str, skill_path: str | Path, freq_hz: float, steps: int, out: 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     task = TASKS[robot]()
-    init = export(skill_path, task, freq_hz, steps, out, inductor_configs=inductor_configs)
+    manifest = export(skill_path, task, freq_hz, steps, out, inductor_configs=inductor_configs)
     exe = build(Path(build_dir) if build_dir else out / "build")
     env = dict(os.environ, OMP_NUM_THREADS="1")
-    r = subprocess.run([str(exe), str(init), str(out)], capture_output=True, text=True, env=env)
+    r = subprocess.run([str(exe), str(manifest), str(out)], capture_output=True, text=True, env=env)
     if r.returncode:
         raise RuntimeError(f"pcmp_deploy failed ({r.returncode}): {r.stderr[-4000:]}")
     n = task.n

@@ -2,12 +2,13 @@
 
 import json
 import math
+import subprocess
 
 import pytest
 
 from pcmp_torch import presets
 from pcmp_torch.cli import main
-from pcmp_torch.deploy import build
+from pcmp_torch.deploy import MANIFEST, MANIFEST_VERSION, build
 from pcmp_torch.tasks import swing_task
 
 
@@ -31,6 +32,15 @@ def test_deploy_builds_runs_and_agrees_with_python(tmp_path, capsys):
     exe = build_dir / "pcmp_deploy"
     mtime = exe.stat().st_mtime_ns
     assert build(build_dir) == exe and exe.stat().st_mtime_ns == mtime  # cached
+    # the C++ loop finds everything by the manifest's names and refuses another format version or a lost offset
+    manifest = (out / "manifest.txt").read_text()
+    assert manifest.startswith(f"{MANIFEST} {MANIFEST_VERSION}\n") and "offset meas.q 1 7\n" in manifest
+    for bad, message in ((manifest.replace(f"{MANIFEST} {MANIFEST_VERSION}", f"{MANIFEST} 99", 1), "manifest version 99"),
+                         ("\n".join(x for x in manifest.splitlines() if not x.startswith("offset out.tau_u")),
+                          "lacks offset out.tau_u")):
+        (tmp_path / "bad.txt").write_text(bad)
+        r = subprocess.run([str(exe), str(tmp_path / "bad.txt"), str(tmp_path)], capture_output=True, text=True)
+        assert r.returncode == 1 and message in r.stderr, r.stderr
 
 
 def test_deploy_refuses_a_skill_of_another_robot(tmp_path):

@@ -39,6 +39,8 @@ from .layout import COUNTERS, EVENTS, N_COUNTERS, N_LEARNER_COUNTERS, layout
 from .step import FusedOutput, make_step
 
 BACKENDS = ("eager", "compile", "aoti")
+ARGUMENTS = ("state", "ptp_weight", "counters", "dmp_weight", "goal", "meas", "flags", "out")
+"""The names of the step's first tensor arguments, in call order (:attr:`FusedStep.argument_names`)."""
 """The back ends of :class:`FusedStep` (module docstring)."""
 
 
@@ -240,12 +242,21 @@ class FusedStep:
         return self._state
 
     def arguments(self) -> list[torch.Tensor]:
-        """The step's tensor arguments in call order (``state, ptp_weight, counters, dmp_weight, goal,
-        meas, flags, out`` and, with limits, ``tau_prev``): the in-place buffers a C++ caller of
-        :attr:`package` passes to ``AOTIModelPackageLoader::run`` (see ``deploy/``)."""
+        """The step's tensor arguments in call order (named by :attr:`argument_names`): the in-place buffers
+        a C++ caller of :attr:`package` passes to ``AOTIModelPackageLoader::run`` (see ``deploy/``)."""
         if self._state is None:
             raise RuntimeError("FusedStep: call reset(state) first")
         return self._args()
+
+    @property
+    def argument_names(self) -> tuple[str, ...]:
+        """The names of :meth:`arguments`, in call order: ``state, ptp_weight, counters, dmp_weight, goal,
+        meas, flags, out`` and, with limits, ``tau_prev`` (per-run step: ``rate``)."""
+        return ARGUMENTS + tuple(name for name, _ in self._extra())
+
+    def _extra(self) -> list[tuple[str, torch.Tensor]]:
+        """The argument after :data:`ARGUMENTS`: the safe step's ``tau_prev`` or the per-run step's ``rate``."""
+        return [("tau_prev", self.tau_prev)] if self.limits is not None else [("rate", self.rate)] if self.runs is not None else []
 
     def _args(self) -> list[torch.Tensor]:
         fel = self.fel
@@ -255,9 +266,8 @@ class FusedStep:
             self._views = fel.updates, fel.gated = self._counters[COUNTERS.learner].unbind()
             self._arglist = None
         if self._arglist is None:
-            extra = [self.tau_prev] if self.limits is not None else [self.rate] if self.runs is not None else []
             self._arglist = [self._state, self._ptp_w, self._counters, self._dmp_w, self._goal, self.meas, self.flags,
-                             self.out] + extra
+                             self.out] + [t for _, t in self._extra()]
         return self._arglist
 
     @property
