@@ -44,6 +44,7 @@ from ..primitive import PCMP, PCMPState
 from ..sim import BatchedMujocoPlant
 from .backends import check_backend
 from .demo import Demonstration
+from .loop import Clocks, Leaders, closed_loop
 from .records import PeriodRecord
 
 if TYPE_CHECKING:
@@ -78,6 +79,62 @@ def _per_run(name: str, value, runs: int, kind: type) -> list:
     if len(values) != runs:
         raise ValueError(f"{name}: expected one value or {runs} (one per run), got {len(values)}")
     return [v if kind is object else kind(v) for v in values]
+
+
+class _FusedRuns:
+    """The batched fused step as the loop's control step (:class:`~pcmp_torch.runtime.loop.LoopControl`): per-run
+    flags, or with one shared skill (``fel`` given) one learning flag and a joint learning only where it is
+    saturated in no run (the mask of :meth:`FEL.step`)."""
+
+    def __init__(self, fused: FusedStep, fel: FEL | None) -> None:
+        self.fused, self.fel, self.lay = fused, fel, fused.layout
+        self._bind()
+
+    def _bind(self) -> None:
+        f = self.fused  # views of the step's in-place buffers
+        self.meas, self.flags, self.out = f.meas.numpy(), f.flags.numpy(), f.out.numpy()
+
+    def set_learning(self, learning: np.ndarray) -> None:
+        if self.fel is not None:
+            self.flags[self.lay.learn] = bool(learning[0])
+        else:
+            self.flags[:, self.lay.learn] = learning
+
+    def step(self, u: np.ndarray, q: np.ndarray, qd: np.ndarray, active: np.ndarray) -> np.ndarray:
+        lay, m = self.lay, self.meas
+        m[:, lay.u], m[:, lay.q], m[:, lay.qd] = u, q, qd
+        if self.fel is not None:
+            np.logical_and.reduce(active, 0, out=self.flags[lay.active])
+        else:
+            self.flags[:, lay.active] = active
+        self.fused.run()
+        self.p_d = self.out[:, lay.p_d]
+        return self.out[:, lay.tau_u]
+
+    def gated(self) -> np.ndarray:
+        if self.fel is not None:
+            return np.full(self.meas.shape[0], int(self.fel.gated))
+        return self.fused.counters[:, COUNTERS.gated].numpy()
+
+    def select(self, rows: np.ndarray) -> None:
+        self.fused.select(rows)
+        self._bind()
+
+
+class _MujocoRuns:
+    """:class:`~pcmp_torch.sim.BatchedMujocoPlant` as the loop's plant (:class:`~pcmp_torch.runtime.loop.LoopPlant`)."""
+
+    def __init__(self, plant: BatchedMujocoPlant) -> None:
+        self.plant = plant
+
+    def step(self, tau: np.ndarray, ids: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        return self.plant.step_array(tau, ids=ids)
+
+    def saturated(self) -> np.ndarray:
+        return self.plant.last_saturated
+
+    def saturations(self) -> np.ndarray:
+        return self.plant.saturation_count.sum(1)
 
 
 class BatchedRunner:
@@ -173,107 +230,32 @@ class BatchedRunner:
         first ``baseline_periods[r]`` without learning, from a fresh start. Returns the per-period records
         of each run (``t, freq_hz, period, learning, sse, saturations, gated``, as the single runner's),
         also appended to :attr:`records`; ``progress(k)`` is called with the number of periods finished."""
-        B, dt, lay = self.runs, self.dt, self.fused.layout
+        B, dt = self.runs, self.dt
         sched = _per_run("freq_hz", freq_hz, B, object)
         n_per = _per_run("periods", periods, B, int)
         n_base = _per_run("baseline_periods", baseline_periods, B, int)
         if min(n_per) < 1 or min(n_base) < 0:
             raise ValueError(f"periods/baseline_periods: expected >= 1 and >= 0, got {n_per}, {n_base}")
         fns = [s if callable(s) else (lambda _t, f=float(s): f) for s in sched]
-        constant = not any(callable(s) for s in sched)
         f0 = np.array([fn(self.t) for fn in fns])
         if not np.all((f0 > 0) & np.isfinite(f0)):
             raise ValueError(f"freq_hz: expected frequencies > 0, got {f0.tolist()}")
         q, qd = self._start(2 * math.pi * f0)
         n_win = np.array([round(1.0 / f / dt) for f in f0])  # steps per record
-        total = n_win * np.array(n_per)  # steps of each run
-        base = np.array(n_base)
-        if self.shared and len(set(total.tolist())) > 1:
+        clocks = Clocks(n_win, n_win * np.array(n_per), np.array(n_base))
+        if self.shared and len(set(clocks.total.tolist())) > 1:
             raise ValueError("periods/freq_hz: the runs of a shared skill must have one length")
-        f = self.fused
-        shrink = not self.shared and f.flexible_runs  # (not with torch.compile, which would compile each new size)
-        rows = None  # the runs in the step's rows, in order, once finished ones have left it (None: all B)
+        control = _FusedRuns(self.fused, self.fel if self.shared else None)
+        shrink = not self.shared and self.fused.flexible_runs  # (not with torch.compile, which would compile each new size)
 
-        def pick(x: np.ndarray) -> np.ndarray:
-            return x if rows is None else x[rows]
+        def finish(run: int, row: int) -> None:  # its learned weights into its skill (a shared one is trained in place)
+            if not self.shared:
+                self.skills[run].ptp.weight.copy_(self.fused.ptp_weight[row])
 
-        if self.shared:  # one skill: one learning flag, a joint saturated in any run does not learn (FEL.step's mask)
-            def set_learning(v: np.ndarray) -> None:
-                flags[lay.learn] = bool(v[0])
-
-            def set_active(sat: np.ndarray) -> None:
-                np.logical_not(sat.any(0), out=flags[lay.active])
-
-            def gated() -> np.ndarray:
-                return np.full(B, int(self.fel.gated))
-        else:
-            def set_learning(v: np.ndarray) -> None:
-                flags[:, lay.learn] = pick(v)
-
-            def set_active(sat: np.ndarray) -> None:
-                np.logical_not(pick(sat), out=flags[:, lay.active])
-
-            def gated() -> np.ndarray:
-                g = np.zeros(B, dtype=np.int64)
-                g[slice(None) if rows is None else rows] = f.counters[:, COUNTERS.gated].numpy()
-                return g
-        meas, flags, out = f.meas.numpy(), f.flags.numpy(), f.out.numpy()
-        fk, omega = f0, 2 * math.pi * f0
-        sse = np.zeros(B)
-        sat0, gated0 = self.plant.saturation_count.sum(1), gated().copy()
-        new = [[] for _ in range(B)]
-        running = None  # the simulations still stepped (None: all)
-        tau = np.zeros((B, lay.n_dof))  # the torques of all simulations once the step has fewer rows
-        set_learning(learn & (base <= 0))  # changes at the ends of periods only
-        next_end = int(n_win.min())  # the next step after which some period ends
-        col_u, col_q, col_qd, col_tau, col_pd = lay.u, lay.q, lay.qd, lay.tau_u, lay.p_d
-        phase, two_pi = self.leader_phase, 2 * math.pi
-        for k in range(int(total.max())):
-            if not constant:
-                fk = np.array([fn(self.t) for fn in fns])
-                omega = 2 * math.pi * fk
-            phase += omega * dt
-            np.remainder(phase, two_pi, out=phase)
-            meas[:, col_u] = pick(omega if self.commanded else np.cos(phase))
-            meas[:, col_q], meas[:, col_qd] = pick(q), pick(qd)
-            set_active(self.plant.last_saturated)
-            f.run()
-            if rows is None:
-                q, qd = self.plant.step_array(out[:, col_tau], ids=running)
-            else:
-                tau[rows] = out[:, col_tau]
-                q, qd = self.plant.step_array(tau, ids=running)
-            self.t += dt
-            e = out[:, col_pd] - pick(q)
-            if rows is None:
-                sse += np.einsum("ij,ij->i", e, e)
-            else:
-                sse[rows] += np.einsum("ij,ij->i", e, e)
-            if k + 1 == next_end:
-                ends = np.flatnonzero(((k + 1) % n_win == 0) & (k < total))
-                sat, gat = self.plant.saturation_count.sum(1), gated()
-                finished = False
-                for r in ends:
-                    w = k // n_win[r]
-                    rec = PeriodRecord(t=self.t, freq_hz=float(fk[r]), period=int(w),
-                                       learning=bool(learn and w >= base[r]), sse=float(sse[r]),
-                                       saturations=int(sat[r] - sat0[r]), gated=int(gat[r] - gated0[r]))
-                    new[r].append(rec)
-                    sse[r], sat0[r], gated0[r] = 0.0, sat[r], gat[r]
-                    if k + 1 == total[r]:
-                        finished = True
-                        if not self.shared:  # (a shared skill is trained in place)
-                            self.skills[r].ptp.weight.copy_(f.ptp_weight[r if rows is None else int(np.searchsorted(rows, r))])
-                if finished:
-                    running = np.flatnonzero(total > k + 1)
-                    if shrink and running.size:  # the step computes the runs still going only
-                        f.select(running if rows is None else np.searchsorted(rows, running))
-                        rows = running
-                        meas, flags, out = f.meas.numpy(), f.flags.numpy(), f.out.numpy()
-                set_learning(learn & ((k + 1) // n_win >= base))
-                next_end = int((((k + 1) // n_win + 1) * n_win).min())
-                if progress:
-                    progress(len(ends))
+        result = closed_loop(control, _MujocoRuns(self.plant), fns, Leaders(self.leader_phase, dt, self.commanded), clocks,
+                             q, qd, self.t, dt, learn, constant=not any(callable(s) for s in sched),
+                             select=control.select if shrink else None, on_finish=finish, progress=progress)
+        self.t, new = result.t, result.records
         for r in range(B):
             self.records[r].extend(new[r])
         return new

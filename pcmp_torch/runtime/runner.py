@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -41,6 +41,7 @@ from .backends import LEARNERS, SIGNALS, check_backend
 from .controller import StepController, make_learner
 from .demo import Demonstration
 from .leader import MeasuredLeader
+from .loop import Clocks, StepHooks, closed_loop
 from .plant import OwnModel, Plant, PlantPort, check_plant
 from .records import Log, PeriodRecord, StepRecord
 from .timing import Timings
@@ -65,16 +66,59 @@ def frequency_schedule(freq_hz: float | Callable[[float], float]) -> Callable[[f
     return lambda _t: f
 
 
-class _Loop(NamedTuple):
-    """What the steps of one :meth:`Runner.execute` call share."""
+class _Input:
+    """The runner's leader as the loop's :class:`~.loop.Leaders`: its phase advanced by ``Omega dt`` (or read from
+    a measured leader), the input ``cos`` of it (or the measurement, or the commanded ``Omega``); Python floats,
+    one run."""
 
-    f_of_t: Callable[[float], float]
-    control: Callable[..., tuple]
-    step: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
-    log_interval: float
-    hook: Callable[[Runner], None] | None
-    noise_std: float
-    gen: torch.Generator | None
+    def __init__(self, runner: Runner) -> None:
+        self.runner, self.omega = runner, 0.0
+
+    def advance(self, t: float, omega: np.ndarray) -> np.ndarray:
+        r = self.runner
+        self.omega = om = float(omega[0])
+        if r.leader is None:
+            r.leader_phase = (r.leader_phase + om * r.dt) % (2 * math.pi)
+        else:
+            r.leader_phase = r.leader.phase(t + r.dt)
+        if r.commanded:
+            return np.array([om])
+        return np.array([math.cos(r.leader_phase) if r.leader is None else r.leader.measure(t)])
+
+
+class _OneRun:
+    """The step controller as the loop's control step of one run (:class:`~.loop.LoopControl`)."""
+
+    def __init__(self, control: StepController) -> None:
+        self.control, self.learning = control, True
+
+    def set_learning(self, learning: np.ndarray) -> None:
+        self.learning = bool(learning[0])
+
+    def step(self, u: np.ndarray, q: np.ndarray, qd: np.ndarray, active: np.ndarray) -> np.ndarray:
+        tau = self.control.step(float(u[0]), q[0], qd[0], self.learning, active[0])
+        self.p_d = self.control.p_d[None]
+        return tau[None]
+
+    def gated(self) -> np.ndarray:
+        return np.array([int(self.control.learner.gated)])
+
+
+class _OnePlant:
+    """The runner's plant port as the loop's plant of one run (:class:`~.loop.LoopPlant`)."""
+
+    def __init__(self, port: PlantPort) -> None:
+        self.port = port
+
+    def step(self, tau: np.ndarray, ids: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        q, qd = self.port.step(tau[0])
+        return q[None], qd[None]
+
+    def saturated(self) -> np.ndarray:
+        return self.port.saturated()[None]
+
+    def saturations(self) -> np.ndarray:
+        return np.array([self.port.saturations()])
 
 
 class Runner:
@@ -241,20 +285,53 @@ class Runner:
                 raise TypeError(f"{name}: expected a callable or None, got {type(fn).__name__}")
         if reset:
             self.reset(f_of_t(self.t), osc_state)
-        control, step = self._control, self._port.step
+        control, plant = _OneRun(self.control), _OnePlant(self._port)
         if timings is not None:
-            control, step = timings.timed("control", control), timings.timed("plant", step)
-        gen = torch.Generator().manual_seed(noise_seed) if noise_std > 0 else None
-        loop = _Loop(f_of_t, control, step, log_every * self.dt, hook, noise_std, gen)
-        records = []
-        for w in range(n_windows):
-            rec = self._period(w, n_steps, learn and w >= baseline_periods, loop)
-            records.append(rec)
-            self.log.periods.append(rec)
-            self.log.weights.append(self.skill.ptp.weight.detach().clone())
-            if progress:
-                progress(1)
-        return records
+            control.step, plant.step = timings.timed("control", control.step), timings.timed("plant", plant.step)
+        leader = _Input(self)
+        result = closed_loop(control, plant, [f_of_t], leader, Clocks(*(np.array([v]) for v in (n_steps, n_windows * n_steps,
+                                                                                              baseline_periods))),
+                             self.q.numpy()[None], self.qd.numpy()[None], self.t, self.dt, learn,
+                             hooks=self._hooks(leader, log_every * self.dt, hook, noise_std, noise_seed),
+                             on_record=self._record, progress=progress)
+        self.t, self.q, self.qd = result.t, torch.from_numpy(result.q[0]), torch.from_numpy(result.qd[0])
+        return result.records[0]
+
+    def _hooks(self, leader: _Input, log_interval: float, hook: Callable[[Runner], None] | None, noise_std: float,
+               noise_seed: int) -> StepHooks:
+        """The runner's additions to each step of the loop: sensor noise, the RLS anchor (eqs 12-15: the tracked
+        reference is then the demonstrated motion), the fault-injection hook and the step log."""
+        hooks = StepHooks(before_plant=None if hook is None else lambda: hook(self))
+        if noise_std > 0:
+            gen = torch.Generator().manual_seed(noise_seed)
+
+            def measure(q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                return tuple(x + noise_std * torch.randn(x.shape, generator=gen, dtype=torch.float64).numpy() for x in (q, qd))
+
+            hooks.measure = measure
+        if self.rls is not None:
+            def reference(p_d: np.ndarray) -> np.ndarray:
+                if self.leader is not None and not self.leader.engaged:
+                    return p_d
+                return self._anchor(self.control.phase, self.control.omega, leader.omega)[None]
+
+            hooks.reference = reference
+        lg, c = self.log, self.control
+
+        def log(t: float, q: np.ndarray, ref: np.ndarray) -> None:
+            if lg.due(t, log_interval):
+                lg.append(StepRecord(t, torch.from_numpy(q[0]), torch.from_numpy(ref[0].copy()), torch.from_numpy(c.tau_b.copy()),
+                                     torch.from_numpy(c.tau_f.copy()), float(c.phase), float(c.omega)))
+
+        hooks.after_step = log
+        return hooks
+
+    def _record(self, _run: int, rec: PeriodRecord) -> None:
+        """A window's record: the sync state of a measured leader added, kept in :attr:`log` with the weights."""
+        if self.leader is not None:
+            rec.update(engaged=self.leader.engaged, synced=self.leader.synced)
+        self.log.periods.append(rec)
+        self.log.weights.append(self.skill.ptp.weight.detach().clone())
 
     def _windows(self, freq_hz: float, periods: int | None, seconds: float | None,
                  window: float | None) -> tuple[int, int]:
@@ -273,61 +350,12 @@ class Runner:
                              f"makes {n_windows} windows of {n_steps} steps")
         return n_windows, n_steps
 
-    def _period(self, index: int, n_steps: int, learning: bool, loop: _Loop) -> PeriodRecord:
-        """The closed loop for one SSE window of ``n_steps`` control steps: leader, measurement, control
-        (+ learning), RLS anchor, plant step, SSE and log."""
-        f_of_t, control, step, log_interval, hook, noise_std, gen = loop
-        dt, lg, two_pi = self.dt, self.log, 2 * math.pi
-        q, qd = self.q.numpy(), self.qd.numpy()
-        sse, sat0, gated0 = 0.0, self._port.saturations(), int(self.fel.gated)
-        for _ in range(n_steps):
-            f = f_of_t(self.t)
-            omega = two_pi * f
-            if self.leader is None:
-                self.leader_phase = (self.leader_phase + omega * dt) % two_pi
-            else:
-                self.leader_phase = self.leader.phase(self.t + dt)
-            q_meas, qd_meas = q, qd
-            if gen is not None:
-                q_meas = q + noise_std * torch.randn(q.shape, generator=gen, dtype=torch.float64).numpy()
-                qd_meas = qd + noise_std * torch.randn(qd.shape, generator=gen, dtype=torch.float64).numpy()
-            tau_u, p_d, tau_b, tau_f, phase, om = control(omega, learning, q_meas, qd_meas)
-            anchored = self.rls is not None and (self.leader is None or self.leader.engaged)
-            ref = self._anchor(phase, om, omega) if anchored else p_d
-            if hook is not None:
-                hook(self)
-            q, qd = step(tau_u)
-            self.t += dt
-            e = ref - q
-            sse += float(e @ e)
-            if lg.due(self.t, log_interval):
-                lg.append(StepRecord(self.t, torch.from_numpy(q), torch.from_numpy(ref.copy()),
-                                     torch.from_numpy(tau_b.copy()), torch.from_numpy(tau_f.copy()),
-                                     float(phase), float(om)))
-        self.q, self.qd = torch.from_numpy(q), torch.from_numpy(qd)
-        rec = PeriodRecord(t=self.t, freq_hz=f, period=index, learning=learning, sse=sse,
-                           saturations=self._port.saturations() - sat0, gated=int(self.fel.gated) - gated0)
-        if self.leader is not None:
-            rec.update(engaged=self.leader.engaged, synced=self.leader.synced)
-        return rec
-
     def _anchor(self, phase, om, omega: float) -> np.ndarray:
         """RLS step towards the demonstrated motion at the leader's phase (eqs 12-15); returns it (the
         tracked reference)."""
         y_d, yd_d, ydd_d = self.demo.at(self.leader_phase, omega)
         self.rls.step(phase, om, y_d, yd_d, ydd_d)
         return y_d.numpy()
-
-    def _control(self, omega: float, learning: bool, q: np.ndarray, qd: np.ndarray) -> tuple:
-        """One control period (:meth:`StepController.step`) from the leader's input: ``(tau_u, p_d, tau_b,
-        tau_f)`` as arrays, the phase and the frequency."""
-        if self.commanded:
-            u = omega
-        else:
-            u = math.cos(self.leader_phase) if self.leader is None else self.leader.measure(self.t)
-        c = self.control
-        tau_u = c.step(u, q, qd, learning, ~self._port.saturated())
-        return tau_u, c.p_d, c.tau_b, c.tau_f, c.phase, c.omega
 
     # ------------------------------------------------------------------ checkpointing
     def state_dict(self) -> dict:
