@@ -50,7 +50,7 @@ from .fused import COUNTERS, FusedStep
 from .learn import FEL
 from .primitive import PCMP, PCMPState
 from .robots import model_path
-from .runtime.controller import StepController
+from .runtime import Runner
 from .runtime.demo import Demonstration
 from .safety import robot_limits
 from .sim import MujocoPlant
@@ -129,23 +129,11 @@ def export(skill_path: str | Path, task, freq_hz: float, steps: int, out: Path, 
 
 def python_loop(skill_path: str | Path, task, freq_hz: float, steps: int, dt: float = 1e-3) -> np.ndarray:
     """Step 3's Python run: joint positions after each step, ``[steps, n]``. The same safe step in eager mode
-    through :class:`~pcmp_torch.runtime.StepController` (what a Python real-time loop calls)."""
-    skill = PCMP.load(skill_path)
-    omega = 2 * math.pi * freq_hz
-    ctrl = CompliantController(task.kp, task.kd()).double()
-    control = StepController(skill, ctrl, dt, backend="eager", rate=RATE, limits=robot_limits(task.robot))
-    state, q0, qd0 = _start(skill, task, omega)
-    control.reset(state)
-    plant = MujocoPlant(task.robot, compensation=task.compensation, timestep=dt)
-    q, qd = (t.numpy() for t in plant.reset(q0, qd0))
-    qs = np.empty((steps, plant.n))
-    phase = 0.0
-    for k in range(steps):
-        phase = (phase + omega * dt) % (2 * math.pi)
-        tau = control.step(math.cos(phase), q, qd, True, ~plant.last_saturated)
-        q, qd = plant.step_array(tau.copy())
-        qs[k] = q
-    return qs
+    in the library's closed loop (:class:`~pcmp_torch.runtime.Runner` with the robot's limits, learning from
+    the first step, every step logged)."""
+    runner = Runner(task, PCMP.load(skill_path), rate=RATE, dt=dt, backend="eager", limits=robot_limits(task.robot))
+    runner.execute(freq_hz, seconds=steps * dt, window=steps * dt, log_every=1)
+    return torch.stack(runner.log.q).numpy()
 
 
 def build(build_dir: Path) -> Path:

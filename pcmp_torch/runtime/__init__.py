@@ -16,7 +16,7 @@ from .controller import StepController
 from .deficit import AccelerationFilter
 from .demo import Demonstration
 from .leader import MeasuredLeader
-from .plant import ArrayPlant, OwnModel, Plant, PlantPort, check_plant
+from .plant import ArrayBatch, ArrayPlant, BatchedPlant, BatchPort, OwnModel, Plant, PlantPort, check_batched_plant, check_plant
 from .records import Log, PeriodRecord, StepRecord, sse_ratio
 from .runner import LEARNERS, SIGNALS, Runner, frequency_schedule, make_learner
 from .timing import Timings
@@ -29,7 +29,10 @@ __all__ = [
     "LEARNERS",
     "SIGNALS",
     "AccelerationFilter",
+    "ArrayBatch",
     "ArrayPlant",
+    "BatchPort",
+    "BatchedPlant",
     "Demonstration",
     "Log",
     "MeasuredLeader",
@@ -40,6 +43,7 @@ __all__ = [
     "Runner",
     "StepRecord",
     "Timings",
+    "check_batched_plant",
     "check_plant",
     "frequency_schedule",
     "make_learner",

@@ -45,6 +45,7 @@ from ..sim import BatchedMujocoPlant
 from .backends import check_backend
 from .demo import Demonstration
 from .loop import Clocks, Leaders, closed_loop
+from .plant import BatchedPlant, BatchPort, check_batched_plant
 from .records import PeriodRecord
 
 if TYPE_CHECKING:
@@ -121,22 +122,6 @@ class _FusedRuns:
         self._bind()
 
 
-class _MujocoRuns:
-    """:class:`~pcmp_torch.sim.BatchedMujocoPlant` as the loop's plant (:class:`~pcmp_torch.runtime.loop.LoopPlant`)."""
-
-    def __init__(self, plant: BatchedMujocoPlant) -> None:
-        self.plant = plant
-
-    def step(self, tau: np.ndarray, ids: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-        return self.plant.step_array(tau, ids=ids)
-
-    def saturated(self) -> np.ndarray:
-        return self.plant.last_saturated
-
-    def saturations(self) -> np.ndarray:
-        return self.plant.saturation_count.sum(1)
-
-
 class BatchedRunner:
     """``B`` learning runs of ``task`` stepped together (module docstring).
 
@@ -164,11 +149,16 @@ class BatchedRunner:
     inductor_configs : dict, optional
         Inductor options of the ``"aoti"`` build (:class:`~pcmp_torch.fused.FusedStep`; default
         :data:`INDUCTOR_CONFIGS`).
+    plant : BatchedPlant, optional
+        The ``B`` robots (:class:`~pcmp_torch.runtime.BatchedPlant`: a user's torch or NumPy plant, ``task.n``
+        joints, control period ``dt``). Default: a :class:`~pcmp_torch.sim.BatchedMujocoPlant` of
+        ``task.robot`` with ``task.compensation`` and ``nthread`` threads.
     """
 
     def __init__(self, task: Task, skills: Sequence[PCMP] | PCMP, rates: float | Sequence[float] = 10.0,
                  dt: float = 1e-3, backend: str = "eager", commanded: bool = False, nthread: int = 1,
-                 runs: int | None = None, inductor_configs: dict | None = None) -> None:
+                 runs: int | None = None, inductor_configs: dict | None = None,
+                 plant: BatchedPlant | None = None) -> None:
         check_backend(backend, batched=True)
         self.shared = isinstance(skills, PCMP)
         if self.shared:
@@ -192,8 +182,11 @@ class BatchedRunner:
         if not all(r > 0 and math.isfinite(r) for r in self.rates):
             raise ValueError(f"rates: expected finite values > 0, got {self.rates}")
         self.task, self.skills, self.dt, self.commanded = task, skills, dt, commanded
-        self.plant = BatchedMujocoPlant(task.robot, self.runs, compensation=task.compensation, timestep=dt,
-                                        nthread=nthread)
+        if plant is None:
+            plant = BatchedMujocoPlant(task.robot, self.runs, compensation=task.compensation, timestep=dt, nthread=nthread)
+        check_batched_plant(plant, self.runs, task.n, dt)
+        self.plant = plant
+        self._port = BatchPort(plant)
         ctrl = CompliantController(task.kp, task.kd()).double()
         fel = FEL(skills[0].ptp, rate=self.rates[0])
         self.fel = fel
@@ -219,8 +212,7 @@ class BatchedRunner:
                                                                                     skill.dmp.goal))
             f.rate.copy_(torch.tensor(self.rates, dtype=f.rate.dtype))
         f.reset(stack_states(states))
-        q, qd = self.plant.reset(torch.stack(q0), torch.stack(qd0))
-        return q.numpy().copy(), qd.numpy().copy()
+        return self._port.reset(torch.stack(q0), torch.stack(qd0))
 
     @torch.no_grad()
     def execute(self, freq_hz: Schedule | Sequence[Schedule], periods: int | Sequence[int],
@@ -252,7 +244,7 @@ class BatchedRunner:
             if not self.shared:
                 self.skills[run].ptp.weight.copy_(self.fused.ptp_weight[row])
 
-        result = closed_loop(control, _MujocoRuns(self.plant), fns, Leaders(self.leader_phase, dt, self.commanded), clocks,
+        result = closed_loop(control, self._port, fns, Leaders(self.leader_phase, dt, self.commanded), clocks,
                              q, qd, self.t, dt, learn, constant=not any(callable(s) for s in sched),
                              select=control.select if shrink else None, on_finish=finish, progress=progress)
         self.t, new = result.t, result.records

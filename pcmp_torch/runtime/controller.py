@@ -17,6 +17,7 @@ range), or a step whose result is not finite, outputs the hold torque and change
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -24,10 +25,14 @@ import torch
 from ..control import CompliantController
 from ..fused import FusedStep
 from ..learn import FEL, MemoryFEL
+from ..presets import PAPER
 from ..primitive import PCMP, PCMPOutput, PCMPState
 from ..safety import Limits, hold_torque, limit_torque, measurement_ok
 from .backends import check_backend
 from .deficit import AccelerationFilter, inertial_deficit
+
+if TYPE_CHECKING:
+    from ..tasks import Task
 
 SyncGate = Callable[[PCMPOutput, PCMPState, float, bool], tuple[PCMPOutput, bool]]
 """``gate(h, state, u, learning) -> (h, learning)``: shapes the P-CMP's output and the learning flag after
@@ -105,6 +110,24 @@ class StepController:
         self._state: PCMPState | None = None
         self._events = dict.fromkeys(EVENTS, 0)
         self._tau_prev: torch.Tensor | None = None
+
+    @classmethod
+    def for_task(cls, task: Task, skill: PCMP, preset: dict | None = None, backend: str = "reference", *,
+                 limits: Limits | None = None, dt: float = 1e-3,
+                 mass_matrix: Callable[[np.ndarray], np.ndarray] | None = None, **options) -> StepController:
+        """The step controller of ``skill`` on ``task``'s robot: the compliant controller of the task's gains
+        (Kp, Kd; eq 20), the learner and signal of ``preset`` (:data:`~pcmp_torch.presets.PAPER` by default,
+        or :data:`~pcmp_torch.presets.RECOMMENDED`; its ``freq_basis`` must be the skill's), the back end and
+        the robot's ``limits`` (e.g. :func:`~pcmp_torch.safety.robot_limits`). ``options``: further
+        constructor arguments (``rate``, ``gate``, ``commanded``, ...)."""
+        preset = dict(PAPER if preset is None else preset)
+        if set(preset) != set(PAPER):
+            raise ValueError(f"preset: expected the keys {sorted(PAPER)}, got {sorted(preset)}")
+        if preset["freq_basis"] != skill.ptp.freq_basis:
+            raise ValueError(f"preset: freq_basis {preset['freq_basis']!r}, the skill's P-TP has {skill.ptp.freq_basis!r}")
+        controller = CompliantController(task.kp, task.kd()).to(skill.ptp.weight.dtype)
+        return cls(skill, controller, dt, backend=backend, learner=preset["learner"], signal=preset["signal"],
+                   limits=limits, mass_matrix=mass_matrix, **options)
 
     @property
     def learner(self) -> FEL | MemoryFEL:

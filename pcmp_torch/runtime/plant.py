@@ -1,5 +1,6 @@
-"""What the runner needs of a plant: the :class:`Plant` protocol, its optional extras, and the runner's
-NumPy view of it (:class:`PlantPort`).
+"""What the runners need of a plant: the :class:`Plant` protocol (one robot) and :class:`BatchedPlant` (``B``
+robots stepped together), their optional extras, and the loop's NumPy views of them (:class:`PlantPort`,
+:class:`BatchPort`).
 
 The protocol is written in torch tensors and says nothing of the device or of NumPy, so that a plant
 on a GPU (e.g. MuJoCo Warp) can sit behind it. :class:`~pcmp_torch.sim.MujocoPlant` satisfies it.
@@ -10,6 +11,8 @@ Extras a plant may have:
   ``signal="deficit"``.
 * :class:`ArrayPlant`: a check-free NumPy step of a CPU plant; the runner uses it when present (on the
   MuJoCo LWR-4 it saves the tensor conversions and input checks of :meth:`Plant.step`).
+* :class:`ArrayBatch`: the same for a batched plant, which may also step only some of its robots
+  (:class:`~pcmp_torch.sim.BatchedMujocoPlant` has it).
 """
 
 from __future__ import annotations
@@ -146,3 +149,99 @@ class PlantPort:
     def own_mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """:meth:`OwnModel.own_mass_matrix` at ``q`` as an array (for a plant that is an :class:`OwnModel`)."""
         return _array(self.plant.own_mass_matrix(torch.from_numpy(q)))
+
+
+@runtime_checkable
+class BatchedPlant(Protocol):
+    """``B`` robots driven by joint torques, stepped together (:class:`~pcmp_torch.runtime.batched.BatchedRunner`):
+    :class:`Plant`'s members with a leading batch dimension (``q, qd, tau [B, n]``, ``saturated`` and
+    ``saturations [B, n]``). :class:`~pcmp_torch.sim.BatchedMujocoPlant` satisfies it."""
+
+    @property
+    def n(self) -> int:
+        """Actuated joints of each robot."""
+        ...
+
+    @property
+    def batch(self) -> int:
+        """Number of robots ``B``."""
+        ...
+
+    @property
+    def dt(self) -> float:
+        """Seconds advanced by one :meth:`step`."""
+        ...
+
+    @property
+    def saturated(self) -> torch.Tensor:
+        """``bool [B, n]``: the joints whose torque the last :meth:`step` clipped."""
+        ...
+
+    @property
+    def saturations(self) -> torch.Tensor:
+        """``int64 [B, n]``: clipped steps per joint since the last :meth:`reset`."""
+        ...
+
+    def reset(self, q: torch.Tensor | None = None, qd: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Put the robots at ``q, qd [B, n]``, clear the saturation record; return the state."""
+        ...
+
+    def step(self, tau: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Apply ``tau [B, n]`` for one period; return the new ``(q, qd) [B, n]``."""
+        ...
+
+
+@runtime_checkable
+class ArrayBatch(Protocol):
+    """The optional NumPy fast path of a batched CPU plant (what :class:`BatchPort` uses when a plant has it)."""
+
+    last_saturated: np.ndarray
+    """``bool [B, n]``, as :attr:`BatchedPlant.saturated`."""
+    saturation_count: np.ndarray
+    """``int64 [B, n]``, as :attr:`BatchedPlant.saturations`."""
+
+    def step_array(self, tau: np.ndarray, ids: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`BatchedPlant.step` on float64 arrays ``[B, n]``; only the robots ``ids`` (all when None) step,
+        the others keep their state."""
+        ...
+
+
+def check_batched_plant(plant: object, batch: int, n: int, dt: float) -> None:
+    """Raise ``TypeError`` unless ``plant`` is a :class:`BatchedPlant`, ``ValueError`` unless it has ``batch``
+    robots of ``n`` joints and the control period ``dt``."""
+    if not isinstance(plant, BatchedPlant):
+        missing = [m for m in ("n", "batch", "dt", "saturated", "saturations", "reset", "step") if not hasattr(plant, m)]
+        raise TypeError(f"plant: expected a runtime.BatchedPlant, got {type(plant).__name__} (missing {missing})")
+    if plant.batch != batch or plant.n != n:
+        raise ValueError(f"plant: has {plant.batch} robots of {plant.n} joints, the runs need {batch} of {n}")
+    if not np.isclose(plant.dt, dt, rtol=1e-12, atol=0.0):
+        raise ValueError(f"plant: steps {plant.dt} s, the runner's dt is {dt} s")
+
+
+class BatchPort:
+    """A :class:`BatchedPlant` as the loop sees it (:class:`~pcmp_torch.runtime.loop.LoopPlant`): float64 arrays
+    ``[B, n]`` on the CPU. A plant with :class:`ArrayBatch` is stepped through ``step_array`` (finished runs no
+    longer stepped); any other through :meth:`BatchedPlant.step` with tensors, every robot every step (a
+    finished run's robot goes on under the torque its control step computes, or the last one it had)."""
+
+    def __init__(self, plant: BatchedPlant) -> None:
+        self.plant = plant
+        self.fast = isinstance(plant, ArrayBatch)
+
+    def reset(self, q: torch.Tensor, qd: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`BatchedPlant.reset`; the state as float64 arrays."""
+        q, qd = self.plant.reset(q, qd)
+        return _array(q), _array(qd)
+
+    def step(self, tau: np.ndarray, ids: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        if self.fast:
+            return self.plant.step_array(tau, ids=ids)
+        q, qd = self.plant.step(torch.from_numpy(tau.copy()))
+        return _array(q), _array(qd)
+
+    def saturated(self) -> np.ndarray:
+        return self.plant.last_saturated if self.fast else self.plant.saturated.detach().cpu().numpy()
+
+    def saturations(self) -> np.ndarray:
+        counts = self.plant.saturation_count if self.fast else self.plant.saturations.detach().cpu().numpy()
+        return counts.sum(1)

@@ -36,6 +36,7 @@ from ..control import CompliantController
 from ..learn import FEL, RLS, MemoryFEL
 from ..oscillator import OscillatorState
 from ..primitive import PCMP, PCMPOutput, PCMPState
+from ..safety import Limits
 from ..sim import MujocoPlant
 from .backends import LEARNERS, SIGNALS, check_backend
 from .controller import StepController, make_learner
@@ -76,6 +77,7 @@ class _Input:
 
     def advance(self, t: float, omega: np.ndarray) -> np.ndarray:
         r = self.runner
+        r.t = t  # the step's start: what the sync gate and a fault-injection hook read
         self.omega = om = float(omega[0])
         if r.leader is None:
             r.leader_phase = (r.leader_phase + om * r.dt) % (2 * math.pi)
@@ -169,13 +171,17 @@ class Runner:
         input instead of ``cos(leader phase)``, each reset starts the oscillator unsynchronised and the
         robot holding its start pose, and its sync gate ramps the motion in and gates FEL and RLS. Pass
         ``leader.freq_hz`` as :meth:`execute`'s ``freq_hz``.
+    limits : Limits, optional
+        Run the safe step (:class:`StepController`, :mod:`pcmp_torch.safety`; e.g.
+        :func:`~pcmp_torch.safety.robot_limits`): an invalid measurement gives the hold torque and changes
+        nothing, ``tau_u`` is rate- and torque-limited; ``runner.control.events`` counts both.
     """
 
     def __init__(self, task: Task, skill: PCMP, rate: float = 10.0, dt: float = 1e-3, rls: bool = False,
                  gate: float | None = None, commanded: bool = False, backend: str = "reference",
                  learner: str = "fel", signal: str = "tau_b", accel_cutoff_hz: float = 50.0,
                  learner_options: dict | None = None, plant: Plant | None = None,
-                 leader: MeasuredLeader | None = None) -> None:
+                 leader: MeasuredLeader | None = None, limits: Limits | None = None) -> None:
         check_backend(backend, learner=learner, signal=signal, leader=leader is not None)
         if leader is not None and commanded:
             raise ValueError("leader: a measured leader drives the oscillator's input; it needs commanded=False")
@@ -200,7 +206,7 @@ class Runner:
             skill, self.ctrl, dt, backend=backend, learner=learner, signal=signal, rate=rate, gate=gate,
             learner_options=learner_options, commanded=commanded, accel_cutoff_hz=accel_cutoff_hz,
             mass_matrix=self._port.own_mass_matrix if signal == "deficit" else None,
-            sync_gate=None if leader is None else self._sync_gate)
+            sync_gate=None if leader is None else self._sync_gate, limits=limits)
         self.accel = self.control.accel
         self.rls = RLS(skill.dmp, forgetting=0.998, mode="global") if rls else None
         self.demo = Demonstration.from_task(task)

@@ -172,6 +172,21 @@ class BatchedMujocoPlant:
         return torch.from_numpy(self._qvel[:, self._dof_ix])
 
     @property
+    def dt(self) -> float:
+        """Seconds advanced by one step (every simulation's timestep)."""
+        return self._one.dt
+
+    @property
+    def saturated(self) -> torch.Tensor:
+        """``bool [B, n]``: the joints whose torque the last step clipped (a copy of :attr:`last_saturated`)."""
+        return torch.from_numpy(self.last_saturated.copy())
+
+    @property
+    def saturations(self) -> torch.Tensor:
+        """``int64 [B, n]``: clipped steps per joint since the last reset (a copy of :attr:`saturation_count`)."""
+        return torch.from_numpy(self.saturation_count.copy())
+
+    @property
     def time(self) -> np.ndarray:
         """Simulation times ``[B]`` (s)."""
         return self._sim.bind("time").copy()

@@ -161,3 +161,26 @@ def test_aoti_batch_of_a_pinned_configuration_keeps_its_rows():
         assert [x["sse"] for x in ra] == pytest.approx([x["sse"] for x in rb], rel=1e-12, abs=1e-15)
     with pytest.raises(RuntimeError, match="built for 2 runs"):
         fast.fused.select([0])
+
+
+def test_batched_runs_on_a_users_batched_torch_plant_equal_single_runs():
+    """A batched plant of one's own (no MuJoCo; tests/runtime/torch_plant.py): two runs of the point task with
+    other masses, frequencies and rates equal single Runner runs on the single torch plant (eager) to 1e-9."""
+    from .torch_plant import FRICTION, LOAD, BatchedTorchPlant, TorchPlant, point_task
+
+    task = point_task()
+    masses, freqs, rates = [(0.8, 0.5), (1.2, 0.7)], [1.0, 1.25], [10.0, 20.0]
+    skills = [presets.make_skill(task, 2 * math.pi * f) for f in freqs]
+    plant = BatchedTorchPlant(masses, FRICTION, LOAD, 200.0)
+    recs = BatchedRunner(task, skills, rates=rates, plant=plant).execute(freqs, periods=3, baseline_periods=1)
+    singles = []
+    for mass, f, r in zip(masses, freqs, rates, strict=True):
+        skill = presets.make_skill(task, 2 * math.pi * f)
+        single = Runner(task, skill, rate=r, backend="eager", plant=TorchPlant(mass, FRICTION, LOAD, (200.0, 200.0)))
+        singles.append((single.execute(f, periods=3, baseline_periods=1), skill.ptp.weight.detach()))
+    _assert_equal_runs(recs, skills, singles)
+    assert recs[0][-1]["sse"] < recs[0][0]["sse"]  # it learned
+    with pytest.raises(ValueError, match="^plant: has 2 robots"):
+        BatchedRunner(task, skills[:1], plant=plant)
+    with pytest.raises(TypeError, match="^plant: expected a runtime.BatchedPlant"):
+        BatchedRunner(task, skills, plant=object())

@@ -152,3 +152,27 @@ def test_the_documented_user_loop_runs_as_written():
     control, q = scope["control"], scope["q"]
     assert control.events == {"invalid": 0, "rate_limited": 0, "torque_limited": 0}
     assert 0.08 < float(np.abs(control.p_d - q).max()) < 0.5
+
+
+def test_for_task_builds_the_step_of_a_preset():
+    """``StepController.for_task``: the task's gains, the preset's learner and signal; equal to the controller
+    built by hand (the user loop's torques, 300 steps), and a preset of another P-TP structure is refused."""
+    from pcmp_torch.learn import FEL, MemoryFEL
+    from pcmp_torch.presets import PAPER, RECOMMENDED
+
+    task = point_task()
+    plant = torch_plant()
+    paper = StepController.for_task(task, make_skill(task, 2 * math.pi, freq_basis="gaussian"), PAPER)
+    assert isinstance(paper.learner, FEL) and paper.signal == "tau_b"
+    skill, ctrl = _system(task)
+    by_hand = StepController(skill, ctrl, 1e-3)
+    a, _ = _user_loop(paper, plant, task, 300)
+    b, _ = _user_loop(by_hand, torch_plant(), task, 300)
+    np.testing.assert_array_equal(a, b)
+    recommended = StepController.for_task(task, make_skill(task, 2 * math.pi, freq_basis="poly"), RECOMMENDED,
+                                          mass_matrix=lambda q: np.diag(plant.m.numpy()))
+    assert isinstance(recommended.learner, MemoryFEL) and recommended.signal == "deficit"
+    with pytest.raises(ValueError, match="^preset: freq_basis 'poly'"):
+        StepController.for_task(task, make_skill(task, 2 * math.pi, freq_basis="gaussian"), RECOMMENDED)
+    with pytest.raises(ValueError, match="^preset: expected the keys"):
+        StepController.for_task(task, skill, {"learner": "fel"})

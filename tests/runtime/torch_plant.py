@@ -94,3 +94,39 @@ def point_task(samples: int = 100) -> Task:
 
 def torch_plant(tau_max=(200.0, 200.0), **kwargs) -> TorchPlant:
     return TorchPlant(MASS, FRICTION, LOAD, tau_max, **kwargs)
+
+
+class BatchedTorchPlant:
+    """``B`` :class:`TorchPlant` robots in one tensor (the ``runtime.BatchedPlant`` protocol's members only),
+    each with its own masses ``mass [B, n]``: the same dynamics and integration as :class:`TorchPlant`."""
+
+    def __init__(self, mass, friction, load, tau_max, dt: float = 1e-3) -> None:
+        f64 = torch.float64
+        self.m = torch.as_tensor(mass, dtype=f64)
+        self.b, self.g, self.tau_max = (torch.as_tensor(v, dtype=f64).expand_as(self.m) for v in (friction, load, tau_max))
+        self.dt = dt
+        self.reset()
+
+    @property
+    def batch(self) -> int:
+        return self.m.shape[0]
+
+    @property
+    def n(self) -> int:
+        return self.m.shape[1]
+
+    def reset(self, q=None, qd=None):
+        zeros = torch.zeros_like(self.m)
+        self._q = zeros.clone() if q is None else q.to(zeros).clone()
+        self._qd = zeros.clone() if qd is None else qd.to(zeros).clone()
+        self.saturated = torch.zeros_like(self.m, dtype=torch.bool)
+        self.saturations = torch.zeros_like(self.m, dtype=torch.int64)
+        return self._q, self._qd
+
+    def step(self, tau):
+        clipped = torch.clamp(tau, -self.tau_max, self.tau_max)
+        self.saturated = clipped != tau
+        self.saturations = self.saturations + self.saturated
+        self._qd = self._qd + self.dt * (clipped - self.b * self._qd - self.g) / self.m
+        self._q = self._q + self.dt * self._qd
+        return self._q, self._qd
