@@ -65,6 +65,8 @@ class PCMP(nn.Module):
     ptp : PTP
         The torque primitive; must have ``ptp.n_dof == dmp.n_dof``.
 
+    Notes
+    -----
     A learned skill is ``PCMP.state_dict()`` (all weights, kernel centres and each part's configuration,
     checked field by field on load) or, self-contained, the file of :meth:`save` / :meth:`load`. When the P-DMP and the
     P-TP have the same phase kernels (``N = M`` and the same width, as with the defaults), one

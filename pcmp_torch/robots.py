@@ -120,6 +120,8 @@ def kinematic_chain(
     end : str
         Name of the end site.
 
+    Notes
+    -----
     Built from the same MJCF as the plant; joint order equals the model's robot joints.
     """
     import pytorch_kinematics as pk

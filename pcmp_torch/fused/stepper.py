@@ -102,6 +102,8 @@ class FusedStep:
         says whether it did) and put a new build there. The package is copied to ``package_path`` when
         one is given. Default True.
 
+    Notes
+    -----
     Use :meth:`reset` with a :class:`~pcmp_torch.PCMPState`, then :meth:`__call__` once per control
     period (or fill :attr:`meas` and :attr:`flags` in place, call :meth:`run` and read :attr:`out`, the
     lowest-overhead form); :attr:`state` returns the current :class:`~pcmp_torch.PCMPState`. The step

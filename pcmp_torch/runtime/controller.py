@@ -84,6 +84,8 @@ class StepController:
     inductor_configs : dict, optional
         Inductor options of the ``"aoti"`` build.
 
+    Notes
+    -----
     Use :meth:`reset` with a :class:`~pcmp_torch.PCMPState`, then :meth:`step` once per control period.
     Measurements and outputs are float64 NumPy arrays ``[n]``; the outputs of a step (:attr:`p_d`,
     :attr:`tau_b`, :attr:`tau_f`, and the returned ``tau_u``) are valid until the next step.

@@ -55,6 +55,8 @@ class BatchedMujocoPlant:
     nthread : int
         Threads of the batch (``mujoco.batch.Batch``; 0: all CPUs, 1: the caller's only).
 
+    Notes
+    -----
     ``step(tau [B, n])`` returns ``(q, qd)`` ``[B, n]``; :meth:`step_array` is the unchecked NumPy fast
     path. ``saturation_count [B, n]`` and ``last_saturated [B, n]`` record the clipping per simulation.
     """
