@@ -170,17 +170,7 @@ class PCMP(nn.Module):
             omega = as_tensor("omega", omega, phase).expand_as(phase).clone()
         return self._step(state, q, omega, dt)
 
-    def forward(
-        self,
-        state: PCMPState,
-        q: torch.Tensor | float | None,
-        dt: float,
-        *,
-        omega: torch.Tensor | float | None = None,
-    ) -> tuple[PCMPState, PCMPOutput]:
-        """``skill(state, q, dt)``: :meth:`step` through ``nn.Module.__call__`` (so forward hooks,
-        ``torch.func.functional_call`` and module wrappers see it); the same state and output."""
-        return self.step(state, q, dt, omega=omega)
+    forward = step  # ``skill(state, q, dt)``: step through ``nn.Module.__call__`` (hooks, functional_call see it)
 
     def _step(
         self,

@@ -36,14 +36,14 @@ import numpy as np
 import torch
 
 from .._checks import as_tensor
-from .plant import MujocoPlant, own_model
+from .plant import MujocoPlant, SaturationRecord, own_model
 
 _F64 = torch.zeros((), dtype=torch.float64)
 _VEL = mujoco.mjtStage.mjSTAGE_VEL.value
 _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
 
-class BatchedMujocoPlant:
+class BatchedMujocoPlant(SaturationRecord):
     """``batch`` independent simulations of one robot, stepped on MuJoCo's thread pool.
 
     Parameters
@@ -178,15 +178,6 @@ class BatchedMujocoPlant:
         """Seconds advanced by one step (every simulation's timestep)."""
         return self._one.dt
 
-    @property
-    def saturated(self) -> torch.Tensor:
-        """``bool [B, n]``: the joints whose torque the last step clipped (a copy of :attr:`last_saturated`)."""
-        return torch.from_numpy(self.last_saturated.copy())
-
-    @property
-    def saturations(self) -> torch.Tensor:
-        """``int64 [B, n]``: clipped steps per joint since the last reset (a copy of :attr:`saturation_count`)."""
-        return torch.from_numpy(self.saturation_count.copy())
 
     @property
     def time(self) -> np.ndarray:

@@ -48,7 +48,26 @@ def _index(adr: np.ndarray) -> slice | np.ndarray:
     return adr
 
 
-class MujocoPlant:
+class SaturationRecord:
+    """The plant protocols' saturation members (:class:`~pcmp_torch.runtime.Plant`,
+    :class:`~pcmp_torch.runtime.BatchedPlant`) as tensors, from a plant's arrays ``last_saturated`` and
+    ``saturation_count`` (``[n]``, or ``[B, n]`` for a batch)."""
+
+    last_saturated: np.ndarray
+    saturation_count: np.ndarray
+
+    @property
+    def saturated(self) -> torch.Tensor:
+        """``last_saturated`` as a bool tensor: the joints whose torque the last step clipped."""
+        return torch.from_numpy(self.last_saturated.copy())
+
+    @property
+    def saturations(self) -> torch.Tensor:
+        """``saturation_count`` as an int64 tensor: clipped steps per joint since the last reset."""
+        return torch.from_numpy(self.saturation_count.copy())
+
+
+class MujocoPlant(SaturationRecord):
     """A MuJoCo simulation of one robot, stepped with joint torques.
 
     Parameters
@@ -141,15 +160,6 @@ class MujocoPlant:
         """``(q, qd)`` ``[n]`` (the :class:`~pcmp_torch.runtime.Plant` protocol)."""
         return self.q, self.qd
 
-    @property
-    def saturated(self) -> torch.Tensor:
-        """``last_saturated`` as a bool tensor ``[n]`` (the :class:`~pcmp_torch.runtime.Plant` protocol)."""
-        return torch.from_numpy(self.last_saturated.copy())
-
-    @property
-    def saturations(self) -> torch.Tensor:
-        """``saturation_count`` as an int64 tensor ``[n]`` (the :class:`~pcmp_torch.runtime.Plant` protocol)."""
-        return torch.from_numpy(self.saturation_count.copy())
 
     @property
     def own_model(self) -> mujoco.MjModel:
