@@ -88,7 +88,7 @@ def test_the_safe_step_is_the_same_on_the_reference_and_the_fused_path():
         taus, _ = _user_loop(ctl, torch_plant(), task, 300, corrupt=corrupt)
         runs[name] = taus, skill.ptp.weight.detach().clone(), ctl.events
     (t_ref, w_ref, e_ref), (t_f, w_f, e_f) = runs["reference"], runs["eager"]
-    assert np.isfinite(t_ref).all() and np.isfinite(w_ref).all()
+    assert np.isfinite(t_ref).all() and bool(torch.isfinite(w_ref).all())
     np.testing.assert_allclose(t_ref, t_f, rtol=0, atol=1e-9)
     torch.testing.assert_close(w_ref, w_f, rtol=0, atol=1e-10)
     assert e_ref == e_f and e_ref["invalid"] == 2 and e_ref["rate_limited"] >= 30, (e_ref, e_f)
