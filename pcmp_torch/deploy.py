@@ -78,13 +78,6 @@ def _start(skill: PCMP, task, omega: float) -> tuple[PCMPState, np.ndarray, np.n
     return state, q0.numpy(), qd0.numpy()
 
 
-def _fused(skill: PCMP, task, dt: float, backend: str, package: Path | None = None,
-           inductor_configs: dict | None = None) -> FusedStep:
-    ctrl = CompliantController(task.kp, task.kd()).double()
-    return FusedStep(skill, ctrl, dt, FEL(skill.ptp, rate=RATE), backend=backend, package_path=package,
-                     limits=robot_limits(task.robot), inductor_configs=inductor_configs)
-
-
 def _fmt(t: torch.Tensor) -> str:
     flat = t.detach().reshape(-1).tolist()
     return " ".join(repr(float(v)) if t.is_floating_point() else str(int(v)) for v in flat)
@@ -109,7 +102,10 @@ def export(skill_path: str | Path, task, freq_hz: float, steps: int, out: Path, 
     "The manifest")."""
     skill = PCMP.load(skill_path)
     omega = 2 * math.pi * freq_hz
-    fs = _fused(skill, task, dt, "aoti", out / "step.pt2", INDUCTOR_CONFIGS if inductor_configs is None else inductor_configs)
+    ctrl = CompliantController(task.kp, task.kd()).double()
+    fs = FusedStep(skill, ctrl, dt, FEL(skill.ptp, rate=RATE), backend="aoti", package_path=out / "step.pt2",
+                   limits=robot_limits(task.robot),
+                   inductor_configs=INDUCTOR_CONFIGS if inductor_configs is None else inductor_configs)
     state, q0, qd0 = _start(skill, task, omega)
     fs.reset(state)  # compiles the package
     plant = MujocoPlant(task.robot, compensation=task.compensation, timestep=dt)

@@ -24,11 +24,12 @@ import torch
 
 from ..control import CompliantController
 from ..fused import FusedStep
+from ..fused.layout import EVENTS
 from ..learn import FEL, MemoryFEL
 from ..presets import PAPER
 from ..primitive import PCMP, PCMPOutput, PCMPState
 from ..safety import Limits, hold_torque, limit_torque, measurement_ok
-from .backends import check_backend
+from .backends import LEARNERS, check_backend
 from .deficit import AccelerationFilter, inertial_deficit
 
 if TYPE_CHECKING:
@@ -38,8 +39,6 @@ SyncGate = Callable[[PCMPOutput, PCMPState, float, bool], tuple[PCMPOutput, bool
 """``gate(h, state, u, learning) -> (h, learning)``: shapes the P-CMP's output and the learning flag after
 each step (a measured leader's sync gate, :meth:`~pcmp_torch.runtime.MeasuredLeader.gate`)."""
 
-EVENTS = ("invalid", "rate_limited", "torque_limited")
-
 
 def make_learner(ptp, learner: str, rate: float = 10.0, gate: float | None = None, **options) -> FEL | MemoryFEL:
     """The P-TP's on-line learner: ``"fel"`` (eq 21, rate ``iota``) or ``"memory"`` (:class:`MemoryFEL`, its
@@ -48,7 +47,7 @@ def make_learner(ptp, learner: str, rate: float = 10.0, gate: float | None = Non
         return FEL(ptp, rate=rate, gate=gate, **options)
     if learner == "memory":
         return MemoryFEL(ptp, gate=gate, **options)
-    raise ValueError(f"learner: expected one of ('fel', 'memory'), got {learner!r}")
+    raise ValueError(f"learner: expected one of {LEARNERS}, got {learner!r}")
 
 
 class StepController:

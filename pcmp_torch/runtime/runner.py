@@ -144,10 +144,10 @@ class Runner:
         oscillator synchronising to the leader's signal.
     backend : {"reference", "eager", "compile", "aoti"}
         What each supports: :data:`~pcmp_torch.runtime.backends.REGISTRY`. ``"reference"``: the modules'
-        public, validated API (``PCMP.step``, the controller,
-        ``FEL.step``). Otherwise the fused step of :mod:`pcmp_torch.fused` with that back end (same
-        math, measured equal; ``"aoti"`` is the fastest, after a compile of ~10-30 s). With a fused
-        back end ``runner.state`` is brought up to date at the end of each :meth:`execute`.
+        public, validated API (``PCMP.step``, the controller, ``FEL.step``). Otherwise the fused step of
+        :mod:`pcmp_torch.fused` with that back end (same math, measured equal; ``"aoti"`` is the fastest,
+        after a compile of ~10-30 s). Either way one :class:`StepController` (``runner.control``) runs the
+        step, and ``runner.state`` is its current state.
     learner : {"fel", "memory"}
         The P-TP's learner (:func:`make_learner`); ``"memory"`` runs on the ``"reference"`` back end only.
     signal : {"tau_b", "deficit"}
