@@ -33,7 +33,8 @@ def main(argv=None) -> dict:
     task = swing_task()
     skill = learning.make_skill(task, 2 * math.pi)
     learning.run(task, skill, [1.0], periods=6)
-    skill.save(out / "skill.pt")
+    skill.save(out / "skill.pt", robot=task.robot, dt=1e-3, compensation=task.compensation,
+               config={"learner": "fel", "signal": "tau_b", "periods": 6})
     r = deploy("lwr4", out / "skill.pt", 1.0, args.steps, out, build_dir=out / "build")
     r["targets"] = {"p50_us <= 10": r["p50_us"] <= 10, "p99_us <= 25": r["p99_us"] <= 25,
                     "max_abs_q_diff <= 1e-9": r["max_abs_q_diff"] <= 1e-9, "stretch p50_us <= 5": r["p50_us"] <= 5}

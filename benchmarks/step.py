@@ -77,7 +77,6 @@ def _inputs(k: int) -> tuple[float, np.ndarray, np.ndarray]:
 
 def pcmp_paths(calls: int) -> dict[str, float]:
     """Seconds per step of each pcmp_torch path (and the NumPy version, checked equal first)."""
-    from pcmp_torch.fast import FusedStep
 
     res = {}
     skill, ctrl, fel = system()
@@ -103,11 +102,28 @@ def pcmp_paths(calls: int) -> dict[str, float]:
     res["plain NumPy (same step)"] = per_call(lambda: npstep(u, qn, qdn), calls)
 
     for backend in ("eager", "compile", "aoti"):
+        res.update(guard_cost(backend, calls if backend == "aoti" else calls // 4))
+    return res
+
+
+def guard_cost(backend: str, calls: int) -> dict[str, float]:
+    """Seconds per fused step on ``backend``: the default (safe step, input guard), with the LWR-4's torque and
+    rate limits, and ``unsafe=True`` (the plain step), side by side."""
+    import warnings
+
+    from pcmp_torch.fast import FusedStep
+    from pcmp_torch.safety import UnsafeWarning, robot_limits
+
+    _, qn, _ = _inputs(0)
+    res = {}
+    for name, options in (("", {}), (" + lwr4 limits", {"limits": robot_limits("lwr4")}), (" unsafe", {"unsafe": True})):
         skill, ctrl, fel = system()
-        fs = FusedStep(skill, ctrl, DT, fel, backend=backend)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UnsafeWarning)
+            fs = FusedStep(skill, ctrl, DT, fel, backend=backend, **options)
         fs.reset(skill.initial_state(coef=0.1))
         fs.meas[fs.layout.u], fs.meas[fs.layout.q] = 1.0, torch.from_numpy(qn)
-        res[f"pcmp_torch fused, {backend}"] = per_call(fs.run, calls if backend == "aoti" else calls // 4)
+        res[f"pcmp_torch fused, {backend}{name}"] = per_call(fs.run, calls)
     return res
 
 

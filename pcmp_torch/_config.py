@@ -14,7 +14,7 @@ from __future__ import annotations
 from typing import Any
 
 VERSION = 1
-"""Format version of the extra state (and of :meth:`pcmp_torch.PCMP.save` files)."""
+"""Format version of the extra state (:meth:`pcmp_torch.PCMP.save` files have their own, ``SKILL_VERSION``)."""
 
 
 def check_config(owner: str, saved: Any, current: dict[str, Any]) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import functools
 import json
 import math
@@ -15,6 +16,29 @@ from .fused import BACKENDS
 from .runtime.records import sse_ratio
 from .runtime.sweep import ENGINES
 from .torque import FREQ_BASES
+
+
+@contextlib.contextmanager
+def _checked_run(out: Path, robot: str | None):
+    """Run the block with MuJoCo's warnings going to ``out/mujoco_log.txt``; then exit non-zero naming the
+    time and the joint (of ``robot``'s model) when the simulation went wrong
+    (:class:`~pcmp_torch.sim.log.SimulatorLog`)."""
+    from .robots import load_model
+    from .sim.log import SimulatorLog
+
+    with SimulatorLog(out / "mujoco_log.txt") as log:
+        yield
+    problem = log.problem(None if robot is None else load_model(robot))
+    if problem:
+        raise SystemExit(f"the simulation went wrong: {problem}")
+
+
+def _check_finite(rows: list[dict], what: str) -> None:
+    """Exit non-zero naming the first record (its time) whose SSE is not finite."""
+    for r in rows:
+        if not math.isfinite(r["sse"]):
+            raise SystemExit(f"{what}: non-finite tracking error in the period ending at t={r['t']:.3f} s "
+                             f"({r['freq_hz']} Hz, period {r['period']})")
 
 
 def _learn(args: argparse.Namespace) -> int:
@@ -33,9 +57,11 @@ def _learn(args: argparse.Namespace) -> int:
     tic = time.perf_counter()
     if args.backend in ("compile", "aoti"):
         print(f"compiling the fused control step ({args.backend}) ...", file=sys.stderr)
-    with tqdm(total=total, unit="period", desc=f"learning on {args.robot}", file=sys.stderr) as bar:
+    with _checked_run(out, task.robot), tqdm(total=total, unit="period", desc=f"learning on {args.robot}",
+                                             file=sys.stderr) as bar:
         log = learning.run(task, skill, args.freq, args.periods, rate=args.rate, progress=bar.update,
                            backend=args.backend, learner=args.learner, signal=args.signal)
+    _check_finite(log.periods, "learn")
     wall = time.perf_counter() - tic
     print(f"{'freq [Hz]':>9} {'period':>6} {'learning':>8} {'SSE [rad^2]':>12} {'saturations':>11}")
     for r in log.periods:
@@ -48,10 +74,13 @@ def _learn(args: argparse.Namespace) -> int:
             metrics["sse_ratio"][str(f)] = ratio
     for f, ratio in metrics["sse_ratio"].items():
         print(f"{f} Hz: SSE without learning / after learning = {ratio:.1f}x")
-    _no_ff_and_validation(args, task, skill, log, metrics)
+    with _checked_run(out, task.robot):
+        _no_ff_and_validation(args, task, skill, log, metrics)
     print(f"simulated {log.t[-1]:.1f} s in {wall:.1f} s wall ({log.t[-1] / wall:.2f}x real time, "
           f"back end {args.backend}, compile included)")
-    skill.save(out / "skill.pt")
+    metrics["config"] = {"preset": "cli", "learner": args.learner, "signal": args.signal, "rate": args.rate,
+                         "freq_basis": args.freq_basis, "backend": args.backend, "dt": 1e-3}
+    skill.save(out / "skill.pt", robot=task.robot, dt=1e-3, compensation=task.compensation, config=metrics["config"])
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     for path in plots.learning_plots(log, out):
         print(f"wrote {path}")
@@ -89,6 +118,7 @@ def _sweep(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from .runtime import sweep
+    from .tasks import TASKS
 
     torch.set_num_threads(1)
     n = len(args.freq) * len(args.rate)
@@ -99,9 +129,14 @@ def _sweep(args: argparse.Namespace) -> int:
 
         print(f"the per-run fused control step (aoti): loaded from the package cache {cache_dir()} or, the first time "
               "for this robot, built (~7-12 s) ...", file=sys.stderr)
-    with tqdm(total=n * args.periods, unit="period", desc=f"sweep of {n} runs on {args.robot}", file=sys.stderr) as bar:
+    with _checked_run(Path(args.out), TASKS[args.robot]().robot), \
+            tqdm(total=n * args.periods, unit="period", desc=f"sweep of {n} runs on {args.robot}", file=sys.stderr) as bar:
         res = sweep.sweep(args.robot, args.freq, args.rate, args.periods, engine=args.engine, chunks=args.chunks,
                           backend=args.backend, freq_basis=args.freq_basis, nthread=args.threads, progress=bar.update)
+    bad = [r for r in res["runs"] if not math.isfinite(r["sse_ratio"])]
+    if bad:
+        raise SystemExit(f"sweep: non-finite SSE ratio in {len(bad)} run(s), first at {bad[0]['freq_hz']} Hz, "
+                         f"rate {bad[0]['rate']}")
     print(f"{'freq [Hz]':>9} {'rate [1/s]':>10} {'SSE ratio':>10} {'saturations':>11}")
     for r in res["runs"]:
         print(f"{r['freq_hz']:>9.3g} {r['rate']:>10.3g} {r['sse_ratio']:>10.3g} {r['saturations']:>11d}")
@@ -119,6 +154,7 @@ def _reproduce(args: argparse.Namespace) -> int:
     import torch
 
     from .experiments import afo, elbow, swing
+    from .tasks import swing_task
 
     torch.set_num_threads(1)
     names = EXPERIMENTS if args.experiment == "all" else (args.experiment,)
@@ -129,16 +165,20 @@ def _reproduce(args: argparse.Namespace) -> int:
         sub.mkdir(parents=True, exist_ok=True)
         tic = time.perf_counter()
         print(f"== {name}{' (quick)' if args.quick else ''}", flush=True)
-        if name == "afo":
-            m = afo.run(sub, quick=args.quick)
-        elif name == "swing":
-            m, skills = swing.run(sub, quick=args.quick)
-            for f, skill in skills.items():
-                skill.save(sub / f"skill_{f}hz.pt")
-        elif name == "phase-shift":
-            m = swing.run_phase_shift(sub, quick=args.quick)  # measured leader: learns its own skill
-        else:
-            m = elbow.run(sub, quick=args.quick)
+        with _checked_run(sub, None):
+            if name == "afo":
+                m = afo.run(sub, quick=args.quick)
+            elif name == "swing":
+                m, skills = swing.run(sub, quick=args.quick)
+                task = swing_task()
+                config = {"experiment": "swing", **{k: m[k] for k in ("learner", "signal", "freq_basis")}}
+                for f, skill in skills.items():
+                    skill.save(sub / f"skill_{f}hz.pt", robot=task.robot, dt=1e-3, compensation=task.compensation,
+                               config=config)
+            elif name == "phase-shift":
+                m = swing.run_phase_shift(sub, quick=args.quick)  # measured leader: learns its own skill
+            else:
+                m = elbow.run(sub, quick=args.quick)
         m["wall_s"] = time.perf_counter() - tic
         m["quick"] = args.quick
         (sub / "metrics.json").write_text(json.dumps(m, indent=2))
@@ -157,30 +197,33 @@ def _replay(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(1)
     task = TASKS[args.robot]()
-    skill = _read_skill(args.skill, task.n)
+    skill = _read_skill(args.skill, task, args.allow_other_robot)
     runner = learning.Runner(task, skill)
-    recs = runner.execute(args.freq, periods=args.periods, learn=False)
+    with _checked_run(Path(args.out), task.robot):
+        recs = runner.execute(args.freq, periods=args.periods, learn=False)
+        empty = learning.without_feedforward(skill)  # the same motion with tau_f = 0
+        base = learning.Runner(task, empty).execute(args.freq, periods=args.periods, learn=False)
+    _check_finite(recs, "replay")
     print(f"{'period':>6} {'SSE [rad^2]':>12} {'saturations':>11}")
     for r in recs:
         print(f"{r['period']:>6d} {r['sse']:>12.4g} {r['saturations']:>11d}")
-    empty = learning.without_feedforward(skill)  # the same motion with tau_f = 0
-    base = learning.Runner(task, empty).execute(args.freq, periods=args.periods, learn=False)
     ratio = base[-1]["sse"] / recs[-1]["sse"]
     print(f"replayed skill: last-period SSE {recs[-1]['sse']:.4g} vs {base[-1]['sse']:.4g} without feed-forward "
           f"({ratio:.1f}x better)")
     return 0
 
 
-def _read_skill(path: str, n_dof: int):
-    """A :meth:`PCMP.save` file (the whole skill rebuilt from it) for a robot with ``n_dof`` joints."""
+def _read_skill(path: str, task, allow_other_robot: bool):
+    """A :meth:`PCMP.save` file (the whole skill rebuilt from it) learned on ``task``'s robot, or exit non-zero
+    naming the file and what is wrong with it."""
     from .primitive import PCMP
 
     try:
-        skill = PCMP.load(path)
+        skill = PCMP.load(path, robot=task.robot, allow_other_robot=allow_other_robot)
     except (ValueError, FileNotFoundError) as exc:
-        raise SystemExit(f"SKILL: cannot read {path}: {exc}") from exc
-    if skill.n_dof != n_dof:
-        raise SystemExit(f"SKILL: {path} is a {skill.n_dof}-joint skill, the robot has {n_dof} joints")
+        raise SystemExit(f"SKILL: cannot use {path}: {exc}") from None
+    if skill.n_dof != task.n:
+        raise SystemExit(f"SKILL: {path} is a {skill.n_dof}-joint skill, the robot has {task.n} joints")
     return skill
 
 
@@ -188,21 +231,19 @@ def _deploy(args: argparse.Namespace) -> int:
     import torch
 
     from .deploy import deploy
+    from .tasks import TASKS
 
     torch.set_num_threads(1)
-    _read_skill(args.skill, _robot_dof(args.robot))  # a readable skill for this robot, or exit
-    r = deploy(args.robot, args.skill, args.freq, args.steps, args.out, build_dir=args.build_dir)
+    task = TASKS[args.robot]()
+    _read_skill(args.skill, task, args.allow_other_robot)  # a readable skill for this robot, or exit
+    with _checked_run(Path(args.out), task.robot):
+        r = deploy(args.robot, args.skill, args.freq, args.steps, args.out, build_dir=args.build_dir,
+                   allow_other_robot=args.allow_other_robot)
     print(f"C++ P-CMP step: p50 {r['p50_us']:.1f} us, p99 {r['p99_us']:.1f} us, max {r['max_us']:.1f} us; "
           f"loop iteration: p50 {r['iter_p50_us']:.1f} us, p99 {r['iter_p99_us']:.1f} us, max {r['iter_max_us']:.1f} us")
     print(f"max |q_cpp - q_python| = {r['max_abs_q_diff']:.3g} rad over {r['steps']} steps; events {r['events']}")
     print(f"wrote {Path(args.out) / 'latency.json'}")
     return 0
-
-
-def _robot_dof(robot: str) -> int:
-    from .tasks import TASKS
-
-    return TASKS[robot]().n
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -275,6 +316,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robot", choices=robots, default="lwr4", help="robot and task the skill was learned for")
     p.add_argument("--freq", type=float, default=1.0, help="frequency in Hz")
     p.add_argument("--periods", type=int, default=4, help="periods to execute")
+    p.add_argument("--out", default="runs/replay", help="output directory (mujoco_log.txt, when MuJoCo warns)")
+    p.add_argument("--allow-other-robot", action="store_true",
+                   help="replay a skill learned on another robot or model version (refused by default)")
     p.set_defaults(func=_replay)
     p = sub.add_parser("deploy", help="export a skill, build the C++ loop (deploy/), run it and the same loop in Python")
     p.add_argument("--robot", choices=robots, default="lwr4", help="robot and its task")
@@ -283,6 +327,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, default=10000, help="control periods (1 ms each)")
     p.add_argument("--out", default="runs/deploy", help="output directory (latency.json, step.pt2, build/)")
     p.add_argument("--build-dir", default=None, help="C++ build directory, reused while unchanged (default OUT/build)")
+    p.add_argument("--allow-other-robot", action="store_true",
+                   help="deploy a skill learned on another robot or model version (refused by default)")
     p.set_defaults(func=_deploy)
     return parser
 

@@ -97,10 +97,11 @@ def _offsets(fs: FusedStep) -> list[str]:
 
 
 def export(skill_path: str | Path, task, freq_hz: float, steps: int, out: Path, dt: float = 1e-3,
-           inductor_configs: dict | None = None) -> Path:
+           inductor_configs: dict | None = None, allow_other_robot: bool = False) -> Path:
     """Step 1 of the module docstring; returns the path of the manifest ``manifest.txt`` (module docstring,
-    "The manifest")."""
-    skill = PCMP.load(skill_path)
+    "The manifest"). The skill must have been learned on ``task.robot`` (:meth:`PCMP.load`'s ``robot=``;
+    ``allow_other_robot``: the expert's override)."""
+    skill = PCMP.load(skill_path, robot=task.robot, allow_other_robot=allow_other_robot)
     omega = 2 * math.pi * freq_hz
     ctrl = CompliantController(task.kp, task.kd()).double()
     fs = FusedStep(skill, ctrl, dt, FEL(skill.ptp, rate=RATE), backend="aoti", package_path=out / "step.pt2",
@@ -123,11 +124,13 @@ def export(skill_path: str | Path, task, freq_hz: float, steps: int, out: Path, 
     return path
 
 
-def python_loop(skill_path: str | Path, task, freq_hz: float, steps: int, dt: float = 1e-3) -> np.ndarray:
+def python_loop(skill_path: str | Path, task, freq_hz: float, steps: int, dt: float = 1e-3,
+                allow_other_robot: bool = False) -> np.ndarray:
     """Step 3's Python run: joint positions after each step, ``[steps, n]``. The same safe step in eager mode
     in the library's closed loop (:class:`~pcmp_torch.runtime.Runner` with the robot's limits, learning from
     the first step, every step logged)."""
-    runner = Runner(task, PCMP.load(skill_path), rate=RATE, dt=dt, backend="eager", limits=robot_limits(task.robot))
+    skill = PCMP.load(skill_path, robot=task.robot, allow_other_robot=allow_other_robot)
+    runner = Runner(task, skill, rate=RATE, dt=dt, backend="eager", limits=robot_limits(task.robot))
     runner.execute(freq_hz, seconds=steps * dt, window=steps * dt, log_every=1)
     return torch.stack(runner.log.q).numpy()
 
@@ -166,14 +169,18 @@ def _percentiles(ns: np.ndarray) -> dict[str, float]:
 
 
 def deploy(robot: str, skill_path: str | Path, freq_hz: float, steps: int, out: str | Path,
-           build_dir: str | Path | None = None, inductor_configs: dict | None = None) -> dict:
-    """Steps 1-4 of the module docstring; returns (and writes to ``out/latency.json``) the figures."""
+           build_dir: str | Path | None = None, inductor_configs: dict | None = None,
+           allow_other_robot: bool = False) -> dict:
+    """Steps 1-4 of the module docstring; returns (and writes to ``out/latency.json``) the figures.
+    ``ValueError`` for a skill file learned on another robot than ``robot`` (:meth:`PCMP.load`) unless
+    ``allow_other_robot``."""
     from .tasks import TASKS
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     task = TASKS[robot]()
-    manifest = export(skill_path, task, freq_hz, steps, out, inductor_configs=inductor_configs)
+    manifest = export(skill_path, task, freq_hz, steps, out, inductor_configs=inductor_configs,
+                      allow_other_robot=allow_other_robot)
     exe = build(Path(build_dir) if build_dir else out / "build")
     env = dict(os.environ, OMP_NUM_THREADS="1")
     r = subprocess.run([str(exe), str(manifest), str(out)], capture_output=True, text=True, env=env)
@@ -181,7 +188,7 @@ def deploy(robot: str, skill_path: str | Path, freq_hz: float, steps: int, out: 
         raise RuntimeError(f"pcmp_deploy failed ({r.returncode}): {r.stderr[-4000:]}")
     n = task.n
     q_cpp = np.fromfile(out / "q.bin", dtype=np.float64).reshape(steps, n)
-    q_py = python_loop(skill_path, task, freq_hz, steps)
+    q_py = python_loop(skill_path, task, freq_hz, steps, allow_other_robot=allow_other_robot)
     step, it, cpu = (np.fromfile(out / f"{name}_ns.bin", dtype=np.int64) for name in ("step", "iter", "step_cpu"))
     events = dict(line.split() for line in (out / "events.txt").read_text().splitlines())
     result = {"robot": robot, "freq_hz": freq_hz, "steps": steps, **_percentiles(step),

@@ -97,9 +97,11 @@ class _ConfigPickler(pickle.Pickler):
 
     def reducer_override(self, obj):
         if isinstance(obj, torch.nn.Module):  # its settings, buffers and children; not its hooks (the step calls none)
+            # nor what its class declares METADATA (e.g. a skill's origin: it describes, it does not compute)
             # (a set in the order of its sorted reprs: its own order depends on the process's string hashes)
+            skip = getattr(type(obj), "METADATA", ())
             state = sorted((k, sorted(v, key=repr) if isinstance(v, (set, frozenset)) else v)
-                           for k, v in vars(obj).items() if "hook" not in k)
+                           for k, v in vars(obj).items() if "hook" not in k and k not in skip)
             return _module, (f"{type(obj).__module__}.{type(obj).__qualname__}", state)
         return NotImplemented
 

@@ -12,9 +12,11 @@ elements resolve relative to the file.
 
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from xml.etree import ElementTree
 
 import mujoco
 import torch
@@ -59,6 +61,34 @@ def model_path(name: str) -> Path:
 def robot_spec(name: str) -> RobotSpec:
     """The :class:`RobotSpec` of a named model."""
     return _spec(name)
+
+
+def model_files(path: Path) -> list[Path]:
+    """The MJCF file ``path`` and every file it ``<include>``s, recursively (each resolved relative to the
+    file that includes it), in include order, each once."""
+    seen: list[Path] = []
+
+    def visit(f: Path) -> None:
+        f = f.resolve()
+        if f in seen:
+            return
+        seen.append(f)
+        for node in ElementTree.parse(f).iter("include"):
+            visit(f.parent / node.attrib["file"])
+
+    visit(Path(path))
+    return seen
+
+
+def identity(name: str) -> dict[str, object]:
+    """What a skill file records of the robot it was learned on (:meth:`pcmp_torch.PCMP.save`): the
+    model ``name``, its actuated joints' names and ``model_sha256``, the SHA-256 of the MJCF file and
+    every file it includes (:func:`model_files`), so that a changed model is told from the one the
+    skill was learned on."""
+    digest = hashlib.sha256()
+    for f in model_files(model_path(name)):
+        digest.update(f.read_bytes())
+    return {"robot": name, "joints": list(_spec(name).joints), "model_sha256": digest.hexdigest()}
 
 
 def load_model(name_or_path: str | Path) -> mujoco.MjModel:

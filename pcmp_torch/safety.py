@@ -15,6 +15,18 @@ by the C++ loop (which runs the exported fused step):
 * :func:`limit_torque`: the rate limit ``|tau - tau_prev| <= rate_max dt``, then the torque limit; since
   ``tau_prev`` is itself within the torque limits, the result satisfies both.
 * :func:`hold_torque`: the safe torque of an invalid step (below).
+* :func:`input_guard`: the limits of a step built for no known robot: every sample must be finite and
+  plausible (``|q|, |qd|, |u| <= 1e3``) and ``|tau_u| <= 1e4`` Nm (above any manipulator joint's torque:
+  the LWR-4's largest is 176 Nm, the Panda's 87 Nm); no rate limit in effect (``1e7`` Nm/s).
+* :func:`resolve`: the one rule every fast path follows (below).
+
+Safe by default
+---------------
+Every control path of this library runs the safe step unless told otherwise: a step built for a known
+robot (a :class:`~pcmp_torch.tasks.Task` on one of ``models/``) gets :func:`robot_limits`, any other the
+:func:`input_guard`. Turning the guard off is the explicit ``unsafe=True`` of :class:`~pcmp_torch.fused.FusedStep`,
+:class:`~pcmp_torch.runtime.StepController`, :class:`~pcmp_torch.runtime.Runner` and
+:class:`~pcmp_torch.runtime.BatchedRunner`, and it warns (:class:`UnsafeWarning`) each time.
 
 Behaviour on an invalid step (the choice this library makes; the paper has no such case)
 ---------------------------------------------------------------------------------------
@@ -30,6 +42,7 @@ cannot be told from a still robot by one sample; the limits then bound what reac
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -39,6 +52,16 @@ from ._checks import as_tensor, check_positive
 
 RATE_LIMIT = 1000.0
 """Default torque-rate limit, Nm/s (Franka FCI's published limit on the commanded torque derivative)."""
+
+GUARD_TORQUE = 1e4
+"""Torque bound of :func:`input_guard`, Nm: no manipulator joint commands this; a larger value is a fault."""
+
+GUARD_MEASUREMENT = 1e3
+"""Bound of :func:`input_guard` on ``|q|`` (rad), ``|qd|`` (rad/s) and ``|u|``: a larger value is a fault."""
+
+
+class UnsafeWarning(UserWarning):
+    """Emitted whenever a control step is built with ``unsafe=True`` (no input guard, no limits)."""
 
 
 class Limits(NamedTuple):
@@ -140,6 +163,38 @@ def robot_limits(name: str, *, q_margin: float = 0.1, **kwargs) -> Limits:
     q_hi = torch.where(limited, rng[:, 1] + q_margin, inf)
     ctrl = torch.from_numpy(m.actuator_ctrlrange.copy())
     return limits(ctrl[:, 0], ctrl[:, 1], q_lo, q_hi, n_dof=m.nu, **kwargs)
+
+
+def input_guard(n_dof: int) -> Limits:
+    """The :class:`Limits` of a step built for no known robot (module docstring): finite, plausible samples
+    (``|q|, |qd|, |u| <=`` :data:`GUARD_MEASUREMENT`) and ``|tau_u| <=`` :data:`GUARD_TORQUE`, no rate limit
+    in effect. Bad samples then give the hold torque and change nothing, as with a robot's limits."""
+    big = GUARD_MEASUREMENT
+    return limits(-GUARD_TORQUE, GUARD_TORQUE, -big, big, n_dof=n_dof, rate_max=1e3 * GUARD_TORQUE, qd_max=big,
+                  u_range=(-big, big))
+
+
+def resolve(limits: Limits | None, unsafe: bool, n_dof: int, owner: str, robot: str | None = None) -> Limits | None:
+    """The limits a control step of ``owner`` runs with (module docstring, "Safe by default"): ``limits``
+    when given, else :func:`robot_limits` of ``robot`` when it names a model in ``models/`` of ``n_dof``
+    joints, else
+    :func:`input_guard`; ``None`` (the plain step) only with ``unsafe=True``, which warns
+    (:class:`UnsafeWarning`) and refuses ``limits`` beside it."""
+    from .robots import ROBOTS
+
+    if not isinstance(unsafe, bool):
+        raise TypeError(f"unsafe: expected a bool, got {type(unsafe).__name__}")
+    if limits is not None and not isinstance(limits, Limits):
+        raise TypeError(f"limits: expected pcmp_torch.safety.Limits or None, got {type(limits).__name__}")
+    if unsafe:
+        if limits is not None:
+            raise ValueError("limits: unsafe=True runs the plain step, without limits; give one or the other")
+        warnings.warn(f"{owner}(unsafe=True): no input guard and no torque limits; a NaN or absurd measurement or "
+                      "weight reaches the torque", UnsafeWarning, stacklevel=3)
+        return None
+    if limits is not None:
+        return limits
+    return robot_limits(robot) if robot in ROBOTS and len(ROBOTS[robot].joints) == n_dof else input_guard(n_dof)
 
 
 def measurement_ok(u: torch.Tensor, q: torch.Tensor, qd: torch.Tensor, lim: Limits) -> torch.Tensor:

@@ -7,6 +7,7 @@ import torch
 
 import pcmp_torch as pc
 from pcmp_torch.cli import main
+from pcmp_torch.primitive import skill_checksum
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -37,6 +38,41 @@ def test_replay_refuses_bad_skill(tmp_path):
     torch.save({"ptp.weight": torch.zeros(2, 2, 2)}, tmp_path / "other.pt")
     with pytest.raises(SystemExit, match="SKILL"):
         main(["replay", str(tmp_path / "other.pt")])
+
+
+def test_replay_refuses_a_skill_of_another_robot_naming_both(tmp_path):
+    panda = pc.PCMP(pc.PAFO(), pc.PDMP(7), pc.PTP(7)).save(tmp_path / "panda.pt", robot="panda")
+    with pytest.raises(SystemExit, match=r"panda.pt was learned on 'panda', not 'lwr4'.*allow_other_robot"):
+        main(["replay", str(panda), "--robot", "lwr4"])
+    nan = pc.PCMP(pc.PAFO(), pc.PDMP(7), pc.PTP(7))
+    blob = torch.load(nan.save(tmp_path / "nan.pt", robot="lwr4"), weights_only=True)
+    blob["state_dict"]["ptp.weight"][0, 0, 0] = float("nan")
+    blob["sha256"] = skill_checksum(blob)
+    torch.save(blob, tmp_path / "nan.pt")
+    with pytest.raises(SystemExit, match=r"nan.pt: state_dict\['ptp.weight'\] holds non-finite"):
+        main(["replay", str(tmp_path / "nan.pt"), "--robot", "lwr4"])
+
+
+def test_a_run_whose_simulation_goes_wrong_exits_naming_the_time_and_joint(tmp_path, monkeypatch):
+    """MuJoCo's warnings go to the run's directory (not MUJOCO_LOG.TXT in the working directory) and end the
+    command non-zero with MuJoCo's message (its time) and the joint's name."""
+    import mujoco
+
+    from pcmp_torch.cli import _checked_run
+    from pcmp_torch.robots import load_model
+
+    monkeypatch.chdir(tmp_path)
+    model = load_model("lwr4")
+    data = mujoco.MjData(model)
+    with pytest.raises(SystemExit, match=r"QVEL at DOF 2.*Time = .*\(joint 'e1'\)"):
+        with _checked_run(tmp_path / "run", "lwr4"):
+            data.qvel[2] = 1e12  # a simulation blown up
+            mujoco.mj_step(model, data)
+    assert "QVEL" in (tmp_path / "run" / "mujoco_log.txt").read_text()
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+    with _checked_run(tmp_path / "clean", "lwr4"):  # a clean run: no file, no exit
+        mujoco.mj_step(model, mujoco.MjData(model))
+    assert not (tmp_path / "clean").exists()
 
 
 def test_learn_validate_reports_frozen_skill_against_no_feedforward(tmp_path):

@@ -18,7 +18,7 @@ def test_deploy_builds_runs_and_agrees_with_python(tmp_path, capsys):
     equals the Python one to 1e-9 rad, latency.json holds the documented figures, and a second build
     reuses the first (~1.5 min: AOTInductor compile and the C++ build)."""
     skill = presets.make_skill(swing_task(), 2 * math.pi)
-    skill.save(tmp_path / "skill.pt")
+    skill.save(tmp_path / "skill.pt", robot="lwr4")
     out, build_dir = tmp_path / "out", tmp_path / "build"
     assert main(["deploy", "--robot", "lwr4", "--skill", str(tmp_path / "skill.pt"), "--freq", "1.0", "--steps", "500",
                  "--out", str(out), "--build-dir", str(build_dir)]) == 0
@@ -43,9 +43,15 @@ def test_deploy_builds_runs_and_agrees_with_python(tmp_path, capsys):
         assert r.returncode == 1 and message in r.stderr, r.stderr
 
 
-def test_deploy_refuses_a_skill_of_another_robot(tmp_path):
+def test_deploy_refuses_a_skill_of_another_robot(tmp_path, capsys):
     import pcmp_torch as pc
 
+    pc.PCMP(pc.PAFO(), pc.PDMP(7), pc.PTP(7)).save(tmp_path / "panda.pt", robot="panda")
+    with pytest.raises(SystemExit, match="learned on 'panda', not 'lwr4'"):
+        main(["deploy", "--robot", "lwr4", "--skill", str(tmp_path / "panda.pt"), "--out", str(tmp_path / "o")])
     pc.PCMP(pc.PAFO(), pc.PDMP(3), pc.PTP(3)).save(tmp_path / "three.pt")
-    with pytest.raises(SystemExit, match="3-joint skill"):
+    with pytest.raises(SystemExit, match="records no robot"):
         main(["deploy", "--robot", "lwr4", "--skill", str(tmp_path / "three.pt"), "--out", str(tmp_path / "o")])
+    with pytest.raises(SystemExit, match="3-joint skill"):  # the expert's override still needs the joint count
+        main(["deploy", "--robot", "lwr4", "--skill", str(tmp_path / "three.pt"), "--out", str(tmp_path / "o"),
+              "--allow-other-robot"])

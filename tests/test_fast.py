@@ -155,7 +155,7 @@ def test_per_run_step_equals_separate_single_steps(backend, tmp_path):
             torch.testing.assert_close(out[r, lay.p_d], o.p_d, rtol=0, atol=1e-12)
     for r, (sk, _, fel_r) in enumerate(systems):
         torch.testing.assert_close(batched.ptp_weight[r], sk.ptp.weight.detach(), rtol=0, atol=1e-12)
-        assert batched.counters[r].tolist() == [int(fel_r.updates), int(fel_r.gated)]
+        assert batched.counters[r].tolist() == [int(fel_r.updates), int(fel_r.gated), *singles[r].events.values()]
     assert len({int(fel_r.updates) for _, _, fel_r in systems}) == R  # the runs learned differently
     assert int(systems[0][2].gated) > 0
     with pytest.raises(ValueError, match="batch shape"):

@@ -43,6 +43,9 @@ def test_key_follows_the_configuration_not_the_weights():
         skill.ptp.phase_centres[0] += 1e-9  # a kernel centre (a buffer), by value
     assert base != _key(skill, ctrl, fel)
     skill, ctrl, fel = _system()
+    skill.origin = {"robot": "lwr4", "config": {"rate": 10.0}}  # what the skill was learned on: metadata, not math
+    assert base == _key(skill, ctrl, fel)
+    skill, ctrl, fel = _system()
     skill.oscillator.note = lambda: None  # a configuration that cannot be pickled is not cached
     assert _key(skill, ctrl, fel) is None
 

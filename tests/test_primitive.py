@@ -1,5 +1,6 @@
 import io
 import math
+import re
 import subprocess
 import sys
 
@@ -7,6 +8,8 @@ import pytest
 import torch
 
 import pcmp_torch as pc
+from pcmp_torch import robots
+from pcmp_torch.primitive import skill_checksum
 
 from .helpers import OMEGA, demo_3dof
 
@@ -114,7 +117,7 @@ def test_save_load_rebuilds_the_skill_bit_identically_in_a_new_process(tmp_path)
         cmp.ptp.weight.normal_(generator=torch.Generator().manual_seed(3))
     path = cmp.save(tmp_path / "skill.pt")
     blob = torch.load(path, weights_only=True)
-    assert blob["format"] == "pcmp_torch-skill" and blob["version"] == 1 and blob["parts"]["oscillator"]["class"] == "AFO"
+    assert blob["format"] == "pcmp_torch-skill" and blob["version"] == 2 and blob["parts"]["oscillator"]["class"] == "AFO"
     code = (
         "import math, sys, torch; import pcmp_torch as pc\n"
         "cmp = pc.PCMP.load(sys.argv[1]); s = cmp.initial_state((2,), coef=0.5, omega=torch.tensor(6.0, dtype=torch.float64))\n"
@@ -166,3 +169,114 @@ def test_load_refuses_other_files(tmp_path):
     torch.save(blob, tmp_path / "future.pt")
     with pytest.raises(ValueError, match="format version 99"):
         pc.PCMP.load(tmp_path / "future.pt")
+
+
+def _arm_skill() -> pc.PCMP:
+    """A 7-DOF skill (the LWR-4's and the Panda's joint count) with non-trivial weights."""
+    skill = pc.PCMP(pc.PAFO(), pc.PDMP(7, n_kernels=15), pc.PTP(7, 10, 4)).double()
+    with torch.no_grad():
+        skill.ptp.weight.normal_(generator=torch.Generator().manual_seed(1))
+        skill.dmp.weight.normal_(generator=torch.Generator().manual_seed(2))
+    return skill
+
+
+def _resealed(blob: dict, path):
+    """``blob`` written with a valid checksum: a crafted file, so that the checks behind the checksum are tested."""
+    blob["sha256"] = skill_checksum(blob)
+    torch.save(blob, path)
+    return path
+
+
+def test_skill_file_records_its_robot_and_refuses_another(tmp_path):
+    """The file names the robot, its joints and model hash; loading it for another robot (or a skill saved
+    without one) is refused naming both, unless the expert asks."""
+    path = _arm_skill().save(tmp_path / "s.pt", robot="lwr4", dt=1e-3, compensation="full", config={"learner": "fel"})
+    skill = pc.PCMP.load(path, robot="lwr4")
+    assert skill.origin["robot"] == "lwr4" and skill.origin["joints"][0] == "a1" and skill.origin["dt"] == 1e-3
+    assert skill.origin["model_sha256"] == robots.identity("lwr4")["model_sha256"]
+    assert skill.origin["config"] == {"learner": "fel"} and skill.origin["compensation"] == "full"
+    with pytest.raises(ValueError, match=r"learned on 'lwr4', not 'panda'.*allow_other_robot"):
+        pc.PCMP.load(path, robot="panda")
+    assert pc.PCMP.load(path, robot="panda", allow_other_robot=True).origin["robot"] == "lwr4"
+    anonymous = _arm_skill().save(tmp_path / "a.pt")
+    with pytest.raises(ValueError, match="records no robot"):
+        pc.PCMP.load(anonymous, robot="lwr4")
+    blob = torch.load(path, weights_only=True)
+    blob["origin"]["model_sha256"] = "0" * 64  # learned on an earlier version of the model file
+    with pytest.raises(ValueError, match="another version of the 'lwr4' model"):
+        pc.PCMP.load(_resealed(blob, tmp_path / "old.pt"), robot="lwr4")
+    with pytest.raises(ValueError, match="^robot: 'lwr4' has 7 joints, the skill 3"):
+        _skill().save(tmp_path / "three.pt", robot="lwr4")
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, 1e9])
+def test_save_and_load_refuse_non_finite_or_absurd_weights(tmp_path, value):
+    skill = _arm_skill()
+    path = skill.save(tmp_path / "good.pt")
+    with torch.no_grad():
+        skill.ptp.weight[3, 2, 1] = value
+    with pytest.raises(ValueError, match=r"state_dict\['ptp.weight'\] holds"):
+        skill.save(tmp_path / "bad.pt")
+    assert not (tmp_path / "bad.pt").exists()
+    blob = torch.load(path, weights_only=True)
+    blob["state_dict"]["dmp.weight"][0, 0] = value
+    with pytest.raises(ValueError, match=r"bad.pt: state_dict\['dmp.weight'\] holds"):
+        pc.PCMP.load(_resealed(blob, tmp_path / "bad.pt"))
+
+
+def test_skill_file_fuzz_no_silent_acceptance(tmp_path):
+    """Bit flips, truncations, crafted wrong shapes and fields, other versions and a pickle payload: every
+    one is refused with a ValueError naming the file (never torch's advice to disable weights_only), and
+    nothing corrupted loads."""
+    path = _arm_skill().save(tmp_path / "s.pt", robot="panda")
+    data = path.read_bytes()
+    gen = torch.Generator().manual_seed(0)
+    cases = []
+    for k in range(60):  # single bit flips anywhere in the file
+        i = int(torch.randint(len(data), (1,), generator=gen))
+        flipped = bytearray(data)
+        flipped[i] ^= 1 << (k % 8)
+        cases.append(bytes(flipped))
+    cases += [data[: int(len(data) * f)] for f in (0.0, 0.1, 0.5, 0.9, 0.999)]  # truncations
+    refused = 0
+    for k, raw in enumerate(cases):
+        bad = tmp_path / f"case{k}.pt"
+        bad.write_bytes(raw)
+        try:
+            pc.PCMP.load(bad, robot="panda")
+        except ValueError as exc:
+            assert str(bad) in str(exc) and "weights_only=False" not in str(exc)
+            refused += 1
+        else:  # a flip torch's reader tolerates (e.g. in a zip comment or padding) may load: then the same skill
+            assert pc.PCMP.load(bad).state_dict().keys() == pc.PCMP.load(path).state_dict().keys()
+            assert all(torch.equal(a, b) for a, b in zip(pc.PCMP.load(bad).state_dict().values(),
+                                                          pc.PCMP.load(path).state_dict().values(), strict=True)
+                       if isinstance(a, torch.Tensor))
+    assert refused >= len(cases) // 2  # measured over 2000 flips: 79% refused, the rest in bytes torch's reader ignores
+    crafted = {
+        "state_dict['ptp.weight'] has shape": lambda b: b["state_dict"].update({"ptp.weight": torch.zeros(7, 9, 4)}),
+        "state_dict['dmp.goal'] is missing": lambda b: b["state_dict"].pop("dmp.goal"),
+        "entries this skill's configuration does not know": lambda b: b["state_dict"].update({"x": torch.zeros(1)}),
+        "parts.ptp' is not one of": lambda b: b["parts"].update({"ptp": {"class": "Evil", "config": {}}}),
+        "parts.dmp.config' does not build": lambda b: b["parts"]["dmp"]["config"].update({"n_kernels": -3}),
+        "format version 1": lambda b: b.update({"version": 1}),
+    }
+    for k, (message, change) in enumerate(crafted.items()):
+        blob = torch.load(path, weights_only=True)
+        change(blob)
+        with pytest.raises(ValueError, match=re.escape(message)):
+            pc.PCMP.load(_resealed(blob, tmp_path / f"crafted{k}.pt"))
+    blob = torch.load(path, weights_only=True)
+    blob["state_dict"]["ptp.weight"][0, 0, 0] += 1.0  # a changed weight without a new checksum
+    torch.save(blob, tmp_path / "edited.pt")
+    with pytest.raises(ValueError, match="'sha256' does not match"):
+        pc.PCMP.load(tmp_path / "edited.pt")
+
+    class Payload:  # what a malicious pickle holds
+        def __reduce__(self):
+            return (print, ("pwned",))
+
+    torch.save({"format": "pcmp_torch-skill", "x": Payload()}, tmp_path / "pickle.pt")
+    with pytest.raises(ValueError, match="not a readable skill file") as info:
+        pc.PCMP.load(tmp_path / "pickle.pt")
+    assert "weights_only=False" not in str(info.value)

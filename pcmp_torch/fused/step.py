@@ -82,7 +82,9 @@ def make_step(
              goal [R, n], meas [R, L.meas], flags [R, 1 + n], rate [R])
           -> (state, ptp_weight, counters, out [R, 4 n])
 
-    Run ``r`` computes exactly what the one-run step computes on its slices (tests/test_fast.py).
+    Run ``r`` computes exactly what the one-run step computes on its slices (tests/test_fast.py). With
+    ``limits`` too, each run is the safe one-run step (its own ``tau_prev [R, n]`` after ``out``, then
+    ``rate``; counters ``[R, N_COUNTERS]``): a bad sample holds that run only.
     """
     check_dt(dt)
     if drive not in DRIVES:
@@ -91,8 +93,6 @@ def make_step(
         raise ValueError("controller: the fused step needs ki == 0 (it takes no acceleration measurement)")
     if fel is not None and fel.ptp is not skill.ptp:
         raise ValueError("fel: must train skill.ptp")
-    if runs and limits is not None:
-        raise ValueError("limits: the safe step shares one update over its batch; it has no per-run form (runs=True)")
     by_input = drive == "input"
     lay = layout(skill)
 
@@ -111,9 +111,9 @@ def make_step(
         out = torch.stack([tau_b + h.tau_f, tau_b, h.tau_f, h.p], -2).flatten(-2)  # (not cat: see Layout.pack)
         return lay.pack(new, skill.oscillator.input_scale), ptp_weight, counters, out
 
-    if runs:
-        return torch.func.vmap(step)
-    return step if limits is None else guard(step, lay, limits.to(skill.ptp.weight.detach()), dt)
+    if limits is not None:
+        step = guard(step, lay, limits.to(skill.ptp.weight.detach()), dt)
+    return torch.func.vmap(step) if runs else step
 
 
 def guard(
@@ -121,8 +121,9 @@ def guard(
 ) -> Callable[..., tuple[torch.Tensor, ...]]:
     """The safe form of a :func:`make_step` step (:mod:`pcmp_torch.safety`).
 
-    Signature: ``step(state, ptp_weight, counters [N_COUNTERS], dmp_weight, goal, meas, flags, tau_prev)
-    -> (state, ptp_weight, counters, out [..., 4 n + 2], tau_prev)``.
+    Signature: ``step(state, ptp_weight, counters [N_COUNTERS], dmp_weight, goal, meas, flags, tau_prev,
+    rate=None) -> (state, ptp_weight, counters, out [..., 4 n + 2], tau_prev)`` (``rate``: the per-run
+    step's iota, passed on to ``step``).
 
     A sample whose measurement is invalid (:func:`~pcmp_torch.safety.measurement_ok`), or whose step
     would give a non-finite state or output, keeps its state and outputs the hold torque; the P-TP
@@ -141,9 +142,9 @@ def guard(
     n, y = lay.n_dof, lay.y
     learner, events = COUNTERS.learner, COUNTERS.events
 
-    def safe(state, ptp_weight, counters, dmp_weight, goal, meas, flags, tau_prev):
+    def safe(state, ptp_weight, counters, dmp_weight, goal, meas, flags, tau_prev, rate=None):
         ok = measurement_ok(meas[..., lay.u], meas[..., lay.q], meas[..., lay.qd], lim)
-        new, w, c, out = step(state, ptp_weight, counters[learner], dmp_weight, goal, meas, flags)
+        new, w, c, out = step(state, ptp_weight, counters[learner], dmp_weight, goal, meas, flags, rate)
         ok = ok & torch.isfinite(new).all(-1) & torch.isfinite(out).all(-1)
         every = ok.all() & torch.isfinite(w).all()
         w, c = torch.where(every, w, ptp_weight), torch.where(every, c, counters[learner])

@@ -33,7 +33,7 @@ import torch
 from ..control import CompliantController
 from ..learn.fel import FEL
 from ..primitive import PCMP, PCMPState
-from ..safety import Limits
+from ..safety import Limits, resolve
 from . import aoti
 from .layout import COUNTERS, EVENTS, N_COUNTERS, N_LEARNER_COUNTERS, layout
 from .step import FusedOutput, make_step
@@ -47,15 +47,14 @@ ARGUMENTS = ("state", "ptp_weight", "counters", "dmp_weight", "goal", "meas", "f
 class InPlace(torch.nn.Module):
     """The pure step writing its results into its input buffers (state, P-TP weights, counters, out):
     the compiled call then allocates and returns nothing (each output costs about a microsecond).
-    ``extra`` is the safe step's ``tau_prev`` (updated in place) or the per-run step's ``rate``."""
+    ``extra``: the safe step's ``tau_prev`` (updated in place), then the per-run step's ``rate``."""
 
-    def __init__(self, fn: Callable[..., tuple[torch.Tensor, ...]], learns: bool, guarded: bool, runs: bool = False) -> None:
+    def __init__(self, fn: Callable[..., tuple[torch.Tensor, ...]], learns: bool, guarded: bool) -> None:
         super().__init__()
-        self.fn, self.learns, self.guarded, self.runs = fn, learns, guarded, runs
+        self.fn, self.learns, self.guarded = fn, learns, guarded
 
-    def forward(self, state, ptp_weight, counters, dmp_weight, goal, meas, flags, out, extra=None) -> tuple[()]:
-        args = (extra,) if self.guarded or self.runs else ()
-        new, w, c, o, *held = self.fn(state, ptp_weight, counters, dmp_weight, goal, meas, flags, *args)
+    def forward(self, state, ptp_weight, counters, dmp_weight, goal, meas, flags, out, *extra) -> tuple[()]:
+        new, w, c, o, *held = self.fn(state, ptp_weight, counters, dmp_weight, goal, meas, flags, *extra)
         state.copy_(new)
         out.copy_(o)
         if self.learns:
@@ -63,7 +62,7 @@ class InPlace(torch.nn.Module):
         if self.learns or self.guarded:
             counters.copy_(c)
         if self.guarded:
-            extra.copy_(held[0])
+            extra[0].copy_(held[0])
         return ()
 
 
@@ -80,16 +79,22 @@ class FusedStep:
     package_path : str or Path, optional
         Where the ``"aoti"`` back end writes its ``.pt2`` package (default: a temporary directory).
     limits : Limits, optional
-        Run the safe step of :func:`guard` (:mod:`pcmp_torch.safety`): invalid samples give the hold
-        torque and change nothing, ``tau_u`` is rate- and torque-limited; :attr:`events` counts both,
+        The bounds of the safe step of :func:`guard` (:mod:`pcmp_torch.safety`): invalid samples give the
+        hold torque and change nothing, ``tau_u`` is rate- and torque-limited; :attr:`events` counts both,
         :attr:`tau_prev` is the last applied torque (zero after :meth:`reset` unless ``tau0`` is given)
-        and :attr:`out` has two more columns (invalid, limited). ``None`` (default): the plain step.
+        and :attr:`out` has two more columns (invalid, limited). Default (``None``): the safe step with
+        :func:`~pcmp_torch.safety.input_guard` (the step knows no robot; give
+        :func:`~pcmp_torch.safety.robot_limits` for a robot's torque and rate limits).
+    unsafe : bool
+        Run the plain step instead (no guard, no limits; a NaN measurement then reaches ``tau_u`` and the
+        weights): the explicit choice, which warns (:class:`~pcmp_torch.safety.UnsafeWarning`). Default False.
     inductor_configs : dict, optional
         Inductor options of the ``"aoti"`` build (``torch._inductor.aoti_compile_and_package``).
     runs : int, optional
         ``R`` independent runs in one step (``make_step(..., runs=True)``): :attr:`ptp_weight`
         ``[R, n, M, K]``, :attr:`dmp_weight` ``[R, n, N]``, :attr:`goal` ``[R, n]``, :attr:`rate` ``[R]``
-        (FEL's iota per run) and :attr:`counters` ``[R, 2]`` (FEL ``[updates, gated]`` per run) are the
+        (FEL's iota per run) and :attr:`counters` ``[R, 5]`` (FEL ``[updates, gated]`` and the guard's events per
+        run; ``[R, 2]`` with ``unsafe=True``) are the
         step's own buffers, initialised from the modules (write per-run values into them in place); the
         modules' parameters are not changed. :meth:`reset` takes a state of batch shape ``(R,)``;
         :meth:`select` keeps some of the runs, :meth:`resize` starts over with another number. The
@@ -126,6 +131,7 @@ class FusedStep:
         backend: str = "eager",
         package_path: str | Path | None = None,
         limits: Limits | None = None,
+        unsafe: bool = False,
         inductor_configs: dict | None = None,
         runs: int | None = None,
         cache: bool = True,
@@ -136,9 +142,9 @@ class FusedStep:
             raise ValueError(f"runs: expected None or an int >= 1, got {runs!r}")
         self.skill, self.fel, self.backend, self.runs = skill, fel, backend, runs
         self.layout = layout(skill)
-        self.limits = limits
+        self.limits = limits = resolve(limits, unsafe, skill.n_dof, "FusedStep")
         self._step = InPlace(make_step(skill, controller, dt, fel, drive, limits, runs is not None), fel is not None,
-                             limits is not None, runs is not None)
+                             limits is not None)
         # what the compiled step is made of (the per-run step's package takes any number of runs)
         self._config = (skill, controller, fel, float(dt), drive, limits, runs is not None)
         self._package_path, self._inductor_configs, self._cache = package_path, inductor_configs, cache
@@ -150,8 +156,7 @@ class FusedStep:
         like = skill.ptp.weight.detach()
         lead = () if runs is None else (runs,)
         self.flags = torch.ones(*lead, self.layout.flags, dtype=torch.bool, device=like.device)
-        n_counters = N_LEARNER_COUNTERS if limits is None else N_COUNTERS
-        self._counters = torch.zeros(*lead, n_counters, dtype=torch.int64, device=like.device)
+        self._counters = torch.zeros(*lead, self._n_counters, dtype=torch.int64, device=like.device)
         self._views: tuple[torch.Tensor | None, ...] = (None, None)  # the FEL counters as views of _counters
         self._arglist: list[torch.Tensor] | None = None
         if runs is not None:
@@ -193,10 +198,14 @@ class FusedStep:
         rate = self.fel.rate if self.fel is not None else 0.0
         self.rate = torch.full((runs,), rate, dtype=like.dtype, device=like.device)
         self.flags = torch.ones(runs, self.layout.flags, dtype=torch.bool, device=like.device)
-        self._counters = self.counters = torch.zeros(runs, N_LEARNER_COUNTERS, dtype=torch.int64, device=like.device)
+        self._counters = self.counters = torch.zeros(runs, self._n_counters, dtype=torch.int64, device=like.device)
         self.runs, self._state, self._arglist = runs, None, None
         if not self.flexible_runs:
             self._run = None  # an "aoti" package of a fixed number of runs: the next reset builds (or loads) another
+
+    @property
+    def _n_counters(self) -> int:
+        return N_LEARNER_COUNTERS if self.limits is None else N_COUNTERS
 
     @property
     def flexible_runs(self) -> bool:
@@ -253,12 +262,13 @@ class FusedStep:
     @property
     def argument_names(self) -> tuple[str, ...]:
         """The names of :meth:`arguments`, in call order: ``state, ptp_weight, counters, dmp_weight, goal,
-        meas, flags, out`` and, with limits, ``tau_prev`` (per-run step: ``rate``)."""
+        meas, flags, out``, then ``tau_prev`` (the safe step) and ``rate`` (the per-run step)."""
         return ARGUMENTS + tuple(name for name, _ in self._extra())
 
     def _extra(self) -> list[tuple[str, torch.Tensor]]:
-        """The argument after :data:`ARGUMENTS`: the safe step's ``tau_prev`` or the per-run step's ``rate``."""
-        return [("tau_prev", self.tau_prev)] if self.limits is not None else [("rate", self.rate)] if self.runs is not None else []
+        """The arguments after :data:`ARGUMENTS`: the safe step's ``tau_prev``, the per-run step's ``rate``."""
+        return ([("tau_prev", self.tau_prev)] if self.limits is not None else []) + \
+            ([("rate", self.rate)] if self.runs is not None else [])
 
     def _args(self) -> list[torch.Tensor]:
         fel = self.fel
@@ -274,11 +284,13 @@ class FusedStep:
 
     @property
     def events(self) -> dict[str, int]:
-        """Safe-step event counts since construction: ``invalid`` samples (hold torque, nothing learned
-        or updated), ``rate_limited`` and ``torque_limited`` samples (empty without limits)."""
+        """Safe-step event counts since construction (summed over the runs of the per-run step):
+        ``invalid`` samples (hold torque, nothing learned or updated), ``rate_limited`` and
+        ``torque_limited`` samples (empty with ``unsafe=True``)."""
         if self.limits is None:
             return {}
-        return dict(zip(EVENTS, self._counters[COUNTERS.events].tolist(), strict=True))
+        counts = self._counters[..., COUNTERS.events].reshape(-1, len(EVENTS)).sum(0)
+        return dict(zip(EVENTS, counts.tolist(), strict=True))
 
     def _compile(self) -> Callable:
         if self.backend == "aoti":

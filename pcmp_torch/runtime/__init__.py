@@ -7,7 +7,8 @@ the step a user's own loop calls), :mod:`~pcmp_torch.runtime.backends` (the back
 supports), :mod:`~pcmp_torch.runtime.records` (what a run records),
 :mod:`~pcmp_torch.runtime.demo` (the demonstrated motion at a phase), :mod:`~pcmp_torch.runtime.deficit`
 (the ``"deficit"`` learning signal), :mod:`~pcmp_torch.runtime.leader` (a measured leader and the sync
-gate), :mod:`~pcmp_torch.runtime.timing` (where a run's time goes).
+gate), :mod:`~pcmp_torch.runtime.sources` (where a leader's signal comes from: recorded, live, simulated),
+:mod:`~pcmp_torch.runtime.timing` (where a run's time goes).
 """
 
 from .backends import REGISTRY as BACKENDS
@@ -15,10 +16,11 @@ from .backends import Backend, check_backend
 from .controller import StepController
 from .deficit import AccelerationFilter
 from .demo import Demonstration
-from .leader import MeasuredLeader
+from .leader import MeasuredLeader, SourceLeader
 from .plant import ArrayBatch, ArrayPlant, BatchedPlant, BatchPort, OwnModel, Plant, PlantPort, check_batched_plant, check_plant
 from .records import Log, PeriodRecord, StepRecord, sse_ratio
 from .runner import LEARNERS, SIGNALS, Runner, frequency_schedule, make_learner
+from .sources import LeaderSource, LiveSource, PhaseSource, RecordedSource, SyntheticSource
 from .timing import Timings
 
 __all__ = [
@@ -34,14 +36,20 @@ __all__ = [
     "BatchPort",
     "BatchedPlant",
     "Demonstration",
+    "LeaderSource",
+    "LiveSource",
     "Log",
     "MeasuredLeader",
     "OwnModel",
     "PeriodRecord",
+    "PhaseSource",
     "Plant",
     "PlantPort",
+    "RecordedSource",
     "Runner",
+    "SourceLeader",
     "StepRecord",
+    "SyntheticSource",
     "Timings",
     "check_batched_plant",
     "check_plant",

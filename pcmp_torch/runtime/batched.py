@@ -41,6 +41,7 @@ from ..fused import COUNTERS, FusedStep
 from ..learn import FEL
 from ..oscillator import OscillatorState
 from ..primitive import PCMP, PCMPState
+from ..safety import Limits, resolve
 from ..sim import BatchedMujocoPlant
 from .backends import check_backend
 from .demo import Demonstration
@@ -153,12 +154,18 @@ class BatchedRunner:
         The ``B`` robots (:class:`~pcmp_torch.runtime.BatchedPlant`: a user's torch or NumPy plant, ``task.n``
         joints, control period ``dt``). Default: a :class:`~pcmp_torch.sim.BatchedMujocoPlant` of
         ``task.robot`` with ``task.compensation`` and ``nthread`` threads.
+    limits : Limits, optional
+        The safe step's bounds (:mod:`pcmp_torch.safety`; per run: a bad sample holds that run only).
+        Default: :func:`~pcmp_torch.safety.robot_limits` of ``task.robot`` (the input guard for a task on
+        no model of ``models/``). :meth:`events` counts what the guard did.
+    unsafe : bool
+        Run the plain step (no guard, no limits): the explicit choice, which warns. Default False.
     """
 
     def __init__(self, task: Task, skills: Sequence[PCMP] | PCMP, rates: float | Sequence[float] = 10.0,
                  dt: float = 1e-3, backend: str = "eager", commanded: bool = False, nthread: int = 1,
                  runs: int | None = None, inductor_configs: dict | None = None,
-                 plant: BatchedPlant | None = None) -> None:
+                 plant: BatchedPlant | None = None, limits: Limits | None = None, unsafe: bool = False) -> None:
         check_backend(backend, batched=True)
         self.shared = isinstance(skills, PCMP)
         if self.shared:
@@ -191,12 +198,19 @@ class BatchedRunner:
         fel = FEL(skills[0].ptp, rate=self.rates[0])
         self.fel = fel
         self.fused = FusedStep(skills[0], ctrl, dt, fel, drive="omega" if commanded else "input", backend=backend,
-                               runs=None if self.shared else self.runs,
+                               runs=None if self.shared else self.runs, unsafe=unsafe,
+                               limits=limits if unsafe else resolve(limits, False, task.n, "BatchedRunner", robot=task.robot),
                                inductor_configs=INDUCTOR_CONFIGS if inductor_configs is None else inductor_configs)
         self.demo = Demonstration.from_task(task)
         self.t = 0.0
         self.leader_phase = np.zeros(self.runs)
         self.records: list[list[PeriodRecord]] = [[] for _ in range(self.runs)]
+
+    @property
+    def events(self) -> dict[str, int]:
+        """The safe step's counts over every run since construction: ``invalid`` samples (hold torque),
+        ``rate_limited`` and ``torque_limited`` samples (empty with ``unsafe=True``)."""
+        return self.fused.events
 
     def _start(self, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Every run from a fresh start at its leader phase: the oscillator synchronised (``A_1 = 1``),

@@ -8,8 +8,8 @@ learner takes one step (FEL, eq 21, or :class:`~pcmp_torch.learn.MemoryFEL`) fro
 :class:`~pcmp_torch.runtime.Runner`'s loop is built on it.
 
 Back ends (:mod:`.backends`): ``"reference"`` runs the modules' public API; the fused back ends run
-:class:`~pcmp_torch.fused.FusedStep` (the same math, measured equal). With ``limits``
-(:mod:`pcmp_torch.safety`) every back end is the safe step: an invalid measurement (non-finite or out of
+:class:`~pcmp_torch.fused.FusedStep` (the same math, measured equal). Every back end is the safe step
+(:mod:`pcmp_torch.safety`; ``unsafe=True`` is the explicit exception, and it warns): an invalid measurement (non-finite or out of
 range), or a step whose result is not finite, outputs the hold torque and changes no state and no weight;
 ``tau_u`` is rate- and torque-limited, and a limited joint does not learn from that step.
 """
@@ -28,7 +28,7 @@ from ..fused.layout import EVENTS
 from ..learn import FEL, MemoryFEL
 from ..presets import PAPER
 from ..primitive import PCMP, PCMPOutput, PCMPState
-from ..safety import Limits, hold_torque, limit_torque, measurement_ok
+from ..safety import Limits, hold_torque, limit_torque, measurement_ok, resolve
 from .backends import LEARNERS, check_backend
 from .deficit import AccelerationFilter, inertial_deficit
 
@@ -37,7 +37,7 @@ if TYPE_CHECKING:
 
 SyncGate = Callable[[PCMPOutput, PCMPState, float, bool], tuple[PCMPOutput, bool]]
 """``gate(h, state, u, learning) -> (h, learning)``: shapes the P-CMP's output and the learning flag after
-each step (a measured leader's sync gate, :meth:`~pcmp_torch.runtime.MeasuredLeader.gate`)."""
+each step (a measured leader's sync gate, :meth:`~pcmp_torch.runtime.SourceLeader.gate`)."""
 
 
 def make_learner(ptp, learner: str, rate: float = 10.0, gate: float | None = None, **options) -> FEL | MemoryFEL:
@@ -73,7 +73,11 @@ class StepController:
     commanded : bool
         ``u`` is a commanded frequency (rad/s) instead of the oscillator's input.
     limits : Limits, optional
-        The safe step (module docstring); :attr:`events` counts what it did. ``None``: the plain step.
+        The safe step's bounds (module docstring); :attr:`events` counts what it did. Default (``None``):
+        :func:`~pcmp_torch.safety.input_guard` (:meth:`for_task`: the task's robot's limits).
+    unsafe : bool
+        The plain step, no guard and no limits: the explicit choice, which warns
+        (:class:`~pcmp_torch.safety.UnsafeWarning`). Default False.
     mass_matrix : callable, optional
         ``q [n] -> M(q) [n, n]`` (float64 arrays), the robot's own-model inertia, for ``signal="deficit"``.
     accel_cutoff_hz : float
@@ -93,15 +97,14 @@ class StepController:
     def __init__(self, skill: PCMP, controller: CompliantController, dt: float = 1e-3, *, backend: str = "reference",
                  learner: str = "fel", signal: str = "tau_b", rate: float = 10.0, gate: float | None = None,
                  learner_options: dict | None = None, commanded: bool = False, limits: Limits | None = None,
-                 mass_matrix: Callable[[np.ndarray], np.ndarray] | None = None, accel_cutoff_hz: float = 50.0,
+                 unsafe: bool = False, mass_matrix: Callable[[np.ndarray], np.ndarray] | None = None, accel_cutoff_hz: float = 50.0,
                  sync_gate: SyncGate | None = None, inductor_configs: dict | None = None) -> None:
         self.entry = check_backend(backend, learner=learner, signal=signal, leader=sync_gate is not None)
         if signal == "deficit" and mass_matrix is None:
             raise ValueError("mass_matrix: signal='deficit' needs the robot's own-model inertia M(q)")
-        if limits is not None and not isinstance(limits, Limits):
-            raise TypeError(f"limits: expected pcmp_torch.safety.Limits or None, got {type(limits).__name__}")
         self.skill, self.controller, self.dt, self.backend = skill, controller, dt, backend
         self.signal, self.commanded, self.sync_gate = signal, commanded, sync_gate
+        limits = resolve(limits, unsafe, skill.n_dof, "StepController")
         self.limits = None if limits is None else limits.to(skill.ptp.weight.detach())
         self.mass_matrix = mass_matrix
         self.accel = AccelerationFilter(accel_cutoff_hz, dt)
@@ -119,14 +122,17 @@ class StepController:
         """The step controller of ``skill`` on ``task``'s robot: the compliant controller of the task's gains
         (Kp, Kd; eq 20), the learner and signal of ``preset`` (:data:`~pcmp_torch.presets.PAPER` by default,
         or :data:`~pcmp_torch.presets.RECOMMENDED`; its ``freq_basis`` must be the skill's), the back end and
-        the robot's ``limits`` (e.g. :func:`~pcmp_torch.safety.robot_limits`). ``options``: further
-        constructor arguments (``rate``, ``gate``, ``commanded``, ...)."""
+        the robot's ``limits`` (default: :func:`~pcmp_torch.safety.robot_limits` of ``task.robot`` when it
+        is one of ``models/``, else the input guard). ``options``: further constructor arguments (``rate``,
+        ``gate``, ``commanded``, ``unsafe``, ...)."""
         preset = dict(PAPER if preset is None else preset)
         if set(preset) != set(PAPER):
             raise ValueError(f"preset: expected the keys {sorted(PAPER)}, got {sorted(preset)}")
         if preset["freq_basis"] != skill.ptp.freq_basis:
             raise ValueError(f"preset: freq_basis {preset['freq_basis']!r}, the skill's P-TP has {skill.ptp.freq_basis!r}")
         controller = CompliantController(task.kp, task.kd()).to(skill.ptp.weight.dtype)
+        if limits is None and not options.get("unsafe", False):
+            limits = resolve(None, False, skill.n_dof, "StepController", robot=task.robot)
         return cls(skill, controller, dt, backend=backend, learner=preset["learner"], signal=preset["signal"],
                    limits=limits, mass_matrix=mass_matrix, **options)
 
@@ -144,7 +150,7 @@ class StepController:
     @property
     def events(self) -> dict[str, int]:
         """Safe-step counts since construction: ``invalid`` samples, ``rate_limited`` and ``torque_limited``
-        samples (empty without limits)."""
+        samples (empty with ``unsafe=True``)."""
         if self.limits is None:
             return {}
         return self._fused.events if self.entry.fused and self._fused is not None else dict(self._events)
@@ -163,7 +169,7 @@ class StepController:
             if self._fused is None:
                 self._fused = FusedStep(self.skill, self.controller, self.dt, self._learner,
                                         drive="omega" if self.commanded else "input", backend=self.backend,
-                                        limits=self.limits, inductor_configs=self._inductor_configs)
+                                        limits=self.limits, unsafe=self.limits is None, inductor_configs=self._inductor_configs)
             self._fused.reset(state, tau0)
             f = self._fused  # views of the step's in-place buffers
             self._meas, self._flags, self._out = f.meas.numpy(), f.flags.numpy(), f.out.numpy()

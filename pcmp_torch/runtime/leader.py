@@ -1,11 +1,12 @@
-"""A measured leader driving the P-CMP in the robot loop, with an unsynchronised start and a sync gate.
+"""A leader driving the P-CMP in the robot loop, with an unsynchronised start and a sync gate.
 
 In the paper's setting the oscillator's input is a *measured* periodic signal: a leader's joint (a
-human knee, a leader robot). :class:`MeasuredLeader` gives the :class:`~pcmp_torch.runtime.Runner` such an
-input (:func:`pcmp_torch.signals.leader_signal`: the knee-flexion profile with its harmonics, an
-amplitude and mean offset not known in advance, ~0.5 deg RMS sensor noise, frequency steps and
-chirps), starts the skill's oscillator unsynchronised and gates the robot's motion and learning on
-a synchronisation criterion.
+human knee, a leader robot). :class:`SourceLeader` gives the :class:`~pcmp_torch.runtime.Runner` such an
+input from any :class:`~pcmp_torch.runtime.sources.LeaderSource` (a recording, a live read, the simulated
+knee leader), starts the skill's oscillator unsynchronised and gates the robot's motion and learning on
+a synchronisation criterion. :class:`MeasuredLeader` is the one with the simulated leader
+(:func:`pcmp_torch.signals.leader_signal`: the knee-flexion profile with its harmonics, an amplitude and
+mean offset not known in advance, ~0.5 deg RMS sensor noise, frequency steps and chirps).
 
 What the task is when the leader is measured
 --------------------------------------------
@@ -19,21 +20,33 @@ fundamental cosine, ``theta - theta_1`` (``theta`` the leader's own phase, ``the
 ``phi - (theta - theta_1)`` (wrapped to ``[-pi, pi)``): a skill learned with one offset is reused
 only where the oscillator has the same offset again, the P-AFO's point (measured in ``docs/leader.md``).
 
+A leader without a known phase
+------------------------------
+Only a simulated leader knows ``theta`` (its source is a :class:`~pcmp_torch.runtime.sources.PhaseSource`).
+A recorded or live signal does not, and then the oscillator's estimate stands in for it: :meth:`SourceLeader.phase`
+is the oscillator's phase ``phi`` and :meth:`SourceLeader.freq_hz` its ``Omega / 2 pi`` (from the last gated
+step, extrapolated at ``Omega`` to the time asked; before the first :meth:`~SourceLeader.start` the phase is
+0 and the frequency the source's nominal one). For a P-AFO that is the estimate of ``theta - theta_1`` the
+paragraph above asks for, up to its lock offset (0.01-0.03 rad on knee leaders, ``docs/leader.md``). So
+the robot holds the task path at phase 0 (first start) until the gate opens, and RLS anchors the P-DMP to
+the task path at the oscillator's own phase and frequency. What needs the true phase is absent:
+:meth:`~SourceLeader.theta` and :meth:`~SourceLeader.offset_to` return ``None``.
+
 Unsynchronised start and the sync gate
 --------------------------------------
 At a reset the oscillator starts from a random phase (uniform on ``[0, 2 pi)``), ``Omega(0)`` off the
-leader's frequency by a uniform relative error in ``[-omega_error, omega_error]`` (default 30 %) and
-zero Fourier coefficients, drawn from ``start_seed``. The robot starts at rest on the task path at the
-leader's demonstrated phase and *holds that pose* under the compliant controller (``tau_f = 0``, no
-learning, no RLS) until the :class:`~pcmp_torch.signals.SyncMonitor` (defaults: 5 s window, 1 %
-frequency deviation, reconstruction error below 0.2 of the input's RMS variation) reports the
-oscillator synchronised for the first time. From then on the motion is ramped in over
-``ramp_seconds`` with the quintic ``r(s) = 10 s^3 - 15 s^4 + 6 s^5``, ``s = (t - t_sync) / ramp``
-(continuous position, velocity and acceleration): the controller's reference is ``hold + r (p_d -
-hold)`` with the matching first and second derivatives, and ``tau_f`` is scaled by ``r``. The motion
-never stops again; FEL and RLS run only when the ramp is complete and, for FEL, only while the monitor
-reports synchronised (it drops out for a few seconds after a frequency step: learning pauses while the
-oscillator re-synchronises, so the transient does not enter the P-TP).
+source's frequency (the leader's own, or a recording's or live source's nominal one) by a uniform relative
+error in ``[-omega_error, omega_error]`` (default 30 %) and zero Fourier coefficients, drawn from
+``start_seed``. The robot starts at rest on the task path at the leader's demonstrated phase and *holds that
+pose* under the compliant controller (``tau_f = 0``, no learning, no RLS) until the
+:class:`~pcmp_torch.signals.SyncMonitor` (defaults: 5 s window, 1 % frequency deviation, reconstruction
+error below 0.2 of the input's RMS variation) reports the oscillator synchronised for the first time. From
+then on the motion is ramped in over ``ramp_seconds`` with the quintic ``r(s) = 10 s^3 - 15 s^4 + 6 s^5``,
+``s = (t - t_sync) / ramp`` (continuous position, velocity and acceleration): the controller's reference is
+``hold + r (p_d - hold)`` with the matching first and second derivatives, and ``tau_f`` is scaled by ``r``.
+The motion never stops again; FEL and RLS run only when the ramp is complete and, for FEL, only while the
+monitor reports synchronised (it drops out for a few seconds after a frequency step: learning pauses while
+the oscillator re-synchronises, so the transient does not enter the P-TP).
 """
 
 from __future__ import annotations
@@ -45,29 +58,18 @@ import torch
 
 from ..oscillator import AdaptiveOscillator, OscillatorState
 from ..primitive import PCMPOutput
-from ..signals import KNEE_FLEXION, SyncMonitor, circular_mean, fundamental_phase, leader_signal
-
-CHUNK_SECONDS = 10.0
-"""The measured signal is generated on demand in chunks of this length (each with its own noise seed)."""
+from ..signals import KNEE_FLEXION, SyncMonitor, circular_mean
+from .sources import LeaderSource, PhaseSource, SyntheticSource
 
 
-class MeasuredLeader:
-    """The measured input of a :class:`~pcmp_torch.runtime.Runner` and its sync gate (module docstring).
+class SourceLeader:
+    """The measured input of a :class:`~pcmp_torch.runtime.Runner` from any source, and its sync gate
+    (module docstring). Pass :meth:`freq_hz` as :meth:`~pcmp_torch.runtime.Runner.execute`'s ``freq_hz``.
 
     Parameters
     ----------
-    knots, freqs_hz : sequences of float
-        The leader's piecewise-linear frequency (:func:`~pcmp_torch.signals.frequency_phase`; a step is
-        two equal knots, a chirp a sloped segment), Hz.
-    seed : int
-        Draws the leader's gain (``[0.5, 1.5]``), mean offset (``[-0.3, 0.3]`` rad) and start phase
-        unless given, and its noise.
-    noise_deg : float
-        Sensor noise RMS, degrees.
-    gain, offset, theta0 : float, optional
-        Fix the amplitude factor, the mean offset (rad) and the start phase instead of drawing them.
-    shape : dict
-        The Fourier profile (:data:`~pcmp_torch.signals.KNEE_FLEXION`).
+    source : LeaderSource
+        The signal (:mod:`~pcmp_torch.runtime.sources`: recorded, live or simulated).
     start_seed : int
         Draws the oscillator's unsynchronised start.
     omega_error : float
@@ -78,68 +80,70 @@ class MeasuredLeader:
         Duration of the ramp-in after synchronisation, > 0.
     dt : float
         Sampling period of the measurement = the control period, seconds.
+
+    Attributes
+    ----------
+    source : LeaderSource
+        The signal.
+    sync_time : float or None
+        When the criterion first passed since the last :meth:`start` (None: not yet).
+    synced : bool
+        Whether the criterion passed at the last gated step.
     """
 
-    def __init__(self, knots: Sequence[float] = (0.0,), freqs_hz: Sequence[float] = (1.0,), *, seed: int = 0,
-                 noise_deg: float = 0.5, gain: float | None = None, offset: float | None = None,
-                 theta0: float | None = None, shape: dict = KNEE_FLEXION, start_seed: int = 0,
-                 omega_error: float = 0.3, monitor: SyncMonitor | None = None, ramp_seconds: float = 2.0,
-                 dt: float = 1e-3) -> None:
+    def __init__(self, source: LeaderSource, *, start_seed: int = 0, omega_error: float = 0.3,
+                 monitor: SyncMonitor | None = None, ramp_seconds: float = 2.0, dt: float = 1e-3) -> None:
+        if not isinstance(source, LeaderSource):
+            raise TypeError(f"source: expected a LeaderSource (measure(t), freq_hz(t)), got {type(source).__name__}")
         if not 0.0 <= omega_error < 1.0:
             raise ValueError(f"omega_error: expected a relative error in [0, 1), got {omega_error}")
         if not ramp_seconds > 0 or not dt > 0:
             raise ValueError(f"ramp_seconds/dt: expected > 0, got {ramp_seconds}, {dt}")
-        probe = leader_signal(torch.zeros(1, dtype=torch.float64), knots=knots, freqs_hz=freqs_hz, shape=shape,
-                              gain=gain, offset=offset, noise_deg=noise_deg, theta0=theta0, seed=seed)
-        self.gain, self.offset = probe.gain, probe.offset
-        self.theta0 = float(probe.theta[0])
-        self.knots, self.freqs_hz, self.shape, self.noise_deg = tuple(knots), tuple(freqs_hz), shape, noise_deg
-        self.seed, self.start_seed, self.omega_error = seed, start_seed, omega_error
-        self.theta_1 = fundamental_phase(shape)
+        self.source = source
+        self._truth = source if isinstance(source, PhaseSource) else None
+        self._estimate: tuple[float, float, float] | None = None  # the oscillator's (t, phi, Omega), phase unknown
+        self.start_seed, self.omega_error = start_seed, omega_error
         self.monitor = monitor or SyncMonitor()
         self.ramp_seconds, self.dt = float(ramp_seconds), float(dt)
-        self._chunks: dict[int, tuple[list[float], list[float], list[float]]] = {}
-        self._n_chunk = round(CHUNK_SECONDS / dt)
         self.hold: torch.Tensor | None = None
         self.sync_time: float | None = None
         self.synced = False
         self._t = 0.0
 
     # ------------------------------------------------------------------ the measured signal
-    def _sample(self, t: float) -> tuple[float, float, float]:
-        """``(q, theta, omega)`` at the sample nearest to ``t``."""
-        k = max(round(t / self.dt), 0)
-        c, i = divmod(k, self._n_chunk)
-        if c not in self._chunks:
-            grid = (torch.arange(self._n_chunk, dtype=torch.float64) + c * self._n_chunk) * self.dt
-            s = leader_signal(grid, knots=self.knots, freqs_hz=self.freqs_hz, shape=self.shape, gain=self.gain,
-                              offset=self.offset, noise_deg=self.noise_deg, theta0=self.theta0,
-                              seed=self.seed * 7919 + c + 1)
-            self._chunks = {c: (s.q.tolist(), s.theta.tolist(), s.omega.tolist())}  # the loop only moves forward
-        q, theta, omega = self._chunks[c]
-        return q[i], theta[i], omega[i]
-
     def measure(self, t: float) -> float:
         """The measured joint angle at time ``t`` (rad): the oscillator's input."""
-        return self._sample(t)[0]
+        return self.source.measure(t)
 
-    def theta(self, t: float) -> float:
-        """The leader's own phase at ``t`` (known in simulation only)."""
-        return self._sample(t)[1]
+    def theta(self, t: float) -> float | None:
+        """The leader's own phase at ``t`` (known in simulation only; else None)."""
+        return None if self._truth is None else self._truth.theta(t)
 
     def phase(self, t: float) -> float:
-        """The demonstrated phase ``theta - theta_1`` at ``t``, in ``[0, 2 pi)`` (module docstring)."""
-        return (self._sample(t)[1] - self.theta_1) % (2 * math.pi)
+        """The demonstrated phase at ``t``, in ``[0, 2 pi)``: ``theta - theta_1``, or the oscillator's phase
+        where the source has none (module docstring)."""
+        if self._truth is not None:
+            return self._truth.phase(t)
+        if self._estimate is None:
+            return 0.0
+        t0, phi, omega = self._estimate
+        return (phi + omega * (t - t0)) % (2 * math.pi)
 
     def freq_hz(self, t: float) -> float:
-        """The leader's frequency at ``t``, Hz (pass it to :meth:`~pcmp_torch.runtime.Runner.execute` as ``freq_hz``)."""
-        return self._sample(t)[2] / (2 * math.pi)
+        """The leader's frequency at ``t``, Hz: the source's, or the oscillator's where the source has no phase
+        (module docstring)."""
+        if self._truth is not None or self._estimate is None:
+            return self.source.freq_hz(t)
+        return self._estimate[2] / (2 * math.pi)
 
-    def offset_to(self, t: Sequence[float], phase: Sequence[float]) -> float:
+    def offset_to(self, t: Sequence[float], phase: Sequence[float]) -> float | None:
         """Circular mean of the oscillator's phase offset ``phi - (theta - theta_1)`` over samples
-        ``(t_k, phi_k)`` (e.g. a :class:`~pcmp_torch.runtime.Log`'s), rad in ``[-pi, pi)``."""
+        ``(t_k, phi_k)`` (e.g. a :class:`~pcmp_torch.runtime.Log`'s), rad in ``[-pi, pi)``; None where the
+        source has no phase."""
         if len(t) != len(phase) or len(t) == 0:
             raise ValueError("t/phase: expected two non-empty sequences of equal length")
+        if self._truth is None:
+            return None
         d = torch.tensor(phase, dtype=torch.float64) - torch.tensor([self.phase(x) for x in t], dtype=torch.float64)
         return float(circular_mean(d))
 
@@ -149,8 +153,10 @@ class MeasuredLeader:
         unsynchronised start at time ``t`` (module docstring)."""
         g = torch.Generator().manual_seed(self.start_seed)
         u = torch.rand(2, generator=g, dtype=torch.float64).tolist()
-        omega0 = self._sample(t)[2] * (1.0 + self.omega_error * (2.0 * u[1] - 1.0))
+        omega0 = 2 * math.pi * self.source.freq_hz(t) * (1.0 + self.omega_error * (2.0 * u[1] - 1.0))
         state = oscillator.initial_state((), phase=2 * math.pi * u[0], omega=omega0, coef=0.0)
+        if self._truth is None:
+            self._estimate = (t, float(state.phase), float(state.omega))
         self.hold = hold.clone()
         self.sync_time, self.synced, self._t = None, False, t
         self._mon = self.monitor.initial_state(state.omega, torch.tensor(self.measure(t), dtype=state.omega.dtype))
@@ -181,6 +187,8 @@ class MeasuredLeader:
         estimate ``q_hat`` and ``Omega`` (``h.omega``), and return the P-CMP output the controller
         should track (held, ramped, or ``h`` itself) and whether the P-TP may learn now."""
         self._t = t
+        if self._truth is None:
+            self._estimate = (t, float(h.phase), float(h.omega))
         self._mon, ok = self.monitor.step(self._mon, torch.tensor(u, dtype=q_hat.dtype), q_hat, h.omega, self.dt)
         self.synced = bool(ok)
         if self.synced and self.sync_time is None:
@@ -191,3 +199,50 @@ class MeasuredLeader:
         e = h.p - self.hold
         return h._replace(p=self.hold + r * e, pd=r * h.pd + rd * e, pdd=r * h.pdd + 2 * rd * h.pd + rdd * e,
                           tau_f=r * h.tau_f), False
+
+
+class MeasuredLeader(SourceLeader):
+    """A :class:`SourceLeader` following the simulated knee leader (a :class:`~pcmp_torch.runtime.sources.SyntheticSource`).
+
+    Parameters
+    ----------
+    knots, freqs_hz : sequences of float
+        The leader's piecewise-linear frequency (:func:`~pcmp_torch.signals.frequency_phase`; a step is
+        two equal knots, a chirp a sloped segment), Hz.
+    seed : int
+        Draws the leader's gain (``[0.5, 1.5]``), mean offset (``[-0.3, 0.3]`` rad) and start phase
+        unless given, and its noise.
+    noise_deg : float
+        Sensor noise RMS, degrees.
+    gain, offset, theta0 : float, optional
+        Fix the amplitude factor, the mean offset (rad) and the start phase instead of drawing them.
+    shape : dict
+        The Fourier profile (:data:`~pcmp_torch.signals.KNEE_FLEXION`).
+    start_seed : int
+        Draws the oscillator's unsynchronised start.
+    omega_error : float
+        Bound on the relative error of ``Omega(0)``, in ``[0, 1)``.
+    monitor : SyncMonitor, optional
+        The synchronisation criterion (default ``SyncMonitor()``).
+    ramp_seconds : float
+        Duration of the ramp-in after synchronisation, > 0.
+    dt : float
+        Sampling period of the measurement = the control period, seconds.
+
+    Attributes
+    ----------
+    gain, offset, theta0, theta_1 : float
+        The source's amplitude factor, mean offset, start phase and fundamental phase
+        (:class:`~pcmp_torch.runtime.sources.SyntheticSource`).
+    """
+
+    def __init__(self, knots: Sequence[float] = (0.0,), freqs_hz: Sequence[float] = (1.0,), *, seed: int = 0,
+                 noise_deg: float = 0.5, gain: float | None = None, offset: float | None = None,
+                 theta0: float | None = None, shape: dict = KNEE_FLEXION, start_seed: int = 0,
+                 omega_error: float = 0.3, monitor: SyncMonitor | None = None, ramp_seconds: float = 2.0,
+                 dt: float = 1e-3) -> None:
+        source = SyntheticSource(knots, freqs_hz, seed=seed, noise_deg=noise_deg, gain=gain, offset=offset,
+                                 theta0=theta0, shape=shape, dt=dt)
+        super().__init__(source, start_seed=start_seed, omega_error=omega_error, monitor=monitor,
+                         ramp_seconds=ramp_seconds, dt=dt)
+        self.gain, self.offset, self.theta0, self.theta_1 = source.gain, source.offset, source.theta0, source.theta_1

@@ -36,12 +36,12 @@ from ..control import CompliantController
 from ..learn import FEL, RLS, MemoryFEL
 from ..oscillator import OscillatorState
 from ..primitive import PCMP, PCMPOutput, PCMPState
-from ..safety import Limits
+from ..safety import Limits, resolve
 from ..sim import MujocoPlant
 from .backends import LEARNERS, SIGNALS, check_backend
 from .controller import StepController, make_learner
 from .demo import Demonstration
-from .leader import MeasuredLeader
+from .leader import SourceLeader
 from .loop import Clocks, StepHooks, closed_loop
 from .plant import OwnModel, Plant, PlantPort, check_plant
 from .records import Log, PeriodRecord, StepRecord
@@ -166,22 +166,26 @@ class Runner:
     plant : Plant, optional
         The robot (:class:`Plant`: ``task.n`` joints, control period ``dt``). Default: a
         :class:`~pcmp_torch.sim.MujocoPlant` of ``task.robot`` with ``task.compensation``.
-    leader : MeasuredLeader, optional
-        A measured leader (:mod:`.leader`; ``"reference"`` back end): its measurement is the oscillator's
+    leader : SourceLeader, optional
+        A measured leader (:mod:`.leader`: a :class:`MeasuredLeader`, or a :class:`SourceLeader` of a
+        recorded or live signal; ``"reference"`` back end): its measurement is the oscillator's
         input instead of ``cos(leader phase)``, each reset starts the oscillator unsynchronised and the
         robot holding its start pose, and its sync gate ramps the motion in and gates FEL and RLS. Pass
         ``leader.freq_hz`` as :meth:`execute`'s ``freq_hz``.
     limits : Limits, optional
-        Run the safe step (:class:`StepController`, :mod:`pcmp_torch.safety`; e.g.
-        :func:`~pcmp_torch.safety.robot_limits`): an invalid measurement gives the hold torque and changes
-        nothing, ``tau_u`` is rate- and torque-limited; ``runner.control.events`` counts both.
+        The safe step's bounds (:class:`StepController`, :mod:`pcmp_torch.safety`): an invalid measurement
+        gives the hold torque and changes nothing, ``tau_u`` is rate- and torque-limited;
+        ``runner.control.events`` counts both. Default: :func:`~pcmp_torch.safety.robot_limits` of
+        ``task.robot`` (the input guard for a task on no model of ``models/``).
+    unsafe : bool
+        Run the plain step (no guard, no limits): the explicit choice, which warns. Default False.
     """
 
     def __init__(self, task: Task, skill: PCMP, rate: float = 10.0, dt: float = 1e-3, rls: bool = False,
                  gate: float | None = None, commanded: bool = False, backend: str = "reference",
                  learner: str = "fel", signal: str = "tau_b", accel_cutoff_hz: float = 50.0,
                  learner_options: dict | None = None, plant: Plant | None = None,
-                 leader: MeasuredLeader | None = None, limits: Limits | None = None) -> None:
+                 leader: SourceLeader | None = None, limits: Limits | None = None, unsafe: bool = False) -> None:
         check_backend(backend, learner=learner, signal=signal, leader=leader is not None)
         if leader is not None and commanded:
             raise ValueError("leader: a measured leader drives the oscillator's input; it needs commanded=False")
@@ -206,7 +210,8 @@ class Runner:
             skill, self.ctrl, dt, backend=backend, learner=learner, signal=signal, rate=rate, gate=gate,
             learner_options=learner_options, commanded=commanded, accel_cutoff_hz=accel_cutoff_hz,
             mass_matrix=self._port.own_mass_matrix if signal == "deficit" else None,
-            sync_gate=None if leader is None else self._sync_gate, limits=limits)
+            sync_gate=None if leader is None else self._sync_gate, unsafe=unsafe,
+            limits=limits if unsafe else resolve(limits, False, task.n, "Runner", robot=task.robot))
         self.accel = self.control.accel
         self.rls = RLS(skill.dmp, forgetting=0.998, mode="global") if rls else None
         self.demo = Demonstration.from_task(task)
@@ -233,7 +238,7 @@ class Runner:
         self.control.reset(value)
 
     def _sync_gate(self, h: PCMPOutput, state: PCMPState, u: float, learning: bool) -> tuple[PCMPOutput, bool]:
-        """The measured leader's sync gate at the end of this step (:meth:`MeasuredLeader.gate`)."""
+        """The measured leader's sync gate at the end of this step (:meth:`SourceLeader.gate`)."""
         return self.leader.gate(self.t + self.dt, h, self.skill.oscillator.estimate(state.osc), u, learning)
 
     def reset(self, freq_hz: float, osc_state: OscillatorState | None = None) -> None:

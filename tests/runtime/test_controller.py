@@ -14,7 +14,7 @@ import torch
 from pcmp_torch import CompliantController
 from pcmp_torch.presets import make_skill
 from pcmp_torch.runtime import BACKENDS, StepController, check_backend
-from pcmp_torch.safety import limits
+from pcmp_torch.safety import UnsafeWarning, input_guard, limits
 from pcmp_torch.sim import MujocoPlant
 from pcmp_torch.tasks import swing_task
 
@@ -96,14 +96,23 @@ def test_the_safe_step_is_the_same_on_the_reference_and_the_fused_path():
     np.testing.assert_allclose(t_ref[50], hold * t_ref[49], rtol=0, atol=1e-12)  # decayed last torque
 
 
-def test_without_limits_a_bad_measurement_is_refused_on_the_reference_path():
+def test_by_default_a_bad_measurement_gives_the_hold_torque_and_unsafe_is_loud():
+    """Safe by default: with no limits given the input guard holds a NaN sample (every back end); the
+    explicit ``unsafe=True`` warns, and the reference API then refuses the NaN with its ValueError."""
     task = point_task()
     skill, ctrl = _system(task)
     ctl = StepController(skill, ctrl, 1e-3)
     ctl.reset(skill.initial_state(y0=task.path[0]))
+    tau = ctl.step(1.0, np.full(task.n, np.nan), np.zeros(task.n))
+    assert np.all(tau == 0.0) and ctl.events["invalid"] == 1  # the hold torque of tau_prev = 0
+    with pytest.warns(UnsafeWarning, match="unsafe=True"):
+        ctl = StepController(skill, ctrl, 1e-3, unsafe=True)
+    ctl.reset(skill.initial_state(y0=task.path[0]))
     with pytest.raises(ValueError, match="^p: contains NaN"):  # eq 20's name of the measured position
         ctl.step(1.0, np.full(task.n, np.nan), np.zeros(task.n))
     assert ctl.events == {}
+    with pytest.raises(ValueError, match="^limits: unsafe=True"):
+        StepController(skill, ctrl, 1e-3, unsafe=True, limits=input_guard(task.n))
 
 
 def test_the_controller_checks_its_arguments():

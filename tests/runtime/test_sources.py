@@ -1,0 +1,211 @@
+"""Leader sources (runtime/sources.py) and a leader following one (runtime/leader.py's SourceLeader): recorded
+samples reproduce the signal they sample to interpolation error, a CSV round trip, bad inputs refused by name,
+the oscillator's estimate standing in for the phase a recording lacks, and a Runner driven by a recording."""
+
+import csv
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from pcmp_torch.experiments import swing
+from pcmp_torch.oscillator import PAFO
+from pcmp_torch.presets import make_skill
+from pcmp_torch.primitive import PCMPOutput
+from pcmp_torch.runtime import LeaderSource, LiveSource, MeasuredLeader, PhaseSource, RecordedSource, Runner, SourceLeader
+from pcmp_torch.runtime.sources import SyntheticSource
+from pcmp_torch.signals import SyncMonitor, leader_signal
+from pcmp_torch.tasks import swing_task
+
+QUICK = {"window": 0.5, "freq_tol": 0.05, "error_tol": 0.6}  # passes within ~2.5 s here: a gate test, not a lock
+
+
+def _uneven(seconds: float, low: float, high: float, seed: int = 0) -> np.ndarray:
+    """Timestamps from 0 with spacings uniform on ``[low, high]``, up to ``seconds``."""
+    steps = np.random.default_rng(seed).uniform(low, high, round(seconds / low))
+    t = np.concatenate([[0.0], np.cumsum(steps)])
+    return t[t <= seconds]
+
+
+def _clean(t: np.ndarray, freq_hz: float = 0.8) -> np.ndarray:
+    return leader_signal(torch.from_numpy(t), freqs_hz=(freq_hz,), seed=3, noise_deg=0.0).q.numpy()
+
+
+@pytest.mark.parametrize("spacing", [(1e-3, 1e-3), (2e-3, 8e-3)], ids=["even", "uneven"])
+def test_recording_reproduces_the_signal_to_interpolation_error(spacing):
+    """Sampled ``leader_signal``, read between the samples: exact at the samples, and within the linear
+    interpolation bound ``max |q''| h^2 / 8`` (``h`` the largest spacing) everywhere."""
+    tk = _uneven(6.0, *spacing)
+    src = RecordedSource(tk, _clean(tk))
+    fine = np.arange(0.0, tk[-1], 1e-4)
+    q = _clean(fine)
+    bound = np.abs(np.gradient(np.gradient(q, fine), fine)).max() * np.diff(tk).max() ** 2 / 8
+    err = max(abs(src.measure(float(t)) - float(v)) for t, v in zip(fine, q, strict=True))
+    assert 0 < err <= 1.05 * bound and bound < 1e-3
+    assert all(src.measure(float(t)) == float(v) for t, v in zip(tk[::97], src.q[::97], strict=True))
+
+
+def test_recording_plays_from_zero_and_holds_its_ends():
+    """Timestamps are shifted to start at 0; before the start and past the end the end values are held."""
+    src = RecordedSource([100.0, 100.5, 102.0], [0.1, 0.3, -0.2], freq_hz=1.0)
+    assert src.duration == 2.0 and src.t.tolist() == [0.0, 0.5, 2.0]
+    assert src.measure(0.25) == pytest.approx(0.2) and src.measure(1.25) == pytest.approx(0.05)
+    assert src.measure(-1.0) == 0.1 and src.measure(2.0) == -0.2 and src.measure(1e6) == -0.2
+
+
+@pytest.mark.parametrize("freq_hz", [0.5, 0.8, 1.3])
+def test_frequency_is_estimated_from_the_recording(freq_hz):
+    """Without a hint, the nominal frequency of a noisy, unevenly sampled knee recording of three or more
+    periods is within 3 % of the leader's; a given hint is kept."""
+    tk = _uneven(6.0, 2e-3, 6e-3)
+    q = leader_signal(torch.from_numpy(tk), freqs_hz=(freq_hz,), seed=5).q.numpy()
+    assert RecordedSource(tk, q).freq_hz(0.0) == pytest.approx(freq_hz, rel=0.03)
+    assert RecordedSource(tk, q, freq_hz=0.9).freq_hz(3.0) == 0.9
+
+
+def test_csv_round_trip(tmp_path):
+    """A CSV with a header naming ``t`` and ``q`` (spaces and other columns allowed) reads back exactly."""
+    tk = _uneven(3.0, 2e-3, 6e-3)
+    q = _clean(tk)
+    path = tmp_path / "knee.csv"
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["q", " t", "other"])
+        w.writerows([repr(float(b)), repr(float(a)), "x"] for a, b in zip(tk, q, strict=True))
+    src = RecordedSource.from_csv(path)
+    assert np.array_equal(src.t, tk) and np.array_equal(src.q, q)
+    assert src.freq_hz(0.0) == RecordedSource(tk, q).freq_hz(0.0)
+    assert RecordedSource.from_csv(str(path), freq_hz=2.0).freq_hz(0.0) == 2.0
+
+
+@pytest.mark.parametrize(("t", "q", "freq_hz", "name"), [
+    ([0.0, 1.0, 1.0], [0.0, 1.0, 0.0], 1.0, "t"),
+    ([0.0, 2.0, 1.0], [0.0, 1.0, 0.0], 1.0, "t"),
+    ([0.0, math.nan, 1.0], [0.0, 1.0, 0.0], 1.0, "t"),
+    ([0.0, 0.5, math.inf], [0.0, 1.0, 0.0], 1.0, "t"),
+    ([0.0, 0.5, 1.0], [0.0, math.inf, 0.0], 1.0, "q"),
+    ([0.0, 0.5, 1.0], [0.0, 1.0, math.nan], 1.0, "q"),
+    ([0.0], [0.0], 1.0, "t"),
+    ([0.0, 0.5, 1.0], [0.0, 1.0], 1.0, "t/q"),
+    ([[0.0, 0.5], [1.0, 1.5]], [0.0, 1.0, 0.0, 1.0], 1.0, "t"),
+    ([0.0, 0.5, 1.0], ["a", "b", "c"], 1.0, "q"),
+    ([0.0, 0.5, 1.0], [0.0, 1.0, 0.0], 0.0, "freq_hz"),
+    ([0.0, 0.5, 1.0], [0.0, 1.0, 0.0], math.nan, "freq_hz"),
+    ([0.0, 0.5, 1.0], [0.2, 0.2, 0.2], None, "q"),  # no period to estimate a frequency from
+])
+def test_bad_recordings_are_refused_by_name(t, q, freq_hz, name):
+    with pytest.raises(ValueError, match=f"^{name}:"):
+        RecordedSource(t, q, freq_hz=freq_hz)
+
+
+@pytest.mark.parametrize(("text", "match"), [
+    ("time,q\n0,0\n1,1\n", "columns"),
+    ("t;q\n0;0\n1;1\n", "columns"),
+    ("", "columns"),
+    ("t,q\n0,0\n1,x\n", "line 3"),
+    ("t,q\n0,0\n1\n", "line 3"),
+])
+def test_bad_csv_files_are_refused(tmp_path, text, match):
+    path = tmp_path / "bad.csv"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=f"^path: .*{match}"):
+        RecordedSource.from_csv(path)
+
+
+def test_live_source_reads_the_callable_and_refuses_bad_input():
+    times = []
+    src = LiveSource(lambda t: times.append(t) or 2 * t, freq_hz=1.5)
+    assert src.measure(0.25) == 0.5 and times == [0.25] and src.freq_hz(7.0) == 1.5
+    with pytest.raises(TypeError, match="^read:"):
+        LiveSource(0.3, freq_hz=1.0)
+    with pytest.raises(ValueError, match="^freq_hz:"):
+        LiveSource(math.sin, freq_hz=-1.0)
+    with pytest.raises(ValueError, match="^read:"):
+        LiveSource(lambda t: math.nan, freq_hz=1.0).measure(0.0)
+
+
+def test_sources_implement_the_protocols():
+    """Every source is a LeaderSource; only the simulated one knows its phase; a leader refuses a non-source.
+    The MeasuredLeader is a SourceLeader reading its SyntheticSource."""
+    recorded, live, synthetic = RecordedSource([0.0, 1.0], [0.0, 1.0], freq_hz=1.0), LiveSource(math.sin, 1.0), SyntheticSource()
+    assert all(isinstance(s, LeaderSource) for s in (recorded, live, synthetic))
+    assert isinstance(synthetic, PhaseSource) and not isinstance(recorded, PhaseSource) and not isinstance(live, PhaseSource)
+    with pytest.raises(TypeError, match="^source:"):
+        SourceLeader(lambda t: 0.0)
+    ld = MeasuredLeader((5.0,), (0.8,), seed=3)
+    ts = [0.0, 4.2, 12.5]
+    again = SourceLeader(SyntheticSource((5.0,), (0.8,), seed=3))
+    assert [ld.measure(t) for t in ts] == [again.measure(t) for t in ts]
+    assert [ld.phase(t) for t in ts] == [again.phase(t) for t in ts] and ld.theta(3.0) == again.theta(3.0)
+    assert ld.offset_to([1.0], [ld.phase(1.0) + 0.1]) == pytest.approx(0.1)
+
+
+def _output(phase: float, omega: float) -> PCMPOutput:
+    z = torch.zeros(2, dtype=torch.float64)
+    s = torch.zeros((), dtype=torch.float64)
+    return PCMPOutput(z, z, z, z, s + phase, s + omega, s, s)
+
+
+def test_without_a_phase_the_oscillator_estimate_stands_in():
+    """A recorded leader: phase 0 and the nominal frequency before the first start; then the oscillator's
+    phase and frequency (its start, then each gated step's), extrapolated at ``Omega`` between steps; no
+    true phase, so ``theta`` and ``offset_to`` are None. ``Omega(0)`` is drawn around the nominal frequency."""
+    tk = _uneven(6.0, 2e-3, 6e-3)
+    ld = SourceLeader(RecordedSource(tk, _clean(tk), freq_hz=0.8), start_seed=4, omega_error=0.2)
+    assert ld.phase(1.0) == 0.0 and ld.freq_hz(1.0) == 0.8
+    osc = PAFO().double()
+    state = ld.start(osc, 1.0, torch.zeros(2, dtype=torch.float64))
+    assert ld.phase(1.0) == pytest.approx(float(state.phase))
+    assert ld.freq_hz(1.0) == pytest.approx(float(state.omega) / (2 * math.pi))
+    assert 0.64 <= ld.freq_hz(1.0) <= 0.96 and ld.freq_hz(1.0) != 0.8
+    ld.gate(1.5, _output(6.0, 2.0), torch.zeros((), dtype=torch.float64), ld.measure(1.5), True)
+    assert ld.phase(1.5) == 6.0 and ld.freq_hz(3.0) == pytest.approx(1 / math.pi)
+    assert ld.phase(1.75) == pytest.approx(6.5 - 2 * math.pi)
+    assert ld.theta(1.5) is None and ld.offset_to([1.5], [6.0]) is None
+    with pytest.raises(ValueError, match="t/phase"):
+        ld.offset_to([1.5], [])
+
+
+@pytest.fixture(scope="module")
+def recorded_run():
+    """A 4 s Runner run (LWR-4 swing, P-AFO started unsynchronised, the quick criterion) driven by a
+    recording of a simulated knee leader at 1 Hz, sampled unevenly every 2-6 ms, its frequency estimated."""
+    synthetic = MeasuredLeader((0.0,), (1.0,), seed=1)
+    tk = _uneven(6.0, 2e-3, 6e-3)
+    source = RecordedSource(tk, [synthetic.measure(float(t)) for t in tk])
+    leader = SourceLeader(source, start_seed=0, omega_error=0.1, monitor=SyncMonitor(**QUICK))
+    task = swing_task()
+    runner = Runner(task, make_skill(task, 2 * math.pi, PAFO(**swing.LEADER_OSCILLATOR), "poly"), leader=leader)
+    recs = runner.execute(leader.freq_hz, seconds=4.0, window=0.5, learn=False)
+    return runner, recs
+
+
+def test_runner_follows_a_recorded_leader(recorded_run):
+    """The Runner runs with a recorded leader unchanged: the robot holds its start pose (the task path at
+    phase 0) until the gate opens (within 3 s), then moves; the records' frequency is the oscillator's."""
+    runner, recs = recorded_run
+    ld, lg = runner.leader, runner.log
+    assert ld.sync_time is not None and ld.sync_time < 3.0
+    q, t = torch.stack(lg.q), torch.tensor(lg.t)
+    torch.testing.assert_close(q[0], runner.demo.at(0.0, 2 * math.pi)[0], atol=1e-3, rtol=0)
+    assert float((q[t < ld.sync_time] - q[0]).abs().max()) < 2e-3
+    assert float((q[t > ld.sync_time + 0.5] - q[0]).abs().max()) > 0.05
+    assert recs[-1]["freq_hz"] == pytest.approx(lg.omega[-1] / (2 * math.pi), rel=1e-3)
+    assert abs(recs[-1]["freq_hz"] - 1.0) < 0.3
+
+
+@pytest.mark.slow
+def test_recorded_leader_synchronises_the_oscillator_as_the_synthetic_one_does(recorded_run):
+    """The same leader as a MeasuredLeader (its true phase and frequency known) and as its recording: the
+    gate opens at the same time (within 50 ms) and the oscillator's phase follows the same path (within
+    0.1 rad over the run)."""
+    runner, _ = recorded_run
+    synthetic = MeasuredLeader((0.0,), (1.0,), seed=1, start_seed=0, omega_error=0.1, monitor=SyncMonitor(**QUICK))
+    task = swing_task()
+    reference = Runner(task, make_skill(task, 2 * math.pi, PAFO(**swing.LEADER_OSCILLATOR), "poly"), leader=synthetic)
+    reference.execute(synthetic.freq_hz, seconds=4.0, window=0.5, learn=False)
+    assert synthetic.sync_time == pytest.approx(runner.leader.sync_time, abs=0.05)
+    assert reference.log.t == pytest.approx(runner.log.t)
+    d = torch.tensor(runner.log.phase) - torch.tensor(reference.log.phase)
+    assert float(torch.remainder(d + math.pi, 2 * math.pi).sub(math.pi).abs().max()) < 0.1
