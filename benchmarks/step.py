@@ -106,16 +106,18 @@ def pcmp_paths(calls: int) -> dict[str, float]:
     return res
 
 
-def guard_cost(backend: str, calls: int) -> dict[str, float]:
+def guard_cost(backend: str, calls: int, rounds: int = 15) -> dict[str, float]:
     """Seconds per fused step on ``backend``: the default (safe step, input guard), with the LWR-4's torque and
-    rate limits, and ``unsafe=True`` (the plain step), side by side."""
+    rate limits, and ``unsafe=True`` (the plain step), side by side: ``rounds`` rounds of ``calls`` calls of
+    each in turn (so that a load change hits all three alike), the median per variant."""
+    import statistics
     import warnings
 
     from pcmp_torch.fast import FusedStep
     from pcmp_torch.safety import UnsafeWarning, robot_limits
 
     _, qn, _ = _inputs(0)
-    res = {}
+    steps = {}
     for name, options in (("", {}), (" + lwr4 limits", {"limits": robot_limits("lwr4")}), (" unsafe", {"unsafe": True})):
         skill, ctrl, fel = system()
         with warnings.catch_warnings():
@@ -123,8 +125,12 @@ def guard_cost(backend: str, calls: int) -> dict[str, float]:
             fs = FusedStep(skill, ctrl, DT, fel, backend=backend, **options)
         fs.reset(skill.initial_state(coef=0.1))
         fs.meas[fs.layout.u], fs.meas[fs.layout.q] = 1.0, torch.from_numpy(qn)
-        res[f"pcmp_torch fused, {backend}{name}"] = per_call(fs.run, calls)
-    return res
+        steps[f"pcmp_torch fused, {backend}{name}"] = fs.run
+    times: dict[str, list[float]] = {k: [] for k in steps}
+    for _ in range(rounds):
+        for k, run in steps.items():
+            times[k].append(per_call(run, calls, repeats=1))
+    return {k: statistics.median(v) for k, v in times.items()}
 
 
 def peer_paths(calls: int) -> dict[str, float]:

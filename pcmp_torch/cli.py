@@ -1,4 +1,10 @@
-"""Command-line interface: ``python -m pcmp_torch learn ...``, ``python -m pcmp_torch sweep ...``."""
+"""Command-line interface: ``python -m pcmp_torch learn ...``, ``python -m pcmp_torch sweep ...``.
+
+The help and the argument errors (everything :func:`main` checks before it runs a subcommand) answer at once:
+this module imports no torch, MuJoCo or NumPy (the package face, ``pcmp_torch/__init__.py``, is lazy), the
+parser's choices are the plain tuples of :mod:`pcmp_torch._cli_choices` (tests/test_cli.py holds them equal to
+the library's own), and each subcommand imports what it runs inside its function.
+"""
 
 from __future__ import annotations
 
@@ -11,11 +17,7 @@ import sys
 import time
 from pathlib import Path
 
-from .experiments.learning import LEARNERS, SIGNALS
-from .fused import BACKENDS
-from .runtime.records import sse_ratio
-from .runtime.sweep import ENGINES
-from .torque import FREQ_BASES
+from ._cli_choices import BACKENDS, ENGINES, FREQ_BASES, FUSED_BACKENDS, LEARNERS, ROBOTS, SIGNALS
 
 
 @contextlib.contextmanager
@@ -46,6 +48,7 @@ def _learn(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from .experiments import learning, plots
+    from .runtime.records import sse_ratio
     from .tasks import TASKS
 
     torch.set_num_threads(1)
@@ -247,9 +250,13 @@ def _deploy(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .tasks import TASKS
+    """The parser of every subcommand; building it imports nothing heavy.
 
-    robots = tuple(TASKS)
+    Returns
+    -------
+    argparse.ArgumentParser
+        ``python -m pcmp_torch``'s parser: each subcommand's ``func`` default is the function that runs it.
+    """
     parser = argparse.ArgumentParser(prog="python -m pcmp_torch", description="P-CMP experiments on MuJoCo robots")
     # every subcommand's --help shows the defaults of its options
     sub = parser.add_subparsers(dest="command", required=True, parser_class=functools.partial(
@@ -260,7 +267,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "control step runs through the fused path compiled ahead of time by AOTInductor (--backend "
                        "aoti: ~7 s to compile once per configuration and machine, then loaded from the package cache; needs a C++ "
                        "compiler).")
-    p.add_argument("--robot", choices=robots, default="lwr4", help="robot and its task")
+    p.add_argument("--robot", choices=ROBOTS, default="lwr4", help="robot and its task")
     p.add_argument("--freq", type=float, nargs="+", default=[0.5, 0.75, 1.0], help="motion frequencies in Hz")
     p.add_argument("--periods", type=int, default=12, help="periods per frequency (the first 2 without learning)")
     p.add_argument("--rate", type=float, default=10.0, help="FEL learning rate iota, 1/s (eq 21; used by the learner fel)")
@@ -274,7 +281,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--validate", type=float, nargs="*", default=[], metavar="F",
                    help="after learning, execute the frozen skill at these frequencies (Hz) and report SSE vs no feed-forward")
     p.add_argument("--out", default="runs/learn", help="output directory")
-    p.add_argument("--backend", default=None, choices=["reference", "eager", "compile", "aoti"],
+    p.add_argument("--backend", default=None, choices=BACKENDS,
                    help="control-step path (pcmp_torch.fused): aoti compiles the fused step with AOTInductor (needs a C++ "
                    "compiler, ~7 s once, then cached on disk; ~20x real time); compile uses torch.compile; eager runs "
                    "the fused step uncompiled; reference runs the modules' public API (no compilation and no C++ "
@@ -287,7 +294,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "simulation (engine local) or in chunks as Ray tasks (engine ray). Writes results.json (per run: "
                        "freq_hz, rate, sse_ratio = last baseline period SSE / last learning period SSE, as learn's "
                        "metrics.json) and sweep.png.")
-    p.add_argument("--robot", choices=robots, default="lwr4", help="robot and its task")
+    p.add_argument("--robot", choices=ROBOTS, default="lwr4", help="robot and its task")
     p.add_argument("--freq", type=float, nargs="+", default=[0.5, 0.75, 1.0], help="motion frequencies in Hz")
     p.add_argument("--rate", type=float, nargs="+", default=[10.0], help="FEL learning rates iota, 1/s (eq 21)")
     p.add_argument("--periods", type=int, default=12, help="periods per run (the first 2 without learning)")
@@ -297,7 +304,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "ray extra; a local Ray cluster is started)")
     p.add_argument("--chunks", type=int, default=None,
                    help="number of Ray tasks (engine ray); None: the Ray cluster's CPUs")
-    p.add_argument("--backend", choices=BACKENDS, default="aoti",
+    p.add_argument("--backend", choices=FUSED_BACKENDS, default="aoti",
                    help="fused-step back end (pcmp_torch.fused): aoti (AOTInductor, needs a C++ compiler; ~7-12 s to "
                    "build once per robot and machine, then loaded from the package cache) steps the batch fastest "
                    "and was the fastest including start-up in benchmarks/sweep.py; compile uses torch.compile; eager "
@@ -313,7 +320,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_reproduce)
     p = sub.add_parser("replay", help="execute a saved skill (no learning) and report tracking error")
     p.add_argument("skill", help="a skill.pt written by learn or reproduce")
-    p.add_argument("--robot", choices=robots, default="lwr4", help="robot and task the skill was learned for")
+    p.add_argument("--robot", choices=ROBOTS, default="lwr4", help="robot and task the skill was learned for")
     p.add_argument("--freq", type=float, default=1.0, help="frequency in Hz")
     p.add_argument("--periods", type=int, default=4, help="periods to execute")
     p.add_argument("--out", default="runs/replay", help="output directory (mujoco_log.txt, when MuJoCo warns)")
@@ -321,7 +328,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="replay a skill learned on another robot or model version (refused by default)")
     p.set_defaults(func=_replay)
     p = sub.add_parser("deploy", help="export a skill, build the C++ loop (deploy/), run it and the same loop in Python")
-    p.add_argument("--robot", choices=robots, default="lwr4", help="robot and its task")
+    p.add_argument("--robot", choices=ROBOTS, default="lwr4", help="robot and its task")
     p.add_argument("--skill", required=True, help="a skill.pt written by learn (PCMP.save); required")
     p.add_argument("--freq", type=float, default=1.0, help="frequency in Hz")
     p.add_argument("--steps", type=int, default=10000, help="control periods (1 ms each)")
@@ -334,6 +341,23 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Parse and check ``argv``, then run its subcommand.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments; ``None``: ``sys.argv[1:]``.
+
+    Returns
+    -------
+    int
+        The subcommand's exit status (0).
+
+    Raises
+    ------
+    SystemExit
+        On a bad argument (before torch is imported), and when a run goes wrong.
+    """
     args = build_parser().parse_args(argv)
     if args.command == "learn" and args.backend is None:
         args.backend = "aoti" if (args.learner, args.signal) == ("fel", "tau_b") else "reference"

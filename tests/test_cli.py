@@ -1,5 +1,7 @@
 import json
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -160,3 +162,84 @@ def test_sweep_command_writes_results_and_plot(tmp_path, capsys):
     assert (tmp_path / "sweep.png").stat().st_size > 1000
     with pytest.raises(SystemExit):
         main(["sweep", "--rate", "0"])
+
+
+HEAVY = ("torch", "mujoco", "numpy")
+# every subcommand's help, bad choices and values argparse rejects, and each check main() makes before it runs
+# a subcommand
+EARLY_EXITS = [
+    *([cmd, "--help"] for cmd in ("learn", "sweep", "reproduce", "replay", "deploy")),
+    ["learn", "--robot", "nao"], ["learn", "--learner", "rls"], ["learn", "--periods", "1"], ["learn", "--freq", "-1"],
+    ["learn", "--validate", "9"], ["sweep", "--backend", "reference"], ["sweep", "--periods", "2"],
+    ["sweep", "--rate", "0"], ["sweep", "--chunks", "0"], ["sweep", "--threads", "-1"], ["sweep", "--freq", "6"],
+    ["reproduce", "walk"], ["replay", "s.pt", "--periods", "0"], ["replay", "s.pt", "--freq", "0"], ["deploy"],
+    ["deploy", "--skill", "s.pt", "--steps", "0"], ["deploy", "--skill", "s.pt", "--freq", "-1"], [],
+]
+EARLY_EXIT_SCRIPT = """
+import contextlib, io, json, sys
+from pcmp_torch.cli import main
+codes = []
+for argv in json.loads(sys.argv[1]):
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        try:
+            main(argv)
+        except SystemExit as exc:
+            codes.append(exc.code)
+        else:
+            codes.append("ran")
+print(json.dumps({"codes": codes, "imported": sorted(m for m in sys.modules if m.split(".")[0] in sys.argv[2:])}))
+"""
+
+
+def test_the_cli_choices_are_the_librarys():
+    """The parser's choices (plain tuples, so that its help needs no torch) are the library's own values."""
+    from pcmp_torch import _cli_choices as cli
+    from pcmp_torch.fused import BACKENDS
+    from pcmp_torch.runtime import backends, sweep
+    from pcmp_torch.tasks import TASKS
+    from pcmp_torch.torque import FREQ_BASES
+
+    assert cli.ROBOTS == tuple(TASKS)
+    assert (cli.LEARNERS, cli.SIGNALS) == (backends.LEARNERS, backends.SIGNALS)
+    assert cli.FUSED_BACKENDS == BACKENDS and cli.BACKENDS == tuple(backends.REGISTRY)
+    assert cli.ENGINES == sweep.ENGINES and cli.FREQ_BASES == FREQ_BASES
+
+
+def test_help_and_argument_errors_import_neither_torch_mujoco_nor_numpy():
+    """``python -m pcmp_torch --help``, every subcommand's help and every argument error end before the
+    subcommand runs, without importing torch, MuJoCo or NumPy."""
+    run = subprocess.run([sys.executable, "-X", "importtime", "-m", "pcmp_torch", "--help"], cwd=ROOT,
+                         capture_output=True, text=True, check=True)
+    assert "usage: python -m pcmp_torch" in run.stdout
+    imported = {line.rpartition("|")[2].strip() for line in run.stderr.splitlines() if line.startswith("import time:")}
+    assert "pcmp_torch.cli" in imported, run.stderr[-2000:]  # the import log is read
+    assert not sorted(m for m in imported if m.split(".")[0] in HEAVY)
+    run = subprocess.run([sys.executable, "-c", EARLY_EXIT_SCRIPT, json.dumps(EARLY_EXITS), *HEAVY], cwd=ROOT,
+                         capture_output=True, text=True, check=True)
+    res = json.loads(run.stdout)
+    assert res["imported"] == []
+    codes = dict(zip(map(" ".join, EARLY_EXITS), res["codes"], strict=True))
+    assert all(codes[f"{cmd} --help"] == 0 for cmd in ("learn", "sweep", "reproduce", "replay", "deploy"))
+    assert codes["learn --robot nao"] == codes["deploy"] == codes[""] == 2  # argparse's usage errors
+    assert codes["learn --periods 1"].startswith("--periods") and codes["sweep --freq 6"].startswith("--freq")
+    assert "ran" not in codes.values() and None not in codes.values(), codes
+
+
+def test_the_package_face_is_lazy_and_exports_what_it_did():
+    """``import pcmp_torch`` loads no torch; each export (attribute, ``from ... import``, ``*``) and each
+    submodule is there on first use."""
+    script = """
+import sys
+import pcmp_torch as pc
+assert not [m for m in sys.modules if m.split(".")[0] == "torch"]
+assert set(pc.__all__) <= set(dir(pc)) and pc.__version__
+from pcmp_torch import PCMP
+from pcmp_torch.primitive import PCMP as home
+assert PCMP is home is pc.PCMP
+namespace = {}
+exec("from pcmp_torch import *", namespace)
+assert set(namespace) - {"__builtins__"} == set(pc.__all__)
+assert pc.kernels is sys.modules["pcmp_torch.kernels"] and pc.robots.robot_spec
+assert not hasattr(pc, "nope") and "PCMP" in vars(pc)
+"""
+    subprocess.run([sys.executable, "-c", script], cwd=ROOT, check=True)

@@ -24,7 +24,7 @@ FLOORS: list[tuple[str, ...]] = [
     ("presets",),
     ("runtime",),
     ("experiments",),
-    ("deploy", "cli", "__main__"),
+    ("deploy", "cli", "_cli_choices", "__main__"),
 ]
 # the paper's studies are imported by themselves and by the command line only
 EXPERIMENT_USERS = ("experiments", "cli")

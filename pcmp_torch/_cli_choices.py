@@ -1,0 +1,18 @@
+"""The command line's choices, as plain tuples: the parser is built from these without importing torch, MuJoCo
+or NumPy (the modules that own the values import them). Each equals the library's own value;
+tests/test_cli.py asserts so, and names the owner."""
+
+ROBOTS = ("lwr4", "panda", "panda_elbow")
+"""The robots and their tasks: the keys of :data:`pcmp_torch.tasks.TASKS`."""
+LEARNERS = ("fel", "memory")
+"""The P-TP's on-line learners: :data:`pcmp_torch.runtime.backends.LEARNERS`."""
+SIGNALS = ("tau_b", "deficit")
+"""The learning signals: :data:`pcmp_torch.runtime.backends.SIGNALS`."""
+FREQ_BASES = ("poly", "gaussian")
+"""The P-TP's frequency structures: :data:`pcmp_torch.torque.FREQ_BASES`."""
+FUSED_BACKENDS = ("eager", "compile", "aoti")
+"""The fused control step's back ends (``sweep --backend``): :data:`pcmp_torch.fused.BACKENDS`."""
+BACKENDS = ("reference", *FUSED_BACKENDS)
+"""Every control-step back end (``learn --backend``): the keys of :data:`pcmp_torch.runtime.backends.REGISTRY`."""
+ENGINES = ("local", "ray")
+"""Where a sweep runs: :data:`pcmp_torch.runtime.sweep.ENGINES`."""
