@@ -156,6 +156,16 @@ class StepController:
         return self._fused.events if self.entry.fused and self._fused is not None else dict(self._events)
 
     @property
+    def tau_prev(self) -> torch.Tensor | None:
+        """The last applied torque ``[n]`` (a copy; the safe step's rate-limit start, what :meth:`reset`'s
+        ``tau0`` restores); ``None`` with ``unsafe=True``."""
+        if self.limits is None:
+            return None
+        if self._state is None and self._fused is None:
+            raise RuntimeError("StepController: call reset(state) first")
+        return (self._fused.tau_prev if self.entry.fused else self._tau_prev).clone()
+
+    @property
     def state(self) -> PCMPState:
         """The current :class:`~pcmp_torch.PCMPState`."""
         if self._state is None and self._fused is None:

@@ -371,8 +371,8 @@ class Runner:
     # ------------------------------------------------------------------ checkpointing
     def state_dict(self) -> dict:
         """Everything needed to continue the run exactly: time, leader phase, P-CMP and plant state,
-        skill weights, learner states and the per-period records (the sampled trajectory log is not kept).
-        Not for a run with a measured leader (``ValueError``: the gate's state is not kept)."""
+        skill weights, learner states, the safe step's last applied torque and the per-period records (the
+        sampled trajectory log is not kept). Not for a run with a measured leader (``ValueError``: the gate's state is not kept)."""
         if self.leader is not None:
             raise ValueError("leader: checkpoints of runs with a measured leader are not supported")
         try:
@@ -393,6 +393,7 @@ class Runner:
             "periods": list(self.log.periods),
             "weights": list(self.log.weights),
             "accel_estimate": self.accel.state(),  # the "deficit" signal's estimator state
+            "tau_prev": self.control.tau_prev,  # the safe step's last applied torque (rate-limit start)
         }
 
     def load_state_dict(self, sd: dict) -> None:
@@ -414,7 +415,8 @@ class Runner:
         self.fel.load_state_dict(sd["fel"])
         if self.rls is not None:
             self.rls.load_state_dict(sd["rls"])
-        self.state = PCMPState(OscillatorState(**sd["pcmp_state"]["osc"]), DMPState(**sd["pcmp_state"]["dmp"]))
+        self.control.reset(PCMPState(OscillatorState(**sd["pcmp_state"]["osc"]), DMPState(**sd["pcmp_state"]["dmp"])),
+                           tau0=sd.get("tau_prev"))
         self.t, self.leader_phase = float(sd["t"]), float(sd["leader_phase"])
         self.q, self.qd = sd["q"].clone(), sd["qd"].clone()
         self.log = Log(periods=list(sd["periods"]), weights=list(sd["weights"]))

@@ -108,6 +108,8 @@ def test_saturation_never_exceeded_and_counted():
     assert seen["steps"] == 2000
     assert sum(x["saturations"] for x in recs) == int(seen["clipped"].sum()) == int(plant.saturation_count.sum())
     print(f"saturated joint-steps {seen['clipped'].tolist()}, learning steps with a frozen joint {seen['frozen']}")
-    # measured: [0, 162, 0, 31, 0, 0, 0] saturated joint-steps, 162 learning steps with a frozen joint
-    assert 150 <= seen["clipped"].sum() <= 250 and seen["clipped"][[0, 2, 4, 5, 6]].sum() == 0
-    assert 120 <= seen["frozen"] <= 200 and seen["learned"] == seen["frozen"]
+    # measured (the default safe step: the LWR-4's torque and rate limits): [0, 111, 0, 35, 0, 0, 0] saturated
+    # joint-steps, 143 learning steps with a frozen joint, in 43 of which other joints learned (in the others the
+    # safe step's limits held them too: a rate- or torque-limited joint does not learn)
+    assert 100 <= seen["clipped"].sum() <= 200 and seen["clipped"][[0, 2, 4, 5, 6]].sum() == 0
+    assert 100 <= seen["frozen"] <= 200 and 30 <= seen["learned"] <= seen["frozen"]

@@ -184,3 +184,40 @@ def test_batched_runs_on_a_users_batched_torch_plant_equal_single_runs():
         BatchedRunner(task, skills[:1], plant=plant)
     with pytest.raises(TypeError, match="^plant: expected a runtime.BatchedPlant"):
         BatchedRunner(task, skills, plant=object())
+
+
+def test_the_default_batched_step_is_safe_per_run():
+    """Safe by default, per run: a faulty sensor in run 1 (NaN, inf and 1e6 spikes in its measured positions on
+    one step in ten) gives run 1 the hold torque on those steps only, counted, with finite torques, weights and
+    states throughout; run 0, whose sensor is sound, runs exactly as it does alone."""
+    from .torch_plant import FRICTION, LOAD, BatchedTorchPlant, point_task
+
+    class FaultySensor(BatchedTorchPlant):
+        """The torch plant's run 1 seen through a broken sensor (the plant itself is unaffected)."""
+
+        steps = 0
+
+        def step(self, tau):
+            assert bool(torch.isfinite(tau).all())  # no bad value reaches the robots
+            q, qd = super().step(tau)
+            FaultySensor.steps += 1
+            if FaultySensor.steps % 10 == 0:
+                q = q.clone()
+                q[1, 0] = (math.nan, math.inf, 1e6)[FaultySensor.steps // 10 % 3]
+            return q, qd
+
+    task = point_task()
+    masses, freq = [(0.8, 0.5), (1.2, 0.7)], 1.0
+    skills = [presets.make_skill(task, 2 * math.pi * freq) for _ in masses]
+    runner = BatchedRunner(task, skills, rates=10.0, plant=FaultySensor(masses, FRICTION, LOAD, 200.0))
+    recs = runner.execute(freq, periods=3, baseline_periods=1)
+    steps = FaultySensor.steps
+    assert runner.events["invalid"] == (steps - 1) // 10  # each corrupted sample the step read, held (not the last)
+    assert all(math.isfinite(r["sse"]) for r in recs[0])
+    assert not all(math.isfinite(r["sse"]) for r in recs[1])  # its SSE, of its broken measurement, says so
+    assert all(bool(torch.isfinite(s.ptp.weight).all()) for s in skills)
+    alone = [presets.make_skill(task, 2 * math.pi * freq)]
+    ref = BatchedRunner(task, alone, rates=10.0, plant=BatchedTorchPlant(masses[:1], FRICTION, LOAD, 200.0))
+    ref_recs = ref.execute(freq, periods=3, baseline_periods=1)
+    assert [r["sse"] for r in recs[0]] == pytest.approx([r["sse"] for r in ref_recs[0]], rel=1e-12, abs=1e-15)
+    torch.testing.assert_close(skills[0].ptp.weight, alone[0].ptp.weight, rtol=0, atol=1e-12)
