@@ -46,7 +46,7 @@ import numpy as np
 import torch
 
 from .control import CompliantController
-from .fused import COUNTERS, FusedStep
+from .fused import COUNTERS, FusedStep, aoti
 from .learn import FEL
 from .primitive import PCMP, PCMPState
 from .robots import model_path
@@ -56,11 +56,11 @@ from .safety import robot_limits
 from .sim import MujocoPlant
 from .sim.plant import own_model
 
-INDUCTOR_CONFIGS: dict = {"post_grad_fusion_options": {"decompose_mm_pass": {}}, "memory_planning": True}
-"""Inductor options of the exported package: single-row matrix products decomposed into the fused loops
-(no GEMM calls through the ATen dispatcher) and the intermediates planned into one pooled buffer. Measured
-on the LWR-4 step (20000 steps, this project's loaded 2-core machine): p50 12.1 us with the defaults,
-10.6 us with the decomposition, 9.6 us with both (README, "Deployment")."""
+INDUCTOR_CONFIGS: dict = aoti.CONFIGS
+"""Inductor options of the exported package: the ``"aoti"`` default (:data:`pcmp_torch.fused.aoti.CONFIGS`),
+single-row matrix products decomposed into the fused loops and the intermediates planned into one pooled
+buffer. Measured on the LWR-4 step (20000 steps, this project's loaded 2-core machine): p50 12.1 us with
+Inductor's defaults, 10.6 us with the decomposition, 9.6 us with both (README, "Deployment")."""
 
 MANIFEST, MANIFEST_VERSION = "pcmp_torch-deploy-manifest", 1
 """First line of the manifest the C++ loop reads (``deploy/pcmp_deploy.cpp`` refuses another format or version)."""

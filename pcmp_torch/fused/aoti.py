@@ -47,6 +47,15 @@ def load(package: Path) -> Callable[[list[torch.Tensor]], object]:
     return torch._C._aoti.AOTIModelPackageLoader(str(package), "model", False, 1, -1).run
 
 
+CONFIGS: dict = {"post_grad_fusion_options": {"decompose_mm_pass": {}}, "memory_planning": True}
+"""Inductor options of an ``"aoti"`` build when none are given: single-row matrix products decomposed into
+the fused loops (no GEMM calls through the ATen dispatcher) and the intermediates planned into one pooled
+buffer (without it the wrapper allocates each intermediate tensor on every call: 32 allocations in the
+plain 7-DOF step, 47 in the safe one). Measured on the 7-DOF step (benchmarks/step.py ``guard_cost``,
+this project's loaded 2-core machine): safe step 77.4 -> 57.3 us, plain 60.8 -> 48.6 us with the pooled
+buffer alone; the C++ loop's p50 12.1 -> 9.6 us with both (README, "Deployment")."""
+
+
 def export(step: torch.nn.Module, args: Sequence[torch.Tensor], forms: Sequence[bool]
            ) -> tuple[torch.export.ExportedProgram, bool]:
     """``torch.export`` of ``step`` on copies of ``args``, with a symbolic number of runs if ``forms``
@@ -101,9 +110,10 @@ def build(
     the step (:func:`pcmp_torch.package_cache.key`); ``per_run``: the step of independent runs, exported
     with a symbolic number of runs where it allows; ``package_path``: where the package is written (or
     the cached one copied; default a temporary directory); ``inductor_configs``: Inductor options of the
-    build; ``cache``: use and fill the on-disk cache. Raises ``RuntimeError`` where AOTInductor cannot
-    build the step (no working C++ compiler).
+    build (default :data:`CONFIGS`); ``cache``: use and fill the on-disk cache. Raises ``RuntimeError``
+    where AOTInductor cannot build the step (no working C++ compiler).
     """
+    inductor_configs = CONFIGS if inductor_configs is None else inductor_configs
     forms = [True, False] if per_run else [False]  # symbolic number of runs first
     keys = {d: package_cache.key(config, inputs, args, inductor_configs, d) if cache else None for d in forms}
     path = Path(package_path) if package_path else None
@@ -120,7 +130,7 @@ def build(
     path = path or Path(tempfile.mkdtemp(prefix="pcmp_aoti_")) / "step.pt2"
     try:
         ep, dynamic = export(step, args, forms)
-        options = dict(inductor_configs or {})  # (Inductor adds its own entries to the dict it is given)
+        options = dict(inductor_configs)  # (Inductor adds its own entries to the dict it is given)
         package = Path(torch._inductor.aoti_compile_and_package(ep, package_path=str(path), inductor_configs=options))
         run = load(package)
     except Exception as exc:  # compiler missing or failing: say which back ends need none

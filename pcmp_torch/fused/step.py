@@ -24,6 +24,7 @@ from collections.abc import Callable
 from typing import NamedTuple
 
 import torch
+from torch.nn.functional import pad
 
 from .._checks import check_dt
 from ..control import CompliantController
@@ -140,7 +141,7 @@ def guard(
     samples. Every selection is a ``torch.where`` (no Python branching: it exports and compiles).
     """
     n, y = lay.n_dof, lay.y
-    learner, events = COUNTERS.learner, COUNTERS.events
+    learner = COUNTERS.learner
 
     def safe(state, ptp_weight, counters, dmp_weight, goal, meas, flags, tau_prev, rate=None):
         ok = measurement_ok(meas[..., lay.u], meas[..., lay.q], meas[..., lay.qd], lim)
@@ -158,8 +159,12 @@ def guard(
         rate_hit, torque_hit = rate_hit.any(-1), torque_hit.any(-1)
         parts = torch.where(okc, out[..., n : 3 * n], torch.zeros_like(out[..., n : 3 * n]))
         p_d = torch.where(okc, out[..., 3 * n :], new[..., y])
-        counts = torch.stack([(~ok).sum(), rate_hit.sum(), torque_hit.sum()]).to(counters.dtype)  # COUNTERS.events' order
+        # no torch.cat (under vmap it pins the number of runs of an exported per-run step): counters + increments
+        # in COUNTERS' order, and out's flag columns padded in
+        step_counts = (c - counters[learner]).unbind(-1)
+        delta = torch.stack([*step_counts, (~ok).sum(), rate_hit.sum(), torque_hit.sum()]).to(counters.dtype)
+        torques = torch.stack([tau, parts[..., :n], parts[..., n:], p_d], -2).flatten(-2)
         flags_out = torch.stack([~ok, hit.any(-1)], -1).to(out.dtype)
-        return new, w, torch.cat([c, counters[events] + counts]), torch.cat([tau, parts, p_d, flags_out], -1), tau
+        return new, w, counters + delta, pad(torques, (0, 2)) + pad(flags_out, (4 * n, 0)), tau
 
     return safe

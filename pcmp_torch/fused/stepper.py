@@ -53,7 +53,10 @@ class InPlace(torch.nn.Module):
         super().__init__()
         self.fn, self.learns, self.guarded = fn, learns, guarded
 
-    def forward(self, state, ptp_weight, counters, dmp_weight, goal, meas, flags, out, *extra) -> tuple[()]:
+    def forward(self, state, ptp_weight, counters, dmp_weight, goal, meas, flags, out, first=None, second=None
+                ) -> tuple[()]:
+        # (named, not *extra: torch.export matches dynamic shapes to the parameters one by one)
+        extra = [t for t in (first, second) if t is not None]
         new, w, c, o, *held = self.fn(state, ptp_weight, counters, dmp_weight, goal, meas, flags, *extra)
         state.copy_(new)
         out.copy_(o)

@@ -54,12 +54,14 @@ if TYPE_CHECKING:
 
 _PER_RUN = ("ptp.weight", "dmp.weight", "dmp.goal")  # what may differ between the runs' skills
 
-INDUCTOR_CONFIGS: dict = {"cpp.simdlen": 1}
-"""Inductor options of the batched ``"aoti"`` step: scalar C++ loops. The step's inner dimensions are
-small (3-25: harmonics, kernels, joints), and Inductor's AVX-512 code runs them as masked 16-wide vectors
-with tail copies; the scalar loops are faster at every batch size and build faster. Measured on the LWR-4
-step in the closed loop (this project's 2-core machine, 1 torch thread; docs/sweeps.md): per call 9 / 24 /
-78 / 298 us at B = 1 / 8 / 32 / 128 against 11 / 30 / 97 / 352 us with Inductor's defaults."""
+INDUCTOR_CONFIGS: dict = {"cpp.simdlen": 1, "memory_planning": True}
+"""Inductor options of the batched ``"aoti"`` step: scalar C++ loops, intermediates in one pooled buffer.
+The step's inner dimensions are small (3-25: harmonics, kernels, joints), and Inductor's AVX-512 code runs
+them as masked 16-wide vectors with tail copies; the scalar loops are faster at every batch size and build
+faster. Measured on the LWR-4 step in the closed loop (this project's 2-core machine, 1 torch thread;
+docs/sweeps.md): per call 9 / 24 / 78 / 298 us at B = 1 / 8 / 32 / 128 against 11 / 30 / 97 / 352 us with
+Inductor's defaults. The pooled buffer (no allocation per intermediate and call): the safe 7-DOF step at
+B = 4 102.9 -> 90.6 us per call (loaded machine, interleaved rounds)."""
 Schedule = float | Callable[[float], float]
 
 
