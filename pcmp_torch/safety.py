@@ -9,8 +9,8 @@ by the C++ loop (which runs the exported fused step):
   ``tau_u`` of eq 19 (``[tau_min, tau_max]`` and ``|d tau_u / dt| <= rate_max``).
   :func:`robot_limits` takes them from a robot model: torque limits from the actuators' ``ctrlrange``
   (the published joint torque limits), position bounds from the joint ranges widened by a margin, and
-  the torque-rate limit 1000 Nm/s (Franka's published limit on the commanded joint-torque rate,
-  used for the LWR-4 as well, whose FRI publishes none).
+  the torque-rate limit 1000 Nm/s (Franka's published limit on the commanded joint-torque rate) for the
+  Panda and 5000 Nm/s for the LWR-4, whose FRI publishes none (:data:`ROBOT_RATE_LIMITS`).
 * :func:`measurement_ok`: a sample is *valid* when ``u``, ``q`` and ``qd`` are finite and in range.
 * :func:`limit_torque`: the rate limit ``|tau - tau_prev| <= rate_max dt``, then the torque limit; since
   ``tau_prev`` is itself within the torque limits, the result satisfies both.
@@ -19,6 +19,18 @@ by the C++ loop (which runs the exported fused step):
   plausible (``|q|, |qd|, |u| <= 1e3``) and ``|tau_u| <= 1e4`` Nm (above any manipulator joint's torque:
   the LWR-4's largest is 176 Nm, the Panda's 87 Nm); no rate limit in effect (``1e7`` Nm/s).
 * :func:`resolve`: the one rule every fast path follows (below).
+
+Robot-interface conventions
+---------------------------
+* *Start from zero torque* (libfranka's rule): after a reset the last applied torque is zero (unless
+  ``tau0`` is given), so the rate limit ramps ``tau_u`` in at most ``rate_max dt`` per step (1 Nm per 1 ms
+  step at 1000 Nm/s).
+* *A missing or late measurement* is given to the step as NaN (``q``, ``qd`` or ``u``): it is then an
+  invalid sample, held as above and counted in ``invalid``. (libfranka itself drops a late packet,
+  reuses the last torque and stops after 20 consecutive drops; the hold torque decays instead, so a
+  lasting outage fades to the robot's own compensation.)
+* Not detected: a stuck sensor that repeats a plausible reading (one sample cannot tell it from a
+  still robot); the torque and rate limits bound what reaches the robot meanwhile.
 
 Safe by default
 ---------------
@@ -52,6 +64,13 @@ from ._checks import as_tensor, check_positive
 
 RATE_LIMIT = 1000.0
 """Default torque-rate limit, Nm/s (Franka FCI's published limit on the commanded torque derivative)."""
+
+ROBOT_RATE_LIMITS = {"panda": RATE_LIMIT, "panda_elbow": RATE_LIMIT, "lwr4": 5000.0}
+"""Torque-rate limit of :func:`robot_limits` per model, Nm/s. The Panda's is Franka's published 1000 Nm/s.
+KUKA's FRI publishes none for the LWR-4; its learned swing torque asks for up to ~3000 Nm/s on the shoulder
+joint (1 Hz, after ~45 s of learning), and at 1000 Nm/s the limit shaped the learned motion (30 s run of
+``experiments.long_run``: last-window SSE 11.5 against 5.5, 216 saturated joint-steps against 0), so the
+LWR-4 gets 5000 Nm/s: 5 Nm per 1 ms step, a bound on faults, not on the task."""
 
 GUARD_TORQUE = 1e4
 """Torque bound of :func:`input_guard`, Nm: no manipulator joint commands this; a larger value is a fault."""
@@ -151,7 +170,8 @@ def limits(
 def robot_limits(name: str, *, q_margin: float = 0.1, **kwargs) -> Limits:
     """:func:`limits` of a model in ``models/`` ("lwr4", "panda", "panda_elbow"): torque limits from the
     actuators' ``ctrlrange``, position bounds from the actuated joints' ranges widened by ``q_margin`` rad;
-    ``kwargs`` as :func:`limits` (``rate_max`` default 1000 Nm/s)."""
+    ``kwargs`` as :func:`limits` (``rate_max`` default :data:`ROBOT_RATE_LIMITS` of the model)."""
+    kwargs.setdefault("rate_max", ROBOT_RATE_LIMITS.get(name, RATE_LIMIT))
     from .robots import load_model
 
     m = load_model(name)

@@ -66,7 +66,8 @@ def test_pafo_phase_is_unambiguous(pafo_run):
     for k in range(2):  # both inputs
         spread = _circ_spread(offset[k])
         print(f"P-AFO input {k}: offset spread {spread:.2e} rad")
-        assert spread < 0.05
+        # measured 1.32e-9 / 8.94e-10 rad (inputs 0 / 1), the same under ATEN_CPU_CAPABILITY default, avx2, avx512
+        assert spread < 4e-9
         # locked to the fundamental cosine itself: offset ~ 0
         assert float((wrap_phase(offset[k] + math.pi) - math.pi).abs().max()) < 0.05
 
@@ -80,7 +81,8 @@ def test_default_pafo_phase_is_unambiguous():
     for k in range(2):
         spread = _circ_spread(offset[k])
         print(f"default P-AFO input {k}: offset spread {spread:.2e} rad")
-        assert spread < 0.01
+        # measured 5.43e-10 / 4.20e-10 rad (inputs 0 / 1), the same under ATEN_CPU_CAPABILITY default, avx2, avx512
+        assert spread < 1.6e-9
 
 
 def test_pafo_frequency_converges(pafo_run):

@@ -33,7 +33,8 @@ def test_robot_limits_from_the_model():
     assert torch.equal(lim.tau_max, torch.from_numpy(plant.tau_max)) and torch.equal(lim.tau_min, torch.from_numpy(plant.tau_min))
     rng = torch.from_numpy(plant.model.jnt_range[plant.joint_ids])
     torch.testing.assert_close(lim.q_max, rng[:, 1] + 0.1, rtol=0, atol=1e-15)
-    assert bool((lim.rate_max == 1000.0).all())
+    assert bool((lim.rate_max == safety.ROBOT_RATE_LIMITS["lwr4"]).all()) and safety.ROBOT_RATE_LIMITS["lwr4"] == 5000.0
+    assert bool((safety.robot_limits("panda").rate_max == 1000.0).all())  # Franka's published limit
 
 
 def test_limits_refuse_bad_arguments():
@@ -151,7 +152,7 @@ def fuzz(steps: int, backend: str = "eager", seed: int = 0, package_path=None) -
     skill = presets.make_skill(task, 2 * math.pi)
     ctrl = pc.CompliantController(task.kp, task.kd()).double()
     fel = FEL(skill.ptp, rate=10.0)
-    lim = safety.robot_limits("lwr4")
+    lim = safety.robot_limits("lwr4", rate_max=safety.RATE_LIMIT)  # the stricter (Franka's) rate limit: it binds here
     fs = FusedStep(skill, ctrl, DT, fel, backend=backend, limits=lim, package_path=package_path)
     plant = MujocoPlant("lwr4", compensation="full")
     q, qd = (t.numpy() for t in plant.reset(task.path[0], 2 * math.pi * task.derivatives()[0][0]))

@@ -8,7 +8,8 @@ supports), :mod:`~pcmp_torch.runtime.records` (what a run records),
 :mod:`~pcmp_torch.runtime.demo` (the demonstrated motion at a phase), :mod:`~pcmp_torch.runtime.deficit`
 (the ``"deficit"`` learning signal), :mod:`~pcmp_torch.runtime.leader` (a measured leader and the sync
 gate), :mod:`~pcmp_torch.runtime.sources` (where a leader's signal comes from: recorded, live, simulated),
-:mod:`~pcmp_torch.runtime.timing` (where a run's time goes).
+:mod:`~pcmp_torch.runtime.sensors` (what a robot measures: a plant's state through noisy,
+quantised, delayed sensors), :mod:`~pcmp_torch.runtime.timing` (where a run's time goes).
 """
 
 from .backends import REGISTRY as BACKENDS
@@ -20,6 +21,7 @@ from .leader import MeasuredLeader, SourceLeader
 from .plant import ArrayBatch, ArrayPlant, BatchedPlant, BatchPort, OwnModel, Plant, PlantPort, check_batched_plant, check_plant
 from .records import Log, PeriodRecord, StepRecord, sse_ratio
 from .runner import LEARNERS, SIGNALS, Runner, frequency_schedule, make_learner
+from .sensors import VELOCITIES, SensedPlant
 from .sources import LeaderSource, LiveSource, PhaseSource, RecordedSource, SyntheticSource
 from .timing import Timings
 
@@ -30,6 +32,7 @@ __all__ = [
     "check_backend",
     "LEARNERS",
     "SIGNALS",
+    "VELOCITIES",
     "AccelerationFilter",
     "ArrayBatch",
     "ArrayPlant",
@@ -47,6 +50,7 @@ __all__ = [
     "PlantPort",
     "RecordedSource",
     "Runner",
+    "SensedPlant",
     "SourceLeader",
     "StepRecord",
     "SyntheticSource",

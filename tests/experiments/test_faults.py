@@ -108,8 +108,9 @@ def test_saturation_never_exceeded_and_counted():
     assert seen["steps"] == 2000
     assert sum(x["saturations"] for x in recs) == int(seen["clipped"].sum()) == int(plant.saturation_count.sum())
     print(f"saturated joint-steps {seen['clipped'].tolist()}, learning steps with a frozen joint {seen['frozen']}")
-    # measured (the default safe step: the LWR-4's torque and rate limits): [0, 111, 0, 35, 0, 0, 0] saturated
-    # joint-steps, 143 learning steps with a frozen joint, in 43 of which other joints learned (in the others the
-    # safe step's limits held them too: a rate- or torque-limited joint does not learn)
-    assert 100 <= seen["clipped"].sum() <= 200 and seen["clipped"][[0, 2, 4, 5, 6]].sum() == 0
-    assert 100 <= seen["frozen"] <= 200 and 30 <= seen["learned"] <= seen["frozen"]
+    # measured (the default safe step: the LWR-4's torque and rate limits): [0, 135, 0, 35, 0, 0, 0] saturated
+    # joint-steps, 162 learning steps with a frozen joint, in 60 of which the other joints learned (in the others
+    # the safe step's limits held them too: a rate- or torque-limited joint does not learn)
+    assert 100 <= seen["clipped"].sum() <= 250 and seen["clipped"][[0, 2, 4, 5, 6]].sum() == 0
+    print(f"learning steps with a frozen joint in which the others learned: {seen['learned']}")
+    assert 100 <= seen["frozen"] <= 250 and 0.25 * seen["frozen"] <= seen["learned"] <= seen["frozen"]
