@@ -146,16 +146,18 @@ def guard(
     def safe(state, ptp_weight, counters, dmp_weight, goal, meas, flags, tau_prev, rate=None):
         ok = measurement_ok(meas[..., lay.u], meas[..., lay.q], meas[..., lay.qd], lim)
         new, w, c, out = step(state, ptp_weight, counters[learner], dmp_weight, goal, meas, flags, rate)
-        ok = ok & torch.isfinite(new).all(-1) & torch.isfinite(out).all(-1)
-        every = ok.all() & torch.isfinite(w).all()
-        w, c = torch.where(every, w, ptp_weight), torch.where(every, c, counters[learner])
+        # a sum is finite only if every term is (an overflow to inf counts as non-finite: conservative), and one
+        # reduction is cheaper than an isfinite per element and an all()
+        ok = ok & torch.isfinite(new.sum(-1) + out.sum(-1))
+        every = ok.all() & torch.isfinite(w.sum())
+        c = torch.where(every, c, counters[learner])
         okc = ok[..., None]
         new = torch.where(okc, new, state)
         tau = torch.where(okc, out[..., :n], hold_torque(tau_prev, lim, dt))
         tau, rate_hit, torque_hit = limit_torque(tau, tau_prev, lim, dt)
         hit = rate_hit | torque_hit
         held = hit.reshape(-1, n).any(0)[:, None, None]  # [n, 1, 1]: joints limited in some sample
-        w = torch.where(held, ptp_weight, w)
+        w = torch.where(every & ~held, w, ptp_weight)
         rate_hit, torque_hit = rate_hit.any(-1), torque_hit.any(-1)
         parts = torch.where(okc, out[..., n : 3 * n], torch.zeros_like(out[..., n : 3 * n]))
         p_d = torch.where(okc, out[..., 3 * n :], new[..., y])
