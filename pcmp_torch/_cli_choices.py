@@ -16,3 +16,7 @@ BACKENDS = ("reference", *FUSED_BACKENDS)
 """Every control-step back end (``learn --backend``): the keys of :data:`pcmp_torch.runtime.backends.REGISTRY`."""
 ENGINES = ("local", "ray")
 """Where a sweep runs: :data:`pcmp_torch.runtime.sweep.ENGINES`."""
+VELOCITIES = ("differenced", "filtered", "true")
+"""What the sensors report as the velocity (``learn --velocity``): :data:`pcmp_torch.runtime.sensors.VELOCITIES`."""
+MAX_BITS = 48
+"""The finest quantisation ``learn --sensor-bits`` takes: :data:`pcmp_torch.runtime.sensors.MAX_BITS`."""

@@ -17,7 +17,7 @@ import sys
 import time
 from pathlib import Path
 
-from ._cli_choices import BACKENDS, ENGINES, FREQ_BASES, FUSED_BACKENDS, LEARNERS, ROBOTS, SIGNALS
+from ._cli_choices import BACKENDS, ENGINES, FREQ_BASES, FUSED_BACKENDS, LEARNERS, MAX_BITS, ROBOTS, SIGNALS, VELOCITIES
 
 
 @contextlib.contextmanager
@@ -63,7 +63,7 @@ def _learn(args: argparse.Namespace) -> int:
     with _checked_run(out, task.robot), tqdm(total=total, unit="period", desc=f"learning on {args.robot}",
                                              file=sys.stderr) as bar:
         log = learning.run(task, skill, args.freq, args.periods, rate=args.rate, progress=bar.update,
-                           backend=args.backend, learner=args.learner, signal=args.signal)
+                           backend=args.backend, learner=args.learner, signal=args.signal, plant=_sensed_plant(args, task))
     _check_finite(log.periods, "learn")
     wall = time.perf_counter() - tic
     print(f"{'freq [Hz]':>9} {'period':>6} {'learning':>8} {'SSE [rad^2]':>12} {'saturations':>11}")
@@ -82,13 +82,26 @@ def _learn(args: argparse.Namespace) -> int:
     print(f"simulated {log.t[-1]:.1f} s in {wall:.1f} s wall ({log.t[-1] / wall:.2f}x real time, "
           f"back end {args.backend}, compile included)")
     metrics["config"] = {"preset": "cli", "learner": args.learner, "signal": args.signal, "rate": args.rate,
-                         "freq_basis": args.freq_basis, "backend": args.backend, "dt": 1e-3}
+                         "freq_basis": args.freq_basis, "backend": args.backend, "dt": 1e-3,
+                         "sensors": {"noise_std": args.sensor_noise, "bits": args.sensor_bits, "velocity": args.velocity}}
     skill.save(out / "skill.pt", robot=task.robot, dt=1e-3, compensation=task.compensation, config=metrics["config"])
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     for path in plots.learning_plots(log, out):
         print(f"wrote {path}")
     print(f"wrote {out / 'skill.pt'} and {out / 'metrics.json'}")
     return 0
+
+
+def _sensed_plant(args: argparse.Namespace, task):
+    """The task's MuJoCo plant seen through the ``--sensor-*`` options (:class:`~pcmp_torch.runtime.sensors.SensedPlant`),
+    or ``None`` (the plant's exact state) when none is given."""
+    if args.sensor_noise == 0.0 and args.sensor_bits is None and args.velocity == "true":
+        return None
+    from .runtime.sensors import SensedPlant
+    from .sim import MujocoPlant
+
+    plant = MujocoPlant(task.robot, compensation=task.compensation, timestep=1e-3)
+    return SensedPlant(plant, noise_std=args.sensor_noise, bits=args.sensor_bits, velocity=args.velocity)
 
 
 def _no_ff_and_validation(args: argparse.Namespace, task, skill, log, metrics: dict) -> None:
@@ -280,6 +293,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="P-TP frequency structure: poly (1, Omega, Omega^2) or gaussian (eq 18, the paper's)")
     p.add_argument("--validate", type=float, nargs="*", default=[], metavar="F",
                    help="after learning, execute the frozen skill at these frequencies (Hz) and report SSE vs no feed-forward")
+    p.add_argument("--sensor-noise", type=float, default=0.0, metavar="RAD",
+                   help="std of the Gaussian noise on the measured joint positions (rad; runtime.sensors.SensedPlant)")
+    p.add_argument("--sensor-bits", type=int, default=None, metavar="BITS",
+                   help="quantise the measured positions to 2**BITS levels per turn (e.g. 20: 6e-6 rad)")
+    p.add_argument("--velocity", choices=VELOCITIES, default="true",
+                   help="measured velocity: true (the plant's), differenced (of the measured positions) or filtered "
+                   "(the difference low-passed at 100 Hz)")
     p.add_argument("--out", default="runs/learn", help="output directory")
     p.add_argument("--backend", default=None, choices=BACKENDS,
                    help="control-step path (pcmp_torch.fused): aoti compiles the fused step with AOTInductor (needs a C++ "
@@ -361,6 +381,10 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.command == "learn" and args.backend is None:
         args.backend = "aoti" if (args.learner, args.signal) == ("fel", "tau_b") else "reference"
+    if args.command == "learn" and not (math.isfinite(args.sensor_noise) and args.sensor_noise >= 0):
+        raise SystemExit("--sensor-noise: must be a finite std >= 0 (rad)")
+    if args.command == "learn" and args.sensor_bits is not None and not 1 <= args.sensor_bits <= MAX_BITS:
+        raise SystemExit(f"--sensor-bits: must be in [1, {MAX_BITS}]")
     if args.command == "learn" and args.periods < 3:
         raise SystemExit("--periods: must be >= 3 (2 baseline periods, then learning)")
     if args.command == "replay" and args.periods < 1:

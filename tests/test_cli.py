@@ -1,4 +1,5 @@
 import json
+import math
 import re
 import subprocess
 import sys
@@ -75,6 +76,22 @@ def test_a_run_whose_simulation_goes_wrong_exits_naming_the_time_and_joint(tmp_p
     with _checked_run(tmp_path / "clean", "lwr4"):  # a clean run: no file, no exit
         mujoco.mj_step(model, mujoco.MjData(model))
     assert not (tmp_path / "clean").exists()
+
+
+def test_learn_with_measured_sensors(tmp_path):
+    """``learn --sensor-noise --sensor-bits --velocity``: the run sees the robot through runtime.sensors.SensedPlant
+    and records the sensors in metrics.json and the skill file's configuration; bad values are argument errors."""
+    assert main(["learn", "--freq", "1.0", "--periods", "3", "--learner", "fel", "--signal", "tau_b", "--backend",
+                 "reference", "--sensor-noise", "1e-4", "--sensor-bits", "20", "--velocity", "differenced",
+                 "--out", str(tmp_path)]) == 0
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["config"]["sensors"] == {"noise_std": 1e-4, "bits": 20, "velocity": "differenced"}
+    assert all(math.isfinite(r["sse"]) for r in m["per_period"])
+    assert pc.PCMP.load(tmp_path / "skill.pt", robot="lwr4").origin["config"]["sensors"]["bits"] == 20
+    with pytest.raises(SystemExit, match="--sensor-noise"):
+        main(["learn", "--sensor-noise", "-1"])
+    with pytest.raises(SystemExit, match="--sensor-bits"):
+        main(["learn", "--sensor-bits", "99"])
 
 
 def test_learn_validate_reports_frozen_skill_against_no_feedforward(tmp_path):
@@ -195,7 +212,7 @@ def test_the_cli_choices_are_the_librarys():
     """The parser's choices (plain tuples, so that its help needs no torch) are the library's own values."""
     from pcmp_torch import _cli_choices as cli
     from pcmp_torch.fused import BACKENDS
-    from pcmp_torch.runtime import backends, sweep
+    from pcmp_torch.runtime import backends, sensors, sweep
     from pcmp_torch.tasks import TASKS
     from pcmp_torch.torque import FREQ_BASES
 
@@ -203,6 +220,7 @@ def test_the_cli_choices_are_the_librarys():
     assert (cli.LEARNERS, cli.SIGNALS) == (backends.LEARNERS, backends.SIGNALS)
     assert cli.FUSED_BACKENDS == BACKENDS and cli.BACKENDS == tuple(backends.REGISTRY)
     assert cli.ENGINES == sweep.ENGINES and cli.FREQ_BASES == FREQ_BASES
+    assert (cli.VELOCITIES, cli.MAX_BITS) == (sensors.VELOCITIES, sensors.MAX_BITS)
 
 
 def test_help_and_argument_errors_import_neither_torch_mujoco_nor_numpy():

@@ -18,6 +18,7 @@ from ..presets import PAPER as PAPER
 from ..presets import RECOMMENDED as RECOMMENDED
 from ..presets import make_skill as make_skill
 from ..primitive import PCMP
+from ..runtime.plant import Plant
 from ..runtime.records import Log as Log
 from ..runtime.runner import LEARNERS as LEARNERS
 from ..runtime.runner import SIGNALS as SIGNALS
@@ -32,10 +33,11 @@ __all__ = ["PAPER", "RECOMMENDED", "float64_default", "frozen_sse", "make_skill"
 
 def run(task: Task, skill: PCMP, freqs_hz: Sequence[float], periods: int, learn: bool = True,
         baseline_periods: int = 2, rate: float = 10.0, progress: Callable[[int], None] | None = None,
-        backend: str = "reference", learner: str = "fel", signal: str = "tau_b") -> Log:
+        backend: str = "reference", learner: str = "fel", signal: str = "tau_b", plant: Plant | None = None) -> Log:
     """The ``learn`` command: one plant, one P-TP shared across ``freqs_hz``, ``periods`` each (defaults:
-    :data:`PAPER`)."""
-    runner = Runner(task, skill, rate=rate, backend=backend, learner=learner, signal=signal)
+    :data:`PAPER`); ``plant``: the robot (default the task's MuJoCo plant; e.g. one seen through
+    :class:`~pcmp_torch.runtime.sensors.SensedPlant`)."""
+    runner = Runner(task, skill, rate=rate, backend=backend, learner=learner, signal=signal, plant=plant)
     for f in freqs_hz:
         runner.execute(f, periods=periods, learn=learn, baseline_periods=baseline_periods, progress=progress)
     return runner.log
