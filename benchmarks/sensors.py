@@ -44,7 +44,7 @@ def case(options: dict, signal: str, periods: int = 8) -> dict:
     runner = Runner(task, skill, learner=RECOMMENDED["learner"], signal=signal, plant=plant())
     recs = runner.execute(1.0, periods=periods)
     return {"sensors": options, "signal": signal, "sse_no_ff": no_ff, "sse_last": recs[-1]["sse"],
-            "ratio": recs[-1]["sse"] / no_ff, "weight_norm": float(skill.ptp.weight.norm()),
+            "ratio": recs[-1]["sse"] / no_ff, "weight_norm": float(skill.ptp.weight.detach().norm()),
             "saturations": sum(r["saturations"] for r in recs), "events": runner.control.events}
 
 
