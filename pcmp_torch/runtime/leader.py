@@ -206,28 +206,12 @@ class MeasuredLeader(SourceLeader):
 
     Parameters
     ----------
-    knots, freqs_hz : sequences of float
-        The leader's piecewise-linear frequency (:func:`~pcmp_torch.signals.frequency_phase`; a step is
-        two equal knots, a chirp a sloped segment), Hz.
-    seed : int
-        Draws the leader's gain (``[0.5, 1.5]``), mean offset (``[-0.3, 0.3]`` rad) and start phase
-        unless given, and its noise.
-    noise_deg : float
-        Sensor noise RMS, degrees.
-    gain, offset, theta0 : float, optional
-        Fix the amplitude factor, the mean offset (rad) and the start phase instead of drawing them.
-    shape : dict
-        The Fourier profile (:data:`~pcmp_torch.signals.KNEE_FLEXION`).
-    start_seed : int
-        Draws the oscillator's unsynchronised start.
-    omega_error : float
-        Bound on the relative error of ``Omega(0)``, in ``[0, 1)``.
-    monitor : SyncMonitor, optional
-        The synchronisation criterion (default ``SyncMonitor()``).
-    ramp_seconds : float
-        Duration of the ramp-in after synchronisation, > 0.
-    dt : float
-        Sampling period of the measurement = the control period, seconds.
+    knots, freqs_hz, seed, noise_deg, gain, offset, theta0, shape
+        The simulated leader: as :class:`~pcmp_torch.runtime.sources.SyntheticSource` (its frequency
+        profile, draws, sensor noise and Fourier profile).
+    start_seed, omega_error, monitor, ramp_seconds, dt
+        The oscillator's unsynchronised start, the sync criterion, the ramp-in and the sampling period: as
+        :class:`SourceLeader`.
 
     Attributes
     ----------
