@@ -9,6 +9,7 @@ import torch
 
 from pcmp_torch import package_cache
 from pcmp_torch.fast import FusedStep
+from pcmp_torch.fused import aoti
 
 from .helpers import fused_system
 
@@ -23,8 +24,9 @@ def _key(skill, ctrl, fel, runs=None, configs=None):
     fs = FusedStep(skill, ctrl, 1e-3, fel, runs=runs)
     fs.reset(skill.initial_state(() if runs is None else (runs,), phase=0.2, omega=5.0, coef=0.1))
     inputs = [skill.ptp.weight, skill.dmp.weight, skill.dmp.goal, fel.updates, fel.gated]
-    return package_cache.key((skill, ctrl, fel, 1e-3, "input", None, runs is not None), inputs, fs.arguments(), configs,
-                             runs is not None)
+    # what FusedStep's aoti build keys: its configuration (the default limits included) and its Inductor options
+    return package_cache.key((skill, ctrl, fel, 1e-3, "input", fs.limits, runs is not None), inputs, fs.arguments(),
+                             aoti.CONFIGS if configs is None else configs, runs is not None)
 
 
 def test_key_follows_the_configuration_not_the_weights():
