@@ -64,8 +64,8 @@ def robot_spec(name: str) -> RobotSpec:
 
 
 def model_files(path: Path) -> list[Path]:
-    """The MJCF file ``path`` and every file it ``<include>``s, recursively (each resolved relative to the
-    file that includes it), in include order, each once."""
+    """The MJCF file ``path`` and every file it includes (``<include file="...">``), recursively (each
+    resolved relative to the file that includes it), in include order, each once."""
     seen: list[Path] = []
 
     def visit(f: Path) -> None:

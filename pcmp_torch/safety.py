@@ -41,7 +41,7 @@ robot (a :class:`~pcmp_torch.tasks.Task` on one of ``models/``) gets :func:`robo
 :class:`~pcmp_torch.runtime.BatchedRunner`, and it warns (:class:`UnsafeWarning`) each time.
 
 Behaviour on an invalid step (the choice this library makes; the paper has no such case)
----------------------------------------------------------------------------------------
+----------------------------------------------------------------------------------------
 The step outputs the *last applied torque decayed*, ``tau_safe = exp(-dt / hold_time) tau_prev``
 (default ``hold_time`` 0.05 s), rate- and torque-limited like every command: it needs no measurement
 (the measurement is what is broken), it is continuous (no torque step into the robot), and over a
