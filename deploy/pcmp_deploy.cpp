@@ -8,13 +8,21 @@
 // MANIFEST (written by pcmp_torch.deploy beside the package; its docstring, "The manifest") holds, one
 // entry per line, "key value..." with numbers in round-trip decimal: first "pcmp_torch-deploy-manifest 1",
 // then package, robot, n_dof, model, own_model, compensation, dt, steps, omega, leader_phase, learning,
-// qpos, qvel, "offset NAME START LENGTH" for each position the loop uses in the step's buffers (meas.u,
-// meas.q, meas.qd, flags.learn, flags.active, out.tau_u, counters.*), and "arg NAME DTYPE NDIM SHAPE...
-// VALUES..." for each tensor argument of the step, in call order. Buffers and positions are found by name.
-// OUT_DIR receives q.bin (steps x n float64, the joint positions after each step), step_ns.bin and
-// iter_ns.bin (int64 wall-clock of the step call and of the whole loop iteration), step_cpu_ns.bin
-// (the calling thread's CPU time in the step call: the cost without time spent descheduled on a loaded
-// machine) and events.txt.
+// qpos, qvel, faults (a file of injected measurement faults, or "none"), "offset NAME START LENGTH" for each
+// position the loop uses in the step's buffers (meas.u, meas.q, meas.qd, flags.learn, flags.active,
+// out.tau_u, counters.*), and "arg NAME DTYPE NDIM SHAPE... VALUES..." for each tensor argument of the step,
+// in call order. Buffers and positions are found by name.
+// The faults file (pcmp_torch.safety.fault_schedule, pcmp_torch.safety.FAULTS) holds steps x 2 int64: per step
+// a fault code and the entry of [u, q, qd] it corrupts: 1 NaN, 2 inf, 3 1e6 at that entry; 4 the position and
+// velocity sensors repeat their last reading (stuck); 5 the leader's input is missing; 6 the robot's state is
+// late (missing). A missing value is handed to the step as NaN, as a real loop hands it a dropped or late
+// packet: the safe step then holds (pcmp_torch.safety). No file: no fault.
+// OUT_DIR receives q.bin (steps x n float64, the joint positions after each step), tau.bin (steps x n, the
+// step's tau_u), step_ns.bin and iter_ns.bin (int64 wall-clock of the step call and of the whole loop
+// iteration), step_cpu_ns.bin (the calling thread's CPU time in the step call: the cost without time spent
+// descheduled on a loaded machine) and events.txt: the step's counters (every "counters.*" offset of the
+// manifest), the actuator saturations, the injected faults by kind and the overruns (iterations longer than
+// the control period dt).
 //
 // This is also the shape of a real-time callback: fill meas (u, q, qd) and flags, call the package,
 // read tau_u from out (see README, "Deployment").
@@ -90,7 +98,7 @@ class PoolAllocator final : public c10::Allocator {
 };
 
 constexpr const char* kFormat = "pcmp_torch-deploy-manifest";
-constexpr int kVersion = 1;
+constexpr int kVersion = 2;
 
 struct Offset {
   int64_t start, length;
@@ -234,7 +242,7 @@ int main(int argc, char** argv) {
     // the step's tensor arguments in call order (written in place by the package), and the positions in
     // them, all by the manifest's names
     std::vector<torch::Tensor>& args = init.args;
-    arg(init, "tau_prev");  // the safe step (its last argument): refuse a plain one
+    arg(init, "guard");  // the safe step (its guard state): refuse a plain one
     double* meas = arg(init, "meas").data_ptr<double>();
     bool* flags = arg(init, "flags").data_ptr<bool>();
     const double* out = arg(init, "out").data_ptr<double>();
@@ -242,9 +250,26 @@ int main(int argc, char** argv) {
     const Offset u_at = offset(init, "meas.u", 1), q_at = offset(init, "meas.q", n), qd_at = offset(init, "meas.qd", n);
     const Offset learn_at = offset(init, "flags.learn", 1), active_at = offset(init, "flags.active", n);
     const Offset tau_at = offset(init, "out.tau_u", n);
-    const char* events[] = {"updates", "gated", "invalid", "rate_limited", "torque_limited"};
-    std::vector<int64_t> event_at;
-    for (const char* e : events) event_at.push_back(offset(init, std::string("counters.") + e, 1).start);
+    std::vector<std::pair<std::string, int64_t>> event_at;  // the step's counters, by the manifest's names
+    const std::string prefix = "counters.";
+    for (const auto& [name, o] : init.offsets)
+      if (name.rfind(prefix, 0) == 0) event_at.emplace_back(name.substr(prefix.size()), o.start);
+    std::vector<int64_t> faults(static_cast<size_t>(2 * steps), 0);  // (code, entry) per step
+    const std::string fault_file = field(init, "faults")[0];
+    if (fault_file != "none") {
+      std::ifstream fin(fault_file, std::ios::binary);
+      fin.read(reinterpret_cast<char*>(faults.data()), static_cast<std::streamsize>(faults.size() * sizeof(int64_t)));
+      if (!fin) throw std::runtime_error("faults: cannot read " + std::to_string(steps) + " x 2 int64 from " + fault_file);
+    }
+    const int64_t n_meas = 1 + 2 * static_cast<int64_t>(n);
+    for (int64_t k = 0; k < steps; ++k)
+      if (faults[2 * k] < 0 || faults[2 * k] > 6 || faults[2 * k + 1] < 0 || faults[2 * k + 1] >= n_meas)
+        throw std::runtime_error("faults: step " + std::to_string(k) + " has an unknown code or entry");
+    const char* fault_names[] = {"none", "nan", "inf", "spike", "stuck", "input_missing", "state_missing"};
+    std::vector<int64_t> injected(7, 0);
+    std::vector<double> stuck_reading(2 * static_cast<size_t>(n));
+    bool stuck_held = false;
+    int64_t overruns = 0;
     torch::inductor::AOTIModelPackageLoader loader(field(init, "package")[0], "model", /*run_single_threaded=*/true);
     {  // warm-up on copies (first-call initialisation, pool filling); the loop's buffers are untouched
       std::vector<torch::Tensor> scratch;
@@ -252,7 +277,7 @@ int main(int argc, char** argv) {
       for (int i = 0; i < 10; ++i) loader.run(scratch);
     }
 
-    std::vector<double> q_log(static_cast<size_t>(steps) * n), tau(n), total(n);
+    std::vector<double> q_log(static_cast<size_t>(steps) * n), tau_log(static_cast<size_t>(steps) * n), total(n);
     std::vector<int64_t> step_ns(steps), iter_ns(steps), step_cpu_ns(steps);
     timespec c1{}, c2{};
     std::vector<bool> saturated(n, false);
@@ -269,6 +294,23 @@ int main(int argc, char** argv) {
         flags[active_at.start + i] = !saturated[i];
       }
       flags[learn_at.start] = learning;
+      const int64_t code = faults[2 * k], entry = faults[2 * k + 1];
+      injected[code] += 1;
+      if (code >= 1 && code <= 3) {
+        meas[entry == 0 ? u_at.start : entry <= n ? q_at.start + entry - 1 : qd_at.start + entry - 1 - n] =
+            code == 1 ? NAN : code == 2 ? INFINITY : 1e6;
+      } else if (code == 4) {  // the sensors repeat the reading they gave at the segment's first step
+        for (int i = 0; i < n; ++i) {
+          if (!stuck_held) stuck_reading[i] = meas[q_at.start + i], stuck_reading[n + i] = meas[qd_at.start + i];
+          meas[q_at.start + i] = stuck_reading[i];
+          meas[qd_at.start + i] = stuck_reading[n + i];
+        }
+      } else if (code == 5) {
+        meas[u_at.start] = NAN;
+      } else if (code == 6) {
+        for (int i = 0; i < n; ++i) meas[q_at.start + i] = meas[qd_at.start + i] = NAN;
+      }
+      stuck_held = code == 4;
       clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c1);
       const auto t1 = clock::now();
       loader.run(args);
@@ -295,19 +337,26 @@ int main(int argc, char** argv) {
         d->ctrl[i] = c;
       }
       mj_step(m, d);
-      for (int i = 0; i < n; ++i) q_log[static_cast<size_t>(k) * n + i] = d->qpos[qadr[i]];
+      for (int i = 0; i < n; ++i) {
+        q_log[static_cast<size_t>(k) * n + i] = d->qpos[qadr[i]];
+        tau_log[static_cast<size_t>(k) * n + i] = tau_u[i];
+      }
       const auto t3 = clock::now();
       step_ns[k] = std::chrono::duration_cast<std::chrono::nanoseconds>(t2 - t1).count();
       iter_ns[k] = std::chrono::duration_cast<std::chrono::nanoseconds>(t3 - t0).count();
       step_cpu_ns[k] = (c2.tv_sec - c1.tv_sec) * 1000000000LL + (c2.tv_nsec - c1.tv_nsec);
+      overruns += iter_ns[k] > static_cast<int64_t>(dt * 1e9);
     }
     write_bin(out_dir + "/q.bin", q_log);
+    write_bin(out_dir + "/tau.bin", tau_log);
     write_bin(out_dir + "/step_ns.bin", step_ns);
     write_bin(out_dir + "/iter_ns.bin", iter_ns);
     write_bin(out_dir + "/step_cpu_ns.bin", step_cpu_ns);
     std::ofstream ev(out_dir + "/events.txt");
-    for (size_t e = 0; e < event_at.size(); ++e) ev << events[e] << " " << counters[event_at[e]] << "\n";
+    for (const auto& [name, at] : event_at) ev << name << " " << counters[at] << "\n";
     ev << "saturations " << saturations << "\n";
+    for (int c = 1; c < 7; ++c) ev << "injected_" << fault_names[c] << " " << injected[c] << "\n";
+    ev << "overruns " << overruns << "\n";
     mj_deleteData(od);
     mj_deleteModel(own);
     mj_deleteData(d);

@@ -252,12 +252,18 @@ def _deploy(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     task = TASKS[args.robot]()
     _read_skill(args.skill, task, args.allow_other_robot)  # a readable skill for this robot, or exit
+    faults = None
+    if args.faults is not None:
+        from .faults import schedule
+
+        faults = schedule(args.steps, task.n, seed=args.faults)
     with _checked_run(Path(args.out), task.robot):
         r = deploy(args.robot, args.skill, args.freq, args.steps, args.out, build_dir=args.build_dir,
-                   allow_other_robot=args.allow_other_robot)
+                   allow_other_robot=args.allow_other_robot, faults=faults)
     print(f"C++ P-CMP step: p50 {r['p50_us']:.1f} us, p99 {r['p99_us']:.1f} us, max {r['max_us']:.1f} us; "
           f"loop iteration: p50 {r['iter_p50_us']:.1f} us, p99 {r['iter_p99_us']:.1f} us, max {r['iter_max_us']:.1f} us")
-    print(f"max |q_cpp - q_python| = {r['max_abs_q_diff']:.3g} rad over {r['steps']} steps; events {r['events']}")
+    print(f"max |q_cpp - q_python| = {r['max_abs_q_diff']:.3g} rad over {r['steps']} steps; events {r['events']}; "
+          f"{r['non_finite_torques']} non-finite torques")
     print(f"wrote {Path(args.out) / 'latency.json'}")
     return 0
 
@@ -356,6 +362,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--build-dir", default=None, help="C++ build directory, reused while unchanged (default OUT/build)")
     p.add_argument("--allow-other-robot", action="store_true",
                    help="deploy a skill learned on another robot or model version (refused by default)")
+    p.add_argument("--faults", type=int, default=None, metavar="SEED",
+                   help="inject measurement faults (NaN, inf, spikes, stuck, missing, late) drawn with this seed "
+                        "into both loops (pcmp_torch.faults)")
     p.set_defaults(func=_deploy)
     return parser
 

@@ -13,20 +13,28 @@
    own-model compensation and clipping as :class:`~pcmp_torch.sim.MujocoPlant`) and the same periods
    in Python (the same safe fused step in eager mode, i.e. the modules' own methods, against
    :class:`~pcmp_torch.sim.MujocoPlant`);
-4. writes ``DIR/latency.json``: percentiles of the C++ step call and loop iteration and the largest
-   joint-position difference between the C++ and the Python trajectories.
+4. writes ``DIR/latency.json``: percentiles of the C++ step call and loop iteration, the largest
+   joint-position difference between the C++ and the Python trajectories, the step's event counters
+   (invalid, rate- and torque-limited, stuck samples), the injected faults by kind and the overruns
+   (iterations longer than the control period).
 
 The loop is the one of :class:`pcmp_torch.runtime.Runner` (leader input
 ``cos(phi_leader)``, the robot starting on the task path, oscillator synchronised), with the safe step.
+With ``faults`` (a :func:`pcmp_torch.faults.schedule`), both loops corrupt the measurement of each step
+as :class:`pcmp_torch.faults.Injector` does (NaN, inf and 1e6 entries, a stuck sensor, a missing input or
+a late state handed to the step as NaN) and the Python side is the documented user loop of
+:class:`~pcmp_torch.runtime.StepController` (the runner's step) instead of the runner.
 
 The manifest
 ------------
 A text file, one entry per line, ``key value...``, numbers in round-trip decimal. The first line is
 ``pcmp_torch-deploy-manifest VERSION`` (:data:`MANIFEST_VERSION`; the C++ loop refuses another). Then
 ``package``, ``robot``, ``n_dof``, ``model``, ``own_model``, ``compensation``, ``dt``, ``steps``, ``omega``,
-``leader_phase``, ``learning``, the plant's start ``qpos`` and ``qvel``; ``offset NAME START LENGTH`` for
+``leader_phase``, ``learning``, the plant's start ``qpos`` and ``qvel``, ``faults`` (the path of an
+``int64 [steps, 2]`` file of fault codes and entries, :mod:`pcmp_torch.faults`, or ``none``);
+``offset NAME START LENGTH`` for
 each quantity the loop reads or writes in the step's buffers (``meas.u``, ``meas.q``, ``meas.qd``,
-``flags.learn``, ``flags.active``, ``out.tau_u``, ``counters.updates`` ... ``counters.torque_limited``: the
+``flags.learn``, ``flags.active``, ``out.tau_u``, ``counters.updates`` ... ``counters.stuck``: the
 :class:`~pcmp_torch.fused.Layout`'s and :data:`~pcmp_torch.fused.COUNTERS`' positions); and ``arg NAME
 DTYPE NDIM SHAPE... VALUES...`` for each tensor argument of the step in call order
 (:attr:`~pcmp_torch.fused.FusedStep.argument_names`). The C++ side finds every buffer and position by name.
@@ -46,11 +54,12 @@ import numpy as np
 import torch
 
 from .control import CompliantController
+from .faults import Injector
 from .fused import COUNTERS, FusedStep, aoti
 from .learn import FEL
 from .primitive import PCMP, PCMPState
 from .robots import model_path
-from .runtime import Runner
+from .runtime import Runner, StepController
 from .runtime.demo import Demonstration
 from .safety import robot_limits
 from .sim import MujocoPlant
@@ -62,7 +71,7 @@ single-row matrix products decomposed into the fused loops and the intermediates
 buffer. Measured on the LWR-4 step (20000 steps, this project's loaded 2-core machine): p50 12.1 us with
 Inductor's defaults, 10.6 us with the decomposition, 9.6 us with both (README, "Deployment")."""
 
-MANIFEST, MANIFEST_VERSION = "pcmp_torch-deploy-manifest", 1
+MANIFEST, MANIFEST_VERSION = "pcmp_torch-deploy-manifest", 2
 """First line of the manifest the C++ loop reads (``deploy/pcmp_deploy.cpp`` refuses another format or version)."""
 
 RATE = 10.0
@@ -97,10 +106,18 @@ def _offsets(fs: FusedStep) -> list[str]:
 
 
 def export(skill_path: str | Path, task, freq_hz: float, steps: int, out: Path, dt: float = 1e-3,
-           inductor_configs: dict | None = None, allow_other_robot: bool = False) -> Path:
+           inductor_configs: dict | None = None, allow_other_robot: bool = False, faults: np.ndarray | None = None) -> Path:
     """Step 1 of the module docstring; returns the path of the manifest ``manifest.txt`` (module docstring,
     "The manifest"). The skill must have been learned on ``task.robot`` (:meth:`PCMP.load`'s ``robot=``;
-    ``allow_other_robot``: the expert's override)."""
+    ``allow_other_robot``: the expert's override). ``faults``: a fault schedule ``[steps, 2]``
+    (:func:`pcmp_torch.faults.schedule`), written to ``out/faults.bin``."""
+    fault_file = "none"
+    if faults is not None:
+        Injector(faults)  # checks it
+        if faults.shape[0] != steps:
+            raise ValueError(f"faults: expected {steps} rows (one per step), got {faults.shape[0]}")
+        fault_file = out / "faults.bin"
+        np.ascontiguousarray(faults, dtype=np.int64).tofile(fault_file)
     skill = PCMP.load(skill_path, robot=task.robot, allow_other_robot=allow_other_robot)
     omega = 2 * math.pi * freq_hz
     ctrl = CompliantController(task.kp, task.kd()).double()
@@ -116,7 +133,7 @@ def export(skill_path: str | Path, task, freq_hz: float, steps: int, out: Path, 
              f"model {model_path(task.robot)}", f"own_model {model_path(own_model(task.robot))}",
              f"compensation {task.compensation}", f"dt {dt!r}", f"steps {steps}", f"omega {omega!r}", "leader_phase 0.0",
              "learning 1", f"qpos {_fmt(torch.from_numpy(plant.data.qpos))}", f"qvel {_fmt(torch.from_numpy(plant.data.qvel))}",
-             *_offsets(fs)]
+             f"faults {fault_file}", *_offsets(fs)]
     for name, a in zip(fs.argument_names, fs.arguments(), strict=True):
         lines.append(f"arg {name} {codes[a.dtype]} {a.dim()} {' '.join(map(str, a.shape))} {_fmt(a)}")
     path = out / "manifest.txt"
@@ -125,14 +142,32 @@ def export(skill_path: str | Path, task, freq_hz: float, steps: int, out: Path, 
 
 
 def python_loop(skill_path: str | Path, task, freq_hz: float, steps: int, dt: float = 1e-3,
-                allow_other_robot: bool = False) -> np.ndarray:
+                allow_other_robot: bool = False, faults: np.ndarray | None = None) -> np.ndarray:
     """Step 3's Python run: joint positions after each step, ``[steps, n]``. The same safe step in eager mode
     in the library's closed loop (:class:`~pcmp_torch.runtime.Runner` with the robot's limits, learning from
-    the first step, every step logged)."""
+    the first step, every step logged); with ``faults``, in the user loop of its step controller with the
+    faults injected (module docstring)."""
     skill = PCMP.load(skill_path, robot=task.robot, allow_other_robot=allow_other_robot)
-    runner = Runner(task, skill, rate=RATE, dt=dt, backend="eager", limits=robot_limits(task.robot))
-    runner.execute(freq_hz, seconds=steps * dt, window=steps * dt, log_every=1)
-    return torch.stack(runner.log.q).numpy()
+    if faults is None:
+        runner = Runner(task, skill, rate=RATE, dt=dt, backend="eager", limits=robot_limits(task.robot))
+        runner.execute(freq_hz, seconds=steps * dt, window=steps * dt, log_every=1)
+        return torch.stack(runner.log.q).numpy()
+    omega, inject = 2 * math.pi * freq_hz, Injector(faults)
+    ctl = StepController(skill, CompliantController(task.kp, task.kd()).double(), dt, backend="eager", rate=RATE,
+                         limits=robot_limits(task.robot))
+    state, q, qd = _start(skill, task, omega)
+    ctl.reset(state)
+    plant = MujocoPlant(task.robot, compensation=task.compensation, timestep=dt)
+    q, qd = (t.numpy() for t in plant.reset(q, qd))
+    phase, n, log = 0.0, task.n, np.empty((steps, task.n))
+    for k in range(steps):
+        phase = math.fmod(phase + omega * dt, 2 * math.pi)  # as the C++ loop
+        m = np.concatenate([[math.cos(phase)], q, qd])
+        inject(k, m)
+        tau = ctl.step(m[0], m[1 : 1 + n], m[1 + n :], active=~plant.last_saturated)
+        q, qd = plant.step_array(tau.copy())
+        log[k] = q
+    return log
 
 
 def build(build_dir: Path) -> Path:
@@ -170,17 +205,18 @@ def _percentiles(ns: np.ndarray) -> dict[str, float]:
 
 def deploy(robot: str, skill_path: str | Path, freq_hz: float, steps: int, out: str | Path,
            build_dir: str | Path | None = None, inductor_configs: dict | None = None,
-           allow_other_robot: bool = False) -> dict:
+           allow_other_robot: bool = False, faults: np.ndarray | None = None) -> dict:
     """Steps 1-4 of the module docstring; returns (and writes to ``out/latency.json``) the figures.
     ``ValueError`` for a skill file learned on another robot than ``robot`` (:meth:`PCMP.load`) unless
-    ``allow_other_robot``."""
+    ``allow_other_robot``. ``faults``: inject a :func:`pcmp_torch.faults.schedule` in both loops; the C++
+    loop's torques are then also checked (``non_finite_torques``)."""
     from .tasks import TASKS
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     task = TASKS[robot]()
     manifest = export(skill_path, task, freq_hz, steps, out, inductor_configs=inductor_configs,
-                      allow_other_robot=allow_other_robot)
+                      allow_other_robot=allow_other_robot, faults=faults)
     exe = build(Path(build_dir) if build_dir else out / "build")
     env = dict(os.environ, OMP_NUM_THREADS="1")
     r = subprocess.run([str(exe), str(manifest), str(out)], capture_output=True, text=True, env=env)
@@ -188,13 +224,15 @@ def deploy(robot: str, skill_path: str | Path, freq_hz: float, steps: int, out: 
         raise RuntimeError(f"pcmp_deploy failed ({r.returncode}): {r.stderr[-4000:]}")
     n = task.n
     q_cpp = np.fromfile(out / "q.bin", dtype=np.float64).reshape(steps, n)
-    q_py = python_loop(skill_path, task, freq_hz, steps, allow_other_robot=allow_other_robot)
+    q_py = python_loop(skill_path, task, freq_hz, steps, allow_other_robot=allow_other_robot, faults=faults)
+    tau_cpp = np.fromfile(out / "tau.bin", dtype=np.float64).reshape(steps, n)
     step, it, cpu = (np.fromfile(out / f"{name}_ns.bin", dtype=np.int64) for name in ("step", "iter", "step_cpu"))
     events = dict(line.split() for line in (out / "events.txt").read_text().splitlines())
     result = {"robot": robot, "freq_hz": freq_hz, "steps": steps, **_percentiles(step),
               **{f"iter_{k}": v for k, v in _percentiles(it).items()},
               **{f"step_cpu_{k}": v for k, v in _percentiles(cpu).items()},
               "max_abs_q_diff": float(np.abs(q_cpp - q_py).max()), "events": {k: int(v) for k, v in events.items()},
+              "non_finite_torques": int((~np.isfinite(tau_cpp)).sum()), "max_abs_tau": float(np.abs(tau_cpp).max()),
               "python_side": "FusedStep eager (the modules' own methods) + MujocoPlant", "torch": torch.__version__}
     (out / "latency.json").write_text(json.dumps(result, indent=2))
     return result

@@ -29,8 +29,14 @@ Robot-interface conventions
   invalid sample, held as above and counted in ``invalid``. (libfranka itself drops a late packet,
   reuses the last torque and stops after 20 consecutive drops; the hold torque decays instead, so a
   lasting outage fades to the robot's own compensation.)
-* Not detected: a stuck sensor that repeats a plausible reading (one sample cannot tell it from a
-  still robot); the torque and rate limits bound what reaches the robot meanwhile.
+* *A stuck sensor* (:func:`stuck_update`): a joint whose reading repeats bit for bit while its desired
+  position ``p_d`` moves is *frozen*; once it has been frozen over ``stuck_time`` seconds of commanded
+  motion (default :data:`STUCK_TIME`, 0.1 s; "commanded motion": a step in which ``p_d`` moves by more
+  than ``stuck_speed dt``, default :data:`STUCK_SPEED` 0.01 rad/s), every sample is invalid (held,
+  counted in ``invalid`` and in ``stuck``) until the reading changes. A real encoder's reading of a joint
+  that is commanded to move changes within milliseconds (20 bits: a level of 6e-6 rad, crossed at 0.01
+  rad/s in 0.6 ms; a turning point dwells ~2 ms within one level); the rule assumes levels finer than
+  ``stuck_speed stuck_time`` (1e-3 rad: 13 bits or more per turn). ``stuck_time=math.inf`` turns it off.
 
 Safe by default
 ---------------
@@ -48,7 +54,13 @@ The step outputs the *last applied torque decayed*, ``tau_safe = exp(-dt / hold_
 lasting fault it fades to zero, leaving the robot under its own controller's gravity / model
 compensation. The P-CMP state, the P-TP weights and the FEL counters are left as they were (no learning,
 no state update from a bad sample), and the event is counted. A stuck sensor with plausible values
-cannot be told from a still robot by one sample; the limits then bound what reaches the robot.
+is caught by the rule above after ``stuck_time``; until then the limits bound what reaches the robot.
+
+The guard's own state
+---------------------
+The safe step carries, beside the P-CMP state, the guard's state ``[tau_prev, q_last, frozen]`` (``3 n``:
+:func:`guard_state`): the last applied torque (the rate limit's start and the hold torque's), the last
+valid position reading (NaN before the first) and each joint's count of frozen commanded-motion steps.
 """
 
 from __future__ import annotations
@@ -75,6 +87,12 @@ LWR-4 gets 5000 Nm/s: 5 Nm per 1 ms step, a bound on faults, not on the task."""
 GUARD_TORQUE = 1e4
 """Torque bound of :func:`input_guard`, Nm: no manipulator joint commands this; a larger value is a fault."""
 
+STUCK_TIME = 0.1
+"""Default time (s) of commanded motion with a bit-identical reading after which a sensor is stuck."""
+
+STUCK_SPEED = 0.01
+"""Default desired speed (rad/s) above which a step counts as commanded motion for :func:`stuck_update`."""
+
 GUARD_MEASUREMENT = 1e3
 """Bound of :func:`input_guard` on ``|q|`` (rad), ``|qd|`` (rad/s) and ``|u|``: a larger value is a fault."""
 
@@ -95,10 +113,16 @@ class Limits(NamedTuple):
     u_min: torch.Tensor
     u_max: torch.Tensor
     hold_time: float
+    stuck_time: float = STUCK_TIME
+    stuck_speed: float = STUCK_SPEED
 
     def to(self, like: torch.Tensor) -> Limits:
         """The same limits as tensors of ``like``'s dtype and device."""
-        return Limits(*(t.to(like) for t in self[:-1]), self.hold_time)
+        return Limits(*(t.to(like) for t in self[:8]), *self[8:])
+
+    def stuck_steps(self, dt: float) -> float:
+        """Frozen commanded-motion steps after which a sensor is stuck: ``ceil(stuck_time / dt)`` (inf: never)."""
+        return math.ceil(self.stuck_time / dt - 1e-9) if math.isfinite(self.stuck_time) else math.inf
 
     def check(self, u: torch.Tensor, q: torch.Tensor, qd: torch.Tensor) -> None:
         """The validated form of :func:`measurement_ok`: ``ValueError`` naming the first argument that is
@@ -129,6 +153,8 @@ def limits(
     qd_max: float | Sequence[float] | torch.Tensor = 10.0,
     u_range: tuple[float, float] = (-1e3, 1e3),
     hold_time: float = 0.05,
+    stuck_time: float = STUCK_TIME,
+    stuck_speed: float = STUCK_SPEED,
 ) -> Limits:
     """Build and check :class:`Limits` (float64; :meth:`Limits.to` converts).
 
@@ -149,6 +175,11 @@ def limits(
         Plausible oscillator input (or commanded frequency in rad/s), ``lo < hi``.
     hold_time : float
         Decay time constant (s) of the safe torque of an invalid step (module docstring), > 0.
+    stuck_time : float
+        Commanded motion (s) with a bit-identical reading after which a joint's sensor is stuck
+        (:func:`stuck_update`), > 0; ``math.inf``: no stuck-sensor detection.
+    stuck_speed : float
+        Desired speed (rad/s) above which a step is commanded motion for the stuck-sensor rule, >= 0.
     """
     lo, hi = _vector("tau_min", tau_min, n_dof), _vector("tau_max", tau_max, n_dof)
     if bool((lo > 0).any()) or bool((hi < 0).any()):
@@ -163,8 +194,12 @@ def limits(
     if not (math.isfinite(ulo) and math.isfinite(uhi)) or ulo >= uhi:
         raise ValueError(f"u_range: expected finite lo < hi, got {u_range!r}")
     check_positive("hold_time", hold_time)
+    if isinstance(stuck_time, bool) or not isinstance(stuck_time, (int, float)) or not stuck_time > 0:
+        raise ValueError(f"stuck_time: expected a number > 0 (math.inf: off), got {stuck_time!r}")
+    check_positive("stuck_speed", stuck_speed, allow_zero=True)
     f64 = torch.float64
-    return Limits(lo, hi, rate, qlo, qhi, qd, torch.tensor(ulo, dtype=f64), torch.tensor(uhi, dtype=f64), float(hold_time))
+    return Limits(lo, hi, rate, qlo, qhi, qd, torch.tensor(ulo, dtype=f64), torch.tensor(uhi, dtype=f64), float(hold_time),
+                  float(stuck_time), float(stuck_speed))
 
 
 def robot_limits(name: str, *, q_margin: float = 0.1, **kwargs) -> Limits:
@@ -224,6 +259,34 @@ def measurement_ok(u: torch.Tensor, q: torch.Tensor, qd: torch.Tensor, lim: Limi
     q_ok = ((q >= lim.q_min) & (q <= lim.q_max)).all(-1)
     qd_ok = (qd.abs() <= lim.qd_max).all(-1)
     return u_ok & q_ok & qd_ok
+
+
+def guard_state(tau0: torch.Tensor) -> torch.Tensor:
+    """The guard's state at a start (module docstring, "The guard's own state"): ``[tau0, NaN, 0]`` per
+    joint, ``[..., 3 n]`` for ``tau0 [..., n]`` (the torque applied before the first step, usually zero)."""
+    return torch.cat([tau0, torch.full_like(tau0, math.nan), torch.zeros_like(tau0)], -1)
+
+
+def stuck_update(
+    q: torch.Tensor, q_last: torch.Tensor, frozen: torch.Tensor, y_old: torch.Tensor, y_new: torch.Tensor,
+    ok: torch.Tensor, lim: Limits, dt: float,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The stuck-sensor rule (module docstring) for one step: ``(stuck [...], q_last, frozen [..., n])``.
+
+    ``q [..., n]``: the reading; ``q_last``, ``frozen``: the guard's state; ``y_old``, ``y_new``: the
+    commanded desired position ``p_d`` before and after the step (the P-DMP's ``y``; a leader's sync gate
+    that holds ``p_d`` commands no motion); ``ok [...]``: the sample is otherwise valid (an invalid
+    sample leaves ``q_last`` and ``frozen`` as they were). A joint's ``frozen`` count grows by one at each
+    step of commanded motion (``|y_new - y_old| > stuck_speed dt``) whose reading equals ``q_last`` bit for
+    bit, is reset to 0 by any other reading, and is capped at :meth:`Limits.stuck_steps`; an otherwise
+    valid sample is stuck while some joint's count is at the cap. Every selection is a ``torch.where`` (it compiles and
+    exports)."""
+    cap = lim.stuck_steps(dt)
+    moving = ((y_new - y_old).abs() > lim.stuck_speed * dt).to(frozen.dtype)
+    counted = torch.where(q == q_last, torch.clamp(frozen + moving, max=cap), torch.zeros_like(frozen))
+    okc = ok[..., None]
+    frozen = torch.where(okc, counted, frozen)
+    return ok & (frozen >= cap).any(-1), torch.where(okc, q, q_last), frozen
 
 
 def hold_torque(tau_prev: torch.Tensor, lim: Limits, dt: float) -> torch.Tensor:

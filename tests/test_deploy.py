@@ -29,6 +29,7 @@ def test_deploy_builds_runs_and_agrees_with_python(tmp_path, capsys):
         assert 0 < r[key] < 1e6, key
     assert r["p50_us"] <= r["p99_us"] <= r["max_us"] and r["p50_us"] <= r["iter_p50_us"]
     assert r["events"]["updates"] == 500 and r["events"]["invalid"] == 0  # the step learned at every period
+    assert r["events"]["stuck"] == 0 and r["events"]["injected_stuck"] == 0 and r["non_finite_torques"] == 0
     exe = build_dir / "pcmp_deploy"
     mtime = exe.stat().st_mtime_ns
     assert build(build_dir) == exe and exe.stat().st_mtime_ns == mtime  # cached
@@ -41,6 +42,28 @@ def test_deploy_builds_runs_and_agrees_with_python(tmp_path, capsys):
         (tmp_path / "bad.txt").write_text(bad)
         r = subprocess.run([str(exe), str(tmp_path / "bad.txt"), str(tmp_path)], capture_output=True, text=True)
         assert r.returncode == 1 and message in r.stderr, r.stderr
+
+
+@pytest.mark.slow
+def test_deploy_with_faults_holds_and_agrees_with_python(tmp_path, capsys):
+    """``deploy --faults SEED``, 20000 steps: the C++ loop injects the schedule of pcmp_torch.faults (NaN, inf and
+    1e6 entries, stuck sensors, missing inputs, late states) exactly as the Python user loop does; no torque is
+    non-finite or beyond the LWR-4's limits, every injected missing or corrupted sample and every stuck stretch
+    is counted, and the two loops' trajectories agree to 1e-9 rad."""
+    from pcmp_torch import faults
+
+    skill = presets.make_skill(swing_task(), 2 * math.pi)
+    skill.save(tmp_path / "skill.pt", robot="lwr4")
+    out, steps = tmp_path / "out", 20_000
+    assert main(["deploy", "--robot", "lwr4", "--skill", str(tmp_path / "skill.pt"), "--steps", str(steps),
+                 "--out", str(out), "--faults", "3"]) == 0
+    r = json.loads((out / "latency.json").read_text())
+    codes = faults.schedule(steps, 7, seed=3)[:, 0]
+    e = r["events"]
+    assert r["non_finite_torques"] == 0 and r["max_abs_tau"] <= 176.0 and r["max_abs_q_diff"] <= 1e-9
+    assert [e[f"injected_{name}"] for name in faults.FAULTS[1:]] == [int((codes == c).sum()) for c in range(1, 7)]
+    missing = sum(e[f"injected_{name}"] for name in ("nan", "inf", "spike", "input_missing", "state_missing"))
+    assert e["invalid"] - e["stuck"] >= missing > 0 and e["stuck"] > 0
 
 
 def test_deploy_refuses_a_skill_of_another_robot(tmp_path, capsys):

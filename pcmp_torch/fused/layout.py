@@ -21,13 +21,15 @@ from ..primitive import PCMP, PCMPState
 
 class Counters(NamedTuple):
     """Column indices of the step's int64 counters: the FEL's ``[updates, gated]`` (the plain and per-run
-    step have these two), then the safe step's ``[invalid, rate_limited, torque_limited]`` events."""
+    step have these two), then the safe step's ``[invalid, rate_limited, torque_limited, stuck]`` events
+    (``invalid`` counts every held sample, the stuck ones too; ``stuck`` those held for a stuck sensor)."""
 
     updates: int = 0
     gated: int = 1
     invalid: int = 2
     rate_limited: int = 3
     torque_limited: int = 4
+    stuck: int = 5
 
     @property
     def learner(self) -> slice:
@@ -36,7 +38,7 @@ class Counters(NamedTuple):
 
     @property
     def events(self) -> slice:
-        """The safe step's event counters ``[invalid, rate_limited, torque_limited]`` (the rest)."""
+        """The safe step's event counters ``[invalid, rate_limited, torque_limited, stuck]`` (the rest)."""
         return slice(self.invalid, None)
 
 
@@ -47,7 +49,7 @@ N_LEARNER_COUNTERS = COUNTERS.gated + 1
 """Counters of the plain and the per-run step: ``[updates, gated]``."""
 
 N_COUNTERS = len(COUNTERS)
-"""Counters of the safe step: ``[updates, gated, invalid, rate_limited, torque_limited]``."""
+"""Counters of the safe step: ``[updates, gated, invalid, rate_limited, torque_limited, stuck]``."""
 
 EVENTS = Counters._fields[COUNTERS.events]
 """Names of the safe step's event counters, in column order (:attr:`FusedStep.events`)."""

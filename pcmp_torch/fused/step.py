@@ -30,7 +30,7 @@ from .._checks import check_dt
 from ..control import CompliantController
 from ..learn.fel import FEL
 from ..primitive import PCMP
-from ..safety import Limits, hold_torque, limit_torque, measurement_ok
+from ..safety import Limits, hold_torque, limit_torque, measurement_ok, stuck_update
 from .layout import COUNTERS, Layout, layout
 
 DRIVES = ("input", "omega")
@@ -71,7 +71,8 @@ def make_step(
     columns). ``out = [tau_u, tau_b, tau_f, p_d]``.
 
     With ``limits`` (:mod:`pcmp_torch.safety`) the step is the safe one of :func:`guard`: one more input
-    and output ``tau_prev [..., n]`` (the last applied torque), ``counters`` of length
+    and output ``guard [..., 3 n]`` (the guard's state: the last applied torque, the last reading, the
+    stuck-sensor counts), ``counters`` of length
     :data:`~pcmp_torch.fused.layout.N_COUNTERS` and ``out [..., 4 n + 2]``.
 
     With ``runs=True`` the step is that of ``R`` independent runs (:func:`torch.func.vmap` of the one-run
@@ -84,7 +85,7 @@ def make_step(
           -> (state, ptp_weight, counters, out [R, 4 n])
 
     Run ``r`` computes exactly what the one-run step computes on its slices (tests/test_fast.py). With
-    ``limits`` too, each run is the safe one-run step (its own ``tau_prev [R, n]`` after ``out``, then
+    ``limits`` too, each run is the safe one-run step (its own ``guard [R, 3 n]`` after ``out``, then
     ``rate``; counters ``[R, N_COUNTERS]``): a bad sample holds that run only.
     """
     check_dt(dt)
@@ -122,11 +123,13 @@ def guard(
 ) -> Callable[..., tuple[torch.Tensor, ...]]:
     """The safe form of a :func:`make_step` step (:mod:`pcmp_torch.safety`).
 
-    Signature: ``step(state, ptp_weight, counters [N_COUNTERS], dmp_weight, goal, meas, flags, tau_prev,
-    rate=None) -> (state, ptp_weight, counters, out [..., 4 n + 2], tau_prev)`` (``rate``: the per-run
-    step's iota, passed on to ``step``).
+    Signature: ``step(state, ptp_weight, counters [N_COUNTERS], dmp_weight, goal, meas, flags, guard,
+    rate=None) -> (state, ptp_weight, counters, out [..., 4 n + 2], guard)`` (``guard [..., 3 n]``: the
+    guard's state ``[tau_prev, q_last, frozen]`` of :func:`~pcmp_torch.safety.guard_state`; ``rate``: the
+    per-run step's iota, passed on to ``step``).
 
-    A sample whose measurement is invalid (:func:`~pcmp_torch.safety.measurement_ok`), or whose step
+    A sample whose measurement is invalid (:func:`~pcmp_torch.safety.measurement_ok`), whose sensor is
+    stuck (:func:`~pcmp_torch.safety.stuck_update`), or whose step
     would give a non-finite state or output, keeps its state and outputs the hold torque; the P-TP
     weights and FEL counters are updated only when every sample of the batch is valid (the update is
     one average over the batch). ``tau_u`` is then rate- and torque-limited
@@ -135,20 +138,23 @@ def guard(
     (each joint's weights learn from that joint's ``tau_b`` only, so this is exactly "the joint did not
     learn from this sample"; without it FEL integrates the error the limit causes and winds up - seen on
     the LWR-4's shoulder joint, whose learned torque asks for up to 3000 Nm/s after ~45 s at 1 Hz).
-    On an invalid sample ``tau_b = tau_f = 0`` and ``p_d``
-    is the held P-DMP position. ``out``'s last two columns are 1.0 where the sample was invalid and
-    where ``tau_u`` was limited; ``counters[COUNTERS.events]`` add up the invalid, rate-limited and torque-limited
-    samples. Every selection is a ``torch.where`` (no Python branching: it exports and compiles).
+    On an invalid sample ``tau_b = tau_f = 0`` and ``p_d`` is the held P-DMP position. ``out``'s last two
+    columns are 1.0 where the sample was invalid and where ``tau_u`` was limited;
+    ``counters[COUNTERS.events]`` add up the invalid (stuck ones included), rate-limited, torque-limited
+    and stuck samples. Every selection is a ``torch.where`` (no Python branching: it exports and compiles).
     """
     n, y = lay.n_dof, lay.y
     learner = COUNTERS.learner
 
-    def safe(state, ptp_weight, counters, dmp_weight, goal, meas, flags, tau_prev, rate=None):
-        ok = measurement_ok(meas[..., lay.u], meas[..., lay.q], meas[..., lay.qd], lim)
+    def safe(state, ptp_weight, counters, dmp_weight, goal, meas, flags, g, rate=None):
+        q, tau_prev = meas[..., lay.q], g[..., :n]
+        ok = measurement_ok(meas[..., lay.u], q, meas[..., lay.qd], lim)
         new, w, c, out = step(state, ptp_weight, counters[learner], dmp_weight, goal, meas, flags, rate)
         # a sum is finite only if every term is (an overflow to inf counts as non-finite: conservative), and one
         # reduction is cheaper than an isfinite per element and an all()
         ok = ok & torch.isfinite(new.sum(-1) + out.sum(-1))
+        stuck, q_last, frozen = stuck_update(q, g[..., n : 2 * n], g[..., 2 * n :], state[..., y], new[..., y], ok, lim, dt)
+        ok = ok & ~stuck
         every = ok.all() & torch.isfinite(w.sum())
         c = torch.where(every, c, counters[learner])
         okc = ok[..., None]
@@ -164,9 +170,10 @@ def guard(
         # no torch.cat (under vmap it pins the number of runs of an exported per-run step): counters + increments
         # in COUNTERS' order, and out's flag columns padded in
         step_counts = (c - counters[learner]).unbind(-1)
-        delta = torch.stack([*step_counts, (~ok).sum(), rate_hit.sum(), torque_hit.sum()]).to(counters.dtype)
+        delta = torch.stack([*step_counts, (~ok).sum(), rate_hit.sum(), torque_hit.sum(), stuck.sum()]).to(counters.dtype)
         torques = torch.stack([tau, parts[..., :n], parts[..., n:], p_d], -2).flatten(-2)
         flags_out = torch.stack([~ok, hit.any(-1)], -1).to(out.dtype)
-        return new, w, counters + delta, pad(torques, (0, 2)) + pad(flags_out, (4 * n, 0)), tau
+        guard_out = torch.stack([tau, q_last, frozen], -2).flatten(-2)
+        return new, w, counters + delta, pad(torques, (0, 2)) + pad(flags_out, (4 * n, 0)), guard_out
 
     return safe

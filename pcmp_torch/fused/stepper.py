@@ -33,7 +33,7 @@ import torch
 from ..control import CompliantController
 from ..learn.fel import FEL
 from ..primitive import PCMP, PCMPState
-from ..safety import Limits, resolve
+from ..safety import Limits, guard_state, resolve
 from . import aoti
 from .layout import COUNTERS, EVENTS, N_COUNTERS, N_LEARNER_COUNTERS, layout
 from .step import FusedOutput, make_step
@@ -47,7 +47,7 @@ ARGUMENTS = ("state", "ptp_weight", "counters", "dmp_weight", "goal", "meas", "f
 class InPlace(torch.nn.Module):
     """The pure step writing its results into its input buffers (state, P-TP weights, counters, out):
     the compiled call then allocates and returns nothing (each output costs about a microsecond).
-    ``extra``: the safe step's ``tau_prev`` (updated in place), then the per-run step's ``rate``."""
+    ``extra``: the safe step's ``guard`` (updated in place), then the per-run step's ``rate``."""
 
     def __init__(self, fn: Callable[..., tuple[torch.Tensor, ...]], learns: bool, guarded: bool) -> None:
         super().__init__()
@@ -84,8 +84,9 @@ class FusedStep:
     limits : Limits, optional
         The bounds of the safe step of :func:`guard` (:mod:`pcmp_torch.safety`): invalid samples give the
         hold torque and change nothing, ``tau_u`` is rate- and torque-limited; :attr:`events` counts both,
-        :attr:`tau_prev` is the last applied torque (zero after :meth:`reset` unless ``tau0`` is given)
-        and :attr:`out` has two more columns (invalid, limited). Default (``None``): the safe step with
+        :attr:`guard` is the guard's state (:func:`~pcmp_torch.safety.guard_state`), :attr:`tau_prev` the
+        last applied torque in it (zero after :meth:`reset` unless ``tau0`` is given) and :attr:`out` has
+        two more columns (invalid, limited). Default (``None``): the safe step with
         :func:`~pcmp_torch.safety.input_guard` (the step knows no robot; give
         :func:`~pcmp_torch.safety.robot_limits` for a robot's torque and rate limits).
     unsafe : bool
@@ -96,7 +97,7 @@ class FusedStep:
     runs : int, optional
         ``R`` independent runs in one step (``make_step(..., runs=True)``): :attr:`ptp_weight`
         ``[R, n, M, K]``, :attr:`dmp_weight` ``[R, n, N]``, :attr:`goal` ``[R, n]``, :attr:`rate` ``[R]``
-        (FEL's iota per run) and :attr:`counters` ``[R, 5]`` (FEL ``[updates, gated]`` and the guard's events per
+        (FEL's iota per run) and :attr:`counters` ``[R, 6]`` (FEL ``[updates, gated]`` and the guard's events per
         run; ``[R, 2]`` with ``unsafe=True``) are the
         step's own buffers, initialised from the modules (write per-run values into them in place); the
         modules' parameters are not changed. :meth:`reset` takes a state of batch shape ``(R,)``;
@@ -167,8 +168,9 @@ class FusedStep:
 
     def reset(self, state: PCMPState, tau0: torch.Tensor | None = None) -> None:
         """Start from ``state``; allocates :attr:`meas` ``[..., 1 + 2 n_dof]`` and :attr:`out`
-        ``[..., 4 n_dof]`` (``+ 2`` with limits) for its batch shape. ``tau0``: the torque applied
-        before the first step (rate-limit start, default 0; with limits only)."""
+        ``[..., 4 n_dof]`` (``+ 2`` with limits) for its batch shape, and starts the guard's state
+        (:attr:`guard`). ``tau0``: the torque applied before the first step (rate-limit start, default 0;
+        with limits only)."""
         skill, n = self.skill, self.layout.n_dof
         self._state = self.layout.pack(state, skill.oscillator.input_scale)
         batch = self._state.shape[:-1]
@@ -176,9 +178,8 @@ class FusedStep:
             raise ValueError(f"state: expected batch shape ({self.runs},) (one state per run), got {tuple(batch)}")
         self.meas = self._state.new_zeros(*batch, self.layout.meas)
         self.out = self._state.new_zeros(*batch, self.layout.out + (0 if self.limits is None else 2))
-        self.tau_prev = self._state.new_zeros(*batch, n)
-        if tau0 is not None:
-            self.tau_prev.copy_(tau0)
+        zero = self._state.new_zeros(*batch, n)
+        self.guard = guard_state(zero if tau0 is None else zero + torch.as_tensor(tau0).to(zero))
         # detached views share the parameters' storage (valid while they are updated in place)
         params = (skill.ptp.weight, skill.dmp.weight, skill.dmp.goal) if self.runs is None else \
             (self.ptp_weight, self.dmp_weight, self.goal)
@@ -234,14 +235,21 @@ class FusedStep:
         idx = torch.as_tensor(rows, dtype=torch.long).reshape(-1)
         if idx.numel() < 1 or int(idx.min()) < 0 or int(idx.max()) >= self.runs or idx.unique().numel() != idx.numel():
             raise ValueError(f"rows: expected distinct run indices in [0, {self.runs}), at least one, got {idx.tolist()}")
-        self._state, self.meas, self.out, self.flags, self.tau_prev = (
-            t[idx] for t in (self._state, self.meas, self.out, self.flags, self.tau_prev))
+        self._state, self.meas, self.out, self.flags, self.guard = (
+            t[idx] for t in (self._state, self.meas, self.out, self.flags, self.guard))
         self.ptp_weight, self.dmp_weight, self.goal, self.rate = (t[idx] for t in (self.ptp_weight, self.dmp_weight,
                                                                                    self.goal, self.rate))
         self._counters = self.counters = self._counters[idx]
         self._ptp_w, self._dmp_w, self._goal = self.ptp_weight, self.dmp_weight, self.goal
         self.runs = int(idx.numel())
         self._arglist = None
+
+    @property
+    def tau_prev(self) -> torch.Tensor:
+        """The last applied torque ``[..., n]``: a view of :attr:`guard` (the safe step; reset first)."""
+        if self.limits is None or self._state is None:
+            raise RuntimeError("FusedStep.tau_prev: only the safe step has one, after reset(state)")
+        return self.guard[..., : self.layout.n_dof]
 
     @property
     def state(self) -> PCMPState:
@@ -265,12 +273,12 @@ class FusedStep:
     @property
     def argument_names(self) -> tuple[str, ...]:
         """The names of :meth:`arguments`, in call order: ``state, ptp_weight, counters, dmp_weight, goal,
-        meas, flags, out``, then ``tau_prev`` (the safe step) and ``rate`` (the per-run step)."""
+        meas, flags, out``, then ``guard`` (the safe step) and ``rate`` (the per-run step)."""
         return ARGUMENTS + tuple(name for name, _ in self._extra())
 
     def _extra(self) -> list[tuple[str, torch.Tensor]]:
-        """The arguments after :data:`ARGUMENTS`: the safe step's ``tau_prev``, the per-run step's ``rate``."""
-        return ([("tau_prev", self.tau_prev)] if self.limits is not None else []) + \
+        """The arguments after :data:`ARGUMENTS`: the safe step's ``guard``, the per-run step's ``rate``."""
+        return ([("guard", self.guard)] if self.limits is not None else []) + \
             ([("rate", self.rate)] if self.runs is not None else [])
 
     def _args(self) -> list[torch.Tensor]:
@@ -289,7 +297,8 @@ class FusedStep:
     def events(self) -> dict[str, int]:
         """Safe-step event counts since construction (summed over the runs of the per-run step):
         ``invalid`` samples (hold torque, nothing learned or updated), ``rate_limited`` and
-        ``torque_limited`` samples (empty with ``unsafe=True``)."""
+        ``torque_limited`` samples, and ``stuck`` ones (invalid for a stuck sensor, among ``invalid``;
+        empty with ``unsafe=True``)."""
         if self.limits is None:
             return {}
         counts = self._counters[..., COUNTERS.events].reshape(-1, len(EVENTS)).sum(0)

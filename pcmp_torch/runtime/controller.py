@@ -28,7 +28,7 @@ from ..fused.layout import EVENTS
 from ..learn import FEL, MemoryFEL
 from ..presets import PAPER
 from ..primitive import PCMP, PCMPOutput, PCMPState
-from ..safety import Limits, hold_torque, limit_torque, measurement_ok, resolve
+from ..safety import Limits, guard_state, hold_torque, limit_torque, measurement_ok, resolve, stuck_update
 from .backends import LEARNERS, check_backend
 from .deficit import AccelerationFilter, inertial_deficit
 
@@ -113,7 +113,7 @@ class StepController:
         self._fused: FusedStep | None = None
         self._state: PCMPState | None = None
         self._events = dict.fromkeys(EVENTS, 0)
-        self._tau_prev: torch.Tensor | None = None
+        self._guard: torch.Tensor | None = None  # the reference path's guard state (safety.guard_state)
 
     @classmethod
     def for_task(cls, task: Task, skill: PCMP, preset: dict | None = None, backend: str = "reference", *,
@@ -150,20 +150,26 @@ class StepController:
     @property
     def events(self) -> dict[str, int]:
         """Safe-step counts since construction: ``invalid`` samples, ``rate_limited`` and ``torque_limited``
-        samples (empty with ``unsafe=True``)."""
+        samples, ``stuck`` ones (invalid for a stuck sensor, among ``invalid``; empty with ``unsafe=True``)."""
         if self.limits is None:
             return {}
         return self._fused.events if self.entry.fused and self._fused is not None else dict(self._events)
 
     @property
-    def tau_prev(self) -> torch.Tensor | None:
-        """The last applied torque ``[n]`` (a copy; the safe step's rate-limit start, what :meth:`reset`'s
-        ``tau0`` restores); ``None`` with ``unsafe=True``."""
+    def guard(self) -> torch.Tensor | None:
+        """The safe step's guard state ``[3 n]`` (a copy: :func:`~pcmp_torch.safety.guard_state`'s ``[tau_prev,
+        q_last, frozen]``, what :meth:`reset`'s ``guard`` restores); ``None`` with ``unsafe=True``."""
         if self.limits is None:
             return None
         if self._state is None and self._fused is None:
             raise RuntimeError("StepController: call reset(state) first")
-        return (self._fused.tau_prev if self.entry.fused else self._tau_prev).clone()
+        return (self._fused.guard if self.entry.fused else self._guard).clone()
+
+    @property
+    def tau_prev(self) -> torch.Tensor | None:
+        """The last applied torque ``[n]`` (a copy; the safe step's rate-limit start); ``None`` with ``unsafe=True``."""
+        g = self.guard
+        return None if g is None else g[: self.skill.n_dof]
 
     @property
     def state(self) -> PCMPState:
@@ -172,23 +178,30 @@ class StepController:
             raise RuntimeError("StepController: call reset(state) first")
         return self._fused.state if self.entry.fused else self._state
 
-    def reset(self, state: PCMPState, tau0: torch.Tensor | None = None) -> None:
+    def reset(self, state: PCMPState, tau0: torch.Tensor | None = None, guard: torch.Tensor | None = None) -> None:
         """Start (or go on) from ``state``; ``tau0``: the torque applied before the first step (the rate
-        limit's start, default 0; with limits only). The learner and the acceleration estimate are kept."""
+        limit's start, default 0; with limits only), or ``guard``: a whole guard state ``[3 n]`` to go on
+        from (:attr:`guard`, e.g. a checkpoint's). The learner and the acceleration estimate are kept."""
+        if tau0 is not None and guard is not None:
+            raise ValueError("tau0/guard: give one or the other (guard holds tau_prev)")
         if self.entry.fused:
             if self._fused is None:
                 self._fused = FusedStep(self.skill, self.controller, self.dt, self._learner,
                                         drive="omega" if self.commanded else "input", backend=self.backend,
                                         limits=self.limits, unsafe=self.limits is None, inductor_configs=self._inductor_configs)
             self._fused.reset(state, tau0)
+            if guard is not None and self.limits is not None:
+                self._fused.guard.copy_(guard)
             f = self._fused  # views of the step's in-place buffers
             self._meas, self._flags, self._out = f.meas.numpy(), f.flags.numpy(), f.out.numpy()
             self._packed = f.packed_state.numpy()
         else:
-            self._state = state
+            self._state, self._p_cmd = state, state.dmp.y
             if self.limits is not None:
                 zero = torch.zeros(self.skill.n_dof, dtype=torch.float64)
-                self._tau_prev = zero if tau0 is None else torch.as_tensor(tau0, dtype=torch.float64).clone()
+                self._guard = guard_state(zero if tau0 is None else zero + torch.as_tensor(tau0, dtype=torch.float64))
+                if guard is not None:
+                    self._guard.copy_(guard)
 
     @torch.no_grad()
     def step(self, u: float, q: np.ndarray, qd: np.ndarray, learn: bool = True,
@@ -234,13 +247,19 @@ class StepController:
             finite = (tau_u, *state.dmp, state.osc.phase, state.osc.omega)
             valid = lim is None or all(bool(torch.isfinite(t).all()) for t in finite)
         if lim is not None:
+            g, n = self._guard, skill.n_dof
+            if valid:  # the commanded p_d's motion (a sync gate's held p_d commands none)
+                stuck, g[n : 2 * n], g[2 * n :] = stuck_update(q_t, g[n : 2 * n], g[2 * n :], self._p_cmd, h.p,
+                                                               torch.tensor(True), lim, dt)
+                valid = not bool(stuck)
+                self._events["stuck"] += int(stuck)
             if not valid:  # the hold torque; no state change, nothing learned
                 self._events["invalid"] += 1
-                tau_u = hold_torque(self._tau_prev, lim, dt)
-            tau_u, rate_hit, torque_hit = limit_torque(tau_u, self._tau_prev, lim, dt)
+                tau_u = hold_torque(g[:n], lim, dt)
+            tau_u, rate_hit, torque_hit = limit_torque(tau_u, g[:n], lim, dt)
             self._events["rate_limited"] += int(rate_hit.any())
             self._events["torque_limited"] += int(torque_hit.any())
-            self._tau_prev = tau_u
+            g[:n] = tau_u
             hit = (rate_hit | torque_hit).numpy()
             active = ~hit if active is None else active & ~hit
             if not valid:
@@ -248,7 +267,7 @@ class StepController:
                 self.p_d, self.tau_b, self.tau_f = self._state.dmp.y.numpy(), zero, zero.copy()
                 self.phase, self.omega = self._state.osc.phase, self._state.osc.omega
                 return tau_u.numpy()
-        self._state = state
+        self._state, self._p_cmd = state, h.p
         signal = tau_b
         if self.signal == "deficit":
             signal = tau_b + inertial_deficit(self.mass_matrix(q), h.pdd.numpy(), self.accel.update(qd))

@@ -393,7 +393,7 @@ class Runner:
             "periods": list(self.log.periods),
             "weights": list(self.log.weights),
             "accel_estimate": self.accel.state(),  # the "deficit" signal's estimator state
-            "tau_prev": self.control.tau_prev,  # the safe step's last applied torque (rate-limit start)
+            "guard": self.control.guard,  # the safe step's guard state (last torque, last reading, stuck counts)
         }
 
     def load_state_dict(self, sd: dict) -> None:
@@ -416,7 +416,7 @@ class Runner:
         if self.rls is not None:
             self.rls.load_state_dict(sd["rls"])
         self.control.reset(PCMPState(OscillatorState(**sd["pcmp_state"]["osc"]), DMPState(**sd["pcmp_state"]["dmp"])),
-                           tau0=sd.get("tau_prev"))
+                           guard=sd.get("guard"))
         self.t, self.leader_phase = float(sd["t"]), float(sd["leader_phase"])
         self.q, self.qd = sd["q"].clone(), sd["qd"].clone()
         self.log = Log(periods=list(sd["periods"]), weights=list(sd["weights"]))

@@ -159,7 +159,7 @@ def test_the_documented_user_loop_runs_as_written():
     scope: dict = {}
     exec(compile(block, "docs/runtime.md", "exec"), scope)
     control, q = scope["control"], scope["q"]
-    assert control.events == {"invalid": 0, "rate_limited": 0, "torque_limited": 0}
+    assert control.events == {"invalid": 0, "rate_limited": 0, "torque_limited": 0, "stuck": 0}
     assert 0.08 < float(np.abs(control.p_d - q).max()) < 0.5
 
 
