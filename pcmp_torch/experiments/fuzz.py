@@ -1,0 +1,129 @@
+"""Fault fuzzing of the safe control paths: the LWR-4 swinging task at 1 Hz with FEL learning, in closed loop
+with MuJoCo, the measurement of every step corrupted by a :func:`pcmp_torch.faults.schedule` (NaN, inf and 1e6
+entries, stuck sensors, a missing input, a late state).
+
+:func:`run` returns what a safety review asks (tests/experiments/test_fuzz.py asserts it; README "Deployment"
+quotes ``benchmarks/fuzz.py``'s output): non-finite torques, states and weights; the largest torque against
+the limit and the largest torque rate; the invalid samples against those the documented rule of
+:mod:`pcmp_torch.safety` rejects (written out here in NumPy, independently of the step); the stuck samples
+against the stuck rule's prediction, and any stuck-sensor hold before it (a false alarm).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .. import faults, presets, safety
+from ..control import CompliantController
+from ..fused import FusedStep
+from ..learn import FEL
+from ..runtime import StepController
+from ..sim import MujocoPlant
+from ..tasks import swing_task
+
+DT = 1e-3
+PATHS = ("fused-robot", "fused-default", "controller")
+"""The paths :func:`run` drives: ``"fused-robot"``, the fused step with the robot's limits and Franka's 1000 Nm/s
+rate limit (stricter than the LWR-4's, so that it binds); ``"fused-default"``, the fused step as built with no
+limits given (the input guard); ``"controller"``, the runners' step (``StepController.for_task`` with every
+default: the LWR-4's limits) on any back end, the reference one included."""
+
+
+def _fused(path: str, skill, ctrl, backend: str, package_path) -> tuple[FusedStep, safety.Limits, FEL]:
+    fel = FEL(skill.ptp, rate=10.0)
+    limits = safety.robot_limits("lwr4", rate_max=safety.RATE_LIMIT) if path == "fused-robot" else None
+    fs = FusedStep(skill, ctrl, DT, fel, backend=backend, limits=limits, package_path=package_path)
+    return fs, fs.limits, fel
+
+
+def run(steps: int, path: str = "fused-robot", backend: str = "eager", seed: int = 0,
+        package_path: str | Path | None = None) -> dict:
+    """``steps`` control periods of ``path`` (:data:`PATHS`) on ``backend`` with the faults of
+    ``faults.schedule(steps, 7, seed)``; returns the figures (module docstring) as plain values."""
+    if path not in PATHS:
+        raise ValueError(f"path: expected one of {PATHS}, got {path!r}")
+    task = swing_task()
+    n = task.n
+    skill = presets.make_skill(task, 2 * math.pi)
+    ctrl = CompliantController(task.kp, task.kd()).double()
+    state = skill.initial_state((), omega=2 * math.pi, y0=task.path[0])
+    state = state._replace(osc=state.osc._replace(a=torch.tensor([0.0, 1.0, 0, 0, 0], dtype=torch.float64)))
+    if path == "controller":
+        ctl = StepController.for_task(task, skill, backend=backend)
+        lim, fel = ctl.limits, ctl.learner
+        ctl.reset(state)
+
+        def step(m):
+            return ctl.step(m[0], m[1 : 1 + n], m[1 + n :])
+
+        def packed():
+            s = ctl.state
+            return torch.cat([t.reshape(-1) for t in (*s.osc, *s.dmp) if t is not None])
+
+        def events():
+            return ctl.events
+    else:
+        fs, lim, fel = _fused(path, skill, ctrl, backend, package_path)
+        fs.reset(state)
+        meas, out = fs.meas.numpy(), fs.out.numpy()
+
+        def step(m):
+            meas[:] = m
+            fs.run()
+            return out[:n]
+
+        def packed():
+            return fs.packed_state
+
+        def events():
+            return fs.events
+    plant = MujocoPlant("lwr4", compensation="full")
+    q, qd = (t.numpy() for t in plant.reset(task.path[0], 2 * math.pi * task.derivatives()[0][0]))
+    schedule = faults.schedule(steps, n, seed)
+    code, inject = schedule[:, 0], faults.Injector(schedule)
+    taus = np.empty((steps, n))
+    held = np.zeros(steps, dtype=bool)
+    bad_state = bad_w = injected = true_invalid = expected = 0
+    lo = np.concatenate([[lim.u_min.item()], lim.q_min.numpy()])
+    hi = np.concatenate([[lim.u_max.item()], lim.q_max.numpy()])
+    qd_max = lim.qd_max.numpy()
+    for k in range(steps):
+        u = math.cos(2 * math.pi * k * DT)
+        m = np.concatenate([[u], q, qd])
+        true_invalid += not bool(safety.measurement_ok(torch.tensor(u), torch.from_numpy(q), torch.from_numpy(qd), lim))
+        injected += inject(k, m) not in (0, 4)
+        # what the step must call invalid, by the documented rule written out here in NumPy
+        with np.errstate(invalid="ignore"):
+            expected += not (np.isfinite(m).all() and (m[: 1 + n] >= lo).all() and (m[: 1 + n] <= hi).all()
+                             and (np.abs(m[1 + n :]) <= qd_max).all())
+        before = events()["invalid"]
+        taus[k] = step(m)
+        held[k] = events()["invalid"] > before
+        if k % 97 == 0 or k == steps - 1:
+            bad_state += not bool(torch.isfinite(packed()).all())
+            bad_w += not bool(torch.isfinite(skill.ptp.weight).all())
+        q, qd = plant.step_array(taus[k].copy())
+    rate = np.abs(np.diff(np.vstack([np.zeros(n), taus]), axis=0)) / DT
+    # the stuck rule: a stuck segment's samples are held from its STUCK-th repeated reading on (some joint's
+    # p_d always moves faster than the rule's 0.01 rad/s in this task), and no stuck sample before
+    stuck_after = lim.stuck_steps(DT)
+    seg_pos = np.zeros(steps, dtype=int)  # position in the stuck segment (0: its first, fresh reading)
+    for k in range(1, steps):
+        seg_pos[k] = seg_pos[k - 1] + 1 if code[k] == 4 and code[k - 1] == 4 else 0
+    in_stuck = code == 4
+    return {
+        "path": path, "backend": backend, "steps": steps, "seed": seed,
+        "injected": {name: int((code == c).sum()) for c, name in enumerate(faults.FAULTS) if c},
+        "injected_invalid": injected, "true_invalid": true_invalid, "expected_invalid": expected,
+        "events": events(), "non_finite_torques": int((~np.isfinite(taus)).sum()),
+        "non_finite_state_checks": bad_state, "non_finite_weight_checks": bad_w,
+        "max_tau_over_limit": float(np.max(np.abs(taus) / lim.tau_max.numpy())),
+        "max_rate_nm_s": float(rate.max()), "rate_max": float(lim.rate_max.max()), "updates": int(fel.updates),
+        "stuck_steps": int(in_stuck.sum()), "stuck_expected": int((in_stuck & (seg_pos >= stuck_after)).sum()),
+        "stuck_held_early": int((held & in_stuck & (seg_pos < stuck_after)).sum()),
+        "q_final_finite": bool(np.isfinite(q).all()),
+    }
