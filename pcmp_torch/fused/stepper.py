@@ -89,6 +89,9 @@ class FusedStep:
         two more columns (invalid, limited). Default (``None``): the safe step with
         :func:`~pcmp_torch.safety.input_guard` (the step knows no robot; give
         :func:`~pcmp_torch.safety.robot_limits` for a robot's torque and rate limits).
+    robot : str, optional
+        The robot the step is built for: with ``limits=None``, a model of ``models/`` with ``n_dof`` joints
+        gets its :func:`~pcmp_torch.safety.robot_limits` instead of the input guard (:func:`~pcmp_torch.safety.resolve`).
     unsafe : bool
         Run the plain step instead (no guard, no limits; a NaN measurement then reaches ``tau_u`` and the
         weights): the explicit choice, which warns (:class:`~pcmp_torch.safety.UnsafeWarning`). Default False.
@@ -135,6 +138,7 @@ class FusedStep:
         backend: str = "eager",
         package_path: str | Path | None = None,
         limits: Limits | None = None,
+        robot: str | None = None,
         unsafe: bool = False,
         inductor_configs: dict | None = None,
         runs: int | None = None,
@@ -146,7 +150,7 @@ class FusedStep:
             raise ValueError(f"runs: expected None or an int >= 1, got {runs!r}")
         self.skill, self.fel, self.backend, self.runs = skill, fel, backend, runs
         self.layout = layout(skill)
-        self.limits = limits = resolve(limits, unsafe, skill.n_dof, "FusedStep")
+        self.limits = limits = resolve(limits, unsafe, skill.n_dof, "FusedStep", robot)
         self._step = InPlace(make_step(skill, controller, dt, fel, drive, limits, runs is not None), fel is not None,
                              limits is not None)
         # what the compiled step is made of (the per-run step's package takes any number of runs)

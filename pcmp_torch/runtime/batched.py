@@ -41,7 +41,7 @@ from ..fused import COUNTERS, FusedStep
 from ..learn import FEL
 from ..oscillator import OscillatorState
 from ..primitive import PCMP, PCMPState
-from ..safety import Limits, resolve
+from ..safety import Limits
 from ..sim import BatchedMujocoPlant
 from .backends import check_backend
 from .demo import Demonstration
@@ -200,8 +200,7 @@ class BatchedRunner:
         fel = FEL(skills[0].ptp, rate=self.rates[0])
         self.fel = fel
         self.fused = FusedStep(skills[0], ctrl, dt, fel, drive="omega" if commanded else "input", backend=backend,
-                               runs=None if self.shared else self.runs, unsafe=unsafe,
-                               limits=limits if unsafe else resolve(limits, False, task.n, "BatchedRunner", robot=task.robot),
+                               runs=None if self.shared else self.runs, unsafe=unsafe, limits=limits, robot=task.robot,
                                inductor_configs=INDUCTOR_CONFIGS if inductor_configs is None else inductor_configs)
         self.demo = Demonstration.from_task(task)
         self.t = 0.0

@@ -16,6 +16,7 @@ range), or a step whose result is not finite, outputs the hold torque and change
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
@@ -28,7 +29,7 @@ from ..fused.layout import EVENTS
 from ..learn import FEL, MemoryFEL
 from ..presets import PAPER
 from ..primitive import PCMP, PCMPOutput, PCMPState
-from ..safety import Limits, guard_state, hold_torque, limit_torque, measurement_ok, resolve, stuck_update
+from ..safety import Limits, UnsafeWarning, guard_state, hold_torque, limit_torque, measurement_ok, resolve, stuck_update
 from .backends import LEARNERS, check_backend
 from .deficit import AccelerationFilter, inertial_deficit
 
@@ -74,7 +75,11 @@ class StepController:
         ``u`` is a commanded frequency (rad/s) instead of the oscillator's input.
     limits : Limits, optional
         The safe step's bounds (module docstring); :attr:`events` counts what it did. Default (``None``):
-        :func:`~pcmp_torch.safety.input_guard` (:meth:`for_task`: the task's robot's limits).
+        :func:`~pcmp_torch.safety.input_guard`, or the limits of ``robot``.
+    robot : str, optional
+        The robot the step is built for: with ``limits=None``, a model of ``models/`` with ``n_dof`` joints
+        gets its :func:`~pcmp_torch.safety.robot_limits` (:func:`~pcmp_torch.safety.resolve`; :meth:`for_task`
+        passes the task's robot).
     unsafe : bool
         The plain step, no guard and no limits: the explicit choice, which warns
         (:class:`~pcmp_torch.safety.UnsafeWarning`). Default False.
@@ -97,14 +102,15 @@ class StepController:
     def __init__(self, skill: PCMP, controller: CompliantController, dt: float = 1e-3, *, backend: str = "reference",
                  learner: str = "fel", signal: str = "tau_b", rate: float = 10.0, gate: float | None = None,
                  learner_options: dict | None = None, commanded: bool = False, limits: Limits | None = None,
-                 unsafe: bool = False, mass_matrix: Callable[[np.ndarray], np.ndarray] | None = None, accel_cutoff_hz: float = 50.0,
+                 robot: str | None = None, unsafe: bool = False,
+                 mass_matrix: Callable[[np.ndarray], np.ndarray] | None = None, accel_cutoff_hz: float = 50.0,
                  sync_gate: SyncGate | None = None, inductor_configs: dict | None = None) -> None:
         self.entry = check_backend(backend, learner=learner, signal=signal, leader=sync_gate is not None)
         if signal == "deficit" and mass_matrix is None:
             raise ValueError("mass_matrix: signal='deficit' needs the robot's own-model inertia M(q)")
         self.skill, self.controller, self.dt, self.backend = skill, controller, dt, backend
         self.signal, self.commanded, self.sync_gate = signal, commanded, sync_gate
-        limits = resolve(limits, unsafe, skill.n_dof, "StepController")
+        limits = resolve(limits, unsafe, skill.n_dof, "StepController", robot)
         self.limits = None if limits is None else limits.to(skill.ptp.weight.detach())
         self.mass_matrix = mass_matrix
         self.accel = AccelerationFilter(accel_cutoff_hz, dt)
@@ -131,10 +137,8 @@ class StepController:
         if preset["freq_basis"] != skill.ptp.freq_basis:
             raise ValueError(f"preset: freq_basis {preset['freq_basis']!r}, the skill's P-TP has {skill.ptp.freq_basis!r}")
         controller = CompliantController(task.kp, task.kd()).to(skill.ptp.weight.dtype)
-        if limits is None and not options.get("unsafe", False):
-            limits = resolve(None, False, skill.n_dof, "StepController", robot=task.robot)
         return cls(skill, controller, dt, backend=backend, learner=preset["learner"], signal=preset["signal"],
-                   limits=limits, mass_matrix=mass_matrix, **options)
+                   limits=limits, robot=task.robot, mass_matrix=mass_matrix, **options)
 
     @property
     def learner(self) -> FEL | MemoryFEL:
@@ -186,9 +190,12 @@ class StepController:
             raise ValueError("tau0/guard: give one or the other (guard holds tau_prev)")
         if self.entry.fused:
             if self._fused is None:
-                self._fused = FusedStep(self.skill, self.controller, self.dt, self._learner,
-                                        drive="omega" if self.commanded else "input", backend=self.backend,
-                                        limits=self.limits, unsafe=self.limits is None, inductor_configs=self._inductor_configs)
+                with warnings.catch_warnings():  # (an unsafe controller warned when it was built)
+                    warnings.simplefilter("ignore", UnsafeWarning)
+                    self._fused = FusedStep(self.skill, self.controller, self.dt, self._learner,
+                                            drive="omega" if self.commanded else "input", backend=self.backend,
+                                            limits=self.limits, unsafe=self.limits is None,
+                                            inductor_configs=self._inductor_configs)
             self._fused.reset(state, tau0)
             if guard is not None and self.limits is not None:
                 self._fused.guard.copy_(guard)

@@ -36,7 +36,7 @@ from ..control import CompliantController
 from ..learn import FEL, RLS, MemoryFEL
 from ..oscillator import OscillatorState
 from ..primitive import PCMP, PCMPOutput, PCMPState
-from ..safety import Limits, resolve
+from ..safety import Limits
 from ..sim import MujocoPlant
 from .backends import LEARNERS, SIGNALS, check_backend
 from .controller import StepController, make_learner
@@ -210,8 +210,7 @@ class Runner:
             skill, self.ctrl, dt, backend=backend, learner=learner, signal=signal, rate=rate, gate=gate,
             learner_options=learner_options, commanded=commanded, accel_cutoff_hz=accel_cutoff_hz,
             mass_matrix=self._port.own_mass_matrix if signal == "deficit" else None,
-            sync_gate=None if leader is None else self._sync_gate, unsafe=unsafe,
-            limits=limits if unsafe else resolve(limits, False, task.n, "Runner", robot=task.robot))
+            sync_gate=None if leader is None else self._sync_gate, unsafe=unsafe, limits=limits, robot=task.robot)
         self.accel = self.control.accel
         self.rls = RLS(skill.dmp, forgetting=0.998, mode="global") if rls else None
         self.demo = Demonstration.from_task(task)

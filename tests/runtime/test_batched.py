@@ -188,7 +188,7 @@ def test_batched_runs_on_a_users_batched_torch_plant_equal_single_runs():
 
 def test_the_default_batched_step_is_safe_per_run():
     """Safe by default, per run: a faulty sensor in run 1 (NaN, inf and 1e6 spikes in its measured positions on
-    one step in ten) gives run 1 the hold torque on those steps only, counted, with finite torques, weights and
+    one step in ten, and stuck for 0.4 s) gives run 1 the hold torque on those steps only, counted, with finite torques, weights and
     states throughout; run 0, whose sensor is sound, runs exactly as it does alone."""
     from .torch_plant import FRICTION, LOAD, BatchedTorchPlant, point_task
 
@@ -201,7 +201,12 @@ def test_the_default_batched_step_is_safe_per_run():
             assert bool(torch.isfinite(tau).all())  # no bad value reaches the robots
             q, qd = super().step(tau)
             FaultySensor.steps += 1
-            if FaultySensor.steps % 10 == 0:
+            if 1000 < FaultySensor.steps <= 1400:  # then stuck for 0.4 s: it repeats one reading
+                if FaultySensor.steps == 1001:
+                    FaultySensor.stuck = q[1].clone(), qd[1].clone()
+                q, qd = q.clone(), qd.clone()
+                q[1], qd[1] = FaultySensor.stuck
+            elif FaultySensor.steps % 10 == 0:
                 q = q.clone()
                 q[1, 0] = (math.nan, math.inf, 1e6)[FaultySensor.steps // 10 % 3]
             return q, qd
@@ -212,7 +217,11 @@ def test_the_default_batched_step_is_safe_per_run():
     runner = BatchedRunner(task, skills, rates=10.0, plant=FaultySensor(masses, FRICTION, LOAD, 200.0))
     recs = runner.execute(freq, periods=3, baseline_periods=1)
     steps = FaultySensor.steps
-    assert runner.events["invalid"] == (steps - 1) // 10  # each corrupted sample the step read, held (not the last)
+    # each corrupted sample the step read, held (not the last), and the stuck stretch from its 0.1 s on (the
+    # first reading is fresh; 100 repeats while p_d moves: at most 300 stuck samples, fewer where p_d turns)
+    corrupted = (steps - 1) // 10 - 40
+    e = runner.events
+    assert e["invalid"] - e["stuck"] == corrupted and 250 <= e["stuck"] <= 300, e
     assert all(math.isfinite(r["sse"]) for r in recs[0])
     assert not all(math.isfinite(r["sse"]) for r in recs[1])  # its SSE, of its broken measurement, says so
     assert all(bool(torch.isfinite(s.ptp.weight).all()) for s in skills)

@@ -115,6 +115,19 @@ def test_by_default_a_bad_measurement_gives_the_hold_torque_and_unsafe_is_loud()
         StepController(skill, ctrl, 1e-3, unsafe=True, limits=input_guard(task.n))
 
 
+def test_an_unsafe_fused_controller_warns_once():
+    """``unsafe=True`` warns once per controller, also when a fused step is built under it at reset."""
+    import warnings
+
+    task = point_task()
+    skill, ctrl = _system(task)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        ctl = StepController(skill, ctrl, 1e-3, backend="eager", unsafe=True)
+        ctl.reset(skill.initial_state(y0=task.path[0]))
+    assert [w.category for w in caught] == [UnsafeWarning] and ctl.events == {} and ctl.guard is None
+
+
 def test_the_controller_checks_its_arguments():
     task = point_task()
     skill, ctrl = _system(task)
