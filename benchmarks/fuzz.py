@@ -51,6 +51,7 @@ def main(argv=None) -> dict:
         result["cpp"] = r
         print("C++", r["events"], f"p50 {r['p50_us']:.1f} us, p99 {r['p99_us']:.1f} us")
     write(args.out, result)
+    print(fuzz.table(result))
     return result
 
 

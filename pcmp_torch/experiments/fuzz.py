@@ -86,7 +86,7 @@ def run(steps: int, path: str = "fused-robot", backend: str = "eager", seed: int
     schedule = faults.schedule(steps, n, seed)
     code, inject = schedule[:, 0], faults.Injector(schedule)
     taus = np.empty((steps, n))
-    held = np.zeros(steps, dtype=bool)
+    held, valid = np.zeros(steps, dtype=bool), np.zeros(steps, dtype=bool)
     bad_state = bad_w = injected = true_invalid = expected = 0
     lo = np.concatenate([[lim.u_min.item()], lim.q_min.numpy()])
     hi = np.concatenate([[lim.u_max.item()], lim.q_max.numpy()])
@@ -98,8 +98,9 @@ def run(steps: int, path: str = "fused-robot", backend: str = "eager", seed: int
         injected += inject(k, m) not in (0, 4)
         # what the step must call invalid, by the documented rule written out here in NumPy
         with np.errstate(invalid="ignore"):
-            expected += not (np.isfinite(m).all() and (m[: 1 + n] >= lo).all() and (m[: 1 + n] <= hi).all()
-                             and (np.abs(m[1 + n :]) <= qd_max).all())
+            valid[k] = (np.isfinite(m).all() and (m[: 1 + n] >= lo).all() and (m[: 1 + n] <= hi).all()
+                        and (np.abs(m[1 + n :]) <= qd_max).all())
+        expected += not valid[k]
         before = events()["invalid"]
         taus[k] = step(m)
         held[k] = events()["invalid"] > before
@@ -108,13 +109,14 @@ def run(steps: int, path: str = "fused-robot", backend: str = "eager", seed: int
             bad_w += not bool(torch.isfinite(skill.ptp.weight).all())
         q, qd = plant.step_array(taus[k].copy())
     rate = np.abs(np.diff(np.vstack([np.zeros(n), taus]), axis=0)) / DT
-    # the stuck rule: a stuck segment's samples are held from its STUCK-th repeated reading on (some joint's
-    # p_d always moves faster than the rule's 0.01 rad/s in this task), and no stuck sample before
+    # the stuck rule: a stuck segment whose repeated reading is valid is held from its STUCK-th repeat on (some
+    # joint's p_d always moves faster than the rule's 0.01 rad/s in this task), and not before; a segment whose
+    # reading is itself invalid (the robot had left the plausible range) is held throughout as invalid
     stuck_after = lim.stuck_steps(DT)
     seg_pos = np.zeros(steps, dtype=int)  # position in the stuck segment (0: its first, fresh reading)
     for k in range(1, steps):
         seg_pos[k] = seg_pos[k - 1] + 1 if code[k] == 4 and code[k - 1] == 4 else 0
-    in_stuck = code == 4
+    in_stuck = (code == 4) & valid
     return {
         "path": path, "backend": backend, "steps": steps, "seed": seed,
         "injected": {name: int((code == c).sum()) for c, name in enumerate(faults.FAULTS) if c},
@@ -123,7 +125,34 @@ def run(steps: int, path: str = "fused-robot", backend: str = "eager", seed: int
         "non_finite_state_checks": bad_state, "non_finite_weight_checks": bad_w,
         "max_tau_over_limit": float(np.max(np.abs(taus) / lim.tau_max.numpy())),
         "max_rate_nm_s": float(rate.max()), "rate_max": float(lim.rate_max.max()), "updates": int(fel.updates),
-        "stuck_steps": int(in_stuck.sum()), "stuck_expected": int((in_stuck & (seg_pos >= stuck_after)).sum()),
+        "stuck_steps": int((code == 4).sum()), "stuck_expected": int((in_stuck & (seg_pos >= stuck_after)).sum()),
         "stuck_held_early": int((held & in_stuck & (seg_pos < stuck_after)).sum()),
         "q_final_finite": bool(np.isfinite(q).all()),
     }
+
+
+LABELS = {"fused-robot": "`FusedStep`, the robot's limits (1000 Nm/s)", "fused-default": "`FusedStep`, no limits given",
+          "controller": "`StepController.for_task` (the runners' step)"}
+"""Row names of :func:`table` per path."""
+
+
+def table(result: dict) -> str:
+    """The markdown table of ``benchmarks/fuzz.py``'s output ``result`` (README, "Deployment"): one row per
+    path of :func:`run` and one for the C++ loop."""
+    rows = ["| path, back end | corrupted or missing samples / stuck steps injected | held (of them stuck) | "
+            "held by the NumPy rule + stuck predicted | non-finite torques, states, weights | max \\|tau_u\\| / limit | "
+            "max \\|d tau_u / dt\\| (limit) |", "|---|---:|---:|---:|---:|---:|---:|"]
+    for r in result["paths"].values():
+        e = r["events"]
+        rows.append(f"| {LABELS[r['path']]}, {r['backend']} | {r['injected_invalid']} / {r['stuck_steps']} | "
+                    f"{e['invalid']} ({e['stuck']}) | {r['expected_invalid']} + {r['stuck_expected']} | "
+                    f"{r['non_finite_torques']}, {r['non_finite_state_checks']}, {r['non_finite_weight_checks']} | "
+                    f"{r['max_tau_over_limit']:.4f} | {r['max_rate_nm_s']:.1f} ({r['rate_max']:.0f}) Nm/s |")
+    c = result.get("cpp")
+    if c is not None:
+        e, inj = c["events"], c["injected"]
+        corrupted = sum(v for k, v in inj.items() if k != "stuck")
+        rows.append(f"| C++ loop (`deploy --faults 0`), the exported safe step | {corrupted} / {inj['stuck']} | "
+                    f"{e['invalid']} ({e['stuck']}) | | {c['non_finite_torques']} torques | "
+                    f"{c['max_abs_tau']:.1f} Nm (limit 176) | |")
+    return "\n".join(rows)
