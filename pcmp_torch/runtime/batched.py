@@ -210,7 +210,7 @@ class BatchedRunner:
     @property
     def events(self) -> dict[str, int]:
         """The safe step's counts over every run since construction: ``invalid`` samples (hold torque),
-        ``rate_limited`` and ``torque_limited`` samples (empty with ``unsafe=True``)."""
+        ``rate_limited`` and ``torque_limited`` samples, ``stuck`` ones (among ``invalid``; empty with ``unsafe=True``)."""
         return self.fused.events
 
     def _start(self, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
