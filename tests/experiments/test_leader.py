@@ -130,9 +130,10 @@ def leader_skill():
 def test_fig6_pafo_reuse_is_the_same_from_every_start_the_afo_is_not(leader_skill):
     """Fig 6 reduced: the frozen skill, reused under a measured leader from 3 random oscillator starts
     with the P-DMP anchored to the demonstrated motion. P-AFO: synchronised from every start, the same SSE
-    (within 25 %) and a unique phase offset (within 0.05 rad). AFO: not the same from every start (a start
+    (within 25 %) and a unique phase offset (within 0.015 rad). AFO: not the same from every start (a start
     it never synchronises from within 30 s counts as an infinite SSE): SSEs more than a factor 3 apart,
-    offsets of the synchronised starts more than 0.3 rad apart, none better than the P-AFO."""
+    offsets of the synchronised starts more than 0.7 rad apart, every start's SSE 150 times the P-AFO's worst
+    or more (none better)."""
     sse, offsets = {}, {}
     for cls in (PAFO, AFO):
         rows = [swing.reuse_with_leader(swing.with_oscillator(leader_skill, cls(**swing.FIG6_OSCILLATOR).double()),
@@ -143,10 +144,12 @@ def test_fig6_pafo_reuse_is_the_same_from_every_start_the_afo_is_not(leader_skil
         print(cls.__name__, rows)
         sse[cls.__name__] = [math.inf if r["sse"] is None else r["sse"] for r in rows]
         offsets[cls.__name__] = [r["phase_offset_rad"] for r in rows if r["sse"] is not None]
+    # measured: P-AFO SSE 0.365 / 0.386 / 0.445, offsets 0.0018 / 0.0039 / 0.0068 rad (spread 0.005); AFO SSE
+    # 224.9 / never synchronised / 216.9, offsets -1.155 / 0.989 rad (spread 2.14); bounds within ~3x of those
     assert math.isfinite(max(sse["PAFO"])) and max(sse["PAFO"]) < 1.25 * min(sse["PAFO"])
-    assert max(offsets["PAFO"]) - min(offsets["PAFO"]) < 0.05
-    assert len(offsets["AFO"]) >= 2 and max(offsets["AFO"]) - min(offsets["AFO"]) > 0.3
-    assert max(sse["AFO"]) > 3 * min(sse["AFO"]) and min(sse["AFO"]) > 0.9 * min(sse["PAFO"])
+    assert max(offsets["PAFO"]) - min(offsets["PAFO"]) < 0.015
+    assert len(offsets["AFO"]) >= 2 and max(offsets["AFO"]) - min(offsets["AFO"]) > 0.7
+    assert max(sse["AFO"]) > 3 * min(sse["AFO"]) and min(sse["AFO"]) > 150 * max(sse["PAFO"])  # none better
 
 
 @pytest.fixture(scope="module")
