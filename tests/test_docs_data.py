@@ -1,0 +1,47 @@
+"""Numbers in README and docs held against the JSON files that the named commands write, so that text and data
+cannot drift: each test renders the sentence or table row from the file and finds it in the text. (The fault
+fuzzing table: tests/experiments/test_fuzz.py.)"""
+
+import json
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+README = (ROOT / "README.md").read_text()
+
+
+def _data(name: str) -> dict:
+    return json.loads((ROOT / "docs" / name).read_text())
+
+
+def test_readme_deployment_latency_table_is_docs_deploy_latency_json():
+    """README "Deployment": the C++ latency table is ``benchmarks/deploy.py``'s ``docs/deploy_latency.json``."""
+    r = _data("deploy_latency.json")
+    assert r["steps"] == 100_000 and all(r["targets"][k] for k in ("p50_us <= 10", "p99_us <= 25", "max_abs_q_diff <= 1e-9"))
+    rows = [f"| P-CMP step call (`loader.run`), wall-clock | {r['p50_us']:.1f} us | {r['p99_us']:.1f} us | {r['max_us']:.0f} us |",
+            f"| the same, thread CPU time | {r['step_cpu_p50_us']:.1f} us | {r['step_cpu_p99_us']:.1f} us | "
+            f"{r['step_cpu_max_us']:.0f} us |",
+            f"`mj_step`) | {r['iter_p50_us']:.1f} us | {r['iter_p99_us']:.1f} us | {r['iter_max_us']:.0f} us |",
+            f"over the 1e5 steps | | | {r['max_abs_q_diff']:.1e} rad |",
+            f"acted on {r['events']['rate_limited']} steps"]
+    for row in rows:
+        assert row in README, row
+    assert r["events"]["saturations"] == 0 and r["events"]["overruns"] == 0  # "no actuator saturated, no overrun"
+
+
+def test_readme_faulted_cpp_latency_is_docs_bench_fuzz_json():
+    c = _data("bench_fuzz.json")["cpp"]
+    assert f"the step call took p50 {c['p50_us']:.1f} us, p99 {c['p99_us']:.1f} us" in README
+
+
+def test_performance_guard_cost_is_docs_bench_guard_json():
+    """docs/performance.md, "The safe step's cost": ``benchmarks/guard.py``'s ``docs/bench_guard.json``."""
+    d = _data("bench_guard.json")
+    text = " ".join((ROOT / "docs" / "performance.md").read_text().split())  # (the sentence wraps)
+    a, e = d["aoti"], d["eager"]
+    us, ratio = a["us_per_step"], a["ratio_to_unsafe"]
+    default, limited, plain = (f"pcmp_torch fused, aoti{s}" for s in ("", " + lwr4 limits", " unsafe"))
+    assert (f"aoti {us[default]:.1f} us (input guard) / {us[limited]:.1f} us (LWR-4 limits) / {us[plain]:.1f} us (unsafe), "
+            f"{ratio[default]:.2f}x / {ratio[limited]:.2f}x") in text
+    eus = e["us_per_step"]
+    assert (f"eager {eus['pcmp_torch fused, eager']:.0f} / {eus['pcmp_torch fused, eager + lwr4 limits']:.0f} / "
+            f"{eus['pcmp_torch fused, eager unsafe']:.0f} us, {e['ratio_to_unsafe']['pcmp_torch fused, eager']:.2f}x") in text
