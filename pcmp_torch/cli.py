@@ -55,6 +55,8 @@ def _learn(args: argparse.Namespace) -> int:
     task = TASKS[args.robot]()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if args.leader is not None:
+        return _learn_from_leader(args, task, out)
     skill = learning.make_skill(task, 2 * math.pi * args.freq[0], freq_basis=args.freq_basis)
     total = len(args.freq) * args.periods
     tic = time.perf_counter()
@@ -89,6 +91,64 @@ def _learn(args: argparse.Namespace) -> int:
     for path in plots.learning_plots(log, out):
         print(f"wrote {path}")
     print(f"wrote {out / 'skill.pt'} and {out / 'metrics.json'}")
+    return 0
+
+
+def _learn_from_leader(args: argparse.Namespace, task, out: Path) -> int:
+    """``learn --leader FILE.csv``: the runner driven by a recorded leader (:class:`~pcmp_torch.runtime.sources.RecordedSource`,
+    :class:`~pcmp_torch.runtime.leader.SourceLeader`) for the recording's length, learning once synchronised; writes
+    the skill, ``metrics.json`` (sync time, engaged and disengaged intervals, per-window records), ``log.npz`` (per step
+    ``t``, ``leader``, ``phase``, ``omega``, ``engaged``, ``q``, ``p_d``) and the plots."""
+    import numpy as np
+    import torch
+    from tqdm import tqdm
+
+    from .experiments import learning, plots, swing
+    from .oscillator import PAFO
+    from .runtime import Runner
+    from .runtime.leader import SourceLeader
+    from .runtime.sources import RecordedSource
+
+    try:
+        source = RecordedSource.from_csv(args.leader)
+    except (OSError, ValueError) as exc:
+        raise SystemExit(f"--leader: {exc}") from None
+    leader = SourceLeader(source)
+    f0 = leader.freq_hz(0.0)
+    # the oscillator of the library's measured-leader experiments (pcmp_torch.experiments.swing.LEADER_OSCILLATOR)
+    skill = learning.make_skill(task, 2 * math.pi * f0, PAFO(**swing.LEADER_OSCILLATOR), freq_basis=args.freq_basis)
+    tic = time.perf_counter()
+    with _checked_run(out, task.robot):
+        runner = Runner(task, skill, rate=args.rate, backend=args.backend, learner=args.learner, signal=args.signal,
+                        leader=leader, plant=_sensed_plant(args, task))
+        with tqdm(total=round(source.duration * f0), unit="window", desc=f"following {Path(args.leader).name}",
+                  file=sys.stderr) as bar:
+            runner.execute(leader.freq_hz, seconds=source.duration, log_every=1, progress=bar.update)
+    log = runner.log
+    _check_finite(log.periods, "learn")
+    wall = time.perf_counter() - tic
+    t = np.asarray(log.t)
+    sync = leader.sync_time
+    engaged = t >= sync if sync is not None else np.zeros(len(t), dtype=bool)
+    end = float(t[-1])
+    np.savez(out / "log.npz", t=t, leader=np.array([source.measure(float(x)) for x in t]), phase=np.asarray(log.phase),
+             omega=np.asarray(log.omega), engaged=engaged, q=torch.stack(log.q).numpy(), p_d=torch.stack(log.p_d).numpy())
+    config = {"preset": "cli", "leader": str(args.leader), "learner": args.learner, "signal": args.signal,
+              "rate": args.rate, "freq_basis": args.freq_basis, "backend": args.backend, "dt": 1e-3}
+    metrics = {"robot": args.robot, "leader": str(args.leader), "leader_freq_hz": f0, "duration_s": source.duration,
+               "wall_s": wall, "sync_time_s": sync,
+               "engaged_intervals_s": [] if sync is None else [[sync, end]],
+               "disengaged_intervals_s": [[0.0, end if sync is None else sync]], "per_period": log.periods,
+               "config": config}
+    print(f"{'t [s]':>7} {'freq [Hz]':>9} {'learning':>8} {'SSE [rad^2]':>12}")
+    for r in log.periods:
+        print(f"{r['t']:>7.2f} {r['freq_hz']:>9.3g} {str(r['learning']):>8} {r['sse']:>12.4g}")
+    print("synchronised at " + (f"{sync:.2f} s" if sync is not None else "no time: never (the robot held its start pose)"))
+    skill.save(out / "skill.pt", robot=task.robot, dt=1e-3, compensation=task.compensation, config=config)
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    for path in plots.learning_plots(log, out):
+        print(f"wrote {path}")
+    print(f"wrote {out / 'skill.pt'}, {out / 'metrics.json'} and {out / 'log.npz'}")
     return 0
 
 
@@ -297,6 +357,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="learning signal: deficit (tau_b + M(q)(pdd_d - qdd), the own model's inertia) or tau_b (eq 21)")
     p.add_argument("--freq-basis", choices=FREQ_BASES, default="poly",
                    help="P-TP frequency structure: poly (1, Omega, Omega^2) or gaussian (eq 18, the paper's)")
+    p.add_argument("--leader", default=None, metavar="FILE.csv",
+                   help="follow a recorded leader (a CSV with columns t in s and q in rad) for its length instead of "
+                        "--freq/--periods; writes log.npz too (reference back end)")
     p.add_argument("--validate", type=float, nargs="*", default=[], metavar="F",
                    help="after learning, execute the frozen skill at these frequencies (Hz) and report SSE vs no feed-forward")
     p.add_argument("--sensor-noise", type=float, default=0.0, metavar="RAD",
@@ -388,6 +451,10 @@ def main(argv: list[str] | None = None) -> int:
         On a bad argument (before torch is imported), and when a run goes wrong.
     """
     args = build_parser().parse_args(argv)
+    if args.command == "learn" and args.leader is not None:
+        if args.backend not in (None, "reference"):
+            raise SystemExit(f"--leader: a recorded leader runs on the reference back end, not --backend {args.backend}")
+        args.backend = "reference"
     if args.command == "learn" and args.backend is None:
         args.backend = "aoti" if (args.learner, args.signal) == ("fel", "tau_b") else "reference"
     if args.command == "learn" and not (math.isfinite(args.sensor_noise) and args.sensor_noise >= 0):

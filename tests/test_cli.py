@@ -94,6 +94,46 @@ def test_learn_with_measured_sensors(tmp_path):
         main(["learn", "--sensor-bits", "99"])
 
 
+@pytest.mark.slow
+def test_learn_follows_a_recorded_leader_and_writes_its_log(tmp_path):
+    """``learn --leader FILE.csv`` (columns t, q; uneven sampling): the run lasts the recording, rounded up to whole
+    SSE windows (12 s of a simulated
+    knee leader at 1 Hz), log.npz holds every step's t, leader input (the recording, interpolated), phase, omega,
+    engaged, q and p_d; the oscillator starts unsynchronised, and with the default criterion it has not synchronised
+    within 12 s (measured on this recording at 40 s: 34.4 s), so the robot holds its start pose throughout,
+    metrics.json's disengaged interval is the whole run and no window is engaged (~25 s). Bad files and a fused back
+    end are argument errors."""
+    import numpy as np
+
+    from pcmp_torch.runtime.leader import MeasuredLeader
+    from pcmp_torch.runtime.sources import RecordedSource
+
+    ld = MeasuredLeader((0.0,), (1.0,), seed=1)
+    t = np.cumsum(np.random.default_rng(0).uniform(2e-3, 6e-3, 4000))
+    t = t[t < 12.0]
+    path = tmp_path / "knee.csv"
+    path.write_text("t,q\n" + "".join(f"{x!r},{ld.measure(x)!r}\n" for x in t.tolist()))
+    out = tmp_path / "run"
+    assert main(["learn", "--robot", "lwr4", "--leader", str(path), "--out", str(out)]) == 0
+    log = np.load(out / "log.npz")
+    n = len(log["t"])
+    source = RecordedSource.from_csv(path)
+    assert 0 <= n - 1000 * source.duration <= 1000  # the recording, rounded up to whole SSE windows (periods)
+    assert log["q"].shape == log["p_d"].shape == (n, 7)
+    assert {"leader", "phase", "omega", "engaged"} <= set(log.files) and log["engaged"].dtype == bool
+    np.testing.assert_array_equal(log["leader"][::500], [source.measure(float(x)) for x in log["t"][::500]])
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["sync_time_s"] is None and m["engaged_intervals_s"] == [] and not log["engaged"].any()
+    assert m["disengaged_intervals_s"] == [[0.0, float(log["t"][-1])]]
+    assert float(np.abs(log["q"] - log["q"][0]).max()) < 2e-3 and not any(r["engaged"] for r in m["per_period"])
+    assert pc.PCMP.load(out / "skill.pt", robot="lwr4").origin["config"]["leader"] == str(path)
+    path.write_text("time,angle\n0,1\n")
+    with pytest.raises(SystemExit, match="--leader: .*expected a header row naming 't'"):
+        main(["learn", "--leader", str(path), "--out", str(out)])
+    with pytest.raises(SystemExit, match="--leader: a recorded leader runs on the reference back end"):
+        main(["learn", "--leader", str(path), "--backend", "aoti"])
+
+
 def test_learn_validate_reports_frozen_skill_against_no_feedforward(tmp_path):
     assert main(["learn", "--freq", "1.0", "--periods", "6", "--learner", "memory", "--backend", "reference",
                  "--validate", "1.0", "0.9", "--out", str(tmp_path)]) == 0
