@@ -88,7 +88,7 @@ def _learn(args: argparse.Namespace) -> int:
                          "sensors": {"noise_std": args.sensor_noise, "bits": args.sensor_bits, "velocity": args.velocity}}
     skill.save(out / "skill.pt", robot=task.robot, dt=1e-3, compensation=task.compensation, config=metrics["config"])
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    for path in plots.learning_plots(log, out):
+    for path in plots.learning_plots(log, out, freq_basis=args.freq_basis):
         print(f"wrote {path}")
     print(f"wrote {out / 'skill.pt'} and {out / 'metrics.json'}")
     return 0
@@ -146,7 +146,7 @@ def _learn_from_leader(args: argparse.Namespace, task, out: Path) -> int:
     print("synchronised at " + (f"{sync:.2f} s" if sync is not None else "no time: never (the robot held its start pose)"))
     skill.save(out / "skill.pt", robot=task.robot, dt=1e-3, compensation=task.compensation, config=config)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    for path in plots.learning_plots(log, out):
+    for path in plots.learning_plots(log, out, freq_basis=args.freq_basis):
         print(f"wrote {path}")
     print(f"wrote {out / 'skill.pt'}, {out / 'metrics.json'} and {out / 'log.npz'}")
     return 0

@@ -8,8 +8,10 @@ from pathlib import Path
 import torch
 
 
-def learning_plots(log, out: Path, prefix: str = "") -> list[Path]:
-    """Trajectories, torques, SSE per period and the learned weights; returns the written paths."""
+def learning_plots(log, out: Path, prefix: str = "", freq_basis: str = "gaussian") -> list[Path]:
+    """Trajectories, torques, SSE per period and the learned weights; returns the written paths. The time plots
+    mark where each frequency starts (grey, labelled) and where learning starts at it (green, dashed);
+    ``freq_basis``: the P-TP's frequency structure, for the weights' axis names (:func:`weights_plot`)."""
     plt = _plt()
     t = torch.tensor(log.t)
     q, p_d = torch.stack(log.q), torch.stack(log.p_d)
@@ -20,20 +22,23 @@ def learning_plots(log, out: Path, prefix: str = "") -> list[Path]:
     for j in range(q.shape[1]):
         ax[0].plot(t, p_d[:, j], "--", lw=0.8, color=f"C{j}")
         ax[0].plot(t, q[:, j], lw=0.8, color=f"C{j}", label=f"q{j + 1}")
-        ax[1].plot(t, (p_d[:, j] - q[:, j]), lw=0.8, color=f"C{j}")
-    ax[0].set_ylabel("joint position [rad]\n(dashed: desired)")
-    ax[0].legend(ncol=7, fontsize=7)
-    ax[1].set_ylabel("tracking error [rad]")
+        ax[1].plot(t, (p_d[:, j] - q[:, j]), lw=0.8, color=f"C{j}", label=f"joint {j + 1}")
+    ax[0].set_ylabel("joint position q [rad]\n(solid: measured, dashed: desired p_d)")
+    ax[1].set_ylabel("tracking error p_d - q [rad]")
     ax[1].set_xlabel("time [s]")
+    _mark_phases(ax, log.periods)
+    ax[0].legend(ncol=8, fontsize=7, loc="upper right")
     paths.append(_save(fig, out / f"{prefix}trajectories.png"))
 
     fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     for j in range(q.shape[1]):
-        ax[0].plot(t, tau_f[:, j], lw=0.8, color=f"C{j}")
+        ax[0].plot(t, tau_f[:, j], lw=0.8, color=f"C{j}", label=f"joint {j + 1}")
         ax[1].plot(t, tau_b[:, j], lw=0.8, color=f"C{j}")
-    ax[0].set_ylabel("feed-forward tau_f [Nm]")
-    ax[1].set_ylabel("feedback tau_b [Nm]")
+    ax[0].set_ylabel("feed-forward tau_f (P-TP, eq 16) [Nm]")
+    ax[1].set_ylabel("feedback tau_b (eq 20) [Nm]")
     ax[1].set_xlabel("time [s]")
+    _mark_phases(ax, log.periods)
+    ax[0].legend(ncol=8, fontsize=7, loc="upper right")
     paths.append(_save(fig, out / f"{prefix}torques.png"))
 
     fig, ax = plt.subplots(figsize=(7, 4))
@@ -46,22 +51,49 @@ def learning_plots(log, out: Path, prefix: str = "") -> list[Path]:
     ax.legend()
     paths.append(_save(fig, out / f"{prefix}sse.png"))
     if log.weights:
-        paths.append(weights_plot(log.weights[-1], out / f"{prefix}weights.png"))
+        paths.append(weights_plot(log.weights[-1], out / f"{prefix}weights.png", freq_basis))
     return paths
 
 
-def weights_plot(weight: torch.Tensor, path: Path) -> Path:
-    """Heat maps of every joint's learned P-TP weight matrix ``v`` (M x K), one panel per joint."""
+def _mark_phases(axes, periods) -> None:
+    """Vertical marks on every axis of ``axes``: where each frequency block starts (grey, its frequency in the
+    first axis) and where learning starts in it (green, dashed), from the per-window records (each ends at
+    its ``t``; a window starts where the previous one ended)."""
+    start, prev = 0.0, None
+    for r in periods:
+        if prev is None or r["freq_hz"] != prev["freq_hz"]:
+            for a in axes:
+                a.axvline(start, color="0.5", lw=0.8)
+            axes[0].annotate(f"{r['freq_hz']:g} Hz", (start, 1.0), xycoords=("data", "axes fraction"), fontsize=7,
+                             xytext=(2, -10), textcoords="offset points")
+        if r["learning"] and (prev is None or not prev["learning"] or r["freq_hz"] != prev["freq_hz"]):
+            for a in axes:
+                a.axvline(start, color="C2", lw=0.8, ls="--", label="learning on" if a is axes[-1] else None)
+        start, prev = r["t"], r
+    if any(r["learning"] for r in periods):
+        handles = [h for h in axes[-1].get_lines() if h.get_label() == "learning on"][:1]
+        axes[-1].legend(handles=handles, fontsize=7, loc="upper right")
+
+
+def weights_plot(weight: torch.Tensor, path: Path, freq_basis: str = "gaussian") -> Path:
+    """Heat maps of every joint's learned P-TP weight matrix ``v`` (M phase kernels x K frequency terms), one
+    panel per joint, one colour scale in Nm: every weight is a torque, both with the Gaussian frequency
+    kernels (eq 18) and with the polynomial factors ``x^j``, ``x = Omega / Omega_r`` (dimensionless)."""
     plt = _plt()
-    n = weight.shape[0]
-    fig, ax = plt.subplots(1, n, figsize=(2.2 * n, 3.0), sharey=True)
+    n, _, k = weight.shape
+    fig, ax = plt.subplots(1, n, figsize=(2.2 * n + 1.2, 3.2), sharey=True, squeeze=False)
     vmax = float(weight.abs().max()) or 1.0
-    for j, a in enumerate(ax if n > 1 else [ax]):
+    for j, a in enumerate(ax[0]):
         im = a.imshow(weight[j].T.numpy(), aspect="auto", origin="lower", cmap="coolwarm", vmin=-vmax, vmax=vmax)
         a.set_title(f"joint {j + 1}")
-        a.set_xlabel("phase kernel")
-    (ax[0] if n > 1 else ax).set_ylabel("frequency kernel")
-    fig.colorbar(im, ax=ax, label="v_ij [Nm]")
+        a.set_xlabel("phase kernel i")
+    if freq_basis == "poly":
+        ax[0, 0].set_yticks(range(k), [f"x^{p}" for p in range(k)])
+        ax[0, 0].set_ylabel("frequency factor\n(x = Omega / Omega_r)")
+    else:
+        ax[0, 0].set_ylabel("frequency kernel j (eq 18)")
+    fig.subplots_adjust(left=0.07, right=0.9, bottom=0.18, top=0.88, wspace=0.08)
+    fig.colorbar(im, cax=fig.add_axes((0.92, 0.18, 0.012, 0.7)), label="weight v_ij [Nm]")
     return _save(fig, path, tight=False)
 
 

@@ -136,16 +136,22 @@ def summary_plot(results: dict, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    styles = ("-", "--", ":", "-.")
+    rates = sorted(results["rates"])
     for i, f in enumerate(results["freqs_hz"]):
         rows = sorted((r for r in results["runs"] if r["freq_hz"] == f), key=lambda r: r["rate"])
         ax[0].plot([r["rate"] for r in rows], [r["sse_ratio"] for r in rows], "o-", color=f"C{i % 10}", label=f"{f:g} Hz")
         for r in rows:
-            ax[1].semilogy([p["sse"] for p in r["per_period"]], color=f"C{i % 10}", lw=0.8)
+            ax[1].semilogy([p["sse"] for p in r["per_period"]], color=f"C{i % 10}", lw=0.8,
+                           ls=styles[rates.index(r["rate"]) % len(styles)])
+    for k, rate in enumerate(rates[: len(styles)]):  # the line style of each rate (the colour is the frequency)
+        ax[1].plot([], [], color="k", lw=0.8, ls=styles[k], label=f"iota {rate:g} 1/s")
     ax[0].set_xscale("log" if len(results["rates"]) > 1 and min(results["rates"]) > 0 else "linear")
     ax[0].set_xlabel("FEL learning rate iota [1/s]")
     ax[0].set_ylabel("SSE last baseline / last learning period")
     ax[0].legend(fontsize=8)
-    ax[1].axvline(results["baseline_periods"] - 0.5, color="k", lw=0.6, ls="--")
+    ax[1].axvline(results["baseline_periods"] - 0.5, color="C2", lw=0.8, ls="--", label="learning on")
+    ax[1].legend(fontsize=7, title="colour: frequency", title_fontsize=7)
     ax[1].set_xlabel("period")
     ax[1].set_ylabel("SSE per period [rad^2]")
     fig.suptitle(f"sweep on {results['robot']}: {len(results['runs'])} runs, {results['sim_s']:.0f} robot-s in "
