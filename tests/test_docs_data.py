@@ -45,3 +45,12 @@ def test_performance_guard_cost_is_docs_bench_guard_json():
     eus = e["us_per_step"]
     assert (f"eager {eus['pcmp_torch fused, eager']:.0f} / {eus['pcmp_torch fused, eager + lwr4 limits']:.0f} / "
             f"{eus['pcmp_torch fused, eager unsafe']:.0f} us, {e['ratio_to_unsafe']['pcmp_torch fused, eager']:.2f}x") in text
+
+
+def test_step_tables_are_docs_bench_step_json():
+    """README "Performance" and docs/performance.md: the step table is ``benchmarks/step.py``'s ``docs/bench_step.json``."""
+    d = _data("bench_step.json")
+    perf = (ROOT / "docs" / "performance.md").read_text()
+    for name, seconds in d["seconds_per_step"].items():
+        row = f"| {name} | {seconds * 1e6:.1f} | {d['ratios_to_mp_euler'][name]:.2f} |"
+        assert row in README and row in perf, row
