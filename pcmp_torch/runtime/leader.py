@@ -58,7 +58,7 @@ import torch
 
 from ..oscillator import AdaptiveOscillator, OscillatorState
 from ..primitive import PCMPOutput
-from ..signals import KNEE_FLEXION, SyncMonitor, circular_mean
+from ..signals import KNEE_FLEXION, SyncMonitor, SyncState, circular_mean
 from .sources import LeaderSource, PhaseSource, SyntheticSource
 
 
@@ -181,6 +181,41 @@ class SourceLeader:
             return 1.0, 0.0, 0.0
         return (s**3 * (10 - 15 * s + 6 * s * s), 30 * s * s * (1 - s) ** 2 / T,
                 60 * s * (1 - s) * (1 - 2 * s) / (T * T))
+
+    # ------------------------------------------------------------------ checkpointing
+    def _options(self) -> dict:
+        m = self.monitor
+        return {"start_seed": self.start_seed, "omega_error": self.omega_error, "ramp_seconds": self.ramp_seconds,
+                "dt": self.dt, "monitor": [m.window, m.freq_tol, m.error_tol]}
+
+    def state_dict(self) -> dict:
+        """The gate's state (plain values and tensors): the options it was built with, the oscillator's last
+        estimate, the hold pose, the sync time and flag, the time of the last gated step and the criterion's
+        state. The source itself is not kept: a recorded or simulated source is a function of time, a live
+        one goes on from where it is."""
+        mon = getattr(self, "_mon", None)
+        return {"options": self._options(), "estimate": None if self._estimate is None else list(self._estimate),
+                "hold": None if self.hold is None else self.hold.clone(), "sync_time": self.sync_time,
+                "synced": self.synced, "t": self._t,
+                "monitor": None if mon is None else {k: v.clone() for k, v in mon._asdict().items()}}
+
+    def load_state_dict(self, sd: dict) -> None:
+        """Restore a :meth:`state_dict`; ``ValueError`` if it is not one or comes from a gate of other options
+        (nothing changed then)."""
+        keys = {"options", "estimate", "hold", "sync_time", "synced", "t", "monitor"}
+        if not isinstance(sd, dict) or set(sd) != keys:
+            raise ValueError(f"state_dict: not a SourceLeader state (expected the keys {sorted(keys)})")
+        if sd["options"] != self._options():
+            raise ValueError(f"state_dict: the gate's options {sd['options']} differ from this leader's {self._options()}")
+        mon = sd["monitor"]
+        if mon is not None and (not isinstance(mon, dict) or set(mon) != set(SyncState._fields)):
+            raise ValueError(f"state_dict: the criterion's state must have the fields {SyncState._fields}")
+        self._estimate = None if sd["estimate"] is None else tuple(float(v) for v in sd["estimate"])
+        self.hold = None if sd["hold"] is None else sd["hold"].clone()
+        self.sync_time = None if sd["sync_time"] is None else float(sd["sync_time"])
+        self.synced, self._t = bool(sd["synced"]), float(sd["t"])
+        if mon is not None:
+            self._mon = SyncState(**{k: v.clone() for k, v in mon.items()})
 
     def gate(self, t: float, h: PCMPOutput, q_hat: torch.Tensor, u: float, learning: bool) -> tuple[PCMPOutput, bool]:
         """One control step of the gate: update the criterion with the input ``u``, the oscillator's

@@ -371,9 +371,7 @@ class Runner:
     def state_dict(self) -> dict:
         """Everything needed to continue the run exactly: time, leader phase, P-CMP and plant state,
         skill weights, learner states, the safe step's last applied torque and the per-period records (the
-        sampled trajectory log is not kept). Not for a run with a measured leader (``ValueError``: the gate's state is not kept)."""
-        if self.leader is not None:
-            raise ValueError("leader: checkpoints of runs with a measured leader are not supported")
+        sampled trajectory log is not kept); with a measured leader, its gate's state (:meth:`SourceLeader.state_dict`)."""
         try:
             state = self.state
         except RuntimeError:
@@ -393,6 +391,7 @@ class Runner:
             "weights": list(self.log.weights),
             "accel_estimate": self.accel.state(),  # the "deficit" signal's estimator state
             "guard": self.control.guard,  # the safe step's guard state (last torque, last reading, stuck counts)
+            "leader": None if self.leader is None else self.leader.state_dict(),
         }
 
     def load_state_dict(self, sd: dict) -> None:
@@ -404,6 +403,8 @@ class Runner:
                              f"not {self.task.robot!r}")
         if (sd["rls"] is None) != (self.rls is None):
             raise ValueError("state_dict: RLS on/off differs between the checkpoint and this runner")
+        if (sd.get("leader") is None) != (self.leader is None):
+            raise ValueError("state_dict: a measured leader on/off differs between the checkpoint and this runner")
         previous = self.plant.state_dict()
         self.plant.load_state_dict(sd["plant"])  # first: a foreign plant state is refused before anything changes
         try:
@@ -420,3 +421,5 @@ class Runner:
         self.q, self.qd = sd["q"].clone(), sd["qd"].clone()
         self.log = Log(periods=list(sd["periods"]), weights=list(sd["weights"]))
         self.accel.load_state(sd.get("accel_estimate", (None, None)))
+        if self.leader is not None:
+            self.leader.load_state_dict(sd["leader"])

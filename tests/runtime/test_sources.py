@@ -209,3 +209,31 @@ def test_recorded_leader_synchronises_the_oscillator_as_the_synthetic_one_does(r
     assert reference.log.t == pytest.approx(runner.log.t)
     d = torch.tensor(runner.log.phase) - torch.tensor(reference.log.phase)
     assert float(torch.remainder(d + math.pi, 2 * math.pi).sub(math.pi).abs().max()) < 0.1
+
+
+def test_a_leader_driven_run_resumes_bit_identically():
+    """``Runner.state_dict`` of a run with a measured leader keeps the gate's state (the oscillator's estimate,
+    hold pose, sync time, criterion): 3 s straight equals 1.5 s, checkpoint, 1.5 s in a new runner, bit for bit,
+    across the gate opening (the quick criterion opens it within ~2.5 s); a gate of other options is refused."""
+    import copy
+
+    def runner(**options):
+        leader = MeasuredLeader((0.0,), (1.0,), seed=1, start_seed=0, omega_error=0.1, monitor=SyncMonitor(**QUICK),
+                                **options)
+        task = swing_task()
+        return Runner(task, make_skill(task, 2 * math.pi, PAFO(**swing.LEADER_OSCILLATOR), "poly"), leader=leader)
+
+    straight = runner()
+    straight.execute(straight.leader.freq_hz, seconds=1.5, window=0.5)
+    straight.execute(straight.leader.freq_hz, seconds=1.5, window=0.5, reset=False)
+    first = runner()
+    first.execute(first.leader.freq_hz, seconds=1.5, window=0.5)
+    assert first.leader.sync_time is None  # the checkpoint is taken before the gate opens
+    resumed = runner()
+    resumed.load_state_dict(copy.deepcopy(first.state_dict()))
+    resumed.execute(resumed.leader.freq_hz, seconds=1.5, window=0.5, reset=False)
+    assert straight.leader.sync_time is not None and resumed.leader.sync_time == straight.leader.sync_time
+    assert resumed.log.periods == straight.log.periods
+    assert torch.equal(resumed.q, straight.q) and torch.equal(resumed.skill.ptp.weight, straight.skill.ptp.weight)
+    with pytest.raises(ValueError, match="the gate's options"):
+        runner(ramp_seconds=1.0).load_state_dict(first.state_dict())
