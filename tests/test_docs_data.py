@@ -54,3 +54,14 @@ def test_step_tables_are_docs_bench_step_json():
     for name, seconds in d["seconds_per_step"].items():
         row = f"| {name} | {seconds * 1e6:.1f} | {d['ratios_to_mp_euler'][name]:.2f} |"
         assert row in README and row in perf, row
+
+
+def test_learning_loop_tables_are_docs_bench_learn_json():
+    """README "Performance" and docs/performance.md: the learning-loop table is ``benchmarks/learn.py``'s
+    ``docs/bench_learn.json``."""
+    d = _data("bench_learn.json")
+    perf = (ROOT / "docs" / "performance.md").read_text()
+    for name, v in d["backends"].items():
+        row = (f"| {name} | {v['sim_s_per_wall_s']:.1f} | {v['us_per_step']:.0f} | {v['library_us']:.0f} us | "
+               f"{v['plant_us']:.0f} us | {v['loop_us']:.0f} us |")
+        assert row in README and row in perf, row
