@@ -58,9 +58,11 @@ is caught by the rule above after ``stuck_time``; until then the limits bound wh
 
 The guard's own state
 ---------------------
-The safe step carries, beside the P-CMP state, the guard's state ``[tau_prev, q_last, frozen]`` (``3 n``:
-:func:`guard_state`): the last applied torque (the rate limit's start and the hold torque's), the last
-valid position reading (NaN before the first) and each joint's count of frozen commanded-motion steps.
+The safe step carries, beside the P-CMP state, the guard's state ``[tau_prev, q_last, frozen, p_last]``
+(``4 n``: :func:`guard_state`): the last applied torque (the rate limit's start and the hold torque's), the
+last valid position reading, each joint's count of frozen commanded-motion steps, and the last commanded
+desired position ``p_d`` (NaN before the first step: the first step commands no motion for the stuck rule).
+Being the step's state, it is checkpointed with it and a resume is bit for bit.
 """
 
 from __future__ import annotations
@@ -262,9 +264,10 @@ def measurement_ok(u: torch.Tensor, q: torch.Tensor, qd: torch.Tensor, lim: Limi
 
 
 def guard_state(tau0: torch.Tensor) -> torch.Tensor:
-    """The guard's state at a start (module docstring, "The guard's own state"): ``[tau0, NaN, 0]`` per
-    joint, ``[..., 3 n]`` for ``tau0 [..., n]`` (the torque applied before the first step, usually zero)."""
-    return torch.cat([tau0, torch.full_like(tau0, math.nan), torch.zeros_like(tau0)], -1)
+    """The guard's state at a start (module docstring, "The guard's own state"): ``[tau0, NaN, 0, NaN]`` per
+    joint, ``[..., 4 n]`` for ``tau0 [..., n]`` (the torque applied before the first step, usually zero)."""
+    nan = torch.full_like(tau0, math.nan)
+    return torch.cat([tau0, nan, torch.zeros_like(tau0), nan], -1)
 
 
 def stuck_update(
@@ -274,8 +277,8 @@ def stuck_update(
     """The stuck-sensor rule (module docstring) for one step: ``(stuck [...], q_last, frozen [..., n])``.
 
     ``q [..., n]``: the reading; ``q_last``, ``frozen``: the guard's state; ``y_old``, ``y_new``: the
-    commanded desired position ``p_d`` before and after the step (the P-DMP's ``y``; a leader's sync gate
-    that holds ``p_d`` commands no motion); ``ok [...]``: the sample is otherwise valid (an invalid
+    commanded desired position ``p_d`` of the last step (the guard's ``p_last``) and of this one (a leader's
+    sync gate that holds ``p_d`` commands no motion); ``ok [...]``: the sample is otherwise valid (an invalid
     sample leaves ``q_last`` and ``frozen`` as they were). A joint's ``frozen`` count grows by one at each
     step of commanded motion (``|y_new - y_old| > stuck_speed dt``) whose reading equals ``q_last`` bit for
     bit, is reset to 0 by any other reading, and is capped at :meth:`Limits.stuck_steps`; an otherwise

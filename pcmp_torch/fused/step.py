@@ -71,8 +71,8 @@ def make_step(
     columns). ``out = [tau_u, tau_b, tau_f, p_d]``.
 
     With ``limits`` (:mod:`pcmp_torch.safety`) the step is the safe one of :func:`guard`: one more input
-    and output ``guard [..., 3 n]`` (the guard's state: the last applied torque, the last reading, the
-    stuck-sensor counts), ``counters`` of length
+    and output ``guard [..., 4 n]`` (the guard's state: the last applied torque, the last reading, the
+    stuck-sensor counts, the last commanded ``p_d``), ``counters`` of length
     :data:`~pcmp_torch.fused.layout.N_COUNTERS` and ``out [..., 4 n + 2]``.
 
     With ``runs=True`` the step is that of ``R`` independent runs (:func:`torch.func.vmap` of the one-run
@@ -85,7 +85,7 @@ def make_step(
           -> (state, ptp_weight, counters, out [R, 4 n])
 
     Run ``r`` computes exactly what the one-run step computes on its slices (tests/test_fast.py). With
-    ``limits`` too, each run is the safe one-run step (its own ``guard [R, 3 n]`` after ``out``, then
+    ``limits`` too, each run is the safe one-run step (its own ``guard [R, 4 n]`` after ``out``, then
     ``rate``; counters ``[R, N_COUNTERS]``): a bad sample holds that run only.
     """
     check_dt(dt)
@@ -124,8 +124,8 @@ def guard(
     """The safe form of a :func:`make_step` step (:mod:`pcmp_torch.safety`).
 
     Signature: ``step(state, ptp_weight, counters [N_COUNTERS], dmp_weight, goal, meas, flags, guard,
-    rate=None) -> (state, ptp_weight, counters, out [..., 4 n + 2], guard)`` (``guard [..., 3 n]``: the
-    guard's state ``[tau_prev, q_last, frozen]`` of :func:`~pcmp_torch.safety.guard_state`; ``rate``: the
+    rate=None) -> (state, ptp_weight, counters, out [..., 4 n + 2], guard)`` (``guard [..., 4 n]``: the
+    guard's state ``[tau_prev, q_last, frozen, p_last]`` of :func:`~pcmp_torch.safety.guard_state`; ``rate``: the
     per-run step's iota, passed on to ``step``).
 
     A sample whose measurement is invalid (:func:`~pcmp_torch.safety.measurement_ok`), whose sensor is
@@ -153,7 +153,8 @@ def guard(
         # a sum is finite only if every term is (an overflow to inf counts as non-finite: conservative), and one
         # reduction is cheaper than an isfinite per element and an all()
         ok = ok & torch.isfinite(new.sum(-1) + out.sum(-1))
-        stuck, q_last, frozen = stuck_update(q, g[..., n : 2 * n], g[..., 2 * n :], state[..., y], new[..., y], ok, lim, dt)
+        stuck, q_last, frozen = stuck_update(q, g[..., n : 2 * n], g[..., 2 * n : 3 * n], g[..., 3 * n :], new[..., y], ok,
+                                             lim, dt)
         ok = ok & ~stuck
         every = ok.all() & torch.isfinite(w.sum())
         c = torch.where(every, c, counters[learner])
@@ -173,7 +174,7 @@ def guard(
         delta = torch.stack([*step_counts, (~ok).sum(), rate_hit.sum(), torque_hit.sum(), stuck.sum()]).to(counters.dtype)
         torques = torch.stack([tau, parts[..., :n], parts[..., n:], p_d], -2).flatten(-2)
         flags_out = torch.stack([~ok, hit.any(-1)], -1).to(out.dtype)
-        guard_out = torch.stack([tau, q_last, frozen], -2).flatten(-2)
+        guard_out = torch.stack([tau, q_last, frozen, p_d], -2).flatten(-2)
         return new, w, counters + delta, pad(torques, (0, 2)) + pad(flags_out, (4 * n, 0)), guard_out
 
     return safe

@@ -84,7 +84,7 @@ class FusedStep:
     limits : Limits, optional
         The bounds of the safe step of :func:`guard` (:mod:`pcmp_torch.safety`): invalid samples give the
         hold torque and change nothing, ``tau_u`` is rate- and torque-limited; :attr:`events` counts both,
-        :attr:`guard` is the guard's state (:func:`~pcmp_torch.safety.guard_state`), :attr:`tau_prev` the
+        :attr:`guard` is the guard's state ``[..., 4 n]`` (:func:`~pcmp_torch.safety.guard_state`), :attr:`tau_prev` the
         last applied torque in it (zero after :meth:`reset` unless ``tau0`` is given) and :attr:`out` has
         two more columns (invalid, limited). Default (``None``): the safe step with
         :func:`~pcmp_torch.safety.input_guard` (the step knows no robot; give

@@ -161,8 +161,8 @@ class StepController:
 
     @property
     def guard(self) -> torch.Tensor | None:
-        """The safe step's guard state ``[3 n]`` (a copy: :func:`~pcmp_torch.safety.guard_state`'s ``[tau_prev,
-        q_last, frozen]``, what :meth:`reset`'s ``guard`` restores); ``None`` with ``unsafe=True``."""
+        """The safe step's guard state ``[4 n]`` (a copy: :func:`~pcmp_torch.safety.guard_state`'s ``[tau_prev,
+        q_last, frozen, p_last]``, what :meth:`reset`'s ``guard`` restores); ``None`` with ``unsafe=True``."""
         if self.limits is None:
             return None
         if self._state is None and self._fused is None:
@@ -184,7 +184,7 @@ class StepController:
 
     def reset(self, state: PCMPState, tau0: torch.Tensor | None = None, guard: torch.Tensor | None = None) -> None:
         """Start (or go on) from ``state``; ``tau0``: the torque applied before the first step (the rate
-        limit's start, default 0; with limits only), or ``guard``: a whole guard state ``[3 n]`` to go on
+        limit's start, default 0; with limits only), or ``guard``: a whole guard state ``[4 n]`` to go on
         from (:attr:`guard`, e.g. a checkpoint's). The learner and the acceleration estimate are kept."""
         if tau0 is not None and guard is not None:
             raise ValueError("tau0/guard: give one or the other (guard holds tau_prev)")
@@ -203,7 +203,7 @@ class StepController:
             self._meas, self._flags, self._out = f.meas.numpy(), f.flags.numpy(), f.out.numpy()
             self._packed = f.packed_state.numpy()
         else:
-            self._state, self._p_cmd = state, state.dmp.y
+            self._state = state
             if self.limits is not None:
                 zero = torch.zeros(self.skill.n_dof, dtype=torch.float64)
                 self._guard = guard_state(zero if tau0 is None else zero + torch.as_tensor(tau0, dtype=torch.float64))
@@ -256,8 +256,8 @@ class StepController:
         if lim is not None:
             g, n = self._guard, skill.n_dof
             if valid:  # the commanded p_d's motion (a sync gate's held p_d commands none)
-                stuck, g[n : 2 * n], g[2 * n :] = stuck_update(q_t, g[n : 2 * n], g[2 * n :], self._p_cmd, h.p,
-                                                               torch.tensor(True), lim, dt)
+                stuck, g[n : 2 * n], g[2 * n : 3 * n] = stuck_update(q_t, g[n : 2 * n], g[2 * n : 3 * n], g[3 * n :], h.p,
+                                                                     torch.tensor(True), lim, dt)
                 valid = not bool(stuck)
                 self._events["stuck"] += int(stuck)
             if not valid:  # the hold torque; no state change, nothing learned
@@ -267,6 +267,7 @@ class StepController:
             self._events["rate_limited"] += int(rate_hit.any())
             self._events["torque_limited"] += int(torque_hit.any())
             g[:n] = tau_u
+            g[3 * n :] = h.p if valid else self._state.dmp.y  # the p_d commanded (held on an invalid step)
             hit = (rate_hit | torque_hit).numpy()
             active = ~hit if active is None else active & ~hit
             if not valid:
@@ -274,7 +275,7 @@ class StepController:
                 self.p_d, self.tau_b, self.tau_f = self._state.dmp.y.numpy(), zero, zero.copy()
                 self.phase, self.omega = self._state.osc.phase, self._state.osc.omega
                 return tau_u.numpy()
-        self._state, self._p_cmd = state, h.p
+        self._state = state
         signal = tau_b
         if self.signal == "deficit":
             signal = tau_b + inertial_deficit(self.mass_matrix(q), h.pdd.numpy(), self.accel.update(qd))

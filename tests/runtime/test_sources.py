@@ -235,5 +235,6 @@ def test_a_leader_driven_run_resumes_bit_identically():
     assert straight.leader.sync_time is not None and resumed.leader.sync_time == straight.leader.sync_time
     assert resumed.log.periods == straight.log.periods
     assert torch.equal(resumed.q, straight.q) and torch.equal(resumed.skill.ptp.weight, straight.skill.ptp.weight)
+    torch.testing.assert_close(resumed.control.guard, straight.control.guard, rtol=0, atol=0)  # the stuck rule's too
     with pytest.raises(ValueError, match="the gate's options"):
         runner(ramp_seconds=1.0).load_state_dict(first.state_dict())
