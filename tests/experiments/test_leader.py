@@ -86,8 +86,6 @@ def test_bad_arguments():
     task = swing_task()
     with pytest.raises(ValueError, match="leader"):
         Runner(task, make_skill(task, 2 * math.pi), backend="eager", leader=MeasuredLeader())
-    with pytest.raises(ValueError, match="leader"):
-        Runner(task, make_skill(task, 2 * math.pi), leader=MeasuredLeader()).state_dict()
 
 
 @pytest.mark.slow

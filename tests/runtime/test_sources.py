@@ -238,3 +238,6 @@ def test_a_leader_driven_run_resumes_bit_identically():
     torch.testing.assert_close(resumed.control.guard, straight.control.guard, rtol=0, atol=0)  # the stuck rule's too
     with pytest.raises(ValueError, match="the gate's options"):
         runner(ramp_seconds=1.0).load_state_dict(first.state_dict())
+    task = swing_task()
+    with pytest.raises(ValueError, match="a measured leader on/off differs"):
+        Runner(task, make_skill(task, 2 * math.pi)).load_state_dict(first.state_dict())
