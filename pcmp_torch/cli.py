@@ -358,8 +358,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--freq-basis", choices=FREQ_BASES, default="poly",
                    help="P-TP frequency structure: poly (1, Omega, Omega^2) or gaussian (eq 18, the paper's)")
     p.add_argument("--leader", default=None, metavar="FILE.csv",
-                   help="follow a recorded leader (a CSV with columns t in s and q in rad) for its length instead of "
-                        "--freq/--periods; writes log.npz too (reference back end)")
+                   help="follow a recorded leader (a CSV with columns t in s and q in rad) for its length, instead of "
+                        "the frequencies and periods above; writes log.npz too (reference back end)")
     p.add_argument("--validate", type=float, nargs="*", default=[], metavar="F",
                    help="after learning, execute the frozen skill at these frequencies (Hz) and report SSE vs no feed-forward")
     p.add_argument("--sensor-noise", type=float, default=0.0, metavar="RAD",
