@@ -27,7 +27,7 @@ SPIKE = 1e6
 
 def schedule(steps: int, n_dof: int, seed: int = 0, start: int = 50, gap: float = 100.0) -> np.ndarray:
     """A fault schedule ``int64 [steps, 2]``: per step a code (the index in :data:`FAULTS`) and the entry of
-    ``[u, q, qd]`` (``0 .. 2 n_dof``) that codes 1-3 corrupt.
+    ``[u, q, qd]`` (``0`` to ``2 n_dof``) that codes 1-3 corrupt.
 
     From step ``start`` on, faults of a kind drawn uniformly come one after another, separated by clean
     stretches of a geometric length of mean ``gap`` steps: codes 1-3 and 5 last one step, a stuck sensor
@@ -57,7 +57,7 @@ class Injector:
     ----------
     faults : ndarray
         ``int64 [steps, 2]`` from :func:`schedule` (or written by hand: codes of :data:`FAULTS`, entries in
-        ``0 .. 2 n_dof``).
+        ``0`` to ``2 n_dof``).
     """
 
     def __init__(self, faults: np.ndarray) -> None:
