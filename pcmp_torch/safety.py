@@ -270,6 +270,12 @@ def guard_state(tau0: torch.Tensor) -> torch.Tensor:
     return torch.cat([tau0, nan, torch.zeros_like(tau0), nan], -1)
 
 
+def guard_parts(g: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """Views ``(tau_prev, q_last, frozen, p_last)``, each ``[..., n]``, of a guard state ``g [..., 4 n]``
+    (:func:`guard_state`; writing into a view writes into ``g``)."""
+    return g.unflatten(-1, (4, -1)).unbind(-2)
+
+
 def stuck_update(
     q: torch.Tensor, q_last: torch.Tensor, frozen: torch.Tensor, y_old: torch.Tensor, y_new: torch.Tensor,
     ok: torch.Tensor, lim: Limits, dt: float,

@@ -30,7 +30,7 @@ from .._checks import check_dt
 from ..control import CompliantController
 from ..learn.fel import FEL
 from ..primitive import PCMP
-from ..safety import Limits, hold_torque, limit_torque, measurement_ok, stuck_update
+from ..safety import Limits, guard_parts, hold_torque, limit_torque, measurement_ok, stuck_update
 from .layout import COUNTERS, Layout, layout
 
 DRIVES = ("input", "omega")
@@ -147,14 +147,14 @@ def guard(
     learner = COUNTERS.learner
 
     def safe(state, ptp_weight, counters, dmp_weight, goal, meas, flags, g, rate=None):
-        q, tau_prev = meas[..., lay.q], g[..., :n]
+        q = meas[..., lay.q]
+        tau_prev, q_last, frozen, p_last = guard_parts(g)
         ok = measurement_ok(meas[..., lay.u], q, meas[..., lay.qd], lim)
         new, w, c, out = step(state, ptp_weight, counters[learner], dmp_weight, goal, meas, flags, rate)
         # a sum is finite only if every term is (an overflow to inf counts as non-finite: conservative), and one
         # reduction is cheaper than an isfinite per element and an all()
         ok = ok & torch.isfinite(new.sum(-1) + out.sum(-1))
-        stuck, q_last, frozen = stuck_update(q, g[..., n : 2 * n], g[..., 2 * n : 3 * n], g[..., 3 * n :], new[..., y], ok,
-                                             lim, dt)
+        stuck, q_last, frozen = stuck_update(q, q_last, frozen, p_last, new[..., y], ok, lim, dt)
         ok = ok & ~stuck
         every = ok.all() & torch.isfinite(w.sum())
         c = torch.where(every, c, counters[learner])

@@ -33,7 +33,7 @@ import torch
 from ..control import CompliantController
 from ..learn.fel import FEL
 from ..primitive import PCMP, PCMPState
-from ..safety import Limits, guard_state, resolve
+from ..safety import Limits, guard_parts, guard_state, resolve
 from . import aoti
 from .layout import COUNTERS, EVENTS, N_COUNTERS, N_LEARNER_COUNTERS, layout
 from .step import FusedOutput, make_step
@@ -253,7 +253,7 @@ class FusedStep:
         """The last applied torque ``[..., n]``: a view of :attr:`guard` (the safe step; reset first)."""
         if self.limits is None or self._state is None:
             raise RuntimeError("FusedStep.tau_prev: only the safe step has one, after reset(state)")
-        return self.guard[..., : self.layout.n_dof]
+        return guard_parts(self.guard)[0]
 
     @property
     def state(self) -> PCMPState:

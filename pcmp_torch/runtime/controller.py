@@ -29,7 +29,17 @@ from ..fused.layout import EVENTS
 from ..learn import FEL, MemoryFEL
 from ..presets import PAPER
 from ..primitive import PCMP, PCMPOutput, PCMPState
-from ..safety import Limits, UnsafeWarning, guard_state, hold_torque, limit_torque, measurement_ok, resolve, stuck_update
+from ..safety import (
+    Limits,
+    UnsafeWarning,
+    guard_parts,
+    guard_state,
+    hold_torque,
+    limit_torque,
+    measurement_ok,
+    resolve,
+    stuck_update,
+)
 from .backends import LEARNERS, check_backend
 from .deficit import AccelerationFilter, inertial_deficit
 
@@ -173,7 +183,7 @@ class StepController:
     def tau_prev(self) -> torch.Tensor | None:
         """The last applied torque ``[n]`` (a copy; the safe step's rate-limit start); ``None`` with ``unsafe=True``."""
         g = self.guard
-        return None if g is None else g[: self.skill.n_dof]
+        return None if g is None else guard_parts(g)[0]
 
     @property
     def state(self) -> PCMPState:
@@ -254,20 +264,21 @@ class StepController:
             finite = (tau_u, *state.dmp, state.osc.phase, state.osc.omega)
             valid = lim is None or all(bool(torch.isfinite(t).all()) for t in finite)
         if lim is not None:
-            g, n = self._guard, skill.n_dof
+            tau_prev, q_last, frozen, p_last = guard_parts(self._guard)  # views: written in place below
             if valid:  # the commanded p_d's motion (a sync gate's held p_d commands none)
-                stuck, g[n : 2 * n], g[2 * n : 3 * n] = stuck_update(q_t, g[n : 2 * n], g[2 * n : 3 * n], g[3 * n :], h.p,
-                                                                     torch.tensor(True), lim, dt)
+                stuck, q_new, frozen_new = stuck_update(q_t, q_last, frozen, p_last, h.p, torch.tensor(True), lim, dt)
+                q_last.copy_(q_new)
+                frozen.copy_(frozen_new)
                 valid = not bool(stuck)
                 self._events["stuck"] += int(stuck)
             if not valid:  # the hold torque; no state change, nothing learned
                 self._events["invalid"] += 1
-                tau_u = hold_torque(g[:n], lim, dt)
-            tau_u, rate_hit, torque_hit = limit_torque(tau_u, g[:n], lim, dt)
+                tau_u = hold_torque(tau_prev, lim, dt)
+            tau_u, rate_hit, torque_hit = limit_torque(tau_u, tau_prev, lim, dt)
             self._events["rate_limited"] += int(rate_hit.any())
             self._events["torque_limited"] += int(torque_hit.any())
-            g[:n] = tau_u
-            g[3 * n :] = h.p if valid else self._state.dmp.y  # the p_d commanded (held on an invalid step)
+            tau_prev.copy_(tau_u)
+            p_last.copy_(h.p if valid else self._state.dmp.y)  # the p_d commanded (held on an invalid step)
             hit = (rate_hit | torque_hit).numpy()
             active = ~hit if active is None else active & ~hit
             if not valid:
