@@ -68,6 +68,72 @@ def test_fused_equals_reference(backend, batch, tmp_path):
     assert int(fast[2].gated) == int(ref[2].gated) > 0
 
 
+def _memory_system(seed=0, gain=2.0):
+    """The fused-step system with MemoryFEL (frequency memory 5 periods, resolution 1e-2, gate 90 Nm) on its
+    poly P-TP of 6 frequency terms, instead of FEL."""
+    skill, ctrl, _ = fused_system(N, seed=seed)
+    return skill, ctrl, pc.learn.MemoryFEL(skill.ptp, gain=gain, memory=5.0, resolution=1e-2, gate=90.0)
+
+
+@pytest.mark.parametrize("backend", ["eager", pytest.param("aoti", marks=pytest.mark.slow)])
+def test_fused_memory_fel_equals_reference(backend, tmp_path):
+    """MemoryFEL in the fused step (its covariance C packed state): 300 steps with learning, masks and pauses
+    agree with ``MemoryFEL.step`` to 1e-12 (torques, weights, C, counters); an invalid sample changes neither
+    C nor the weights; a batched state is refused (C sees one sample at a time)."""
+    ref, fast = _memory_system(), _memory_system()
+    s_ref = ref[0].initial_state((), phase=0.3, omega=5.0, coef=0.1)
+    fs = FusedStep(fast[0], fast[1], 1e-3, fast[2], backend=backend, package_path=tmp_path / "step.pt2")
+    fs.reset(fast[0].initial_state((), phase=0.3, omega=5.0, coef=0.1))
+    assert fs.layout.n_learn == 36
+    for k in range(300):
+        s_ref, tau_ref = _reference(*ref, s_ref, k, (), "input")
+        u, q, qd, active, learning = _inputs(k)
+        out = fs(u, q, qd, learning, active)
+        torch.testing.assert_close(out.tau_u, tau_ref, rtol=0, atol=1e-12)
+    torch.testing.assert_close(fast[0].ptp.weight, ref[0].ptp.weight, rtol=0, atol=1e-12)
+    torch.testing.assert_close(fast[2].C, ref[2].C, rtol=0, atol=1e-12)
+    assert not torch.allclose(ref[2].C, torch.eye(6))  # C learned
+    assert int(fast[2].updates) == int(ref[2].updates) > 0 and int(fast[2].gated) == int(ref[2].gated) > 0
+    c, w = fast[2].C.clone(), fast[0].ptp.weight.detach().clone()
+    u, q, qd, _, _ = _inputs(300)
+    fs(u, q * float("nan"), qd)
+    assert torch.equal(fast[2].C, c) and torch.equal(fast[0].ptp.weight.detach(), w) and fs.events["invalid"] == 1
+    with pytest.raises(ValueError, match="one sample"):
+        fs.reset(fast[0].initial_state((3,)))
+    with pytest.raises(ValueError, match="leak"):
+        make_step(fast[0], fast[1], 1e-3, pc.learn.MemoryFEL(fast[0].ptp, leak=0.1))
+
+
+def test_fused_memory_fel_per_run_equals_separate_single_steps():
+    """``runs=3`` with MemoryFEL: each run its own C and gain (``rate``); 150 steps equal three one-run steps."""
+    systems = [_memory_system(seed=s, gain=g) for s, g in enumerate((2.0, 0.5, 4.0))]
+    singles = [FusedStep(sk, ctrl, 1e-3, fel) for sk, ctrl, fel in systems]
+    for k, fs in enumerate(singles):
+        fs.reset(systems[k][0].initial_state((), phase=0.3 + k, omega=5.0, coef=0.1))
+    skill, ctrl, fel = _memory_system(seed=3)
+    batched = FusedStep(skill, ctrl, 1e-3, fel, runs=3)
+    for r, (sk, _, _) in enumerate(systems):
+        batched.ptp_weight[r], batched.dmp_weight[r], batched.goal[r] = (p.detach() for p in (sk.ptp.weight, sk.dmp.weight,
+                                                                                               sk.dmp.goal))
+    assert batched.rate.tolist() == [2.0] * 3  # the learner's gain, then per run
+    batched.rate.copy_(torch.tensor([2.0, 0.5, 4.0]))
+    batched.reset(skill.initial_state((3,)))
+    for r, fs in enumerate(singles):
+        batched.packed_state[r] = fs.packed_state
+    lay = batched.layout
+    for k in range(150):
+        u, q, qd, active, learning = _inputs(k, (3,))
+        batched.meas[:, lay.u], batched.meas[:, lay.q], batched.meas[:, lay.qd] = u, q, qd
+        batched.flags[:, lay.learn], batched.flags[:, lay.active] = learning, active
+        out = batched.run()
+        for r, fs in enumerate(singles):
+            torch.testing.assert_close(out[r, lay.tau_u], fs(u[r], q[r], qd[r], learning, active).tau_u, rtol=0, atol=1e-12)
+    for r, (sk, _, fel_r) in enumerate(systems):
+        torch.testing.assert_close(batched.ptp_weight[r], sk.ptp.weight.detach(), rtol=0, atol=1e-12)
+        torch.testing.assert_close(batched.packed_state[r, lay.learner].reshape(6, 6), fel_r.C, rtol=0, atol=1e-12)
+    assert not torch.allclose(systems[0][2].C, systems[1][2].C)
+
+
 def test_fused_sees_weight_changes():
     """Weights changed in place between calls (as RLS or load_state_dict do) are used by the next step."""
     skill, ctrl, _ = _system()

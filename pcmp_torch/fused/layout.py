@@ -15,6 +15,8 @@ import torch
 
 from .. import harmonic_lock
 from ..dmp import DMPState
+from ..learn.fel import FeedbackLearner
+from ..learn.memory_fel import MemoryFEL
 from ..oscillator import OscillatorState
 from ..primitive import PCMP, PCMPState
 
@@ -62,13 +64,16 @@ class Layout(NamedTuple):
     n_cos: int
     n_sin: int
     n_sub: int = 0
+    n_learn: int = 0
 
     @property
     def state(self) -> int:
-        """``[phase, omega, A_0..A_m, B_s..B_m, scale, level, y (n_dof), z (n_dof), sub (n_sub)]``; ``n_sub``
-        is 6 (:data:`pcmp_torch.harmonic_lock.SIZE`) with the oscillator's harmonic-lock detector on, else 0;
-        ``level`` is the first stage of its input-scale filter."""
-        return 4 + self.n_cos + self.n_sin + 2 * self.n_dof + self.n_sub
+        """``[phase, omega, A_0..A_m, B_s..B_m, scale, level, y (n_dof), z (n_dof), sub (n_sub), learner
+        (n_learn)]``; ``n_sub`` is 6 (:data:`pcmp_torch.harmonic_lock.SIZE`) with the oscillator's harmonic-lock
+        detector on, else 0; ``level`` is the first stage of its input-scale filter; ``learner`` is the
+        learner's own state (:class:`~pcmp_torch.learn.MemoryFEL`'s covariance ``C [K, K]``, row-major: ``n_learn =
+        K^2``; 0 for FEL, which has none)."""
+        return 4 + self.n_cos + self.n_sin + 2 * self.n_dof + self.n_sub + self.n_learn
 
     @property
     def meas(self) -> int:
@@ -89,7 +94,13 @@ class Layout(NamedTuple):
     @property
     def y(self) -> slice:
         """The P-DMP position ``y`` (the desired ``p_d``) in the state."""
-        return slice(self.state - 2 * self.n_dof - self.n_sub, self.state - self.n_dof - self.n_sub)
+        start = 4 + self.n_cos + self.n_sin
+        return slice(start, start + self.n_dof)
+
+    @property
+    def learner(self) -> slice:
+        """The learner's state in the state (:attr:`state`; empty for FEL)."""
+        return slice(self.state - self.n_learn, self.state)
 
     @property
     def u(self) -> int:
@@ -157,8 +168,9 @@ class Layout(NamedTuple):
         """Index of the safe step's "``tau_u`` limited" column in the output."""
         return 4 * self.n_dof + 1
 
-    def pack(self, state: PCMPState, input_scale: float) -> torch.Tensor:
-        """A :class:`~pcmp_torch.PCMPState` as one ``[..., state]`` tensor."""
+    def pack(self, state: PCMPState, input_scale: float, learner: torch.Tensor | None = None) -> torch.Tensor:
+        """A :class:`~pcmp_torch.PCMPState` (and the learner's state ``learner``, ``n_learn`` values in any
+        shape, the same for every sample; required when ``n_learn > 0``) as one ``[..., state]`` tensor."""
         o = state.osc
         scale = o.scale if o.scale is not None else torch.full_like(o.phase, input_scale)
         level = o.level if o.level is not None else 0.5 * scale * scale
@@ -167,6 +179,11 @@ class Layout(NamedTuple):
         if self.n_sub:
             fresh = torch.nn.functional.pad(0.5 * o.phase[..., None], (0, self.n_sub - 1))  # psi = phi / 2, filters 0
             parts.append(o.sub if o.sub is not None else fresh)
+        if self.n_learn:
+            if learner is None or learner.numel() != self.n_learn:
+                raise ValueError(f"learner: the layout holds {self.n_learn} values of learner state, got "
+                                 f"{None if learner is None else learner.numel()}")
+            parts.append(learner.reshape(self.n_learn).expand(*o.phase.shape, self.n_learn))
         # written column block by column block, not torch.cat: vmap's rule for cat reads concrete batch sizes,
         # which would pin the per-run step's export to one number of runs
         x = o.phase.new_empty(*o.phase.shape, self.state)
@@ -186,7 +203,8 @@ class Layout(NamedTuple):
         return PCMPState(osc, DMPState(x[..., i + 2 : i + 2 + n], x[..., i + 2 + n : j]))
 
 
-def layout(skill: PCMP) -> Layout:
-    """The packed layout of ``skill``'s fused step."""
+def layout(skill: PCMP, learner: FeedbackLearner | None = None) -> Layout:
+    """The packed layout of ``skill``'s fused step with ``learner`` (its state, if it has one, is packed)."""
     osc = skill.oscillator
-    return Layout(skill.n_dof, osc.order + 1, osc.n_sine, harmonic_lock.SIZE if osc.subharmonic else 0)
+    n_learn = skill.ptp.n_freq ** 2 if isinstance(learner, MemoryFEL) else 0
+    return Layout(skill.n_dof, osc.order + 1, osc.n_sine, harmonic_lock.SIZE if osc.subharmonic else 0, n_learn)

@@ -1,7 +1,8 @@
 """The fused control step as a pure function of packed tensors: P-CMP + compliant controller + FEL.
 
 :func:`make_step` builds it from the modules' own step methods (``PCMP._step``,
-``CompliantController.feedback``, ``FEL.admits`` / ``FEL.increment``), so there is one source of truth
+``CompliantController.feedback``, ``FEL.admits`` / ``FEL.increment``, or ``MemoryFEL.increment`` with the
+learner's covariance as part of the packed state), so there is one source of truth
 for the math: the fused step is the reference modules minus input validation, autograd and Python
 dispatch between them. Its output is ``tau_u = tau_b + tau_f`` (eq 19) with the feedback torque
 ``tau_b`` (eq 20), the feed-forward torque ``tau_f`` (eq 16) and ``p_d``; with a learner it applies
@@ -29,6 +30,7 @@ from torch.nn.functional import pad
 from .._checks import check_dt
 from ..control import CompliantController
 from ..learn.fel import FEL
+from ..learn.memory_fel import MemoryFEL
 from ..primitive import PCMP
 from ..safety import Limits, guard_parts, hold_torque, limit_torque, measurement_ok, stuck_update
 from .layout import COUNTERS, Layout, layout
@@ -50,7 +52,7 @@ def make_step(
     skill: PCMP,
     controller: CompliantController,
     dt: float,
-    fel: FEL | None = None,
+    fel: FEL | MemoryFEL | None = None,
     drive: str = "input",
     limits: Limits | None = None,
     runs: bool = False,
@@ -93,25 +95,37 @@ def make_step(
         raise ValueError(f"drive: expected one of {DRIVES}, got {drive!r}")
     if bool((controller.ki != 0).any()):
         raise ValueError("controller: the fused step needs ki == 0 (it takes no acceleration measurement)")
+    if fel is not None and not isinstance(fel, FEL | MemoryFEL):
+        raise TypeError(f"fel: expected a FEL or a MemoryFEL, got {type(fel).__name__}")
     if fel is not None and fel.ptp is not skill.ptp:
         raise ValueError("fel: must train skill.ptp")
+    memory = isinstance(fel, MemoryFEL)
+    if memory and fel.leak:
+        raise ValueError("fel: the fused step runs MemoryFEL with leak=0 only (the reference back end has the leak)")
     by_input = drive == "input"
-    lay = layout(skill)
+    lay = layout(skill, fel)
+    k = skill.ptp.n_freq
 
     def step(state, ptp_weight, counters, dmp_weight, goal, meas, flags, rate=None):
         u, q, qd = meas[..., lay.u], meas[..., lay.q], meas[..., lay.qd]
         new, h = skill._step(lay.unpack(state), u if by_input else None, None if by_input else u, dt, dmp_weight, goal,
                              ptp_weight)
         tau_b = controller.feedback(h.p, h.pd, q, qd)
+        cov = state[..., lay.learner].reshape(k, k) if memory else None
         if fel is not None:
             ok = fel.admits(tau_b)
             learning = flags[lay.learn]
             apply = learning & ok
-            inc = fel.increment(tau_b * flags[lay.active].to(tau_b.dtype), h.factors, dt, rate)
+            signal = tau_b * flags[lay.active].to(tau_b.dtype)
+            if memory:  # one sample (checked by FusedStep.reset); C [K, K] is packed state
+                inc, c_new = fel.increment(signal, h.factors, dt, cov, h.omega, rate)
+                cov = torch.where(apply, c_new, cov)
+            else:
+                inc = fel.increment(signal, h.factors, dt, rate)
             ptp_weight = ptp_weight + torch.where(apply, inc, torch.zeros_like(inc))
             counters = counters + torch.stack([apply, learning & ~ok]).to(counters.dtype)  # [updates, gated]
         out = torch.stack([tau_b + h.tau_f, tau_b, h.tau_f, h.p], -2).flatten(-2)  # (not cat: see Layout.pack)
-        return lay.pack(new, skill.oscillator.input_scale), ptp_weight, counters, out
+        return lay.pack(new, skill.oscillator.input_scale, cov), ptp_weight, counters, out
 
     if limits is not None:
         step = guard(step, lay, limits.to(skill.ptp.weight.detach()), dt)

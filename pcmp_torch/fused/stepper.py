@@ -32,6 +32,7 @@ import torch
 
 from ..control import CompliantController
 from ..learn.fel import FEL
+from ..learn.memory_fel import MemoryFEL
 from ..primitive import PCMP, PCMPState
 from ..safety import Limits, guard_parts, guard_state, resolve
 from . import aoti
@@ -76,7 +77,9 @@ class FusedStep:
     Parameters
     ----------
     skill, controller, dt, fel, drive
-        As :func:`make_step`. ``fel=None`` executes without learning.
+        As :func:`make_step`. ``fel=None`` executes without learning. With a :class:`~pcmp_torch.learn.MemoryFEL`
+        its covariance ``C`` is part of the packed state (``fel.C`` becomes a view of it, as the counters do;
+        one-run step: an unbatched state) and :attr:`rate` per run is its gain.
     backend : {"eager", "compile", "aoti"}
         See the module docstring. ``"compile"`` and ``"aoti"`` compile on the first step (seconds).
     package_path : str or Path, optional
@@ -132,7 +135,7 @@ class FusedStep:
         skill: PCMP,
         controller: CompliantController,
         dt: float,
-        fel: FEL | None = None,
+        fel: FEL | MemoryFEL | None = None,
         *,
         drive: str = "input",
         backend: str = "eager",
@@ -149,7 +152,7 @@ class FusedStep:
         if runs is not None and (isinstance(runs, bool) or not isinstance(runs, int) or runs < 1):
             raise ValueError(f"runs: expected None or an int >= 1, got {runs!r}")
         self.skill, self.fel, self.backend, self.runs = skill, fel, backend, runs
-        self.layout = layout(skill)
+        self.layout = layout(skill, fel)
         self.limits = limits = resolve(limits, unsafe, skill.n_dof, "FusedStep", robot)
         self._step = InPlace(make_step(skill, controller, dt, fel, drive, limits, runs is not None), fel is not None,
                              limits is not None)
@@ -166,6 +169,7 @@ class FusedStep:
         self.flags = torch.ones(*lead, self.layout.flags, dtype=torch.bool, device=like.device)
         self._counters = torch.zeros(*lead, self._n_counters, dtype=torch.int64, device=like.device)
         self._views: tuple[torch.Tensor | None, ...] = (None, None)  # the FEL counters as views of _counters
+        self._cov: torch.Tensor | None = None  # MemoryFEL's covariance as a view of the packed state
         self._arglist: list[torch.Tensor] | None = None
         if runs is not None:
             self.resize(runs)
@@ -175,11 +179,15 @@ class FusedStep:
         ``[..., 4 n_dof]`` (``+ 2`` with limits) for its batch shape, and starts the guard's state
         (:attr:`guard`). ``tau0``: the torque applied before the first step (rate-limit start, default 0;
         with limits only)."""
-        skill, n = self.skill, self.layout.n_dof
-        self._state = self.layout.pack(state, skill.oscillator.input_scale)
-        batch = self._state.shape[:-1]
+        skill, n, lay = self.skill, self.layout.n_dof, self.layout
+        batch = state.osc.phase.shape
         if self.runs is not None and tuple(batch) != (self.runs,):
             raise ValueError(f"state: expected batch shape ({self.runs},) (one state per run), got {tuple(batch)}")
+        if lay.n_learn and self.runs is None and tuple(batch) != ():
+            raise ValueError(f"state: MemoryFEL in the fused step learns from one sample per primitive (C sees the samples "
+                             f"in order): expected an unbatched state, or runs=R, got batch shape {tuple(batch)}")
+        self._state = lay.pack(state, skill.oscillator.input_scale, self.fel.C if lay.n_learn else None)
+        self._cov = None
         self.meas = self._state.new_zeros(*batch, self.layout.meas)
         self.out = self._state.new_zeros(*batch, self.layout.out + (0 if self.limits is None else 2))
         zero = self._state.new_zeros(*batch, n)
@@ -292,6 +300,11 @@ class FusedStep:
             self._counters = torch.cat([torch.stack([fel.updates, fel.gated]), self._counters[COUNTERS.events]])
             self._views = fel.updates, fel.gated = self._counters[COUNTERS.learner].unbind()
             self._arglist = None
+        if self.layout.n_learn and self.runs is None and fel.C is not self._cov:
+            # (re)bind MemoryFEL's covariance to a view of the packed state the step updates in place
+            self._state[self.layout.learner] = fel.C.reshape(-1)
+            k = self.skill.ptp.n_freq
+            self._cov = fel.C = self._state[self.layout.learner].view(k, k)
         if self._arglist is None:
             self._arglist = [self._state, self._ptp_w, self._counters, self._dmp_w, self._goal, self.meas, self.flags,
                              self.out] + [t for _, t in self._extra()]
@@ -313,6 +326,7 @@ class FusedStep:
             args = self._args()  # (first: it binds the FEL counters to views, which are inputs)
             skill, fel = self.skill, self.fel
             inputs = [skill.ptp.weight, skill.dmp.weight, skill.dmp.goal] + ([] if fel is None else [fel.updates, fel.gated])
+            inputs += [fel.C] if self.layout.n_learn else []  # (state: its values are no part of the package)
             built = aoti.build(self._step, args, self._config, inputs, per_run=self.runs is not None,
                                package_path=self._package_path, inductor_configs=self._inductor_configs, cache=self._cache)
             self.package, self._symbolic = built.path, built.symbolic

@@ -62,8 +62,8 @@ With the Gaussian kernels of eq 18 the same rule applies to the normalised kerne
 
 Other choices: the learning gate and the anti-windup mask ``active`` are :class:`FEL`'s; with batched
 ``tau_b`` the updates are averaged (one shared primitive) and ``C`` sees the samples in order. The fused
-step (:mod:`pcmp_torch.fused`) supports :class:`FEL` only; runs with this learner use the modules'
-reference API.
+step (:mod:`pcmp_torch.fused`) runs the same per-sample update (:meth:`MemoryFEL.increment`) with ``C``
+as part of its packed state: one sample per primitive (one run, or the per-run step's runs), ``leak`` 0.
 """
 
 from __future__ import annotations
@@ -119,6 +119,12 @@ class MemoryFEL(FeedbackLearner):
         return {"gain": self.gain, "memory": self.memory, "resolution": self.resolution, "gate": self.gate,
                 "leak": self.leak, "shape": tuple(self.ptp.weight.shape)}
 
+    @property
+    def rate(self) -> float:
+        """The learner's rate parameter: the per-period :attr:`gain` (what the per-run fused step's ``rate``
+        argument sets per run, as FEL's iota)."""
+        return self.gain
+
     def _apply(self, omega, tau_b: torch.Tensor, basis, dt: float) -> None:
         if not isinstance(basis, tuple):
             raise ValueError("basis: MemoryFEL needs the basis as its factors (p [..., M], f [..., K]) or None")
@@ -126,19 +132,41 @@ class MemoryFEL(FeedbackLearner):
         w = self.ptp.weight
         d, m, k = w.shape
         omega = torch.as_tensor(omega, dtype=w.dtype, device=w.device).abs().expand(p.shape[:-1]).reshape(-1)
-        lam = 1.0 - omega * (dt / (2 * math.pi * self.memory))
-        if bool((lam <= 0).any()):
+        if bool((self.forgetting(omega, dt) <= 0).any()):
             raise ValueError(f"omega: |Omega| dt / (2 pi memory) must be < 1, got |Omega| = {float(omega.max())}")
-        p, f = p.reshape(-1, m), f.reshape(-1, k)
-        g = torch.empty_like(f)
-        for i in range(f.shape[0]):
-            g[i], self.C = direction_update(self.C, f[i], lam[i], self.resolution)
-        tb = tau_b.reshape(-1, d)
-        if self.leak:
-            tb = tb - self.leak * self.ptp.evaluate_factors(p, f)
-        scale = (dt * self.gain * m / (2 * math.pi)) * omega / tb.shape[0]
-        x = ((scale[:, None] * tb)[:, :, None] * g[:, None, :]).reshape(-1, d * k)
-        w.add_((p.T @ x).reshape(m, d, k).permute(1, 0, 2))
+        p, f, tb = p.reshape(-1, m), f.reshape(-1, k), tau_b.reshape(-1, d)
+        tau_f = self.ptp.evaluate_factors(p, f) if self.leak else None
+        b = tb.shape[0]
+        for i in range(b):  # C sees the samples in order; the weight change is their average
+            inc, self.C = self.increment(tb[i] / b, (p[i], f[i]), dt, self.C, omega[i],
+                                         tau_f=None if tau_f is None else tau_f[i] / b)
+            w.add_(inc)
+
+    def forgetting(self, omega: torch.Tensor, dt: float) -> torch.Tensor:
+        """The directional forgetting factor ``lam = 1 - |Omega| dt / (2 pi memory)`` of one sample."""
+        return 1.0 - omega.abs() * (dt / (2 * math.pi * self.memory))
+
+    def increment(
+        self, tau_b: torch.Tensor, basis: tuple[torch.Tensor, torch.Tensor], dt: float, C: torch.Tensor,
+        omega: torch.Tensor, rate: float | torch.Tensor | None = None, tau_f: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """One sample's update (no checks): the weight change ``[n_dof, M, K]`` and the covariance after it.
+
+        ``tau_b [n_dof]`` the learning signal, ``basis = (p [M], f [K])`` the factors at the sample,
+        ``C [K, K]`` the covariance before it, ``omega`` the sample's Omega (0-dim), ``rate`` the gain for
+        this update instead of :attr:`gain` (the per-run fused step's per-run value), ``tau_f [n_dof]`` the
+        P-TP's output at the sample (needed with ``leak``). The formulas are the module docstring's;
+        ``lam`` is clamped at 1/2 (reached at ``|Omega| = pi memory / dt``, 6e4 rad/s at the defaults, where
+        :meth:`step` raises), so the fused step, which cannot raise, stays finite. :meth:`step` and the fused
+        step (:mod:`pcmp_torch.fused`) both apply this."""
+        p, f = basis
+        d, m, k = self.ptp.weight.shape
+        om = omega.abs()
+        g, C = direction_update(C, f, self.forgetting(om, dt).clamp(min=0.5), self.resolution)
+        tb = tau_b if not self.leak else tau_b - self.leak * tau_f
+        scale = (dt * (self.gain if rate is None else rate) * m / (2 * math.pi)) * om
+        x = ((scale * tb)[:, None] * g[None, :]).reshape(1, d * k)
+        return (p.reshape(m, 1) * x).reshape(m, d, k).permute(1, 0, 2), C
 
 
 def direction_update(

@@ -3,7 +3,8 @@
 ``"reference"`` is the modules' public, validated API (``PCMP.step``, the controller, the learner's
 ``step``): every learner, learning signal and measured leader, one run at a time. The fused back ends
 (:class:`~pcmp_torch.fused.FusedStep`: ``"eager"``, ``"compile"``, ``"aoti"``) run the same math as one
-function of packed tensors (the paper's FEL, eq 21, on the feedback torque ``tau_b``), batched over runs.
+function of packed tensors (FEL, eq 21, or :class:`~pcmp_torch.learn.MemoryFEL`, on the feedback torque
+``tau_b``), batched over runs.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ class Backend(NamedTuple):
 
 REGISTRY: dict[str, Backend] = {
     "reference": Backend(LEARNERS, SIGNALS, leader=True, batched=False, fused=False),
-    **{name: Backend(("fel",), ("tau_b",), leader=False, batched=True, fused=True) for name in FUSED},
+    **{name: Backend(LEARNERS, ("tau_b",), leader=False, batched=True, fused=True) for name in FUSED},
 }
 """Every back end by name, with what it supports."""
 

@@ -133,8 +133,8 @@ def test_the_controller_checks_its_arguments():
     skill, ctrl = _system(task)
     with pytest.raises(ValueError, match="^mass_matrix"):
         StepController(skill, ctrl, signal="deficit")
-    with pytest.raises(ValueError, match="^backend: 'eager' does not support learner='memory'"):
-        StepController(skill, ctrl, backend="eager", learner="memory")
+    with pytest.raises(ValueError, match="^backend: 'eager' does not support signal='deficit'"):
+        StepController(skill, ctrl, backend="eager", signal="deficit", mass_matrix=lambda q: np.eye(task.n))
     with pytest.raises(TypeError, match="^limits"):
         StepController(skill, ctrl, limits=(1.0, 2.0))
     with pytest.raises(RuntimeError, match="reset"):
@@ -148,7 +148,7 @@ def test_the_controller_checks_its_arguments():
 def test_the_registry_names_what_each_backend_supports():
     assert set(BACKENDS) == {"reference", "eager", "compile", "aoti"}
     assert BACKENDS["reference"].leader and not BACKENDS["reference"].batched
-    assert all(BACKENDS[b].batched and BACKENDS[b].learners == ("fel",) for b in ("eager", "compile", "aoti"))
+    assert all(BACKENDS[b].batched and BACKENDS[b].learners == ("fel", "memory") for b in ("eager", "compile", "aoti"))
     assert check_backend("reference", learner="memory", signal="deficit", leader=True) is BACKENDS["reference"]
     refused = r"^backend: 'aoti' does not support signal='deficit'; back ends that do: \('reference',\)"
     with pytest.raises(ValueError, match=refused):

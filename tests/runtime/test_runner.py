@@ -105,6 +105,38 @@ def test_fused_step_on_a_torch_plant_equals_reference(task):
     assert [r["saturations"] for r in rec_a] == [r["saturations"] for r in rec_b] and rec_a[1]["saturations"] > 0
 
 
+def _memory_run(task, backend, periods, freq_hz, plant=None):
+    """A fresh poly skill learned by MemoryFEL on ``tau_b`` for ``periods`` on ``backend``: (records, q log, P-TP
+    weights, C)."""
+    r = Runner(task, make_skill(task, 2 * math.pi * freq_hz, freq_basis="poly"), learner="memory", signal="tau_b",
+               backend=backend, plant=plant)
+    recs = r.execute(freq_hz, periods=periods, log_every=1)
+    return recs, torch.stack(r.log.q), r.skill.ptp.weight.detach().clone(), r.fel.C.clone()
+
+
+def test_memory_fel_on_the_fused_step_equals_reference(task):
+    """The model-free MemoryFEL (signal ``tau_b``) on the fused step: 2500 steps of learning in the closed loop
+    equal the reference API to 1e-9 (trajectory, weights, covariance)."""
+    (ra, qa, wa, ca), (rb, qb, wb, cb) = (_memory_run(task, b, 5, F, torch_plant()) for b in ("reference", "eager"))
+    torch.testing.assert_close(qb, qa, rtol=0, atol=1e-9)
+    torch.testing.assert_close(wb, wa, rtol=0, atol=1e-9)
+    torch.testing.assert_close(cb, ca, rtol=0, atol=1e-9)
+    assert ra[-1]["sse"] < 0.2 * ra[0]["sse"] and [x["sse"] for x in rb] == pytest.approx([x["sse"] for x in ra], rel=1e-9)
+
+
+@pytest.mark.slow
+def test_memory_fel_on_aoti_equals_reference_on_the_lwr4():
+    """The same on the LWR-4 swing (MuJoCo) through AOTInductor: 1e4 steps at 1 Hz, equal to 1e-9."""
+    from pcmp_torch.tasks import swing_task
+
+    lwr = swing_task()
+    (ra, qa, wa, ca), (rb, qb, wb, cb) = (_memory_run(lwr, b, 10, 1.0) for b in ("reference", "aoti"))
+    torch.testing.assert_close(qb, qa, rtol=0, atol=1e-9)
+    torch.testing.assert_close(wb, wa, rtol=0, atol=1e-9)
+    torch.testing.assert_close(cb, ca, rtol=0, atol=1e-9)
+    assert ra[-1]["sse"] < 0.02 * ra[0]["sse"]
+
+
 def test_a_float32_plant_gives_the_float64_loop_to_its_precision(task):
     q = []
     for dtype in (torch.float64, torch.float32):
@@ -129,7 +161,7 @@ BAD_RUNNER = [
     ({"backend": "jit"}, ValueError, "backend"),
     ({"learner": "adam"}, ValueError, "learner"),
     ({"signal": "tau_u"}, ValueError, "signal"),
-    ({"learner": "memory", "backend": "eager"}, ValueError, "backend"),
+    ({"signal": "deficit", "backend": "eager"}, ValueError, "backend"),
     ({"dt": 0.0}, ValueError, "dt"),
     ({"accel_cutoff_hz": -1.0}, ValueError, "accel_cutoff_hz"),
     ({"plant": object()}, TypeError, "plant"),
