@@ -1,4 +1,4 @@
-"""The default learning configuration as a robot measures: the LWR-4 swing at 1 Hz seen through
+"""The recommended learning configuration (and its model-based variant) as a robot measures: the LWR-4 swing at 1 Hz seen through
 ``runtime.sensors.SensedPlant`` (position noise, 20-bit quantisation, differenced or filtered velocity),
 8 learning periods from a fresh start; the last period's SSE against no feed-forward under the same
 sensors, and the P-TP weight norm. The table of docs/runtime.md ("Sensors: what a robot measures") and the
@@ -15,19 +15,21 @@ import math
 from _common import setup, write
 
 from pcmp_torch.experiments.learning import without_feedforward
-from pcmp_torch.presets import RECOMMENDED, make_skill
+from pcmp_torch.presets import MODEL_BASED, RECOMMENDED, make_skill
 from pcmp_torch.runtime import Runner, SensedPlant
 from pcmp_torch.sim import MujocoPlant
 from pcmp_torch.tasks import swing_task
 
-CASES = {
-    "exact": ({}, RECOMMENDED["signal"]),
-    "1e-4 rad, true velocity": ({"noise_std": 1e-4}, RECOMMENDED["signal"]),
-    "1e-4 rad, 20 bits, differenced": ({"noise_std": 1e-4, "bits": 20, "velocity": "differenced"}, RECOMMENDED["signal"]),
-    "1e-3 rad, 20 bits, filtered at 100 Hz": ({"noise_std": 1e-3, "bits": 20, "velocity": "filtered"}, RECOMMENDED["signal"]),
-    "1e-3 rad, 20 bits, differenced": ({"noise_std": 1e-3, "bits": 20, "velocity": "differenced"}, RECOMMENDED["signal"]),
-    "1e-3 rad, 20 bits, differenced, signal tau_b": ({"noise_std": 1e-3, "bits": 20, "velocity": "differenced"}, "tau_b"),
+SENSORS = {
+    "exact": {},
+    "1e-4 rad, true velocity": {"noise_std": 1e-4},
+    "1e-4 rad, 20 bits, differenced": {"noise_std": 1e-4, "bits": 20, "velocity": "differenced"},
+    "1e-3 rad, 20 bits, filtered at 100 Hz": {"noise_std": 1e-3, "bits": 20, "velocity": "filtered"},
+    "1e-3 rad, 20 bits, differenced": {"noise_std": 1e-3, "bits": 20, "velocity": "differenced"},
 }
+CASES = {**{name: (options, RECOMMENDED["signal"]) for name, options in SENSORS.items()},
+         **{f"{name}, model-based": (SENSORS[name], MODEL_BASED["signal"])
+            for name in ("exact", "1e-4 rad, 20 bits, differenced", "1e-3 rad, 20 bits, differenced")}}
 
 
 def case(options: dict, signal: str, periods: int = 8) -> dict:

@@ -20,3 +20,9 @@ VELOCITIES = ("differenced", "filtered", "true")
 """What the sensors report as the velocity (``learn --velocity``): :data:`pcmp_torch.runtime.sensors.VELOCITIES`."""
 MAX_BITS = 48
 """The finest quantisation ``learn --sensor-bits`` takes: :data:`pcmp_torch.runtime.sensors.MAX_BITS`."""
+PRESETS = {
+    "recommended": {"freq_basis": "poly", "learner": "memory", "signal": "tau_b"},
+    "model-based": {"freq_basis": "poly", "learner": "memory", "signal": "deficit"},
+    "paper": {"freq_basis": "gaussian", "learner": "fel", "signal": "tau_b"},
+}
+"""The named learning configurations (``learn --preset``): :data:`pcmp_torch.presets.PRESETS`."""

@@ -17,7 +17,18 @@ import sys
 import time
 from pathlib import Path
 
-from ._cli_choices import BACKENDS, ENGINES, FREQ_BASES, FUSED_BACKENDS, LEARNERS, MAX_BITS, ROBOTS, SIGNALS, VELOCITIES
+from ._cli_choices import (
+    BACKENDS,
+    ENGINES,
+    FREQ_BASES,
+    FUSED_BACKENDS,
+    LEARNERS,
+    MAX_BITS,
+    PRESETS,
+    ROBOTS,
+    SIGNALS,
+    VELOCITIES,
+)
 
 
 @contextlib.contextmanager
@@ -41,6 +52,19 @@ def _check_finite(rows: list[dict], what: str) -> None:
         if not math.isfinite(r["sse"]):
             raise SystemExit(f"{what}: non-finite tracking error in the period ending at t={r['t']:.3f} s "
                              f"({r['freq_hz']} Hz, period {r['period']})")
+
+
+def _apply_preset(args: argparse.Namespace) -> None:
+    """Fill in the parts of ``learn --preset`` (learner, signal, P-TP structure) that no option gave."""
+    for key, value in PRESETS[args.preset].items():
+        if not hasattr(args, key):
+            setattr(args, key, value)
+
+
+def _preset_name(args: argparse.Namespace) -> str:
+    """The ``--preset`` a run's configuration is (``"custom"`` when an option overrode a part of it)."""
+    same = all(getattr(args, k) == v for k, v in PRESETS[args.preset].items())
+    return args.preset if same else "custom"
 
 
 def _learn(args: argparse.Namespace) -> int:
@@ -83,7 +107,7 @@ def _learn(args: argparse.Namespace) -> int:
         _no_ff_and_validation(args, task, skill, log, metrics)
     print(f"simulated {log.t[-1]:.1f} s in {wall:.1f} s wall ({log.t[-1] / wall:.2f}x real time, "
           f"back end {args.backend}, compile included)")
-    metrics["config"] = {"preset": "cli", "learner": args.learner, "signal": args.signal, "rate": args.rate,
+    metrics["config"] = {"preset": _preset_name(args), "learner": args.learner, "signal": args.signal, "rate": args.rate,
                          "freq_basis": args.freq_basis, "backend": args.backend, "dt": 1e-3,
                          "sensors": {"noise_std": args.sensor_noise, "bits": args.sensor_bits, "velocity": args.velocity}}
     skill.save(out / "skill.pt", robot=task.robot, dt=1e-3, compensation=task.compensation, config=metrics["config"])
@@ -133,7 +157,7 @@ def _learn_from_leader(args: argparse.Namespace, task, out: Path) -> int:
     end = float(t[-1])
     np.savez(out / "log.npz", t=t, leader=np.array([source.measure(float(x)) for x in t]), phase=np.asarray(log.phase),
              omega=np.asarray(log.omega), engaged=engaged, q=torch.stack(log.q).numpy(), p_d=torch.stack(log.p_d).numpy())
-    config = {"preset": "cli", "leader": str(args.leader), "learner": args.learner, "signal": args.signal,
+    config = {"preset": _preset_name(args), "leader": str(args.leader), "learner": args.learner, "signal": args.signal,
               "rate": args.rate, "freq_basis": args.freq_basis, "backend": args.backend, "dt": 1e-3}
     metrics = {"robot": args.robot, "leader": str(args.leader), "leader_freq_hz": f0, "duration_s": source.duration,
                "wall_s": wall, "sync_time_s": sync,
@@ -341,22 +365,30 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=functools.partial(
         argparse.ArgumentParser, formatter_class=argparse.ArgumentDefaultsHelpFormatter))
     p = sub.add_parser("learn", help="learn a P-CMP on-line on a simulated robot",
-                       description="Learn a P-CMP on-line on a simulated robot. Default: the poly P-TP, MemoryFEL and "
-                       "the deficit signal, on the reference back end. With --learner fel --signal tau_b (eq 21) the "
-                       "control step runs through the fused path compiled ahead of time by AOTInductor (--backend "
-                       "aoti: ~7 s to compile once per configuration and machine, then loaded from the package cache; needs a C++ "
-                       "compiler).")
+                       description="Learn a P-CMP on-line on a simulated robot. Default (--preset recommended): the "
+                       "poly P-TP, MemoryFEL and the feedback torque tau_b as its signal (model-free), through the fused "
+                       "path compiled ahead of time by AOTInductor (--backend aoti: ~7 s to compile once per configuration "
+                       "and machine, then loaded from the package cache; needs a C++ compiler). --preset paper is the "
+                       "paper's configuration (eqs 18, 21), --preset model-based learns from the deficit signal (the own "
+                       "model's inertia; reference back end).")
     p.add_argument("--robot", choices=ROBOTS, default="lwr4", help="robot and its task")
     p.add_argument("--freq", type=float, nargs="+", default=[0.5, 0.75, 1.0], help="motion frequencies in Hz")
     p.add_argument("--periods", type=int, default=12, help="periods per frequency (the first 2 without learning)")
+    p.add_argument("--preset", choices=tuple(PRESETS), default="recommended",
+                   help="learning configuration: recommended (poly P-TP, MemoryFEL, signal tau_b: model-free, every "
+                   "back end), model-based (the same with the deficit signal: needs the own model's inertia and a "
+                   "measured acceleration) or paper (Gaussian P-TP, FEL, tau_b: eqs 18, 21); each of the next three "
+                   "options overrides its part")
     p.add_argument("--rate", type=float, default=10.0, help="FEL learning rate iota, 1/s (eq 21; used by the learner fel)")
-    p.add_argument("--learner", choices=LEARNERS, default="memory",
+    p.add_argument("--learner", choices=LEARNERS, default=argparse.SUPPRESS,
                    help="P-TP learner: memory (MemoryFEL: gain per period, frequency memory) or fel (eq 21 at the rate "
-                        "iota per second, the paper's)")
-    p.add_argument("--signal", choices=SIGNALS, default="deficit",
-                   help="learning signal: deficit (tau_b + M(q)(pdd_d - qdd), the own model's inertia) or tau_b (eq 21)")
-    p.add_argument("--freq-basis", choices=FREQ_BASES, default="poly",
-                   help="P-TP frequency structure: poly (1, Omega, Omega^2) or gaussian (eq 18, the paper's)")
+                        "iota per second, the paper's) (default: the preset's)")
+    p.add_argument("--signal", choices=SIGNALS, default=argparse.SUPPRESS,
+                   help="learning signal: tau_b (eq 21) or deficit (tau_b + M(q)(pdd_d - qdd), the own model's inertia) "
+                   "(default: the preset's)")
+    p.add_argument("--freq-basis", choices=FREQ_BASES, default=argparse.SUPPRESS,
+                   help="P-TP frequency structure: poly (1, Omega, Omega^2) or gaussian (eq 18, the paper's) "
+                   "(default: the preset's)")
     p.add_argument("--leader", default=None, metavar="FILE.csv",
                    help="follow a recorded leader (a CSV with columns t in s and q in rad) for its length, instead of "
                         "the frequencies and periods above; writes log.npz too (reference back end)")
@@ -374,8 +406,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="control-step path (pcmp_torch.fused): aoti compiles the fused step with AOTInductor (needs a C++ "
                    "compiler, ~7 s once, then cached on disk; ~20x real time); compile uses torch.compile; eager runs "
                    "the fused step uncompiled; reference runs the modules' public API (no compilation and no C++ "
-                   "compiler, ~3x real time, same numbers). Default (None): aoti with the learner fel and the signal "
-                   "tau_b, else reference (the fused step runs eq 21 only)")
+                   "compiler, ~3x real time, same numbers). Default (None): aoti with the signal tau_b, else reference "
+                   "(the fused step learns from tau_b only)")
     p.set_defaults(func=_learn)
     p = sub.add_parser("sweep", help="learn on a grid of frequencies x learning rates, all runs batched",
                        description="Learn a P-CMP (eq 21, the fused step) at every point of the grid of motion frequencies "
@@ -451,12 +483,14 @@ def main(argv: list[str] | None = None) -> int:
         On a bad argument (before torch is imported), and when a run goes wrong.
     """
     args = build_parser().parse_args(argv)
+    if args.command == "learn":
+        _apply_preset(args)
     if args.command == "learn" and args.leader is not None:
         if args.backend not in (None, "reference"):
             raise SystemExit(f"--leader: a recorded leader runs on the reference back end, not --backend {args.backend}")
         args.backend = "reference"
     if args.command == "learn" and args.backend is None:
-        args.backend = "aoti" if (args.learner, args.signal) == ("fel", "tau_b") else "reference"
+        args.backend = "aoti" if args.signal == "tau_b" else "reference"
     if args.command == "learn" and not (math.isfinite(args.sensor_noise) and args.sensor_noise >= 0):
         raise SystemExit("--sensor-noise: must be a finite std >= 0 (rad)")
     if args.command == "learn" and args.sensor_bits is not None and not 1 <= args.sensor_bits <= MAX_BITS:

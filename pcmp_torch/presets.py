@@ -13,14 +13,23 @@ from .primitive import PCMP
 from .tasks import Task
 from .torque import PTP
 
-__all__ = ["PAPER", "RECOMMENDED", "make_skill"]
+__all__ = ["MODEL_BASED", "PAPER", "PRESETS", "RECOMMENDED", "make_skill"]
 
 PAPER = {"freq_basis": "gaussian", "learner": "fel", "signal": "tau_b"}
 """The paper's configuration (eqs 18, 21): the defaults of :class:`~pcmp_torch.tasks.Task`, :func:`make_skill`
 and :class:`~pcmp_torch.runtime.Runner`."""
-RECOMMENDED = {"freq_basis": "poly", "learner": "memory", "signal": "deficit"}
-"""What the experiments and the ``learn`` command use, chosen from measurements on the LWR-4 swing
-(docs: "Skill transfer"): the ``"poly"`` P-TP, :class:`~pcmp_torch.learn.MemoryFEL`, the ``"deficit"`` signal."""
+RECOMMENDED = {"freq_basis": "poly", "learner": "memory", "signal": "tau_b"}
+"""The ``learn`` command's default, chosen from measurements on the LWR-4 swing (docs: "Skill transfer"): the
+``"poly"`` P-TP, :class:`~pcmp_torch.learn.MemoryFEL`, the feedback torque ``tau_b`` as the learning signal.
+Model-free (no inertia ``M(q)``, no measured acceleration), it runs on every back end (the fused step packs
+MemoryFEL's covariance) and stays bounded under noisy, differenced velocities (docs/runtime.md, "Sensors")."""
+MODEL_BASED = {"freq_basis": "poly", "learner": "memory", "signal": "deficit"}
+""":data:`RECOMMENDED` with the ``"deficit"`` signal ``tau_b + M(q) (pdd_d - qdd)``: it needs the robot's
+own-model inertia and a measured acceleration, runs on the reference back end only, learns a little faster on
+exact sensors and diverges on a velocity differenced from noisy positions (docs: "Skill transfer", docs/runtime.md,
+"Sensors"); what the swing experiment of ``reproduce`` was measured with."""
+PRESETS = {"recommended": RECOMMENDED, "model-based": MODEL_BASED, "paper": PAPER}
+"""The named configurations (the CLI's ``--preset``)."""
 
 
 def make_skill(task: Task, omega: float, oscillator: AdaptiveOscillator | None = None,

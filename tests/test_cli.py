@@ -21,9 +21,12 @@ def test_learn_command_writes_skill_metrics_plots(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "SSE" in out
     metrics = json.loads((tmp_path / "metrics.json").read_text())
+    config = metrics["config"]
+    assert (config["preset"], config["learner"], config["signal"], config["freq_basis"], config["backend"]) == (
+        "recommended", "memory", "tau_b", "poly", "aoti")  # the product's configuration, on the AOTI path
     sse = [r["sse"] for r in metrics["per_period"]]
-    # learning (from period 2) lowers the error: measured 193.6 -> 142.3 (ratio 0.735)
-    assert len(sse) == 4 and sse[-1] < 0.85 * sse[1]
+    # learning (from period 2) lowers the error: measured 81.8 -> 9.42 (ratio 0.115)
+    assert len(sse) == 4 and sse[-1] < 0.3 * sse[1]
     for name in ("trajectories.png", "torques.png", "sse.png", "weights.png"):
         assert (tmp_path / name).stat().st_size > 1000
     skill = torch.load(tmp_path / "skill.pt", weights_only=True)["state_dict"]  # a PCMP.save file
@@ -32,6 +35,19 @@ def test_learn_command_writes_skill_metrics_plots(tmp_path, capsys):
     assert main(["replay", str(tmp_path / "skill.pt"), "--robot", "lwr4", "--freq", "1.0", "--periods", "3"]) == 0
     out = capsys.readouterr().out
     assert "better" in out and "replayed skill" in out
+
+
+def test_a_preset_names_the_learning_configuration_and_each_option_overrides_its_part():
+    from pcmp_torch.cli import _apply_preset, _preset_name, build_parser
+
+    for argv, expected, name in ((["learn"], ("memory", "tau_b", "poly"), "recommended"),
+                                 (["learn", "--preset", "paper"], ("fel", "tau_b", "gaussian"), "paper"),
+                                 (["learn", "--preset", "model-based"], ("memory", "deficit", "poly"), "model-based"),
+                                 (["learn", "--preset", "paper", "--learner", "memory"], ("memory", "tau_b", "gaussian"),
+                                  "custom")):
+        args = build_parser().parse_args(argv)
+        _apply_preset(args)
+        assert (args.learner, args.signal, args.freq_basis) == expected and _preset_name(args) == name
 
 
 def test_replay_refuses_bad_skill(tmp_path):
@@ -199,7 +215,7 @@ def test_every_help_shows_the_defaults_and_every_robot(capsys, monkeypatch):
             assert "{" + ",".join(TASKS) + "}" in text
     learn = _help(["learn"], capsys)
     assert "AOTInductor" in learn and "no C++ compiler" in learn
-    assert "aoti with the learner fel and the signal tau_b, else reference" in learn
+    assert "aoti with the signal tau_b, else reference" in learn
 
 
 def test_sweep_command_writes_results_and_plot(tmp_path, capsys):
@@ -251,6 +267,7 @@ print(json.dumps({"codes": codes, "imported": sorted(m for m in sys.modules if m
 def test_the_cli_choices_are_the_librarys():
     """The parser's choices (plain tuples, so that its help needs no torch) are the library's own values."""
     from pcmp_torch import _cli_choices as cli
+    from pcmp_torch import presets
     from pcmp_torch.fused import BACKENDS
     from pcmp_torch.runtime import backends, sensors, sweep
     from pcmp_torch.tasks import TASKS
@@ -261,6 +278,7 @@ def test_the_cli_choices_are_the_librarys():
     assert cli.FUSED_BACKENDS == BACKENDS and cli.BACKENDS == tuple(backends.REGISTRY)
     assert cli.ENGINES == sweep.ENGINES and cli.FREQ_BASES == FREQ_BASES
     assert (cli.VELOCITIES, cli.MAX_BITS) == (sensors.VELOCITIES, sensors.MAX_BITS)
+    assert cli.PRESETS == presets.PRESETS and cli.PRESETS["paper"] == presets.PAPER
 
 
 def test_help_and_argument_errors_import_neither_torch_mujoco_nor_numpy():
