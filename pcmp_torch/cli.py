@@ -343,7 +343,7 @@ def _deploy(args: argparse.Namespace) -> int:
         faults = schedule(args.steps, task.n, seed=args.faults)
     with _checked_run(Path(args.out), task.robot):
         r = deploy(args.robot, args.skill, args.freq, args.steps, args.out, build_dir=args.build_dir,
-                   allow_other_robot=args.allow_other_robot, faults=faults)
+                   allow_other_robot=args.allow_other_robot, faults=faults, learner=args.learner)
     print(f"C++ P-CMP step: p50 {r['p50_us']:.1f} us, p99 {r['p99_us']:.1f} us, max {r['max_us']:.1f} us; "
           f"loop iteration: p50 {r['iter_p50_us']:.1f} us, p99 {r['iter_p99_us']:.1f} us, max {r['iter_max_us']:.1f} us")
     print(f"max |q_cpp - q_python| = {r['max_abs_q_diff']:.3g} rad over {r['steps']} steps; events {r['events']}; "
@@ -460,6 +460,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--faults", type=int, default=None, metavar="SEED",
                    help="inject measurement faults (NaN, inf, spikes, stuck, missing, late) drawn with this seed "
                         "into both loops (pcmp_torch.faults)")
+    p.add_argument("--learner", choices=LEARNERS, default=PRESETS["recommended"]["learner"],
+                   help="the deployed step's P-TP learner on tau_b: memory (MemoryFEL, the recommended preset's) or fel "
+                   "(eq 21, iota 10)")
     p.set_defaults(func=_deploy)
     return parser
 

@@ -172,7 +172,7 @@ def test_bad_cli_arguments():
     with pytest.raises(SystemExit):
         main(["learn", "--validate", "9"])
     with pytest.raises(ValueError, match="backend"):
-        main(["learn", "--learner", "memory", "--backend", "eager", "--periods", "3", "--freq", "1.0"])
+        main(["learn", "--preset", "model-based", "--backend", "eager", "--periods", "3", "--freq", "1.0"])
 
 
 @pytest.mark.slow

@@ -14,7 +14,8 @@ from pcmp_torch.tasks import swing_task
 
 @pytest.mark.slow
 def test_deploy_builds_runs_and_agrees_with_python(tmp_path, capsys):
-    """``python -m pcmp_torch deploy`` on the LWR-4 (500 steps, FEL on): the C++ loop's joint trajectory
+    """``python -m pcmp_torch deploy`` on the LWR-4 (500 steps, MemoryFEL on, its covariance in the packed state):
+    the C++ loop's joint trajectory
     equals the Python one to 1e-9 rad, latency.json holds the documented figures, and a second build
     reuses the first (~1.5 min: AOTInductor compile and the C++ build)."""
     skill = presets.make_skill(swing_task(), 2 * math.pi)
@@ -24,7 +25,7 @@ def test_deploy_builds_runs_and_agrees_with_python(tmp_path, capsys):
                  "--out", str(out), "--build-dir", str(build_dir)]) == 0
     assert "max |q_cpp - q_python|" in capsys.readouterr().out
     r = json.loads((out / "latency.json").read_text())
-    assert r["steps"] == 500 and r["max_abs_q_diff"] <= 1e-9
+    assert r["steps"] == 500 and r["max_abs_q_diff"] <= 1e-9 and r["learner"] == "memory"  # the recommended learner
     for key in ("p50_us", "p99_us", "max_us", "iter_p50_us", "iter_p99_us", "iter_max_us"):
         assert 0 < r[key] < 1e6, key
     assert r["p50_us"] <= r["p99_us"] <= r["max_us"] and r["p50_us"] <= r["iter_p50_us"]
@@ -55,8 +56,10 @@ def test_deploy_with_faults_holds_and_agrees_with_python(tmp_path, capsys):
     skill = presets.make_skill(swing_task(), 2 * math.pi)
     skill.save(tmp_path / "skill.pt", robot="lwr4")
     out, steps = tmp_path / "out", 20_000
+    # FEL: with MemoryFEL the two loops part after ~12000 of these steps (1.5e-3 rad at 20000; the same between the
+    # eager and aoti steps in Python): a rounding difference crosses the torque limit's edge under the faults
     assert main(["deploy", "--robot", "lwr4", "--skill", str(tmp_path / "skill.pt"), "--steps", str(steps),
-                 "--out", str(out), "--faults", "3"]) == 0
+                 "--out", str(out), "--faults", "3", "--learner", "fel"]) == 0
     r = json.loads((out / "latency.json").read_text())
     codes = faults.schedule(steps, 7, seed=3)[:, 0]
     e = r["events"]

@@ -65,3 +65,27 @@ def test_learning_loop_tables_are_docs_bench_learn_json():
         row = (f"| {name} | {v['sim_s_per_wall_s']:.1f} | {v['us_per_step']:.0f} | {v['library_us']:.0f} us | "
                f"{v['plant_us']:.0f} us | {v['loop_us']:.0f} us |")
         assert row in README and row in perf, row
+
+
+def test_sensor_tables_are_docs_bench_sensors_json_and_the_main_job_metrics():
+    """docs/runtime.md, "Sensors" (every row) and README "The main job": ``benchmarks/sensors.py``'s
+    ``docs/bench_sensors.json``, and the main job's ``metrics.json`` clean and under noise
+    (``docs/main_job_metrics.json``, ``docs/main_job_noisy_metrics.json``)."""
+    runtime = (ROOT / "docs" / "runtime.md").read_text()
+    rows = _data("bench_sensors.json")["rows"]
+    for name, v in rows.items():
+        preset = "model-based (`deficit`)" if v["signal"] == "deficit" else "recommended (`tau_b`)"
+        row = (f"| {name.replace(', model-based', '')} | {preset} | {v['sse_no_ff']:.1f} | {v['sse_last']:.4g} | "
+               f"{v['ratio']:.4f} | {v['weight_norm']:.1f} | {v['events']['rate_limited']} | {v['saturations']} |")
+        assert row in runtime, row
+    text = " ".join(README.split())
+    differenced = rows["1e-3 rad, 20 bits, differenced"]
+    assert (f"0.1020 at 1e-3 rad, 20 bits, differenced (P-TP weight norm {differenced['weight_norm']:.0f} against "
+            f"{rows['exact']['weight_norm']:.0f} clean") in text and f"{differenced['ratio']:.4f}" == "0.1020"
+    for name, m in (("main_job_metrics.json", _data("main_job_metrics.json")),
+                    ("main_job_noisy_metrics.json", _data("main_job_noisy_metrics.json"))):
+        learned = " / ".join(f"{m['sse_learned_vs_no_ff'][f]:.4f}" for f in ("0.5", "0.75", "1.0"))
+        assert f"{learned} at 0.5 / 0.75 / 1 Hz" in text, name
+        frozen = " / ".join(f"{v['ratio_to_no_ff']:.4f}" for v in m["validation"])
+        assert frozen in text, name
+        assert m["config"]["learner"] == "memory" and m["config"]["signal"] == "tau_b"

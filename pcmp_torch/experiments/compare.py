@@ -6,7 +6,7 @@ Methods, each learning one P-TP shared by the training frequencies:
     FEL (eq 21) during execution, one period at a time, alternating frequencies (the paper's P-TP with
     Gaussian frequency kernels, eq 18).
 ``memory``
-    the same schedule with :data:`~pcmp_torch.experiments.learning.RECOMMENDED`: the ``"poly"`` P-TP,
+    the same schedule with :data:`~pcmp_torch.presets.MODEL_BASED`: the ``"poly"`` P-TP,
     :class:`~pcmp_torch.learn.MemoryFEL`, the ``"deficit"`` signal.
 ``supervised``
     iterative supervised fitting: execute one period with the current P-TP frozen, log
@@ -36,7 +36,7 @@ import torch
 from ..control import CompliantController
 from ..learn import closed_loop_loss, fit_ptp
 from ..sim import DifferentiableStep
-from .learning import RECOMMENDED, Runner, make_skill
+from .learning import MODEL_BASED, Runner, make_skill
 from .swing import torque_target
 from .tasks import Task, elbow_task, swing_task
 
@@ -129,7 +129,7 @@ def compare_task(task: Task, freqs, unseen: float, iters: int, methods) -> dict:
         if name == "model":
             curve = _model(task, skill, freqs)
         elif name == "memory":
-            curve = _online(task, skill, freqs, iters, learner=RECOMMENDED["learner"], signal=RECOMMENDED["signal"])
+            curve = _online(task, skill, freqs, iters, learner=MODEL_BASED["learner"], signal=MODEL_BASED["signal"])
         else:
             curve = {"online": _online, "supervised": _supervised, "gradient": _gradient}[name](task, skill, freqs, iters)
         wall = time.perf_counter() - tic

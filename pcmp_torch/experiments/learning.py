@@ -2,7 +2,7 @@
 learned skill.
 
 The closed loop itself (:class:`~pcmp_torch.runtime.Runner`) is library code in :mod:`pcmp_torch.runtime`, a
-task's skill and the configurations (:func:`make_skill`, :data:`PAPER`, :data:`RECOMMENDED`) are in
+task's skill and the configurations (:func:`make_skill`, :data:`PAPER`, :data:`RECOMMENDED`, :data:`MODEL_BASED`) are in
 :mod:`pcmp_torch.presets` and :func:`float64_default` in the library's input checks; all are re-exported here.
 """
 
@@ -14,6 +14,7 @@ from collections.abc import Callable, Sequence
 import torch
 
 from .._checks import float64_default as float64_default
+from ..presets import MODEL_BASED as MODEL_BASED
 from ..presets import PAPER as PAPER
 from ..presets import RECOMMENDED as RECOMMENDED
 from ..presets import make_skill as make_skill
@@ -28,7 +29,8 @@ from ..tasks import Task
 
 # this module's own helpers and the presets' names; Runner, Log, make_learner, LEARNERS and SIGNALS are
 # pcmp_torch.runtime's, re-exported
-__all__ = ["PAPER", "RECOMMENDED", "float64_default", "frozen_sse", "make_skill", "run", "validate", "without_feedforward"]
+__all__ = ["MODEL_BASED", "PAPER", "RECOMMENDED", "float64_default", "frozen_sse", "make_skill", "run", "validate",
+           "without_feedforward"]
 
 
 def run(task: Task, skill: PCMP, freqs_hz: Sequence[float], periods: int, learn: bool = True,

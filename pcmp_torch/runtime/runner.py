@@ -149,7 +149,8 @@ class Runner:
         after a compile of ~10-30 s). Either way one :class:`StepController` (``runner.control``) runs the
         step, and ``runner.state`` is its current state.
     learner : {"fel", "memory"}
-        The P-TP's learner (:func:`make_learner`); ``"memory"`` runs on the ``"reference"`` back end only.
+        The P-TP's learner (:func:`make_learner`), on every back end (the fused step packs MemoryFEL's
+        covariance).
     signal : {"tau_b", "deficit"}
         What the learner learns from. ``"tau_b"``: the feedback torque (eq 21). ``"deficit"`` (beyond the
         paper; ``"reference"`` back end; a plant with :class:`OwnModel`): ``tau_b + M(q) (pdd_d - qdd)``

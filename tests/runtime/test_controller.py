@@ -180,7 +180,7 @@ def test_for_task_builds_the_step_of_a_preset():
     """``StepController.for_task``: the task's gains, the preset's learner and signal; equal to the controller
     built by hand (the user loop's torques, 300 steps), and a preset of another P-TP structure is refused."""
     from pcmp_torch.learn import FEL, MemoryFEL
-    from pcmp_torch.presets import PAPER, RECOMMENDED
+    from pcmp_torch.presets import MODEL_BASED, PAPER, RECOMMENDED
 
     task = point_task()
     plant = torch_plant()
@@ -191,9 +191,11 @@ def test_for_task_builds_the_step_of_a_preset():
     a, _ = _user_loop(paper, plant, task, 300)
     b, _ = _user_loop(by_hand, torch_plant(), task, 300)
     np.testing.assert_array_equal(a, b)
-    recommended = StepController.for_task(task, make_skill(task, 2 * math.pi, freq_basis="poly"), RECOMMENDED,
+    model_based = StepController.for_task(task, make_skill(task, 2 * math.pi, freq_basis="poly"), MODEL_BASED,
                                           mass_matrix=lambda q: np.diag(plant.m.numpy()))
-    assert isinstance(recommended.learner, MemoryFEL) and recommended.signal == "deficit"
+    assert isinstance(model_based.learner, MemoryFEL) and model_based.signal == "deficit"
+    recommended = StepController.for_task(task, make_skill(task, 2 * math.pi, freq_basis="poly"), RECOMMENDED, "eager")
+    assert isinstance(recommended.learner, MemoryFEL) and recommended.signal == "tau_b"  # on a fused back end
     with pytest.raises(ValueError, match="^preset: freq_basis 'poly'"):
         StepController.for_task(task, make_skill(task, 2 * math.pi, freq_basis="gaussian"), RECOMMENDED)
     with pytest.raises(ValueError, match="^preset: expected the keys"):

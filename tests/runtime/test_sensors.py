@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from pcmp_torch import checkpoint
-from pcmp_torch.presets import RECOMMENDED, make_skill
+from pcmp_torch.presets import MODEL_BASED, RECOMMENDED, make_skill
 from pcmp_torch.runtime import ArrayPlant, OwnModel, Runner, SensedPlant, check_plant
 from pcmp_torch.runtime.sensors import MAX_BITS
 from pcmp_torch.sim import MujocoPlant
@@ -204,14 +204,15 @@ def test_a_plant_that_is_not_one_is_refused():
         SensedPlant(object())
 
 
-def test_the_recommended_learner_runs_through_noisy_quantised_differenced_sensors():
-    """The LWR-4 at 1 Hz, 1e-3 rad noise, 20 bits, differenced velocity, MemoryFEL on the deficit signal (through
-    the wrapper's own model): every record and weight finite. (Whether it learns well there is a measurement,
-    not a property: docs/runtime.md, "Sensors".)"""
+@pytest.mark.parametrize("preset", [RECOMMENDED, MODEL_BASED], ids=["recommended", "model-based"])
+def test_the_memory_learners_run_through_noisy_quantised_differenced_sensors(preset):
+    """The LWR-4 at 1 Hz, 1e-3 rad noise, 20 bits, differenced velocity, MemoryFEL on ``tau_b`` and on the deficit
+    signal (through the wrapper's own model): every record and weight finite. (Whether it learns well there is a
+    measurement, not a property: docs/runtime.md, "Sensors".)"""
     task = swing_task()
-    skill = make_skill(task, 2 * math.pi, freq_basis=RECOMMENDED["freq_basis"])
+    skill = make_skill(task, 2 * math.pi, freq_basis=preset["freq_basis"])
     plant = SensedPlant(_lwr4(), noise_std=1e-3, bits=20, velocity="differenced")
-    runner = Runner(task, skill, learner=RECOMMENDED["learner"], signal=RECOMMENDED["signal"], plant=plant)
+    runner = Runner(task, skill, learner=preset["learner"], signal=preset["signal"], plant=plant)
     recs = runner.execute(1.0, periods=2, baseline_periods=1)
     assert [r["learning"] for r in recs] == [False, True] and all(math.isfinite(r["sse"]) for r in recs)
     weight = skill.ptp.weight.detach()
