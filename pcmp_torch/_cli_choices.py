@@ -26,3 +26,6 @@ PRESETS = {
     "paper": {"freq_basis": "gaussian", "learner": "fel", "signal": "tau_b"},
 }
 """The named learning configurations (``learn --preset``): :data:`pcmp_torch.presets.PRESETS`."""
+RATES = {"fel": 10.0, "memory": 2.0}
+"""The default learning rate of each learner (``sweep --rate``): FEL's iota of ``runtime.make_learner`` (the paper's
+10 1/s) and :class:`pcmp_torch.learn.MemoryFEL`'s default gain per period."""

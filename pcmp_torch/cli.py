@@ -25,6 +25,7 @@ from ._cli_choices import (
     LEARNERS,
     MAX_BITS,
     PRESETS,
+    RATES,
     ROBOTS,
     SIGNALS,
     VELOCITIES,
@@ -232,12 +233,13 @@ def _sweep(args: argparse.Namespace) -> int:
     with _checked_run(Path(args.out), TASKS[args.robot]().robot), \
             tqdm(total=n * args.periods, unit="period", desc=f"sweep of {n} runs on {args.robot}", file=sys.stderr) as bar:
         res = sweep.sweep(args.robot, args.freq, args.rate, args.periods, engine=args.engine, chunks=args.chunks,
-                          backend=args.backend, freq_basis=args.freq_basis, nthread=args.threads, progress=bar.update)
+                          backend=args.backend, freq_basis=args.freq_basis, nthread=args.threads, progress=bar.update,
+                          learner=args.learner)
     bad = [r for r in res["runs"] if not math.isfinite(r["sse_ratio"])]
     if bad:
         raise SystemExit(f"sweep: non-finite SSE ratio in {len(bad)} run(s), first at {bad[0]['freq_hz']} Hz, "
                          f"rate {bad[0]['rate']}")
-    print(f"{'freq [Hz]':>9} {'rate [1/s]':>10} {'SSE ratio':>10} {'saturations':>11}")
+    print(f"{'freq [Hz]':>9} {'rate' if args.learner == 'memory' else 'rate [1/s]':>10} {'SSE ratio':>10} {'saturations':>11}")
     for r in res["runs"]:
         print(f"{r['freq_hz']:>9.3g} {r['rate']:>10.3g} {r['sse_ratio']:>10.3g} {r['saturations']:>11d}")
     print(f"simulated {res['sim_s']:.1f} robot-s in {res['wall_s']:.1f} s wall ({res['sim_s'] / res['wall_s']:.1f} "
@@ -417,7 +419,12 @@ def build_parser() -> argparse.ArgumentParser:
                        "metrics.json) and sweep.png.")
     p.add_argument("--robot", choices=ROBOTS, default="lwr4", help="robot and its task")
     p.add_argument("--freq", type=float, nargs="+", default=[0.5, 0.75, 1.0], help="motion frequencies in Hz")
-    p.add_argument("--rate", type=float, nargs="+", default=[10.0], help="FEL learning rates iota, 1/s (eq 21)")
+    p.add_argument("--learner", choices=LEARNERS, default=PRESETS["recommended"]["learner"],
+                   help="P-TP learner on tau_b: memory (MemoryFEL, the recommended preset's; the rates are its gain per "
+                   "period) or fel (eq 21; the rates are iota in 1/s)")
+    p.add_argument("--rate", type=float, nargs="+", default=None,
+                   help="learning rates: MemoryFEL gains or FEL iotas (default: 2 for memory, the learner's own; 10 "
+                   "for fel, the paper's)")
     p.add_argument("--periods", type=int, default=12, help="periods per run (the first 2 without learning)")
     p.add_argument("--out", default="runs/sweep", help="output directory")
     p.add_argument("--engine", choices=ENGINES, default="local",
@@ -505,6 +512,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "deploy" and args.steps < 1:
         raise SystemExit("--steps: must be >= 1")
     if args.command == "sweep":
+        args.rate = [RATES[args.learner]] if args.rate is None else args.rate
         if args.periods < 3:
             raise SystemExit("--periods: must be >= 3 (2 baseline periods, then learning)")
         if any(not (r > 0 and math.isfinite(r)) for r in args.rate):

@@ -219,14 +219,15 @@ def test_every_help_shows_the_defaults_and_every_robot(capsys, monkeypatch):
 
 
 def test_sweep_command_writes_results_and_plot(tmp_path, capsys):
-    """A 1 x 2 grid, local engine, eager back end: results.json has the documented keys, one run per grid
-    point with learn's sse_ratio (last baseline period / last learning period), and the summary plot."""
-    assert main(["sweep", "--robot", "lwr4", "--freq", "1.0", "--rate", "5", "20", "--periods", "3",
+    """A 1 x 2 grid of the recommended learner's gains, local engine, eager back end: results.json has the
+    documented keys, one run per grid point with learn's sse_ratio (last baseline period / last learning period),
+    and the summary plot."""
+    assert main(["sweep", "--robot", "lwr4", "--freq", "1.0", "--rate", "0.5", "2", "--periods", "3",
                  "--backend", "eager", "--out", str(tmp_path)]) == 0
     assert "robot-s per wall s" in capsys.readouterr().out
     res = json.loads((tmp_path / "results.json").read_text())
     assert {"runs", "robot", "freqs_hz", "rates", "periods", "engine", "backend", "wall_s", "sim_s"} <= set(res)
-    assert [(r["freq_hz"], r["rate"]) for r in res["runs"]] == [(1.0, 5.0), (1.0, 20.0)]
+    assert [(r["freq_hz"], r["rate"]) for r in res["runs"]] == [(1.0, 0.5), (1.0, 2.0)] and res["learner"] == "memory"
     for r in res["runs"]:
         assert {"freq_hz", "rate", "sse_ratio", "sse_baseline", "sse_last", "per_period", "weights"} <= set(r)
         base = [p["sse"] for p in r["per_period"] if not p["learning"]]
@@ -279,6 +280,10 @@ def test_the_cli_choices_are_the_librarys():
     assert cli.ENGINES == sweep.ENGINES and cli.FREQ_BASES == FREQ_BASES
     assert (cli.VELOCITIES, cli.MAX_BITS) == (sensors.VELOCITIES, sensors.MAX_BITS)
     assert cli.PRESETS == presets.PRESETS and cli.PRESETS["paper"] == presets.PAPER
+    from pcmp_torch.runtime import make_learner
+
+    ptp = __import__("pcmp_torch").PTP(1, 5)
+    assert cli.RATES == {name: make_learner(ptp, name).rate for name in backends.LEARNERS}
 
 
 def test_help_and_argument_errors_import_neither_torch_mujoco_nor_numpy():

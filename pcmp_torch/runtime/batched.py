@@ -1,10 +1,12 @@
 """B independent learning runs of one task in one closed loop: the per-run fused step on MuJoCo's batch.
 
-Each run is what :class:`pcmp_torch.experiments.learning.Runner` does with ``learner="fel"``,
-``signal="tau_b"`` and a fused back end (section 3.3: the P-AFO synchronised to the leader's
+Each run is what :class:`pcmp_torch.runtime.Runner` does with ``signal="tau_b"``, a fused back end and
+``learner="fel"`` or ``"memory"`` (section 3.3: the P-AFO synchronised to the leader's
 ``cos(Omega t)``, ``tau_u = tau_b + tau_f`` (eq 19) plus the robot's own-model compensation, FEL (eq 21)
-with anti-windup on saturated joints), with its own skill, frequency schedule, number of periods and
-learning rate iota, and optionally its own model parameters (:attr:`BatchedRunner.plant`,
+or :class:`~pcmp_torch.learn.MemoryFEL` with anti-windup on saturated joints), with its own skill, frequency
+schedule, number of periods and learning rate (FEL's iota, MemoryFEL's gain; a MemoryFEL run keeps its own
+covariance between :meth:`BatchedRunner.execute` calls, as the single runner's learner does), and optionally
+its own model parameters (:attr:`BatchedRunner.plant`,
 :class:`~pcmp_torch.sim.BatchedMujocoPlant`). One loop steps all runs: the control step is
 :class:`~pcmp_torch.fused.FusedStep` with ``runs=B`` (the modules' own math, vmapped over the runs) and the
 plant is MuJoCo's thread pool. Results equal ``B`` single runs (tests/runtime/test_batched.py: per-period
@@ -23,7 +25,8 @@ Choices documented here
   ``sse = sum_k |p_d - q|^2`` over the window (rad^2).
 * One skill learned across the runs (``BatchedRunner(task, skill, runs=B)``, e.g. across patients) is the
   fused step's shared form: one P-TP, FEL's update the average of the runs' (:meth:`FEL.increment` over the
-  batch); a joint saturated in any run does not learn from that step (the mask of :meth:`FEL.step`).
+  batch); a joint saturated in any run does not learn from that step (the mask of :meth:`FEL.step`). FEL
+  only: MemoryFEL's covariance sees one sample at a time, which the batch of a shared P-TP is not.
 """
 
 from __future__ import annotations
@@ -38,12 +41,13 @@ import torch
 from ..control import CompliantController
 from ..dmp import DMPState
 from ..fused import COUNTERS, FusedStep
-from ..learn import FEL
+from ..learn import FEL, MemoryFEL
 from ..oscillator import OscillatorState
 from ..primitive import PCMP, PCMPState
 from ..safety import Limits
 from ..sim import BatchedMujocoPlant
 from .backends import check_backend
+from .controller import make_learner
 from .demo import Demonstration
 from .loop import Clocks, Leaders, closed_loop
 from .plant import BatchedPlant, BatchPort, check_batched_plant
@@ -137,8 +141,9 @@ class BatchedRunner:
         One PCMP (with ``runs``): one skill learned across the ``runs`` simulations (e.g. patients), FEL's
         update the average of theirs (eq 21 over the batch, :meth:`FEL.increment`); the runs must then
         have one length.
-    rates : float or sequence of float
-        FEL learning rate iota per run (1/s, > 0; paper: 10); one value for a shared skill.
+    rates : float or sequence of float, optional
+        Learning rate per run, > 0: FEL's iota (1/s; default 10, the paper's) or MemoryFEL's per-period gain
+        (default its own, 2); one value for a shared skill.
     dt : float
         Control period = plant step (1 ms).
     backend : {"eager", "compile", "aoti"}
@@ -162,14 +167,20 @@ class BatchedRunner:
         no model of ``models/``). :meth:`events` counts what the guard did.
     unsafe : bool
         Run the plain step (no guard, no limits): the explicit choice, which warns. Default False.
+    learner : {"fel", "memory"}
+        The P-TP's learner on ``tau_b`` (:func:`~pcmp_torch.runtime.make_learner`; ``"memory"``: one run per skill).
     """
 
-    def __init__(self, task: Task, skills: Sequence[PCMP] | PCMP, rates: float | Sequence[float] = 10.0,
+    def __init__(self, task: Task, skills: Sequence[PCMP] | PCMP, rates: float | Sequence[float] | None = None,
                  dt: float = 1e-3, backend: str = "eager", commanded: bool = False, nthread: int = 1,
                  runs: int | None = None, inductor_configs: dict | None = None,
-                 plant: BatchedPlant | None = None, limits: Limits | None = None, unsafe: bool = False) -> None:
-        check_backend(backend, batched=True)
+                 plant: BatchedPlant | None = None, limits: Limits | None = None, unsafe: bool = False,
+                 learner: str = "fel") -> None:
+        check_backend(backend, learner=learner, batched=True)
         self.shared = isinstance(skills, PCMP)
+        if self.shared and learner == "memory":
+            raise ValueError("learner: 'memory' learns one skill per run (its covariance sees one sample at a time); "
+                             "a skill shared by the runs takes 'fel'")
         if self.shared:
             if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
                 raise ValueError(f"runs: expected an int >= 1 with one shared skill, got {runs!r}")
@@ -187,6 +198,8 @@ class BatchedRunner:
             if sd.keys() != first.keys() or any(not _same(sd[k], first[k], k in _PER_RUN) for k in sd):
                 raise ValueError(f"skills: skill {i} differs from skill 0 in more than {_PER_RUN}")
         self.runs = len(skills)
+        if rates is None:
+            rates = make_learner(skills[0].ptp, learner).rate  # the learner's default (a throwaway learner)
         self.rates = _per_run("rates", rates, self.runs, float)
         if not all(r > 0 and math.isfinite(r) for r in self.rates):
             raise ValueError(f"rates: expected finite values > 0, got {self.rates}")
@@ -197,8 +210,11 @@ class BatchedRunner:
         self.plant = plant
         self._port = BatchPort(plant)
         ctrl = CompliantController(task.kp, task.kd()).double()
-        fel = FEL(skills[0].ptp, rate=self.rates[0])
+        ptp = skills[0].ptp
+        fel = FEL(ptp, rate=self.rates[0]) if learner == "fel" else MemoryFEL(ptp, gain=self.rates[0])
         self.fel = fel
+        self.covariances = [fel.C.clone() for _ in skills] if learner == "memory" else None
+        """MemoryFEL's covariance per run (``[K, K]`` each; ``None`` with FEL), kept between :meth:`execute` calls."""
         self.fused = FusedStep(skills[0], ctrl, dt, fel, drive="omega" if commanded else "input", backend=backend,
                                runs=None if self.shared else self.runs, unsafe=unsafe, limits=limits, robot=task.robot,
                                inductor_configs=INDUCTOR_CONFIGS if inductor_configs is None else inductor_configs)
@@ -227,6 +243,8 @@ class BatchedRunner:
                                                                                     skill.dmp.goal))
             f.rate.copy_(torch.tensor(self.rates, dtype=f.rate.dtype))
         f.reset(stack_states(states))
+        if self.covariances is not None:  # each run's own covariance (the reset packed the learner's)
+            f.packed_state[:, f.layout.learner] = torch.stack(self.covariances).flatten(1)
         return self._port.reset(torch.stack(q0), torch.stack(qd0))
 
     @torch.no_grad()
@@ -258,6 +276,9 @@ class BatchedRunner:
         def finish(run: int, row: int) -> None:  # its learned weights into its skill (a shared one is trained in place)
             if not self.shared:
                 self.skills[run].ptp.weight.copy_(self.fused.ptp_weight[row])
+            if self.covariances is not None:
+                self.covariances[run] = self.fused.packed_state[row, self.fused.layout.learner].reshape(
+                    self.covariances[run].shape).clone()
 
         result = closed_loop(control, self._port, fns, Leaders(self.leader_phase, dt, self.commanded), clocks,
                              q, qd, self.t, dt, learn, constant=not any(callable(s) for s in sched),

@@ -1,11 +1,12 @@
-"""Sweeps: the Cartesian grid of motion frequencies x FEL learning rates as batched learning runs.
+"""Sweeps: the Cartesian grid of motion frequencies x learning rates as batched learning runs.
 
 Every point of the grid is one learning run of the task (:class:`~pcmp_torch.runtime.batched.BatchedRunner`:
 its own skill, the P-DMP fitted at its frequency, an empty P-TP, ``periods`` periods of which the first
 ``baseline_periods`` without learning). ``engine="local"`` runs the whole grid as one batched simulation in
 this process; ``engine="ray"`` splits it into ``chunks`` pieces, each one batched simulation in a Ray task
 on the connected cluster (``ray.init`` is the caller's; a local cluster is started when none is), with
-the same results: each run is independent of the others in its batch.
+the same results: each run is independent of the others in its batch. ``learner`` is the P-TP's learner on
+``tau_b`` (``"fel"``: the rates are iota, 1/s; ``"memory"``, the recommended preset's: MemoryFEL's gain per period).
 
 Per run: ``sse_ratio`` = SSE of the last baseline period / SSE of the last learning period, exactly the
 ``sse_ratio`` of the ``learn`` command's ``metrics.json``.
@@ -35,7 +36,7 @@ def grid(freqs_hz: Sequence[float], rates: Sequence[float]) -> list[tuple[float,
 
 
 def run_points(robot: str, points: Sequence[tuple[float, float]], periods: int, baseline_periods: int = 2,
-               backend: str = "eager", freq_basis: str = "poly", nthread: int = 1,
+               backend: str = "eager", freq_basis: str = "poly", nthread: int = 1, learner: str = "fel",
                progress: Callable[[int], None] | None = None) -> list[dict]:
     """One batched simulation of the runs ``points`` (``(freq_hz, rate)`` each); one result per run:
     ``freq_hz``, ``rate``, ``sse_ratio``, ``sse_baseline`` and ``sse_last`` (rad^2), ``saturations``,
@@ -47,7 +48,7 @@ def run_points(robot: str, points: Sequence[tuple[float, float]], periods: int, 
         task = TASKS[robot]()
         freqs, rates = [p[0] for p in points], [p[1] for p in points]
         skills = [make_skill(task, 2 * math.pi * f, freq_basis=freq_basis) for f in freqs]
-        runner = BatchedRunner(task, skills, rates=rates, backend=backend, nthread=nthread)
+        runner = BatchedRunner(task, skills, rates=rates, backend=backend, nthread=nthread, learner=learner)
         records = runner.execute(freqs, periods=periods, baseline_periods=baseline_periods, progress=progress)
     results = []
     for f, r, recs, skill in zip(freqs, rates, records, skills, strict=True):
@@ -72,7 +73,7 @@ def chunked(points: Sequence, chunks: int) -> list[list]:
 
 def sweep(robot: str, freqs_hz: Sequence[float], rates: Sequence[float], periods: int = 12, baseline_periods: int = 2,
           engine: str = "local", chunks: int | None = None, backend: str = "eager", freq_basis: str = "poly",
-          nthread: int = 1, progress: Callable[[int], None] | None = None) -> dict:
+          nthread: int = 1, progress: Callable[[int], None] | None = None, learner: str = "fel") -> dict:
     """Run the grid ``freqs_hz x rates`` (module docstring); returns the ``results.json`` content:
     ``runs`` (one :func:`run_points` result per grid point, in grid order) and the settings, ``wall_s``
     and ``sim_s`` (simulated robot-seconds, all runs). ``progress(k)``: ``k`` more periods done (with Ray,
@@ -86,7 +87,7 @@ def sweep(robot: str, freqs_hz: Sequence[float], rates: Sequence[float], periods
         raise ValueError("freqs_hz/rates: give at least one of each")
     points = grid(freqs_hz, rates)
     tic = time.perf_counter()
-    args = (periods, baseline_periods, backend, freq_basis, nthread)
+    args = (periods, baseline_periods, backend, freq_basis, nthread, learner)
     if engine == "local":
         runs = run_points(robot, points, *args, progress=progress)
         n_chunks = 1
@@ -95,8 +96,8 @@ def sweep(robot: str, freqs_hz: Sequence[float], rates: Sequence[float], periods
     wall = time.perf_counter() - tic
     return {"robot": robot, "freqs_hz": [float(f) for f in freqs_hz], "rates": [float(r) for r in rates],
             "periods": periods, "baseline_periods": baseline_periods, "engine": engine, "chunks": n_chunks,
-            "backend": backend, "freq_basis": freq_basis, "wall_s": wall, "sim_s": sum(r["sim_s"] for r in runs),
-            "runs": runs}
+            "backend": backend, "freq_basis": freq_basis, "learner": learner, "wall_s": wall,
+            "sim_s": sum(r["sim_s"] for r in runs), "runs": runs}
 
 
 def _on_ray(robot: str, points: list, args: tuple, chunks: int | None, progress) -> tuple[list[dict], int]:
@@ -137,6 +138,9 @@ def summary_plot(results: dict, path: Path) -> Path:
 
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))
     styles = ("-", "--", ":", "-.")
+    memory = results.get("learner", "fel") == "memory"
+    symbol, unit = ("gain", "") if memory else ("iota", " 1/s")
+    axis = "MemoryFEL gain per period" if memory else "FEL learning rate iota [1/s]"
     rates = sorted(results["rates"])
     for i, f in enumerate(results["freqs_hz"]):
         rows = sorted((r for r in results["runs"] if r["freq_hz"] == f), key=lambda r: r["rate"])
@@ -145,9 +149,9 @@ def summary_plot(results: dict, path: Path) -> Path:
             ax[1].semilogy([p["sse"] for p in r["per_period"]], color=f"C{i % 10}", lw=0.8,
                            ls=styles[rates.index(r["rate"]) % len(styles)])
     for k, rate in enumerate(rates[: len(styles)]):  # the line style of each rate (the colour is the frequency)
-        ax[1].plot([], [], color="k", lw=0.8, ls=styles[k], label=f"iota {rate:g} 1/s")
+        ax[1].plot([], [], color="k", lw=0.8, ls=styles[k], label=f"{symbol} {rate:g}{unit}")
     ax[0].set_xscale("log" if len(results["rates"]) > 1 and min(results["rates"]) > 0 else "linear")
-    ax[0].set_xlabel("FEL learning rate iota [1/s]")
+    ax[0].set_xlabel(axis)
     ax[0].set_ylabel("SSE last baseline / last learning period")
     ax[0].legend(fontsize=8)
     ax[1].axvline(results["baseline_periods"] - 0.5, color="C2", lw=0.8, ls="--", label="learning on")

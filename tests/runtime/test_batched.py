@@ -77,6 +77,30 @@ def test_batched_patients_equal_single_runs_with_edited_models():
     assert abs(recs[0][-1]["sse"] - recs[1][-1]["sse"]) > 1e-6 * recs[0][-1]["sse"]
 
 
+def test_batched_memory_runs_equal_single_runs_and_keep_their_covariances():
+    """MemoryFEL (the recommended learner) per run, two LWR-4 runs at 1 and 0.5 Hz (2 s each, so that both leaders
+    start the second call where a single run's does) with gains 2 and 1, executed twice: each run's records and
+    weights equal a single reference Runner's (which keeps its learner between calls) to 1e-9, so each run's
+    covariance is its own and is kept between executes."""
+    task = TASKS["lwr4"]()
+    freqs, gains, periods = [1.0, 0.5], [2.0, 1.0], [2, 1]
+    skills = [presets.make_skill(task, 2 * math.pi * f, freq_basis="poly") for f in freqs]
+    batched = BatchedRunner(task, skills, rates=gains, learner="memory")
+    assert BatchedRunner(task, skills, learner="memory").rates == [2.0, 2.0]  # MemoryFEL's default gain
+    for _ in range(2):
+        recs = batched.execute(freqs, periods=periods)
+    for r, (f, g, n) in enumerate(zip(freqs, gains, periods, strict=True)):
+        single = Runner(task, presets.make_skill(task, 2 * math.pi * f, freq_basis="poly"), learner="memory",
+                        learner_options={"gain": g})
+        for _ in range(2):
+            ref = single.execute(f, periods=n)
+        _assert_equal_runs([recs[r]], [skills[r]], [(ref, single.skill.ptp.weight.detach())])
+        torch.testing.assert_close(batched.covariances[r], single.fel.C, rtol=0, atol=1e-9)
+    assert not torch.allclose(batched.covariances[0], batched.covariances[1])
+    with pytest.raises(ValueError, match="^learner: 'memory' learns one skill per run"):
+        BatchedRunner(task, skills[0], runs=2, learner="memory")
+
+
 def test_batched_runner_refuses_bad_arguments():
     task = TASKS["lwr4"]()
     skill = presets.make_skill(task, 2 * math.pi)
