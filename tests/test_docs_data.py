@@ -28,6 +28,20 @@ def test_readme_deployment_latency_table_is_docs_deploy_latency_json():
     assert r["events"]["saturations"] == 0 and r["events"]["overruns"] == 0  # "no actuator saturated, no overrun"
 
 
+def test_readme_recommended_deploy_latency_is_docs_deploy_latency_memory_json():
+    """README "Deployment": the recommended preset's C++ run, ``benchmarks/deploy.py``'s ``docs/deploy_latency_memory.json``."""
+    r = _data("deploy_latency_memory.json")
+    text = " ".join(README.split())
+    assert r["steps"] == 100_000 and r["learner"] == "memory" and r["preset"] == "recommended"
+    assert (f"step call p50 {r['p50_us']:.1f} us, p99 {r['p99_us']:.1f} us (p99 <= 25 us: "
+            f"{'met' if r['targets']['p99_us <= 25'] else 'not met'}; p50 <= 10 us: "
+            f"{'met' if r['targets']['p50_us <= 10'] else 'not met'}") in text
+    assert f"max \\|q_cpp - q_python\\| {r['max_abs_q_diff']:.1e} rad" in text and r["targets"]["max_abs_q_diff <= 1e-9"]
+    e = r["events"]
+    assert (f"acted on {e['rate_limited']} steps, the actuators saturated on {e['saturations']} joint-steps and "
+            f"{e['overruns']} iterations overran") in text
+
+
 def test_readme_faulted_cpp_latency_is_docs_bench_fuzz_json():
     c = _data("bench_fuzz.json")["cpp"]
     assert f"the step call took p50 {c['p50_us']:.1f} us, p99 {c['p99_us']:.1f} us" in README
@@ -89,3 +103,13 @@ def test_sensor_tables_are_docs_bench_sensors_json_and_the_main_job_metrics():
         frozen = " / ".join(f"{v['ratio_to_no_ff']:.4f}" for v in m["validation"])
         assert frozen in text, name
         assert m["config"]["learner"] == "memory" and m["config"]["signal"] == "tau_b"
+
+
+def test_performance_learner_cost_is_docs_bench_learner_json():
+    """docs/performance.md, "The recommended learner's cost": ``benchmarks/learner.py``'s ``docs/bench_learner.json``."""
+    d = _data("bench_learner.json")
+    text = " ".join((ROOT / "docs" / "performance.md").read_text().split())
+    us = d["us_per_step"]
+    assert (f"{us['recommended']:.1f} us against {us['paper']:.1f} us, {d['ratio']:.2f}x (target <= 1.5: "
+            f"{'met' if d['target_met'] else 'not met'})") in text
+    assert d["configs"]["recommended"] == {"freq_basis": "poly", "learner": "memory", "signal": "tau_b"}

@@ -12,6 +12,17 @@ the feedback has to supply, the feed-forward P-TP should supply instead.
 
 Eq 21 is a rate per second, integrated here with explicit Euler over ``dt``.
 
+Normalisation (``normalise=True``, default; beyond the paper, which has only the Gaussian kernels): one update
+changes ``tau_f`` at the sample by ``dt * iota * tau_b * |p|^2 |f|^2`` (``p`` the normalised phase factor,
+``f`` the frequency factor, the basis ``p (x) f``). With the normalised Gaussian kernels of eq 18 ``f`` sums
+to one, so ``|f|^2 <= 1``; the ``"poly"`` structure's ``f = (1, x, .., x^(K-1))``, ``x = Omega / Omega_r`` up
+to 2 in the range (4 beyond it), has ``|f|^2`` up to 1365 with K = 6: a gain of that much more at the top of
+the range, where eq 21's explicit update overshoots and diverges (measured on a 2-joint point mass at 2 Hz, K =
+6, iota 10: SSE 120 -> 3e7 in 25 periods; K = 3 and the Gaussian kernels learn). The normalised rule uses
+``f / max(1, |f|^2)`` in the update: the gain at the sample is at most that of kernels summing to one, for
+every structure, ``n_freq`` and ``Omega``, and eq 21 is unchanged wherever ``|f|^2 <= 1`` (every Gaussian P-TP,
+so the paper's configuration exactly). ``normalise=False`` is eq 21 as printed on any structure.
+
 Learning gate: with ``gate`` set (Nm, per joint or scalar), samples where any ``|tau_b|`` exceeds it
 are not learned from (an external push is not task dynamics). ``None`` (default) learns always.
 When ``tau_b`` has batch dimensions the updates of all samples are averaged (one shared primitive).
@@ -95,20 +106,29 @@ class FEL(FeedbackLearner):
         See the module docstring.
     gate : float, optional
         Learning gate on ``|tau_b|`` (Nm); ``None`` disables it.
+    normalise : bool
+        The weighted rule's update with the frequency factor ``f / max(1, |f|^2)`` (module docstring,
+        "Normalisation"): the same gain for every P-TP structure; no change on the Gaussian kernels of eq 18.
+        Default True.
     """
 
     _state_names = ("updates", "gated")
 
-    def __init__(self, ptp: PTP, rate: float = 10.0, rule: str = "weighted", gate: float | None = None) -> None:
+    def __init__(self, ptp: PTP, rate: float = 10.0, rule: str = "weighted", gate: float | None = None,
+                 normalise: bool = True) -> None:
         super().__init__(ptp, gate)
         check_positive("rate", rate)
         if rule not in ("weighted", "literal"):
             raise ValueError(f"rule: expected 'weighted' or 'literal', got {rule!r}")
+        if not isinstance(normalise, bool):
+            raise TypeError(f"normalise: expected a bool, got {type(normalise).__name__}")
         self.rate = float(rate)
         self.rule = rule
+        self.normalise = normalise
 
     def _config(self) -> dict[str, Any]:
-        return {"rate": self.rate, "rule": self.rule, "gate": self.gate, "shape": tuple(self.ptp.weight.shape)}
+        return {"rate": self.rate, "rule": self.rule, "gate": self.gate, "normalise": self.normalise,
+                "shape": tuple(self.ptp.weight.shape)}
 
     def _apply(self, omega, tau_b: torch.Tensor, basis, dt: float) -> None:
         self.ptp.weight.add_(self.increment(tau_b, basis, dt))
@@ -133,9 +153,14 @@ class FEL(FeedbackLearner):
             return (scale * tb.sum(0))[:, None, None].expand(d, m, k)
         if isinstance(basis, tuple):
             p, f = basis
+            if self.normalise:
+                f = f / (f * f).sum(-1, keepdim=True).clamp(min=1.0)
             x = (tb[:, :, None] * f.reshape(-1, 1, k)).reshape(-1, d * k)
             outer = p.reshape(m, 1) * x if x.shape[0] == 1 else p.reshape(-1, m).T @ x
             return scale * outer.reshape(m, d, k).permute(1, 0, 2)
+        if self.normalise:  # the frequency factor is the basis summed over the phase kernels (they sum to one)
+            f = basis.sum(-2)
+            basis = basis / (f * f).sum(-1).clamp(min=1.0)[..., None, None]
         return scale * (tb.T @ basis.reshape(-1, m * k)).reshape(d, m, k)
 
 

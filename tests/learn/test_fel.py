@@ -14,9 +14,9 @@ KD = 1.4 * math.sqrt(KP * INERTIA)
 DT = 1e-3
 
 
-def _pendulum_learning(f_hz: float, rule: str, periods: int = 10, learn: bool = True, ptp=None):
+def _pendulum_learning(f_hz: float, rule: str, periods: int = 10, learn: bool = True, ptp=None, normalise=True):
     ptp = ptp or pc.PTP(1, 25, 6, (0.0, 4 * math.pi), freq_basis="gaussian")  # the paper's P-TP
-    fel = pc.learn.FEL(ptp, rate=10.0, rule=rule)
+    fel = pc.learn.FEL(ptp, rate=10.0, rule=rule, normalise=normalise)
     ctrl = pc.CompliantController(KP, KD)
     W = 2 * math.pi * f_hz
     om = torch.tensor(W)
@@ -77,12 +77,32 @@ def test_fel_state_dict_and_gate():
         pc.learn.FEL(pc.PTP(2, 5, 3), rate=1.0).load_state_dict(sd)
 
 
-def test_factorised_update_equals_full_basis_update():
-    """FEL.step with the basis factors (PCMPOutput.factors) makes the same update as with the full basis."""
+@pytest.mark.parametrize("normalise", [True, False])
+def test_factorised_update_equals_full_basis_update(normalise):
+    """FEL.step with the basis factors (PCMPOutput.factors) makes the same update as with the full basis
+    (normalised or not; at these frequencies the poly factor's |f|^2 is 1.3-8, so the normalisation acts)."""
     torch.manual_seed(1)
-    a, b = pc.PTP(3, 10, 4), pc.PTP(3, 10, 4)
+    a, b = pc.PTP(3, 10, 4, (0.0, 4.0)), pc.PTP(3, 10, 4, (0.0, 4.0))
     ph, om, tau_b = torch.rand(6) * 6.3, 2.0 + torch.rand(6), torch.randn(6, 3)
-    pc.learn.FEL(a).step(ph, om, tau_b, 1e-3, basis=a.basis(ph, om))
-    pc.learn.FEL(b).step(ph, om, tau_b, 1e-3, basis=b.factors(ph, om))
+    pc.learn.FEL(a, normalise=normalise).step(ph, om, tau_b, 1e-3, basis=a.basis(ph, om))
+    pc.learn.FEL(b, normalise=normalise).step(ph, om, tau_b, 1e-3, basis=b.factors(ph, om))
     torch.testing.assert_close(a.weight, b.weight, rtol=1e-13, atol=1e-15)
     assert float(a.weight.abs().max()) > 0
+
+
+def test_normalised_rate_means_the_same_for_every_structure():
+    """The pendulum at 2 Hz with a degree-5 poly P-TP (|f|^2 up to 1365 in the range): eq 21 as printed
+    (``normalise=False``) diverges, the normalised rule learns as fast as the Gaussian P-TP; on the Gaussian
+    kernels of eq 18 the two are the same rule, bit for bit."""
+    poly = lambda: pc.PTP(1, 25, 6, (0.0, 4 * math.pi))  # noqa: E731
+    with pytest.raises(ValueError, match="NaN"):  # the pendulum's state goes non-finite within 25 periods
+        _pendulum_learning(2.0, "weighted", periods=25, ptp=poly(), normalise=False)
+    normalised, ptp = _pendulum_learning(2.0, "weighted", periods=12, ptp=poly())
+    gaussian, _ = _pendulum_learning(2.0, "weighted", periods=12)
+    # measured: normalised poly 9.9 -> 0.12, Gaussian 10 -> 0.19 (raw poly at 1.5 Hz: stays at 0.01-0.06, jittering)
+    assert normalised[-1] < 0.03 * normalised[0] and 0.3 < normalised[-1] / gaussian[-1] < 3
+    assert bool(torch.isfinite(ptp.weight).all())
+    gauss = [_pendulum_learning(1.5, "weighted", periods=2, normalise=n)[1].weight.detach() for n in (True, False)]
+    assert torch.equal(*gauss)
+    with pytest.raises(TypeError, match="^normalise"):
+        pc.learn.FEL(poly(), normalise=1)
