@@ -77,7 +77,7 @@ def test_saturation_at_both_limits_counted_exactly(name):
     plant = MujocoPlant(name, "none")
     plant.reset()
     ptp = pc.PTP(7, 8, 3)
-    fel = pc.learn.FEL(ptp, rate=10.0)
+    fel = pc.learn.FEL(ptp, rate=10.0, normalise=False)  # eq 21 as printed: the update expected below
     lo, hi = plant.tau_min, plant.tau_max
     count = np.zeros(7, dtype=int)
     expected_w = np.zeros((7, 8, 3))
