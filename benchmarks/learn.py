@@ -1,8 +1,12 @@
-"""The LWR-4 on-line learning run (swing at 1 Hz, FEL on, MuJoCo plant with "full" own-model
+"""The LWR-4 on-line learning run (swing at 1 Hz, learning on, MuJoCo plant with "full" own-model
 compensation): simulated seconds per wall-clock second for each Runner back end, measured side by side,
 and where the time goes (plant / library / loop overhead).
 
-    bash benchmarks/setup && .venv-bench/bin/python benchmarks/learn.py [--seconds 20] [--out runs/bench_learn.json]
+    bash benchmarks/setup && .venv-bench/bin/python benchmarks/learn.py [--seconds 20] [--preset paper|recommended]
+        [--out runs/bench_learn.json]
+
+``--preset``: the learning configuration (:data:`pcmp_torch.presets.PRESETS`): ``paper`` (default; Gaussian
+P-TP, FEL iota 10: the table of docs/performance.md) or ``recommended`` (poly P-TP, MemoryFEL on ``tau_b``).
 """
 
 from __future__ import annotations
@@ -19,17 +23,20 @@ def main(argv=None) -> dict:
     parser.add_argument("--seconds", type=float, default=20.0, help="simulated seconds per back end")
     parser.add_argument("--backends", nargs="+", default=["reference", "eager", "compile", "aoti"])
     parser.add_argument("--out", default="runs/bench_learn.json")
+    parser.add_argument("--preset", choices=("paper", "recommended"), default="paper")
     args = parser.parse_args(argv)
     setup()
-    from pcmp_torch.presets import make_skill
+    from pcmp_torch.presets import PRESETS, make_skill
     from pcmp_torch.runtime import Runner, Timings
     from pcmp_torch.tasks import swing_task
 
     task = swing_task()
+    preset = PRESETS[args.preset]
     res: dict[str, dict] = {}
     sse: dict[str, list[float]] = {}
     for backend in args.backends:
-        runner = Runner(task, make_skill(task, 2 * math.pi), backend=backend)
+        runner = Runner(task, make_skill(task, 2 * math.pi, freq_basis=preset["freq_basis"]), backend=backend,
+                        learner=preset["learner"], signal=preset["signal"])
         tic = time.perf_counter()
         runner.execute(1.0, periods=1, learn=False)  # includes compiling the step
         first = time.perf_counter() - tic
@@ -60,7 +67,7 @@ def main(argv=None) -> dict:
         print(f"{b}: per-period SSE equals {args.backends[0]}'s to {d:.1e} (relative)")
     best = max(res, key=lambda b: res[b]["sim_s_per_wall_s"])
     print(f"fastest: {best}, {res[best]['sim_s_per_wall_s']:.1f}x real time (target >= 20x)")
-    write(args.out, {"seconds": args.seconds, "backends": res})
+    write(args.out, {"seconds": args.seconds, "preset": args.preset, "config": preset, "backends": res})
     return res
 
 

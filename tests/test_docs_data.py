@@ -113,3 +113,27 @@ def test_performance_learner_cost_is_docs_bench_learner_json():
     assert (f"{us['recommended']:.1f} us against {us['paper']:.1f} us, {d['ratio']:.2f}x (target <= 1.5: "
             f"{'met' if d['target_met'] else 'not met'})") in text
     assert d["configs"]["recommended"] == {"freq_basis": "poly", "learner": "memory", "signal": "tau_b"}
+
+
+def test_ilc_table_is_docs_bench_ilc_json():
+    """docs/learning.md, "The ILC baseline": ``benchmarks/ilc.py``'s ``docs/bench_ilc.json``, and the claims read
+    from it: ILC wins at one frequency, the recommended P-CMP where the frequency changes and at the unseen one."""
+    d = _data("bench_ilc.json")["schedules"]
+    text = (ROOT / "docs" / "learning.md").read_text()
+    for sched, res in d.items():
+        for m in ("ilc", "recommended"):
+            r = res[m]
+            final = ", ".join(f"{f} Hz {v:.4f}" for f, v in r["final_sse_ratio"].items())
+            row = (f"| {sched} | {m} | {r['periods_executed']} | {r['periods_to_target'] or '-'} | {final} | "
+                   f"{r['unseen_sse_ratio']:.4f} | {r['curve'][-1][1] ** 0.5:.4f} |")
+            assert row in text, row
+    fixed, alt = d["fixed 1 Hz"], d["0.5 / 1 Hz alternating"]
+    assert fixed["ilc"]["final_sse_ratio"]["1.0"] < fixed["recommended"]["final_sse_ratio"]["1.0"]
+    assert alt["recommended"]["final_sse_ratio"]["0.5"] < 0.01 < 1.0 < alt["ilc"]["final_sse_ratio"]["0.5"]
+    assert alt["recommended"]["unseen_sse_ratio"] < 0.01 < 0.5 < alt["ilc"]["unseen_sse_ratio"]
+    readme = " ".join(README.split())
+    assert (f"final SSE {fixed['ilc']['final_sse_ratio']['1.0']:.4f} of no feed-forward against the recommended P-CMP's "
+            f"{fixed['recommended']['final_sse_ratio']['1.0']:.4f}") in readme
+    assert (f"{alt['ilc']['final_sse_ratio']['0.5']:.2f}x no feed-forward at 0.5 Hz against "
+            f"{alt['recommended']['final_sse_ratio']['0.5']:.4f}; unseen 0.75 Hz: {alt['ilc']['unseen_sse_ratio']:.3f} "
+            f"against {alt['recommended']['unseen_sse_ratio']:.4f}") in readme

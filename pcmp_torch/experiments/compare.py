@@ -8,6 +8,12 @@ Methods, each learning one P-TP shared by the training frequencies:
 ``memory``
     the same schedule with :data:`~pcmp_torch.presets.MODEL_BASED`: the ``"poly"`` P-TP,
     :class:`~pcmp_torch.learn.MemoryFEL`, the ``"deficit"`` signal.
+``recommended``
+    the same schedule with :data:`~pcmp_torch.presets.RECOMMENDED` (MemoryFEL on ``tau_b``: model-free).
+``ilc``
+    iterative learning control (:class:`~pcmp_torch.learn.ILC`): a phase-indexed feed-forward table
+    (a one-frequency-term P-TP of :data:`ILC_KERNELS` phase kernels), updated after each executed period from
+    that period's feedback torque with a phase lead and a zero-phase Q filter; each period a fresh start.
 ``supervised``
     iterative supervised fitting: execute one period with the current P-TP frozen, log
     ``(phase, Omega, tau_u = tau_b + tau_f)``, fit the P-TP to all logs so far
@@ -34,9 +40,11 @@ import time
 import torch
 
 from ..control import CompliantController
-from ..learn import closed_loop_loss, fit_ptp
+from ..learn import ILC, closed_loop_loss, fit_ptp
+from ..primitive import PCMP
 from ..sim import DifferentiableStep
-from .learning import MODEL_BASED, Runner, make_skill
+from ..torque import PTP
+from .learning import MODEL_BASED, RECOMMENDED, Runner, make_skill
 from .swing import torque_target
 from .tasks import Task, elbow_task, swing_task
 
@@ -61,6 +69,28 @@ def _online(task, skill, freqs, iters, **runner_kwargs):
         for f in freqs:
             rec = runners[f].execute(f, periods=1, reset=it == 0)[0]
             curve.append((f, rec["sse"]))
+    return curve
+
+
+ILC_KERNELS = 100
+"""Phase kernels of the ILC baseline's table (the swing's P-TP has 25): a table fine enough for the harmonics
+its Q filter passes."""
+
+
+def ilc_skill(task: Task, skill: PCMP) -> PCMP:
+    """``skill``'s oscillator and P-DMP with an empty ILC table (:data:`ILC_KERNELS` phase kernels, one
+    frequency term) as its P-TP."""
+    return PCMP(skill.oscillator, skill.dmp, PTP(task.n, ILC_KERNELS, 1, task.freq_range, freq_basis="poly")).double()
+
+
+def _ilc(task, skill, freqs, iters):
+    ilc = ILC(skill.ptp)
+    curve = []
+    for _ in range(iters):
+        for f in freqs:
+            rec, runner = _episode(task, skill, f)
+            curve.append((f, rec["sse"]))
+            ilc.update(torch.tensor(runner.log.phase), torch.stack(runner.log.tau_b), 1.0 / f)
     return curve
 
 
@@ -115,7 +145,7 @@ def _model(task, skill, freqs):
     return []
 
 
-METHODS = ("online", "memory", "supervised", "gradient", "model")
+METHODS = ("online", "memory", "recommended", "ilc", "supervised", "gradient", "model")
 
 
 def compare_task(task: Task, freqs, unseen: float, iters: int, methods) -> dict:
@@ -124,14 +154,18 @@ def compare_task(task: Task, freqs, unseen: float, iters: int, methods) -> dict:
     target = {f: 0.1 * base[f] for f in freqs}
     out = {"freqs_hz": list(freqs), "unseen_hz": unseen, "sse_no_feedforward": {str(k): v for k, v in base.items()}}
     for name in methods:
-        skill = make_skill(task, 2 * math.pi * freqs[0], freq_basis="poly" if name == "memory" else None)
+        skill = make_skill(task, 2 * math.pi * freqs[0], freq_basis="poly" if name in ("memory", "recommended") else None)
+        if name == "ilc":
+            skill = ilc_skill(task, skill)
         tic = time.perf_counter()
         if name == "model":
             curve = _model(task, skill, freqs)
-        elif name == "memory":
-            curve = _online(task, skill, freqs, iters, learner=MODEL_BASED["learner"], signal=MODEL_BASED["signal"])
+        elif name in ("memory", "recommended"):
+            preset = MODEL_BASED if name == "memory" else RECOMMENDED
+            curve = _online(task, skill, freqs, iters, learner=preset["learner"], signal=preset["signal"])
         else:
-            curve = {"online": _online, "supervised": _supervised, "gradient": _gradient}[name](task, skill, freqs, iters)
+            curve = {"online": _online, "supervised": _supervised, "gradient": _gradient, "ilc": _ilc}[name](
+                task, skill, freqs, iters)
         wall = time.perf_counter() - tic
         reached = next((i + 1 for i in range(len(curve))
                         if {g for g, s in curve[: i + 1] if s <= target[g]} == set(freqs)), None)
