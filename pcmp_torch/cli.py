@@ -379,8 +379,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--preset", choices=tuple(PRESETS), default="recommended",
                    help="learning configuration: recommended (poly P-TP, MemoryFEL, signal tau_b: model-free, every "
                    "back end), model-based (the same with the deficit signal: needs the own model's inertia and a "
-                   "measured acceleration) or paper (Gaussian P-TP, FEL, tau_b: eqs 18, 21); each of the next three "
-                   "options overrides its part")
+                   "measured acceleration) or paper (Gaussian P-TP, FEL, tau_b: eqs 18, 21); the learner, signal and "
+                   "frequency-structure options below override its parts")
     p.add_argument("--rate", type=float, default=10.0, help="FEL learning rate iota, 1/s (eq 21; used by the learner fel)")
     p.add_argument("--learner", choices=LEARNERS, default=argparse.SUPPRESS,
                    help="P-TP learner: memory (MemoryFEL: gain per period, frequency memory) or fel (eq 21 at the rate "
