@@ -137,3 +137,16 @@ def test_ilc_table_is_docs_bench_ilc_json():
     assert (f"{alt['ilc']['final_sse_ratio']['0.5']:.2f}x no feed-forward at 0.5 Hz against "
             f"{alt['recommended']['final_sse_ratio']['0.5']:.4f}; unseen 0.75 Hz: {alt['ilc']['unseen_sse_ratio']:.3f} "
             f"against {alt['recommended']['unseen_sse_ratio']:.4f}") in readme
+
+
+def test_model_error_table_is_docs_bench_model_error_json():
+    """docs/runtime.md, "A wrong own model": ``benchmarks/model_error.py``'s ``docs/bench_model_error.json``."""
+    d = _data("bench_model_error.json")
+    text = (ROOT / "docs" / "runtime.md").read_text()
+    for k, v in d["rows"].items():
+        row = (f"| x{k} | {v['sse_no_ff']:.1f} | {v['sse_per_period'][-1]:.4g} | {v['ratio']:.4f} | {v['weight_norm']:.1f} | "
+               f"{v['saturations']} |")
+        assert row in text, row
+    exact = d["rows"]["1"]
+    assert all(abs(v["weight_norm"] / exact["weight_norm"] - 1) < 0.06 and v["ratio"] < 1.5 * exact["ratio"]
+               for v in d["rows"].values())  # "bounded": the claims of the paragraph
