@@ -34,7 +34,7 @@ from ..primitive import PCMP
 from ..runtime.leader import MeasuredLeader
 from ..signals import SyncMonitor
 from .afo import circular_spread
-from .learning import Runner, make_skill, validate
+from .learning import MODEL_BASED, Runner, make_skill, validate
 from .tasks import swing_task
 
 FREQS = (0.5, 0.75, 1.0)
@@ -60,10 +60,11 @@ def torque_target(runner: Runner, omega: float, samples: int = 100) -> tuple[tor
     return phase, tau_id - comp
 
 
-def run(out: Path, quick: bool = False, learner: str = "memory", freq_basis: str = "poly",
-        signal: str = "deficit") -> tuple[dict, dict]:
+def run(out: Path, quick: bool = False, learner: str = MODEL_BASED["learner"], freq_basis: str = MODEL_BASED["freq_basis"],
+        signal: str = MODEL_BASED["signal"]) -> tuple[dict, dict]:
     """Figs 4-5, then skill transfer (:func:`run_transfer`). Returns ``(metrics, skills)`` with the
-    learned skill per frequency."""
+    learned skill per frequency. Default configuration: :data:`~pcmp_torch.presets.MODEL_BASED` (what the stored
+    figures were measured with)."""
     from . import plots
 
     task = swing_task()
@@ -117,8 +118,8 @@ def run(out: Path, quick: bool = False, learner: str = "memory", freq_basis: str
 TRANSFER_VALIDATION = (0.4, 0.45, 0.5, 0.65, 0.75, 0.85, 1.0, 1.15, 1.2)
 
 
-def run_transfer(quick: bool = False, learner: str = "memory", freq_basis: str = "poly",
-                 signal: str = "deficit") -> dict:
+def run_transfer(quick: bool = False, learner: str = MODEL_BASED["learner"], freq_basis: str = MODEL_BASED["freq_basis"],
+                 signal: str = MODEL_BASED["signal"]) -> dict:
     """Skill reuse: one P-CMP learns at 0.5, 0.75 and 1 Hz one after another (equal seconds each), then,
     with learning off, is executed at trained, intermediate and outside frequencies (:func:`validate`),
     each against the same motion without feed-forward."""
@@ -226,8 +227,8 @@ def _offset_over(runner: Runner, seconds: float) -> float:
 
 
 def learn_from_leader(quick: bool = False, freqs: Sequence[float] = LEADER_FREQS, oscillator: AdaptiveOscillator | None = None,
-                      seed: int = 0, start_seed: int = 0, learner: str = "memory", freq_basis: str = "poly",
-                      signal: str = "deficit") -> tuple[PCMP, dict]:
+                      seed: int = 0, start_seed: int = 0, learner: str = MODEL_BASED["learner"],
+                      freq_basis: str = MODEL_BASED["freq_basis"], signal: str = MODEL_BASED["signal"]) -> tuple[PCMP, dict]:
     """Learn the swing skill in one oscillator run driven by a measured leader: the oscillator
     (default ``PAFO(**LEADER_OSCILLATOR)``) starts unsynchronised, the robot holds its pose until the sync gate opens,
     then learns at each plateau of ``freqs`` (frequency steps between them; learning pauses while the
