@@ -35,9 +35,9 @@ def test_local_sweep_equals_single_runs(local):
         assert [p["sse"] for p in run["per_period"]] == pytest.approx([p["sse"] for p in ref], rel=1e-9)
         assert run["sse_ratio"] == pytest.approx(ref[0]["sse"] / ref[-1]["sse"], rel=1e-9)
     ratios = [r["sse_ratio"] for r in local["runs"]]
-    # 1 Hz: iota 20 lowers the error more than iota 5 in 2 learning periods (measured 9.28 vs 2.83); at 2 Hz iota 20
-    # overshoots (0.73 vs 2.04): what a sweep is for
-    assert ratios[1] > 2 * ratios[0] and ratios[2] > 1.5 > ratios[3]
+    # iota 20 lowers the error more than iota 5 in 2 learning periods: measured 3.55 vs 1.68 at 1 Hz, 3.83 vs 3.34 at
+    # 2 Hz (FEL normalised on the poly P-TP; eq 21 as printed overshot at 2 Hz with iota 20: 0.73 vs 2.04)
+    assert ratios[1] > 2 * ratios[0] and ratios[3] > 1.1 * ratios[2] > 1.5
     assert local["sim_s"] == pytest.approx(2 * PERIODS / 1.0 + 2 * PERIODS / 2.0)
 
 
