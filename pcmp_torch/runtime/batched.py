@@ -41,7 +41,7 @@ import torch
 from ..control import CompliantController
 from ..dmp import DMPState
 from ..fused import COUNTERS, FusedStep
-from ..learn import FEL, MemoryFEL
+from ..learn import FEL
 from ..oscillator import OscillatorState
 from ..primitive import PCMP, PCMPState
 from ..safety import Limits
@@ -198,11 +198,14 @@ class BatchedRunner:
             if sd.keys() != first.keys() or any(not _same(sd[k], first[k], k in _PER_RUN) for k in sd):
                 raise ValueError(f"skills: skill {i} differs from skill 0 in more than {_PER_RUN}")
         self.runs = len(skills)
-        if rates is None:
-            rates = make_learner(skills[0].ptp, learner).rate  # the learner's default (a throwaway learner)
-        self.rates = _per_run("rates", rates, self.runs, float)
+        fel = make_learner(skills[0].ptp, learner)  # at its own default rate, which rates=None keeps
+        self.rates = _per_run("rates", fel.rate if rates is None else rates, self.runs, float)
         if not all(r > 0 and math.isfinite(r) for r in self.rates):
             raise ValueError(f"rates: expected finite values > 0, got {self.rates}")
+        if learner == "fel":
+            fel.rate = self.rates[0]
+        else:
+            fel.gain = self.rates[0]
         self.task, self.skills, self.dt, self.commanded = task, skills, dt, commanded
         if plant is None:
             plant = BatchedMujocoPlant(task.robot, self.runs, compensation=task.compensation, timestep=dt, nthread=nthread)
@@ -210,8 +213,6 @@ class BatchedRunner:
         self.plant = plant
         self._port = BatchPort(plant)
         ctrl = CompliantController(task.kp, task.kd()).double()
-        ptp = skills[0].ptp
-        fel = FEL(ptp, rate=self.rates[0]) if learner == "fel" else MemoryFEL(ptp, gain=self.rates[0])
         self.fel = fel
         self.covariances = [fel.C.clone() for _ in skills] if learner == "memory" else None
         """MemoryFEL's covariance per run (``[K, K]`` each; ``None`` with FEL), kept between :meth:`execute` calls."""
