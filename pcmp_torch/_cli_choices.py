@@ -21,11 +21,14 @@ VELOCITIES = ("differenced", "filtered", "true")
 MAX_BITS = 48
 """The finest quantisation ``learn --sensor-bits`` takes: :data:`pcmp_torch.runtime.sensors.MAX_BITS`."""
 PRESETS = {
-    "recommended": {"freq_basis": "poly", "learner": "memory", "signal": "tau_b"},
-    "model-based": {"freq_basis": "poly", "learner": "memory", "signal": "deficit"},
-    "paper": {"freq_basis": "gaussian", "learner": "fel", "signal": "tau_b"},
+    "recommended": {"freq_basis": "poly", "learner": "memory", "signal": "tau_b", "rate": 2.0},
+    "model-based": {"freq_basis": "poly", "learner": "memory", "signal": "deficit", "rate": 2.0},
+    "paper": {"freq_basis": "gaussian", "learner": "fel", "signal": "tau_b", "rate": 10.0},
+    "swept": {"freq_basis": "gaussian", "learner": "fel", "signal": "tau_b", "rate": 5.0},
 }
 """The named learning configurations (``learn --preset``): :data:`pcmp_torch.presets.PRESETS`."""
+TASK_PRESETS = {"lwr4": "recommended", "panda": "recommended", "panda_elbow": "swept"}
+"""Each robot's task's preset (the default of ``--preset``): ``pcmp_torch.tasks.TASKS[robot]().preset``."""
 RATES = {"fel": 10.0, "memory": 2.0}
 """The default learning rate of each learner (``sweep --rate``): FEL's iota of ``runtime.make_learner`` (the paper's
 10 1/s) and :class:`pcmp_torch.learn.MemoryFEL`'s default gain per period."""

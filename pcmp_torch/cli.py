@@ -28,6 +28,7 @@ from ._cli_choices import (
     RATES,
     ROBOTS,
     SIGNALS,
+    TASK_PRESETS,
     VELOCITIES,
 )
 
@@ -56,16 +57,22 @@ def _check_finite(rows: list[dict], what: str) -> None:
 
 
 def _apply_preset(args: argparse.Namespace) -> None:
-    """Fill in the parts of ``learn --preset`` (learner, signal, P-TP structure) that no option gave."""
-    for key, value in PRESETS[args.preset].items():
-        if not hasattr(args, key):
-            setattr(args, key, value)
+    """Fill in the parts of ``--preset`` (default: the robot's task's, :data:`TASK_PRESETS`) that no option gave:
+    learner, signal, P-TP structure and rate; a learner given without ``--rate`` runs at its own default rate
+    (:data:`RATES`), not at the preset's learner's."""
+    if args.preset is None:
+        args.preset = TASK_PRESETS[args.robot]
+    preset = PRESETS[args.preset]
+    if not hasattr(args, "rate"):
+        args.rate = preset["rate"] if getattr(args, "learner", preset["learner"]) == preset["learner"] else None
+    for key, value in preset.items():
+        if getattr(args, key, None) is None:
+            setattr(args, key, value if key != "rate" else RATES[args.learner])
 
 
-def _preset_name(args: argparse.Namespace) -> str:
-    """The ``--preset`` a run's configuration is (``"custom"`` when an option overrode a part of it)."""
-    same = all(getattr(args, k) == v for k, v in PRESETS[args.preset].items())
-    return args.preset if same else "custom"
+def _config(args: argparse.Namespace) -> dict:
+    """The run's learning configuration (the parts of a preset) from the parsed options."""
+    return {k: getattr(args, k) for k in PRESETS["paper"]}
 
 
 def _learn(args: argparse.Namespace) -> int:
@@ -73,6 +80,7 @@ def _learn(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from .experiments import learning, plots
+    from .presets import describe
     from .runtime.records import sse_ratio
     from .tasks import TASKS
 
@@ -108,9 +116,7 @@ def _learn(args: argparse.Namespace) -> int:
         _no_ff_and_validation(args, task, skill, log, metrics)
     print(f"simulated {log.t[-1]:.1f} s in {wall:.1f} s wall ({log.t[-1] / wall:.2f}x real time, "
           f"back end {args.backend}, compile included)")
-    metrics["config"] = {"preset": _preset_name(args), "learner": args.learner, "signal": args.signal, "rate": args.rate,
-                         "freq_basis": args.freq_basis, "backend": args.backend, "dt": 1e-3,
-                         "sensors": {"noise_std": args.sensor_noise, "bits": args.sensor_bits, "velocity": args.velocity}}
+    metrics["config"] = describe(_config(args), skill, backend=args.backend, dt=1e-3, sensors=_sensors(args))
     skill.save(out / "skill.pt", robot=task.robot, dt=1e-3, compensation=task.compensation, config=metrics["config"])
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     for path in plots.learning_plots(log, out, freq_basis=args.freq_basis):
@@ -130,6 +136,7 @@ def _learn_from_leader(args: argparse.Namespace, task, out: Path) -> int:
 
     from .experiments import learning, plots, swing
     from .oscillator import PAFO
+    from .presets import describe
     from .runtime import Runner
     from .runtime.leader import SourceLeader
     from .runtime.sources import RecordedSource
@@ -158,8 +165,8 @@ def _learn_from_leader(args: argparse.Namespace, task, out: Path) -> int:
     end = float(t[-1])
     np.savez(out / "log.npz", t=t, leader=np.array([source.measure(float(x)) for x in t]), phase=np.asarray(log.phase),
              omega=np.asarray(log.omega), engaged=engaged, q=torch.stack(log.q).numpy(), p_d=torch.stack(log.p_d).numpy())
-    config = {"preset": _preset_name(args), "leader": str(args.leader), "learner": args.learner, "signal": args.signal,
-              "rate": args.rate, "freq_basis": args.freq_basis, "backend": args.backend, "dt": 1e-3}
+    config = describe(_config(args), skill, leader=str(args.leader), backend=args.backend, dt=1e-3,
+                      sensors=_sensors(args))
     metrics = {"robot": args.robot, "leader": str(args.leader), "leader_freq_hz": f0, "duration_s": source.duration,
                "wall_s": wall, "sync_time_s": sync,
                "engaged_intervals_s": [] if sync is None else [[sync, end]],
@@ -175,6 +182,11 @@ def _learn_from_leader(args: argparse.Namespace, task, out: Path) -> int:
         print(f"wrote {path}")
     print(f"wrote {out / 'skill.pt'}, {out / 'metrics.json'} and {out / 'log.npz'}")
     return 0
+
+
+def _sensors(args: argparse.Namespace) -> dict:
+    """The ``--sensor-*`` options as a run records them."""
+    return {"noise_std": args.sensor_noise, "bits": args.sensor_bits, "velocity": args.velocity}
 
 
 def _sensed_plant(args: argparse.Namespace, task):
@@ -263,6 +275,7 @@ def _reproduce(args: argparse.Namespace) -> int:
     out = Path(args.out)
     results = {}
     for name in names:
+        config = {} if args.preset is None else dict(PRESETS[args.preset])
         sub = out / name
         sub.mkdir(parents=True, exist_ok=True)
         tic = time.perf_counter()
@@ -271,16 +284,17 @@ def _reproduce(args: argparse.Namespace) -> int:
             if name == "afo":
                 m = afo.run(sub, quick=args.quick)
             elif name == "swing":
-                m, skills = swing.run(sub, quick=args.quick)
+                m, skills = swing.run(sub, quick=args.quick, **config)
                 task = swing_task()
-                config = {"experiment": "swing", **{k: m[k] for k in ("learner", "signal", "freq_basis")}}
+                config = {"experiment": "swing", **{k: m[k] for k in ("learner", "signal", "freq_basis", "rate")}}
                 for f, skill in skills.items():
                     skill.save(sub / f"skill_{f}hz.pt", robot=task.robot, dt=1e-3, compensation=task.compensation,
                                config=config)
             elif name == "phase-shift":
                 m = swing.run_phase_shift(sub, quick=args.quick)  # measured leader: learns its own skill
             else:
-                m = elbow.run(sub, quick=args.quick)
+                m = elbow.run(sub, quick=args.quick, **config)
+        m["preset"] = args.preset or "the experiment's own"
         m["wall_s"] = time.perf_counter() - tic
         m["quick"] = args.quick
         (sub / "metrics.json").write_text(json.dumps(m, indent=2))
@@ -345,13 +359,23 @@ def _deploy(args: argparse.Namespace) -> int:
         faults = schedule(args.steps, task.n, seed=args.faults)
     with _checked_run(Path(args.out), task.robot):
         r = deploy(args.robot, args.skill, args.freq, args.steps, args.out, build_dir=args.build_dir,
-                   allow_other_robot=args.allow_other_robot, faults=faults, learner=args.learner)
+                   allow_other_robot=args.allow_other_robot, faults=faults, learner=args.learner, rate=args.rate)
     print(f"C++ P-CMP step: p50 {r['p50_us']:.1f} us, p99 {r['p99_us']:.1f} us, max {r['max_us']:.1f} us; "
           f"loop iteration: p50 {r['iter_p50_us']:.1f} us, p99 {r['iter_p99_us']:.1f} us, max {r['iter_max_us']:.1f} us")
     print(f"max |q_cpp - q_python| = {r['max_abs_q_diff']:.3g} rad over {r['steps']} steps; events {r['events']}; "
           f"{r['non_finite_torques']} non-finite torques")
     print(f"wrote {Path(args.out) / 'latency.json'}")
     return 0
+
+
+def _preset_option(p: argparse.ArgumentParser, parts: str) -> None:
+    """``--preset`` of a subcommand that learns (``parts``: what its other options override)."""
+    p.add_argument("--preset", choices=tuple(PRESETS), default=None,
+                   help="learning configuration (default: the robot's task's, recommended for lwr4 and panda, swept "
+                   "for panda_elbow): recommended (poly P-TP, MemoryFEL gain 2, signal tau_b: model-free, every back "
+                   "end), model-based (the same with the deficit signal: needs the own model's inertia and a measured "
+                   "acceleration), paper (Gaussian P-TP, FEL iota 10, tau_b: eqs 18, 21) or swept (Gaussian P-TP, "
+                   f"FEL iota 5, tau_b: for a continuous frequency sweep); {parts}")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -367,21 +391,20 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=functools.partial(
         argparse.ArgumentParser, formatter_class=argparse.ArgumentDefaultsHelpFormatter))
     p = sub.add_parser("learn", help="learn a P-CMP on-line on a simulated robot",
-                       description="Learn a P-CMP on-line on a simulated robot. Default (--preset recommended): the "
-                       "poly P-TP, MemoryFEL and the feedback torque tau_b as its signal (model-free), through the fused "
-                       "path compiled ahead of time by AOTInductor (--backend aoti: ~7 s to compile once per configuration "
-                       "and machine, then loaded from the package cache; needs a C++ compiler). --preset paper is the "
-                       "paper's configuration (eqs 18, 21), --preset model-based learns from the deficit signal (the own "
-                       "model's inertia; reference back end).")
+                       description="Learn a P-CMP on-line on a simulated robot. Default: the robot's task's preset "
+                       "(recommended for lwr4 and panda: the poly P-TP, MemoryFEL and the feedback torque tau_b as its "
+                       "signal, model-free; swept for panda_elbow, whose frequency is swept continuously: Gaussian P-TP, "
+                       "FEL at iota 5), through the fused path compiled ahead of time by AOTInductor (--backend aoti: "
+                       "~7 s to compile once per configuration and machine, then loaded from the package cache; needs a "
+                       "C++ compiler). --preset paper is the paper's configuration (eqs 18, 21), --preset model-based "
+                       "learns from the deficit signal (the own model's inertia; reference back end).")
     p.add_argument("--robot", choices=ROBOTS, default="lwr4", help="robot and its task")
     p.add_argument("--freq", type=float, nargs="+", default=[0.5, 0.75, 1.0], help="motion frequencies in Hz")
     p.add_argument("--periods", type=int, default=12, help="periods per frequency (the first 2 without learning)")
-    p.add_argument("--preset", choices=tuple(PRESETS), default="recommended",
-                   help="learning configuration: recommended (poly P-TP, MemoryFEL, signal tau_b: model-free, every "
-                   "back end), model-based (the same with the deficit signal: needs the own model's inertia and a "
-                   "measured acceleration) or paper (Gaussian P-TP, FEL, tau_b: eqs 18, 21); the learner, signal and "
-                   "frequency-structure options below override its parts")
-    p.add_argument("--rate", type=float, default=10.0, help="FEL learning rate iota, 1/s (eq 21; used by the learner fel)")
+    _preset_option(p, "the learner, signal, frequency-structure and rate options below override its parts")
+    p.add_argument("--rate", type=float, default=argparse.SUPPRESS,
+                   help="the learner's rate: MemoryFEL's gain per period or FEL's iota in 1/s (eq 21) (default: the "
+                   "preset's, or the learner's own: 2 for memory, 10 for fel)")
     p.add_argument("--learner", choices=LEARNERS, default=argparse.SUPPRESS,
                    help="P-TP learner: memory (MemoryFEL: gain per period, frequency memory) or fel (eq 21 at the rate "
                         "iota per second, the paper's) (default: the preset's)")
@@ -419,12 +442,13 @@ def build_parser() -> argparse.ArgumentParser:
                        "metrics.json) and sweep.png.")
     p.add_argument("--robot", choices=ROBOTS, default="lwr4", help="robot and its task")
     p.add_argument("--freq", type=float, nargs="+", default=[0.5, 0.75, 1.0], help="motion frequencies in Hz")
-    p.add_argument("--learner", choices=LEARNERS, default=PRESETS["recommended"]["learner"],
-                   help="P-TP learner on tau_b: memory (MemoryFEL, the recommended preset's; the rates are its gain per "
-                   "period) or fel (eq 21; the rates are iota in 1/s)")
-    p.add_argument("--rate", type=float, nargs="+", default=None,
-                   help="learning rates: MemoryFEL gains or FEL iotas (default: 2 for memory, the learner's own; 10 "
-                   "for fel, the paper's)")
+    _preset_option(p, "the sweep learns from tau_b; the learner, rate and frequency-structure options override its parts")
+    p.add_argument("--learner", choices=LEARNERS, default=argparse.SUPPRESS,
+                   help="P-TP learner on tau_b: memory (MemoryFEL; the rates are its gain per period) or fel (eq 21; "
+                   "the rates are iota in 1/s) (default: the preset's)")
+    p.add_argument("--rate", type=float, nargs="+", default=argparse.SUPPRESS,
+                   help="learning rates: MemoryFEL gains or FEL iotas (default: the preset's, or the learner's own: 2 "
+                   "for memory, 10 for fel)")
     p.add_argument("--periods", type=int, default=12, help="periods per run (the first 2 without learning)")
     p.add_argument("--out", default="runs/sweep", help="output directory")
     p.add_argument("--engine", choices=ENGINES, default="local",
@@ -437,14 +461,19 @@ def build_parser() -> argparse.ArgumentParser:
                    "build once per robot and machine, then loaded from the package cache) steps the batch fastest "
                    "and was the fastest including start-up in benchmarks/sweep.py; compile uses torch.compile; eager "
                    "needs no compiler but is ~3x slower")
-    p.add_argument("--freq-basis", choices=FREQ_BASES, default="poly",
-                   help="P-TP frequency structure: poly (1, Omega, Omega^2) or gaussian (eq 18, the paper's)")
+    p.add_argument("--freq-basis", choices=FREQ_BASES, default=argparse.SUPPRESS,
+                   help="P-TP frequency structure: poly (1, Omega, Omega^2) or gaussian (eq 18, the paper's) "
+                   "(default: the preset's)")
     p.add_argument("--threads", type=int, default=1, help="threads of the MuJoCo batch (0: all CPUs)")
     p.set_defaults(func=_sweep)
     p = sub.add_parser("reproduce", help="run the paper's experiments (section 4)")
     p.add_argument("experiment", choices=(*EXPERIMENTS, "all"), help="experiment to run")
     p.add_argument("--quick", action="store_true", help="reduced version (CI, notebooks)")
     p.add_argument("--out", default="runs/reproduce", help="output directory")
+    p.add_argument("--preset", choices=tuple(PRESETS), default=None,
+                   help="the learning configuration of the swing and elbow experiments (default: each one's own, "
+                   "what its stored figures were measured with: model-based for swing, swept for elbow; afo and "
+                   "phase-shift compare oscillators and keep theirs)")
     p.set_defaults(func=_reproduce)
     p = sub.add_parser("replay", help="execute a saved skill (no learning) and report tracking error")
     p.add_argument("skill", help="a skill.pt written by learn or reproduce")
@@ -467,9 +496,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--faults", type=int, default=None, metavar="SEED",
                    help="inject measurement faults (NaN, inf, spikes, stuck, missing, late) drawn with this seed "
                         "into both loops (pcmp_torch.faults)")
-    p.add_argument("--learner", choices=LEARNERS, default=PRESETS["recommended"]["learner"],
-                   help="the deployed step's P-TP learner on tau_b: memory (MemoryFEL, the recommended preset's) or fel "
-                   "(eq 21, iota 10)")
+    _preset_option(p, "the deployed step learns from tau_b; the learner option overrides the preset's learner")
+    p.add_argument("--learner", choices=LEARNERS, default=argparse.SUPPRESS,
+                   help="the deployed step's P-TP learner on tau_b: memory (MemoryFEL) or fel (eq 21) (default: the "
+                   "preset's)")
     p.set_defaults(func=_deploy)
     return parser
 
@@ -493,8 +523,11 @@ def main(argv: list[str] | None = None) -> int:
         On a bad argument (before torch is imported), and when a run goes wrong.
     """
     args = build_parser().parse_args(argv)
-    if args.command == "learn":
+    if args.command in ("learn", "sweep", "deploy"):
         _apply_preset(args)
+    if args.command in ("sweep", "deploy") and args.signal != "tau_b":
+        raise SystemExit(f"--preset: {args.command} learns from tau_b on the fused step; --preset {args.preset} "
+                         f"learns from {args.signal}")
     if args.command == "learn" and args.leader is not None:
         if args.backend not in (None, "reference"):
             raise SystemExit(f"--leader: a recorded leader runs on the reference back end, not --backend {args.backend}")
@@ -512,7 +545,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "deploy" and args.steps < 1:
         raise SystemExit("--steps: must be >= 1")
     if args.command == "sweep":
-        args.rate = [RATES[args.learner]] if args.rate is None else args.rate
+        args.rate = args.rate if isinstance(args.rate, list) else [args.rate]
         if args.periods < 3:
             raise SystemExit("--periods: must be >= 3 (2 baseline periods, then learning)")
         if any(not (r > 0 and math.isfinite(r)) for r in args.rate):

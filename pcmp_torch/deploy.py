@@ -3,8 +3,9 @@
 :func:`deploy` (``python -m pcmp_torch deploy``) does everything:
 
 1. exports the safe fused control step of the skill (:class:`~pcmp_torch.fused.FusedStep` with
-   :func:`~pcmp_torch.safety.robot_limits`, learning on: :data:`~pcmp_torch.presets.RECOMMENDED`'s
-   :class:`~pcmp_torch.learn.MemoryFEL` by default, its covariance in the packed state, or FEL) as an
+   :func:`~pcmp_torch.safety.robot_limits`, learning on: by default the task's preset's learner and rate,
+   :func:`~pcmp_torch.presets.for_task`, e.g. :data:`~pcmp_torch.presets.RECOMMENDED`'s
+   :class:`~pcmp_torch.learn.MemoryFEL` with its covariance in the packed state, or FEL) as an
    AOTInductor package ``DIR/step.pt2`` and
    writes the manifest ``DIR/manifest.txt`` beside it (below);
 2. builds the CMake project ``deploy/`` against the libtorch of the installed torch wheel
@@ -55,13 +56,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ._cli_choices import RATES
 from .control import CompliantController
 from .faults import Injector
 from .fused import COUNTERS, FusedStep, aoti
-from .presets import RECOMMENDED
+from .presets import describe
 from .primitive import PCMP, PCMPState
 from .robots import model_path
 from .runtime import Runner, StepController, make_learner
+from .runtime.controller import fill_config
 from .runtime.demo import Demonstration
 from .safety import robot_limits
 from .sim import MujocoPlant
@@ -75,9 +78,6 @@ Inductor's defaults, 10.6 us with the decomposition, 9.6 us with both (README, "
 
 MANIFEST, MANIFEST_VERSION = "pcmp_torch-deploy-manifest", 2
 """First line of the manifest the C++ loop reads (``deploy/pcmp_deploy.cpp`` refuses another format or version)."""
-
-RATE = 10.0
-"""FEL's learning rate iota in the deployed step with ``learner="fel"`` (eq 21; the paper's value)."""
 
 SOURCE_DIR = Path(__file__).resolve().parents[1] / "deploy"
 """The CMake project (in the source tree; not part of an installed wheel)."""
@@ -109,13 +109,14 @@ def _offsets(fs: FusedStep) -> list[str]:
 
 def export(skill_path: str | Path, task, freq_hz: float, steps: int, out: Path, dt: float = 1e-3,
            inductor_configs: dict | None = None, allow_other_robot: bool = False, faults: np.ndarray | None = None,
-           learner: str = RECOMMENDED["learner"]) -> Path:
+           learner: str | None = None, rate: float | None = None) -> Path:
     """Step 1 of the module docstring; returns the path of the manifest ``manifest.txt`` (module docstring,
     "The manifest"). The skill must have been learned on ``task.robot`` (:meth:`PCMP.load`'s ``robot=``;
     ``allow_other_robot``: the expert's override). ``faults``: a fault schedule ``[steps, 2]``
     (:func:`pcmp_torch.faults.schedule`), written to ``out/faults.bin``. ``learner``: the step's learner
-    (:func:`~pcmp_torch.runtime.make_learner`; ``"fel"`` at :data:`RATE`); a MemoryFEL's covariance travels
-    in the ``state`` argument."""
+    (:func:`~pcmp_torch.runtime.make_learner`; ``None``: the task's preset's, :func:`~pcmp_torch.presets.for_task`)
+    at ``rate`` (default: the preset's rate when it is the preset's learner, else the learner's own); a
+    MemoryFEL's covariance travels in the ``state`` argument."""
     fault_file = "none"
     if faults is not None:
         Injector(faults)  # checks it
@@ -126,8 +127,8 @@ def export(skill_path: str | Path, task, freq_hz: float, steps: int, out: Path, 
     skill = PCMP.load(skill_path, robot=task.robot, allow_other_robot=allow_other_robot)
     omega = 2 * math.pi * freq_hz
     ctrl = CompliantController(task.kp, task.kd()).double()
-    fs = FusedStep(skill, ctrl, dt, make_learner(skill.ptp, learner, RATE), backend="aoti", package_path=out / "step.pt2",
-                   limits=robot_limits(task.robot),
+    fs = FusedStep(skill, ctrl, dt, make_learner(skill.ptp, *_learner(task, learner, rate)), backend="aoti",
+                   package_path=out / "step.pt2", limits=robot_limits(task.robot),
                    inductor_configs=INDUCTOR_CONFIGS if inductor_configs is None else inductor_configs)
     state, q0, qd0 = _start(skill, task, omega)
     fs.reset(state)  # compiles the package
@@ -146,21 +147,30 @@ def export(skill_path: str | Path, task, freq_hz: float, steps: int, out: Path, 
     return path
 
 
+def _learner(task, learner: str | None, rate: float | None) -> tuple[str, float]:
+    """The deployed step's learner and its rate: ``learner`` (default the task's preset's) at ``rate`` (default
+    the preset's rate when it is the preset's learner, else the learner's own, :func:`~pcmp_torch.runtime.make_learner`)."""
+    learner, _, rate = fill_config(task, learner, "tau_b", rate)
+    return learner, RATES[learner] if rate is None else rate
+
+
 def python_loop(skill_path: str | Path, task, freq_hz: float, steps: int, dt: float = 1e-3,
                 allow_other_robot: bool = False, faults: np.ndarray | None = None,
-                learner: str = RECOMMENDED["learner"]) -> np.ndarray:
+                learner: str | None = None, rate: float | None = None) -> np.ndarray:
     """Step 3's Python run: joint positions after each step, ``[steps, n]``. The same safe step in eager mode
     in the library's closed loop (:class:`~pcmp_torch.runtime.Runner` with the robot's limits, learning from
     the first step, every step logged); with ``faults``, in the user loop of its step controller with the
     faults injected (module docstring)."""
     skill = PCMP.load(skill_path, robot=task.robot, allow_other_robot=allow_other_robot)
     if faults is None:
-        runner = Runner(task, skill, rate=RATE, dt=dt, backend="eager", learner=learner, limits=robot_limits(task.robot))
+        learner, rate = _learner(task, learner, rate)
+        runner = Runner(task, skill, rate, dt=dt, backend="eager", learner=learner, limits=robot_limits(task.robot))
         runner.execute(freq_hz, seconds=steps * dt, window=steps * dt, log_every=1)
         return torch.stack(runner.log.q).numpy()
     omega, inject = 2 * math.pi * freq_hz, Injector(faults)
-    ctl = StepController(skill, CompliantController(task.kp, task.kd()).double(), dt, backend="eager", rate=RATE,
-                         learner=learner, limits=robot_limits(task.robot))
+    learner, rate = _learner(task, learner, rate)
+    ctl = StepController(skill, CompliantController(task.kp, task.kd()).double(), dt, backend="eager",
+                         learner=learner, rate=rate, limits=robot_limits(task.robot))
     state, q, qd = _start(skill, task, omega)
     ctl.reset(state)
     plant = MujocoPlant(task.robot, compensation=task.compensation, timestep=dt)
@@ -212,18 +222,19 @@ def _percentiles(ns: np.ndarray) -> dict[str, float]:
 def deploy(robot: str, skill_path: str | Path, freq_hz: float, steps: int, out: str | Path,
            build_dir: str | Path | None = None, inductor_configs: dict | None = None,
            allow_other_robot: bool = False, faults: np.ndarray | None = None,
-           learner: str = RECOMMENDED["learner"]) -> dict:
+           learner: str | None = None, rate: float | None = None) -> dict:
     """Steps 1-4 of the module docstring; returns (and writes to ``out/latency.json``) the figures.
     ``ValueError`` for a skill file learned on another robot than ``robot`` (:meth:`PCMP.load`) unless
     ``allow_other_robot``. ``faults``: inject a :func:`pcmp_torch.faults.schedule` in both loops; the C++
-    loop's torques are then also checked (``non_finite_torques``). ``learner``: as :func:`export`."""
+    loop's torques are then also checked (``non_finite_torques``). ``learner``, ``rate``: as :func:`export`;
+    ``latency.json``'s ``config`` records the step's whole configuration (:func:`~pcmp_torch.presets.describe`)."""
     from .tasks import TASKS
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     task = TASKS[robot]()
     manifest = export(skill_path, task, freq_hz, steps, out, inductor_configs=inductor_configs,
-                      allow_other_robot=allow_other_robot, faults=faults, learner=learner)
+                      allow_other_robot=allow_other_robot, faults=faults, learner=learner, rate=rate)
     exe = build(Path(build_dir) if build_dir else out / "build")
     env = dict(os.environ, OMP_NUM_THREADS="1")
     r = subprocess.run([str(exe), str(manifest), str(out)], capture_output=True, text=True, env=env)
@@ -232,11 +243,16 @@ def deploy(robot: str, skill_path: str | Path, freq_hz: float, steps: int, out: 
     n = task.n
     q_cpp = np.fromfile(out / "q.bin", dtype=np.float64).reshape(steps, n)
     q_py = python_loop(skill_path, task, freq_hz, steps, allow_other_robot=allow_other_robot, faults=faults,
-                       learner=learner)
+                       learner=learner, rate=rate)
     tau_cpp = np.fromfile(out / "tau.bin", dtype=np.float64).reshape(steps, n)
     step, it, cpu = (np.fromfile(out / f"{name}_ns.bin", dtype=np.int64) for name in ("step", "iter", "step_cpu"))
     events = dict(line.split() for line in (out / "events.txt").read_text().splitlines())
-    result = {"robot": robot, "freq_hz": freq_hz, "steps": steps, "learner": learner, **_percentiles(step),
+    learner, rate = _learner(task, learner, rate)
+    skill = PCMP.load(skill_path, robot=task.robot, allow_other_robot=allow_other_robot)
+    config = describe({"freq_basis": skill.ptp.freq_basis, "learner": learner, "signal": "tau_b", "rate": rate},
+                      skill, backend="aoti", dt=1e-3, limits=f"robot_limits({task.robot!r})")
+    result = {"robot": robot, "freq_hz": freq_hz, "steps": steps, "learner": learner, "config": config,
+              **_percentiles(step),
               **{f"iter_{k}": v for k, v in _percentiles(it).items()},
               **{f"step_cpu_{k}": v for k, v in _percentiles(cpu).items()},
               "max_abs_q_diff": float(np.abs(q_cpp - q_py).max()), "events": {k: int(v) for k, v in events.items()},

@@ -36,10 +36,11 @@ class Task:
         Frequency-kernel range of the task's P-TP, rad/s.
     n_phase, n_freq : int
         P-TP kernel counts (``n_freq``: the Gaussian frequency kernels of eq 18).
-    freq_basis : str
-        The P-TP's frequency structure (:class:`~pcmp_torch.PTP`); default the paper's Gaussian kernels (eq 18),
-        the configuration of :class:`~pcmp_torch.experiments.learning.Runner`'s defaults. The experiments and
-        the CLI use :data:`~pcmp_torch.presets.RECOMMENDED` instead.
+    preset : str
+        The learning configuration the library runs the task with when none is given (a key of
+        :data:`~pcmp_torch.presets.PRESETS`, :func:`~pcmp_torch.presets.for_task`): ``"recommended"`` (default)
+        for motions whose frequencies are visited one after another, ``"swept"`` for a continuous frequency
+        sweep (the elbow task).
     damping : Tensor ``[n]``, optional
         Feedback damping Kd, Nms/rad. Default (``None``): from the robot model (:meth:`kd`). Give it for a
         plant that is not one of the models (a user's own torch or NumPy plant): the task then needs no model.
@@ -52,10 +53,14 @@ class Task:
     freq_range: tuple[float, float]
     n_phase: int = 25
     n_freq: int = 6
-    freq_basis: str = "gaussian"
+    preset: str = "recommended"
     damping: torch.Tensor | None = None
 
     def __post_init__(self) -> None:
+        from .presets import PRESETS
+
+        if self.preset not in PRESETS:
+            raise ValueError(f"preset: expected one of {tuple(PRESETS)}, got {self.preset!r}")
         if self.damping is not None:
             damping = torch.as_tensor(self.damping, dtype=torch.float64)
             if damping.shape != (self.n,) or not bool(torch.isfinite(damping).all()) or bool((damping < 0).any()):
@@ -132,7 +137,8 @@ def panda_task(samples: int = 200) -> Task:
 def elbow_task(samples: int = 120, flex_centre: float = 1.05, flex_amp: float = 0.5) -> Task:
     """Panda elbow stretching: the wrist follows the elbow arc ``theta = c + a sin(phi)`` (a
     kinesthetic-like demonstration obtained by IK with pytorch-kinematics); Kp = 20, M = 25, K = 6,
-    frequency kernels on ``[0, pi]`` (paper, section 4.3)."""
+    frequency kernels on ``[0, pi]`` (paper, section 4.3); its frequency is swept continuously, so it runs
+    with the :data:`~pcmp_torch.presets.SWEPT` preset."""
     model = robots.load_model("panda_elbow")
     elbow, radius = robots.elbow_geometry(model)
     chain = robots.kinematic_chain("panda_elbow")
@@ -140,7 +146,7 @@ def elbow_task(samples: int = 120, flex_centre: float = 1.05, flex_amp: float = 
     angles = flex_centre + flex_amp * torch.sin(phi)
     q0 = torch.tensor(robots.robot_spec("panda_elbow").home, dtype=torch.float64)
     path = robots.elbow_arc_ik(chain, elbow, radius, angles, q0)
-    return Task("panda_elbow", "gravity", 20.0, path, (0.0, math.pi))
+    return Task("panda_elbow", "gravity", 20.0, path, (0.0, math.pi), preset="swept")
 
 
 TASKS = {"lwr4": swing_task, "panda": panda_task, "panda_elbow": elbow_task}

@@ -44,7 +44,7 @@ from ..learn import ILC, closed_loop_loss, fit_ptp
 from ..primitive import PCMP
 from ..sim import DifferentiableStep
 from ..torque import PTP
-from .learning import MODEL_BASED, RECOMMENDED, Runner, make_skill
+from .learning import MODEL_BASED, PAPER, RECOMMENDED, Runner, make_skill
 from .swing import torque_target
 from .tasks import Task, elbow_task, swing_task
 
@@ -146,6 +146,8 @@ def _model(task, skill, freqs):
 
 
 METHODS = ("online", "memory", "recommended", "ilc", "supervised", "gradient", "model")
+_PRESETS = {"online": PAPER, "memory": MODEL_BASED, "recommended": RECOMMENDED}
+"""The on-line methods' configurations (:mod:`pcmp_torch.presets`)."""
 
 
 def compare_task(task: Task, freqs, unseen: float, iters: int, methods) -> dict:
@@ -154,18 +156,18 @@ def compare_task(task: Task, freqs, unseen: float, iters: int, methods) -> dict:
     target = {f: 0.1 * base[f] for f in freqs}
     out = {"freqs_hz": list(freqs), "unseen_hz": unseen, "sse_no_feedforward": {str(k): v for k, v in base.items()}}
     for name in methods:
-        skill = make_skill(task, 2 * math.pi * freqs[0], freq_basis="poly" if name in ("memory", "recommended") else None)
+        preset = _PRESETS.get(name, PAPER)  # the methods beyond the on-line rules use the paper's P-TP
+        skill = make_skill(task, 2 * math.pi * freqs[0], freq_basis=preset["freq_basis"])
         if name == "ilc":
             skill = ilc_skill(task, skill)
         tic = time.perf_counter()
         if name == "model":
             curve = _model(task, skill, freqs)
-        elif name in ("memory", "recommended"):
-            preset = MODEL_BASED if name == "memory" else RECOMMENDED
-            curve = _online(task, skill, freqs, iters, learner=preset["learner"], signal=preset["signal"])
+        elif name in _PRESETS:
+            curve = _online(task, skill, freqs, iters, learner=preset["learner"], signal=preset["signal"],
+                            rate=preset["rate"])
         else:
-            curve = {"online": _online, "supervised": _supervised, "gradient": _gradient, "ilc": _ilc}[name](
-                task, skill, freqs, iters)
+            curve = {"supervised": _supervised, "gradient": _gradient, "ilc": _ilc}[name](task, skill, freqs, iters)
         wall = time.perf_counter() - tic
         reached = next((i + 1 for i in range(len(curve))
                         if {g for g, s in curve[: i + 1] if s <= target[g]} == set(freqs)), None)

@@ -15,6 +15,8 @@ import math
 from collections.abc import Callable
 from pathlib import Path
 
+from ..presets import for_task
+from ..runtime.controller import fill_config
 from .learning import Runner, make_skill
 from .tasks import elbow_task
 
@@ -31,24 +33,27 @@ def sweep(t0: float, duration: float) -> Callable[[float], float]:
     return f
 
 
-def run(out: Path, quick: bool = False, learner: str = "fel", freq_basis: str = "gaussian",
-        signal: str = "tau_b", rate: float = 5.0, learner_options: dict | None = None) -> dict:
+def run(out: Path, quick: bool = False, learner: str | None = None, freq_basis: str | None = None,
+        signal: str | None = None, rate: float | None = None, learner_options: dict | None = None) -> dict:
     """Run the three stages; write figures into ``out``; return the metrics.
 
-    Default: the paper's structure (:data:`~pcmp_torch.experiments.learning.PAPER`: Gaussian frequency
-    kernels, FEL, ``tau_b``) at ``rate`` iota = 5 instead of the paper's 10 (``rate=10.0`` runs the paper's
-    configuration), not the swing's recommended one. Measured at full length (two 200 s learning sweeps),
-    SSE per 5 s frozen / at the end of learning and frozen / no feed-forward (976): iota 5: 8.1 / 9.1 = 0.88x,
-    0.8%; iota 2: 4.2 / 12.3 = 0.34x, 0.4% (slower: 493 over the first learning sweep against 193); iota 10:
-    29.7 / 2.6 = 11.6x, 3%; poly + MemoryFEL (resolution 1e-2) + deficit: 910 / 1.02, 93%,
-    with the shoulder (joint 2, 87 Nm) saturated for 15343 steps of the validation sweep. Why, and the
-    quick-run measurements behind the choice: docs, "Skill transfer" ('The Panda elbow sweep').
+    Default (each part not given): the elbow task's preset, :data:`~pcmp_torch.presets.SWEPT` (the paper's
+    structure: Gaussian frequency kernels, FEL, ``tau_b``, at iota = 5 instead of the paper's 10; ``rate=10.0``
+    runs the paper's configuration), not the swing's recommended one. Measured at full length (two 200 s
+    learning sweeps), SSE per 5 s frozen / at the end of learning and frozen / no feed-forward (976): iota 5:
+    8.1 / 9.1 = 0.88x, 0.8%; iota 2: 4.2 / 12.3 = 0.34x, 0.4% (slower: 493 over the first learning sweep against
+    193); iota 10: 29.7 / 2.6 = 11.6x, 3%; poly + MemoryFEL (resolution 1e-2) + deficit: 910 / 1.02, 93%, with
+    the shoulder (joint 2, 87 Nm) saturated for 15343 steps of the validation sweep. Why, and the quick-run
+    measurements behind the choice: docs, "Skill transfer" ('The Panda elbow sweep').
     ``rate``: FEL's iota (``learner="fel"``); ``learner_options``: further learner arguments (default
     ``{"resolution": 1e-2}`` for ``"memory"``).
     """
     from . import plots
 
     task = elbow_task()
+    preset = for_task(task)
+    freq_basis = freq_basis or preset["freq_basis"]
+    learner, signal, rate = fill_config(task, learner, signal, rate)
     sweep_s = 45.0 if quick else 200.0
     window = 5.0
     skill = make_skill(task, 2 * math.pi * F_LO, freq_basis=freq_basis)
@@ -88,7 +93,7 @@ def run(out: Path, quick: bool = False, learner: str = "fel", freq_basis: str = 
         "learner": learner,
         "signal": signal,
         "freq_basis": freq_basis,
-        "rate": rate,
+        "rate": runner.fel.rate,
         "learner_options": learner_options,
         # saturated steps of each joint in each sweep: no-FF, learning 1 and 2, validation
         "saturations_per_joint_per_sweep": [(b - a).tolist() for a, b in zip(counts, counts[1:], strict=False)],

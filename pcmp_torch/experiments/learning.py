@@ -34,10 +34,12 @@ __all__ = ["MODEL_BASED", "PAPER", "RECOMMENDED", "float64_default", "frozen_sse
 
 
 def run(task: Task, skill: PCMP, freqs_hz: Sequence[float], periods: int, learn: bool = True,
-        baseline_periods: int = 2, rate: float = 10.0, progress: Callable[[int], None] | None = None,
-        backend: str = "reference", learner: str = "fel", signal: str = "tau_b", plant: Plant | None = None) -> Log:
-    """The ``learn`` command: one plant, one P-TP shared across ``freqs_hz``, ``periods`` each (defaults:
-    :data:`PAPER`); ``plant``: the robot (default the task's MuJoCo plant; e.g. one seen through
+        baseline_periods: int = 2, rate: float | None = None, progress: Callable[[int], None] | None = None,
+        backend: str = "reference", learner: str | None = None, signal: str | None = None,
+        plant: Plant | None = None) -> Log:
+    """The ``learn`` command: one plant, one P-TP shared across ``freqs_hz``, ``periods`` each (``rate``,
+    ``learner``, ``signal`` not given: the task's preset's, :func:`~pcmp_torch.presets.for_task`); ``plant``:
+    the robot (default the task's MuJoCo plant; e.g. one seen through
     :class:`~pcmp_torch.runtime.sensors.SensedPlant`)."""
     runner = Runner(task, skill, rate=rate, backend=backend, learner=learner, signal=signal, plant=plant)
     for f in freqs_hz:

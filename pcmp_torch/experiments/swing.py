@@ -61,21 +61,21 @@ def torque_target(runner: Runner, omega: float, samples: int = 100) -> tuple[tor
 
 
 def run(out: Path, quick: bool = False, learner: str = MODEL_BASED["learner"], freq_basis: str = MODEL_BASED["freq_basis"],
-        signal: str = MODEL_BASED["signal"]) -> tuple[dict, dict]:
+        signal: str = MODEL_BASED["signal"], rate: float | None = None) -> tuple[dict, dict]:
     """Figs 4-5, then skill transfer (:func:`run_transfer`). Returns ``(metrics, skills)`` with the
     learned skill per frequency. Default configuration: :data:`~pcmp_torch.presets.MODEL_BASED` (what the stored
-    figures were measured with)."""
+    figures were measured with); ``rate``: the learner's (default its own, :class:`~pcmp_torch.runtime.Runner`)."""
     from . import plots
 
     task = swing_task()
     learn_seconds = 20.0 if quick else 40.0
     metrics: dict = {"learn_seconds_per_freq": learn_seconds, "baseline_periods": BASELINE, "learner": learner,
-                     "freq_basis": freq_basis, "signal": signal, "freqs": {}}
+                     "freq_basis": freq_basis, "signal": signal, "rate": rate, "freqs": {}}
     curves, skills, profiles = {}, {}, {}
     for f in FREQS:
         omega = 2 * math.pi * f
         skill = make_skill(task, omega, freq_basis=freq_basis)
-        runner = Runner(task, skill, learner=learner, signal=signal)
+        runner = Runner(task, skill, rate, learner=learner, signal=signal)
         runner.execute(f, periods=BASELINE, learn=False)
         runner.execute(f, seconds=learn_seconds, reset=False)
         sse = [r["sse"] for r in runner.log.periods]
@@ -111,7 +111,7 @@ def run(out: Path, quick: bool = False, learner: str = MODEL_BASED["learner"], f
     metrics["paper_claim"] = ("tracking error significantly reduced at every frequency; torques converge after "
                               "about four periods; learning rate does not depend on frequency")
     metrics["figures"] = [str(p) for p in plots.swing_plots(task, curves, profiles, log_1hz, BASELINE, out)]
-    metrics["transfer"] = run_transfer(quick, learner, freq_basis, signal)
+    metrics["transfer"] = run_transfer(quick, learner, freq_basis, signal, rate)
     return metrics, skills
 
 
@@ -119,14 +119,14 @@ TRANSFER_VALIDATION = (0.4, 0.45, 0.5, 0.65, 0.75, 0.85, 1.0, 1.15, 1.2)
 
 
 def run_transfer(quick: bool = False, learner: str = MODEL_BASED["learner"], freq_basis: str = MODEL_BASED["freq_basis"],
-                 signal: str = MODEL_BASED["signal"]) -> dict:
+                 signal: str = MODEL_BASED["signal"], rate: float | None = None) -> dict:
     """Skill reuse: one P-CMP learns at 0.5, 0.75 and 1 Hz one after another (equal seconds each), then,
     with learning off, is executed at trained, intermediate and outside frequencies (:func:`validate`),
     each against the same motion without feed-forward."""
     task = swing_task()
     seconds = 8.0 if quick else 20.0
     skill = make_skill(task, 2 * math.pi * FREQS[0], freq_basis=freq_basis)
-    runner = Runner(task, skill, learner=learner, signal=signal)
+    runner = Runner(task, skill, rate, learner=learner, signal=signal)
     learned = {}
     for f in FREQS:
         recs = runner.execute(f, seconds=seconds)  # each frequency starts on the trajectory

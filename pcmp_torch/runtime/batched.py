@@ -47,7 +47,7 @@ from ..primitive import PCMP, PCMPState
 from ..safety import Limits
 from ..sim import BatchedMujocoPlant
 from .backends import check_backend
-from .controller import make_learner
+from .controller import fill_config, make_learner
 from .demo import Demonstration
 from .loop import Clocks, Leaders, closed_loop
 from .plant import BatchedPlant, BatchPort, check_batched_plant
@@ -142,8 +142,9 @@ class BatchedRunner:
         update the average of theirs (eq 21 over the batch, :meth:`FEL.increment`); the runs must then
         have one length.
     rates : float or sequence of float, optional
-        Learning rate per run, > 0: FEL's iota (1/s; default 10, the paper's) or MemoryFEL's per-period gain
-        (default its own, 2); one value for a shared skill.
+        Learning rate per run, > 0: FEL's iota (1/s) or MemoryFEL's per-period gain; one value for a shared
+        skill. Default: the task's preset's (:func:`~pcmp_torch.presets.for_task`), or the learner's own
+        default (FEL 10, MemoryFEL 2) when ``learner`` is another.
     dt : float
         Control period = plant step (1 ms).
     backend : {"eager", "compile", "aoti"}
@@ -167,17 +168,22 @@ class BatchedRunner:
         no model of ``models/``). :meth:`events` counts what the guard did.
     unsafe : bool
         Run the plain step (no guard, no limits): the explicit choice, which warns. Default False.
-    learner : {"fel", "memory"}
-        The P-TP's learner on ``tau_b`` (:func:`~pcmp_torch.runtime.make_learner`; ``"memory"``: one run per skill).
+    learner : {"fel", "memory"}, optional
+        The P-TP's learner on ``tau_b`` (:func:`~pcmp_torch.runtime.make_learner`; ``"memory"``: one run per
+        skill). Default: the task's preset's (:func:`~pcmp_torch.presets.for_task`), ``"fel"`` for a shared
+        skill (MemoryFEL's covariance sees one sample at a time).
     """
 
     def __init__(self, task: Task, skills: Sequence[PCMP] | PCMP, rates: float | Sequence[float] | None = None,
                  dt: float = 1e-3, backend: str = "eager", commanded: bool = False, nthread: int = 1,
                  runs: int | None = None, inductor_configs: dict | None = None,
                  plant: BatchedPlant | None = None, limits: Limits | None = None, unsafe: bool = False,
-                 learner: str = "fel") -> None:
-        check_backend(backend, learner=learner, batched=True)
+                 learner: str | None = None) -> None:
         self.shared = isinstance(skills, PCMP)
+        if learner is None and self.shared:
+            learner = "fel"
+        learner, _, rate = fill_config(task, learner, "tau_b", None)
+        check_backend(backend, learner=learner, batched=True)
         if self.shared and learner == "memory":
             raise ValueError("learner: 'memory' learns one skill per run (its covariance sees one sample at a time); "
                              "a skill shared by the runs takes 'fel'")
@@ -198,7 +204,7 @@ class BatchedRunner:
             if sd.keys() != first.keys() or any(not _same(sd[k], first[k], k in _PER_RUN) for k in sd):
                 raise ValueError(f"skills: skill {i} differs from skill 0 in more than {_PER_RUN}")
         self.runs = len(skills)
-        fel = make_learner(skills[0].ptp, learner)  # at its own default rate, which rates=None keeps
+        fel = make_learner(skills[0].ptp, learner, rate)  # the preset's rate or the learner's own, which rates=None keeps
         self.rates = _per_run("rates", fel.rate if rates is None else rates, self.runs, float)
         if not all(r > 0 and math.isfinite(r) for r in self.rates):
             raise ValueError(f"rates: expected finite values > 0, got {self.rates}")

@@ -27,7 +27,8 @@ from ..control import CompliantController
 from ..fused import FusedStep
 from ..fused.layout import EVENTS
 from ..learn import FEL, MemoryFEL
-from ..presets import PAPER
+from ..presets import RECOMMENDED, for_task
+from ..presets import preset as resolve_preset
 from ..primitive import PCMP, PCMPOutput, PCMPState
 from ..safety import (
     Limits,
@@ -51,14 +52,27 @@ SyncGate = Callable[[PCMPOutput, PCMPState, float, bool], tuple[PCMPOutput, bool
 each step (a measured leader's sync gate, :meth:`~pcmp_torch.runtime.SourceLeader.gate`)."""
 
 
-def make_learner(ptp, learner: str, rate: float = 10.0, gate: float | None = None, **options) -> FEL | MemoryFEL:
-    """The P-TP's on-line learner: ``"fel"`` (eq 21, rate ``iota``) or ``"memory"`` (:class:`MemoryFEL`, its
-    defaults; ``options`` are further keyword arguments of the learner's constructor)."""
+def make_learner(ptp, learner: str, rate: float | None = None, gate: float | None = None,
+                 **options) -> FEL | MemoryFEL:
+    """The P-TP's on-line learner: ``"fel"`` (eq 21 at the rate iota = ``rate``, 1/s) or ``"memory"``
+    (:class:`MemoryFEL` at the gain per period ``rate``); ``rate=None``: the learner's own default (FEL's
+    iota 10, MemoryFEL's gain 2); ``options`` are further keyword arguments of the learner's constructor."""
     if learner == "fel":
-        return FEL(ptp, rate=rate, gate=gate, **options)
+        return FEL(ptp, gate=gate, **options) if rate is None else FEL(ptp, rate=rate, gate=gate, **options)
     if learner == "memory":
-        return MemoryFEL(ptp, gate=gate, **options)
+        return MemoryFEL(ptp, gate=gate, **options) if rate is None else MemoryFEL(ptp, gain=rate, gate=gate, **options)
     raise ValueError(f"learner: expected one of {LEARNERS}, got {learner!r}")
+
+
+def fill_config(task: Task, learner: str | None, signal: str | None,
+                rate: float | None) -> tuple[str, str, float | None]:
+    """``(learner, signal, rate)`` with each part not given taken from ``task``'s preset
+    (:func:`~pcmp_torch.presets.for_task`); a learner given without a rate keeps its own default rate
+    (``rate`` ``None``: :func:`make_learner`), since a preset's rate is its learner's."""
+    preset = for_task(task)
+    if rate is None and (learner is None or learner == preset["learner"]):
+        rate = preset["rate"]
+    return learner or preset["learner"], signal or preset["signal"], rate
 
 
 class StepController:
@@ -74,13 +88,14 @@ class StepController:
         Control period, s.
     backend : {"reference", "eager", "compile", "aoti"}
         :data:`~pcmp_torch.runtime.backends.REGISTRY` says what each supports.
-    learner : {"fel", "memory"}
-        The P-TP's learner (:func:`make_learner`; :attr:`learner`).
+    learner : {"memory", "fel"}
+        The P-TP's learner (:func:`make_learner`; :attr:`learner`); default :data:`~pcmp_torch.presets.RECOMMENDED`'s.
     signal : {"tau_b", "deficit"}
-        What the learner learns from: the feedback torque (eq 21) or ``tau_b + M(q) (pdd_d - qdd)``
+        What the learner learns from: the feedback torque (eq 21; default) or ``tau_b + M(q) (pdd_d - qdd)``
         (:mod:`.deficit`; needs ``mass_matrix``).
     rate, gate, learner_options
-        The learner's rate iota, gate on ``|tau_b|`` (Nm) and further options.
+        The learner's rate (FEL's iota in 1/s, MemoryFEL's gain per period; ``None``: the learner's default),
+        gate on ``|tau_b|`` (Nm) and further options.
     commanded : bool
         ``u`` is a commanded frequency (rad/s) instead of the oscillator's input.
     limits : Limits, optional
@@ -110,8 +125,9 @@ class StepController:
     """
 
     def __init__(self, skill: PCMP, controller: CompliantController, dt: float = 1e-3, *, backend: str = "reference",
-                 learner: str = "fel", signal: str = "tau_b", rate: float = 10.0, gate: float | None = None,
-                 learner_options: dict | None = None, commanded: bool = False, limits: Limits | None = None,
+                 learner: str = RECOMMENDED["learner"], signal: str = RECOMMENDED["signal"], rate: float | None = None,
+                 gate: float | None = None, learner_options: dict | None = None, commanded: bool = False,
+                 limits: Limits | None = None,
                  robot: str | None = None, unsafe: bool = False,
                  mass_matrix: Callable[[np.ndarray], np.ndarray] | None = None, accel_cutoff_hz: float = 50.0,
                  sync_gate: SyncGate | None = None, inductor_configs: dict | None = None) -> None:
@@ -132,23 +148,21 @@ class StepController:
         self._guard: torch.Tensor | None = None  # the reference path's guard state (safety.guard_state)
 
     @classmethod
-    def for_task(cls, task: Task, skill: PCMP, preset: dict | None = None, backend: str = "reference", *,
+    def for_task(cls, task: Task, skill: PCMP, preset: str | dict | None = None, backend: str = "reference", *,
                  limits: Limits | None = None, dt: float = 1e-3,
                  mass_matrix: Callable[[np.ndarray], np.ndarray] | None = None, **options) -> StepController:
         """The step controller of ``skill`` on ``task``'s robot: the compliant controller of the task's gains
-        (Kp, Kd; eq 20), the learner and signal of ``preset`` (:data:`~pcmp_torch.presets.PAPER` by default,
-        or :data:`~pcmp_torch.presets.RECOMMENDED`; its ``freq_basis`` must be the skill's), the back end and
-        the robot's ``limits`` (default: :func:`~pcmp_torch.safety.robot_limits` of ``task.robot`` when it
-        is one of ``models/``, else the input guard). ``options``: further constructor arguments (``rate``,
-        ``gate``, ``commanded``, ``unsafe``, ...)."""
-        preset = dict(PAPER if preset is None else preset)
-        if set(preset) != set(PAPER):
-            raise ValueError(f"preset: expected the keys {sorted(PAPER)}, got {sorted(preset)}")
+        (Kp, Kd; eq 20), the learner, signal and rate of ``preset`` (a name or a dict of
+        :data:`~pcmp_torch.presets.PRESETS`; default the task's, :func:`~pcmp_torch.presets.for_task`; its
+        ``freq_basis`` must be the skill's), the back end and the robot's ``limits`` (default:
+        :func:`~pcmp_torch.safety.robot_limits` of ``task.robot`` when it is one of ``models/``, else the input
+        guard). ``options``: further constructor arguments (``gate``, ``commanded``, ``unsafe``, ...)."""
+        preset = for_task(task) if preset is None else resolve_preset(preset)
         if preset["freq_basis"] != skill.ptp.freq_basis:
             raise ValueError(f"preset: freq_basis {preset['freq_basis']!r}, the skill's P-TP has {skill.ptp.freq_basis!r}")
         controller = CompliantController(task.kp, task.kd()).to(skill.ptp.weight.dtype)
         return cls(skill, controller, dt, backend=backend, learner=preset["learner"], signal=preset["signal"],
-                   limits=limits, robot=task.robot, mass_matrix=mass_matrix, **options)
+                   rate=preset["rate"], limits=limits, robot=task.robot, mass_matrix=mass_matrix, **options)
 
     @property
     def learner(self) -> FEL | MemoryFEL:

@@ -39,7 +39,7 @@ from ..primitive import PCMP, PCMPOutput, PCMPState
 from ..safety import Limits
 from ..sim import MujocoPlant
 from .backends import LEARNERS, SIGNALS, check_backend
-from .controller import StepController, make_learner
+from .controller import StepController, fill_config, make_learner
 from .demo import Demonstration
 from .leader import SourceLeader
 from .loop import Clocks, StepHooks, closed_loop
@@ -131,8 +131,9 @@ class Runner:
     task : Task
         The demonstrated motion (:class:`Demonstration`), the controller's gains and, by default, the plant.
     skill : PCMP
-    rate : float
-        FEL learning rate iota (paper: 10; ``learner="fel"`` only).
+    rate : float, optional
+        The learner's rate: FEL's iota (1/s; paper: 10) or MemoryFEL's gain per period. Default: the task's
+        preset's (:func:`~pcmp_torch.presets.for_task`), or the learner's own when ``learner`` is given.
     dt : float
         Control period = plant step (1 ms).
     rls : bool
@@ -148,11 +149,13 @@ class Runner:
         :mod:`pcmp_torch.fused` with that back end (same math, measured equal; ``"aoti"`` is the fastest,
         after a compile of ~10-30 s). Either way one :class:`StepController` (``runner.control``) runs the
         step, and ``runner.state`` is its current state.
-    learner : {"fel", "memory"}
+    learner : {"fel", "memory"}, optional
         The P-TP's learner (:func:`make_learner`), on every back end (the fused step packs MemoryFEL's
-        covariance).
-    signal : {"tau_b", "deficit"}
-        What the learner learns from. ``"tau_b"``: the feedback torque (eq 21). ``"deficit"`` (beyond the
+        covariance). Default: the task's preset's (:func:`~pcmp_torch.presets.for_task`:
+        ``"memory"`` for the swings, ``"fel"`` for the elbow sweep).
+    signal : {"tau_b", "deficit"}, optional
+        What the learner learns from (default: the task's preset's, ``"tau_b"``). ``"tau_b"``: the feedback
+        torque (eq 21). ``"deficit"`` (beyond the
         paper; ``"reference"`` back end; a plant with :class:`OwnModel`): ``tau_b + M(q) (pdd_d - qdd)``
         (:mod:`pcmp_torch.runtime.deficit`), with ``M`` the robot's own-model inertia (on a
         :class:`~pcmp_torch.sim.MujocoPlant` what the vendor's controller reports) and ``qdd`` the
@@ -182,11 +185,12 @@ class Runner:
         Run the plain step (no guard, no limits): the explicit choice, which warns. Default False.
     """
 
-    def __init__(self, task: Task, skill: PCMP, rate: float = 10.0, dt: float = 1e-3, rls: bool = False,
+    def __init__(self, task: Task, skill: PCMP, rate: float | None = None, dt: float = 1e-3, rls: bool = False,
                  gate: float | None = None, commanded: bool = False, backend: str = "reference",
-                 learner: str = "fel", signal: str = "tau_b", accel_cutoff_hz: float = 50.0,
+                 learner: str | None = None, signal: str | None = None, accel_cutoff_hz: float = 50.0,
                  learner_options: dict | None = None, plant: Plant | None = None,
                  leader: SourceLeader | None = None, limits: Limits | None = None, unsafe: bool = False) -> None:
+        learner, signal, rate = fill_config(task, learner, signal, rate)
         check_backend(backend, learner=learner, signal=signal, leader=leader is not None)
         if leader is not None and commanded:
             raise ValueError("leader: a measured leader drives the oscillator's input; it needs commanded=False")

@@ -6,7 +6,8 @@ its own skill, the P-DMP fitted at its frequency, an empty P-TP, ``periods`` per
 this process; ``engine="ray"`` splits it into ``chunks`` pieces, each one batched simulation in a Ray task
 on the connected cluster (``ray.init`` is the caller's; a local cluster is started when none is), with
 the same results: each run is independent of the others in its batch. ``learner`` is the P-TP's learner on
-``tau_b`` (``"fel"``: the rates are iota, 1/s; ``"memory"``, the recommended preset's: MemoryFEL's gain per period).
+``tau_b`` (``"fel"``: the rates are iota, 1/s; ``"memory"``: MemoryFEL's gain per period); ``learner``,
+``freq_basis`` and ``rates`` not given are the robot's task's preset's (:func:`~pcmp_torch.presets.for_task`).
 
 Per run: ``sse_ratio`` = SSE of the last baseline period / SSE of the last learning period, exactly the
 ``sse_ratio`` of the ``learn`` command's ``metrics.json``.
@@ -23,8 +24,10 @@ from pathlib import Path
 import torch
 
 from .._checks import float64_default
-from ..presets import make_skill
+from .._cli_choices import RATES
+from ..presets import describe, for_task, make_skill
 from ..tasks import TASKS
+from .controller import fill_config
 from .records import sse_ratio
 
 ENGINES = ("local", "ray")
@@ -36,7 +39,7 @@ def grid(freqs_hz: Sequence[float], rates: Sequence[float]) -> list[tuple[float,
 
 
 def run_points(robot: str, points: Sequence[tuple[float, float]], periods: int, baseline_periods: int = 2,
-               backend: str = "eager", freq_basis: str = "poly", nthread: int = 1, learner: str = "fel",
+               backend: str = "eager", freq_basis: str | None = None, nthread: int = 1, learner: str | None = None,
                progress: Callable[[int], None] | None = None) -> list[dict]:
     """One batched simulation of the runs ``points`` (``(freq_hz, rate)`` each); one result per run:
     ``freq_hz``, ``rate``, ``sse_ratio``, ``sse_baseline`` and ``sse_last`` (rad^2), ``saturations``,
@@ -44,6 +47,7 @@ def run_points(robot: str, points: Sequence[tuple[float, float]], periods: int, 
     from .batched import BatchedRunner
 
     torch.set_num_threads(1)
+    learner, freq_basis, _ = _config(robot, learner, freq_basis)
     with float64_default():  # the task, skills and runner in float64 in every process (Ray workers too)
         task = TASKS[robot]()
         freqs, rates = [p[0] for p in points], [p[1] for p in points]
@@ -71,13 +75,20 @@ def chunked(points: Sequence, chunks: int) -> list[list]:
     return out
 
 
-def sweep(robot: str, freqs_hz: Sequence[float], rates: Sequence[float], periods: int = 12, baseline_periods: int = 2,
-          engine: str = "local", chunks: int | None = None, backend: str = "eager", freq_basis: str = "poly",
-          nthread: int = 1, progress: Callable[[int], None] | None = None, learner: str = "fel") -> dict:
+def sweep(robot: str, freqs_hz: Sequence[float], rates: Sequence[float] | None = None, periods: int = 12,
+          baseline_periods: int = 2, engine: str = "local", chunks: int | None = None, backend: str = "eager",
+          freq_basis: str | None = None, nthread: int = 1, progress: Callable[[int], None] | None = None,
+          learner: str | None = None) -> dict:
     """Run the grid ``freqs_hz x rates`` (module docstring); returns the ``results.json`` content:
-    ``runs`` (one :func:`run_points` result per grid point, in grid order) and the settings, ``wall_s``
-    and ``sim_s`` (simulated robot-seconds, all runs). ``progress(k)``: ``k`` more periods done (with Ray,
-    per finished chunk). ``chunks``: Ray tasks (default: the cluster's CPUs)."""
+    ``runs`` (one :func:`run_points` result per grid point, in grid order) and the settings (``config``:
+    the preset's name or ``"custom"``, the learner, signal, P-TP structure and back end), ``wall_s`` and
+    ``sim_s`` (simulated robot-seconds, all runs). ``progress(k)``: ``k`` more periods done (with Ray, per
+    finished chunk). ``chunks``: Ray tasks (default: the cluster's CPUs). ``rates=None``: the one rate of
+    the learner's preset (or the learner's own default)."""
+    if robot not in TASKS:
+        raise ValueError(f"robot: expected one of {tuple(TASKS)}, got {robot!r}")
+    learner, freq_basis, rate = _config(robot, learner, freq_basis)
+    rates = [rate] if rates is None else rates
     if engine not in ENGINES:
         raise ValueError(f"engine: expected one of {ENGINES}, got {engine!r}")
     if periods < baseline_periods + 1 or baseline_periods < 1:
@@ -94,10 +105,20 @@ def sweep(robot: str, freqs_hz: Sequence[float], rates: Sequence[float], periods
     else:
         runs, n_chunks = _on_ray(robot, points, args, chunks, progress)
     wall = time.perf_counter() - tic
+    config = {"freq_basis": freq_basis, "learner": learner, "signal": "tau_b"}
+    config = describe({**config, "rate": float(rates[0])} if len(rates) == 1 else config, backend=backend, dt=1e-3,
+                      rates=[float(r) for r in rates])
     return {"robot": robot, "freqs_hz": [float(f) for f in freqs_hz], "rates": [float(r) for r in rates],
             "periods": periods, "baseline_periods": baseline_periods, "engine": engine, "chunks": n_chunks,
-            "backend": backend, "freq_basis": freq_basis, "learner": learner, "wall_s": wall,
+            "backend": backend, "freq_basis": freq_basis, "learner": learner, "config": config, "wall_s": wall,
             "sim_s": sum(r["sim_s"] for r in runs), "runs": runs}
+
+
+def _config(robot: str, learner: str | None, freq_basis: str | None) -> tuple[str, str, float | None]:
+    """``(learner, freq_basis, rate)``: each part not given from the task's preset (:func:`fill_config`)."""
+    task = TASKS[robot]()
+    learner, _, rate = fill_config(task, learner, "tau_b", None)
+    return learner, freq_basis or for_task(task)["freq_basis"], RATES[learner] if rate is None else rate
 
 
 def _on_ray(robot: str, points: list, args: tuple, chunks: int | None, progress) -> tuple[list[dict], int]:
