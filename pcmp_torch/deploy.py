@@ -56,11 +56,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ._cli_choices import RATES
 from .control import CompliantController
 from .faults import Injector
 from .fused import COUNTERS, FusedStep, aoti
-from .presets import describe
+from .presets import RATES, describe
 from .primitive import PCMP, PCMPState
 from .robots import model_path
 from .runtime import Runner, StepController, make_learner

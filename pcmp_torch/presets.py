@@ -12,10 +12,12 @@ not by the user.
 
 from __future__ import annotations
 
+import inspect
 import math
 from typing import TYPE_CHECKING
 
 from ._checks import float64_default
+from .learn import FEL, MemoryFEL
 from .oscillator import PAFO, PAPER_OSCILLATOR, AdaptiveOscillator
 from .primitive import PCMP
 from .torque import FREQ_BASES, PTP
@@ -23,8 +25,17 @@ from .torque import FREQ_BASES, PTP
 if TYPE_CHECKING:
     from .tasks import Task
 
-__all__ = ["MODEL_BASED", "PAPER", "PRESETS", "RECOMMENDED", "SWEPT", "describe", "for_task", "make_skill", "name_of", "preset"]
+__all__ = ["LEARNERS", "MODEL_BASED", "PAPER", "PRESETS", "RATES", "RECOMMENDED", "SIGNALS", "SWEPT", "describe", "for_task",
+           "make_skill", "name_of", "preset"]
 
+LEARNERS = ("fel", "memory")
+"""The P-TP's on-line learners: ``"fel"`` (eq 21) and ``"memory"`` (:class:`~pcmp_torch.learn.MemoryFEL`)."""
+SIGNALS = ("tau_b", "deficit")
+"""What a learner learns from: the feedback torque (eq 21) or the torque deficit (:mod:`pcmp_torch.runtime.deficit`)."""
+RATES = {"fel": inspect.signature(FEL).parameters["rate"].default,
+         "memory": inspect.signature(MemoryFEL).parameters["gain"].default}
+"""Each learner's own default rate (its constructor's): FEL's iota 10 1/s (the paper's), MemoryFEL's gain 2 per
+period; what a learner runs at when neither a rate nor its preset gives one."""
 PAPER = {"freq_basis": "gaussian", "learner": "fel", "signal": "tau_b", "rate": 10.0}
 """The paper's configuration (eqs 18, 21): Gaussian frequency kernels, FEL at iota = 10 1/s on ``tau_b``."""
 RECOMMENDED = {"freq_basis": "poly", "learner": "memory", "signal": "tau_b", "rate": 2.0}
@@ -59,8 +70,6 @@ def preset(name: str | dict) -> dict:
         return dict(PRESETS[name])
     if not isinstance(name, dict) or set(name) != set(PAPER):
         raise ValueError(f"preset: expected a name of {tuple(PRESETS)} or a dict with the keys {sorted(PAPER)}, got {name!r}")
-    from .runtime.backends import LEARNERS, SIGNALS
-
     for key, allowed in (("learner", LEARNERS), ("signal", SIGNALS), ("freq_basis", FREQ_BASES)):
         if name[key] not in allowed:
             raise ValueError(f"preset: {key} must be one of {tuple(allowed)}, got {name[key]!r}")
@@ -71,7 +80,10 @@ def preset(name: str | dict) -> dict:
 
 def for_task(task: Task) -> dict:
     """The configuration the library runs ``task`` with when none is given: :data:`PRESETS` ``[task.preset]``
-    (:data:`RECOMMENDED` for the swings, :data:`SWEPT` for the elbow sweep; a copy)."""
+    (:data:`RECOMMENDED` for the swings, :data:`SWEPT` for the elbow sweep; a copy). ``ValueError`` naming
+    ``task.preset`` when it is not a preset's name."""
+    if task.preset not in PRESETS:
+        raise ValueError(f"task.preset: expected one of {tuple(PRESETS)}, got {task.preset!r}")
     return preset(task.preset)
 
 

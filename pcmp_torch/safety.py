@@ -37,6 +37,11 @@ Robot-interface conventions
   that is commanded to move changes within milliseconds (20 bits: a level of 6e-6 rad, crossed at 0.01
   rad/s in 0.6 ms; a turning point dwells ~2 ms within one level); the rule assumes levels finer than
   ``stuck_speed stuck_time`` (1e-3 rad: 13 bits or more per turn). ``stuck_time=math.inf`` turns it off.
+  Before that, a joint frozen for a tenth of ``stuck_time`` (10 ms by default; :func:`suspect`) stops
+  learning: its ``tau_b`` is the error to a reading that may be stale, and learning from it winds the
+  feed-forward up (measured on the LWR-4 under the stuck faults of :func:`pcmp_torch.faults.schedule`:
+  with MemoryFEL learning through each 0.1 s before the hold, the arm left its plausible range within 5 s
+  and stayed held there; with the pause it tracks again between faults). The step itself goes on.
 
 Safe by default
 ---------------
@@ -296,6 +301,14 @@ def stuck_update(
     okc = ok[..., None]
     frozen = torch.where(okc, counted, frozen)
     return ok & (frozen >= cap).any(-1), torch.where(okc, q, q_last), frozen
+
+
+def suspect(frozen: torch.Tensor, lim: Limits, dt: float) -> torch.Tensor:
+    """``bool [..., n]``: the joints whose reading may be stuck (module docstring, "A stuck sensor"): frozen
+    (:func:`stuck_update`'s count) for at least a tenth of :meth:`Limits.stuck_steps`, at least one step. They
+    do not learn from the sample; never with ``stuck_time=math.inf``."""
+    cap = lim.stuck_steps(dt)
+    return frozen >= (max(1, math.ceil(cap / 10)) if math.isfinite(cap) else math.inf)
 
 
 def hold_torque(tau_prev: torch.Tensor, lim: Limits, dt: float) -> torch.Tensor:

@@ -38,7 +38,8 @@ class Task:
         P-TP kernel counts (``n_freq``: the Gaussian frequency kernels of eq 18).
     preset : str
         The learning configuration the library runs the task with when none is given (a key of
-        :data:`~pcmp_torch.presets.PRESETS`, :func:`~pcmp_torch.presets.for_task`): ``"recommended"`` (default)
+        :data:`~pcmp_torch.presets.PRESETS`; :func:`~pcmp_torch.presets.for_task` refuses another name):
+        ``"recommended"`` (default)
         for motions whose frequencies are visited one after another, ``"swept"`` for a continuous frequency
         sweep (the elbow task).
     damping : Tensor ``[n]``, optional
@@ -57,10 +58,8 @@ class Task:
     damping: torch.Tensor | None = None
 
     def __post_init__(self) -> None:
-        from .presets import PRESETS
-
-        if self.preset not in PRESETS:
-            raise ValueError(f"preset: expected one of {tuple(PRESETS)}, got {self.preset!r}")
+        if not isinstance(self.preset, str):
+            raise TypeError(f"preset: expected a preset's name (str), got {type(self.preset).__name__}")
         if self.damping is not None:
             damping = torch.as_tensor(self.damping, dtype=torch.float64)
             if damping.shape != (self.n,) or not bool(torch.isfinite(damping).all()) or bool((damping < 0).any()):

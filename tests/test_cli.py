@@ -24,6 +24,7 @@ def test_learn_command_writes_skill_metrics_plots(tmp_path, capsys):
     config = metrics["config"]
     assert (config["preset"], config["learner"], config["signal"], config["freq_basis"], config["backend"]) == (
         "recommended", "memory", "tau_b", "poly", "aoti")  # the product's configuration, on the AOTI path
+    assert config["rate"] == 2.0 and config["oscillator"]["class"] == "PAFO" and config["ptp"]["n_phase"] == 25
     sse = [r["sse"] for r in metrics["per_period"]]
     # learning (from period 2) lowers the error: measured 81.8 -> 9.42 (ratio 0.115)
     assert len(sse) == 4 and sse[-1] < 0.3 * sse[1]
@@ -38,16 +39,29 @@ def test_learn_command_writes_skill_metrics_plots(tmp_path, capsys):
 
 
 def test_a_preset_names_the_learning_configuration_and_each_option_overrides_its_part():
-    from pcmp_torch.cli import _apply_preset, _preset_name, build_parser
+    """``--preset`` defaults to the robot's task's; each option overrides one part, and a learner given alone
+    runs at its own default rate."""
+    from pcmp_torch.cli import _apply_preset, _config, build_parser
+    from pcmp_torch.presets import name_of
 
-    for argv, expected, name in ((["learn"], ("memory", "tau_b", "poly"), "recommended"),
-                                 (["learn", "--preset", "paper"], ("fel", "tau_b", "gaussian"), "paper"),
-                                 (["learn", "--preset", "model-based"], ("memory", "deficit", "poly"), "model-based"),
-                                 (["learn", "--preset", "paper", "--learner", "memory"], ("memory", "tau_b", "gaussian"),
-                                  "custom")):
+    for argv, expected, name in ((["learn"], ("memory", "tau_b", "poly", 2.0), "recommended"),
+                                 (["learn", "--robot", "panda_elbow"], ("fel", "tau_b", "gaussian", 5.0), "swept"),
+                                 (["learn", "--preset", "paper"], ("fel", "tau_b", "gaussian", 10.0), "paper"),
+                                 (["learn", "--preset", "model-based"], ("memory", "deficit", "poly", 2.0), "model-based"),
+                                 (["learn", "--preset", "paper", "--learner", "memory"],
+                                  ("memory", "tau_b", "gaussian", 2.0), "custom"),
+                                 (["learn", "--learner", "fel"], ("fel", "tau_b", "poly", 10.0), "custom"),
+                                 (["learn", "--rate", "3"], ("memory", "tau_b", "poly", 3.0), "custom"),
+                                 (["sweep", "--robot", "panda_elbow"], ("fel", "tau_b", "gaussian", 5.0), "swept"),
+                                 (["deploy", "--skill", "s.pt", "--preset", "paper"], ("fel", "tau_b", "gaussian", 10.0),
+                                  "paper")):
         args = build_parser().parse_args(argv)
         _apply_preset(args)
-        assert (args.learner, args.signal, args.freq_basis) == expected and _preset_name(args) == name
+        rate = args.rate if not isinstance(args.rate, list) else args.rate[0]
+        assert (args.learner, args.signal, args.freq_basis, rate) == expected, argv
+        assert name_of({**_config(args), "rate": rate}) == name, argv
+    with pytest.raises(SystemExit, match="^--preset: sweep learns from tau_b"):
+        main(["sweep", "--preset", "model-based"])
 
 
 def test_replay_refuses_bad_skill(tmp_path):
@@ -279,7 +293,8 @@ def test_the_cli_choices_are_the_librarys():
     assert cli.FUSED_BACKENDS == BACKENDS and cli.BACKENDS == tuple(backends.REGISTRY)
     assert cli.ENGINES == sweep.ENGINES and cli.FREQ_BASES == FREQ_BASES
     assert (cli.VELOCITIES, cli.MAX_BITS) == (sensors.VELOCITIES, sensors.MAX_BITS)
-    assert cli.PRESETS == presets.PRESETS and cli.PRESETS["paper"] == presets.PAPER
+    assert cli.PRESETS == presets.PRESETS and cli.PRESETS["paper"] == presets.PAPER and cli.RATES == presets.RATES
+    assert cli.TASK_PRESETS == {name: make().preset for name, make in TASKS.items()}
     from pcmp_torch.runtime import make_learner
 
     ptp = __import__("pcmp_torch").PTP(1, 5)

@@ -32,7 +32,7 @@ from ..control import CompliantController
 from ..learn.fel import FEL
 from ..learn.memory_fel import MemoryFEL
 from ..primitive import PCMP
-from ..safety import Limits, guard_parts, hold_torque, limit_torque, measurement_ok, stuck_update
+from ..safety import Limits, guard_parts, hold_torque, limit_torque, measurement_ok, stuck_update, suspect
 from .layout import COUNTERS, Layout, layout
 
 DRIVES = ("input", "omega")
@@ -151,7 +151,10 @@ def guard(
     keeps its P-TP weights this step: anti-windup, as for actuator saturation in :meth:`FEL.step`
     (each joint's weights learn from that joint's ``tau_b`` only, so this is exactly "the joint did not
     learn from this sample"; without it FEL integrates the error the limit causes and winds up - seen on
-    the LWR-4's shoulder joint, whose learned torque asks for up to 3000 Nm/s after ~45 s at 1 Hz).
+    the LWR-4's shoulder joint, whose learned torque asks for up to 3000 Nm/s after ~45 s at 1 Hz). So does
+    a joint whose reading may be stuck (:func:`~pcmp_torch.safety.suspect`): until the stuck rule holds the
+    step, its ``tau_b`` is the error to a reading that may be stale, and learning from it winds ``tau_f`` up
+    the same way.
     On an invalid sample ``tau_b = tau_f = 0`` and ``p_d`` is the held P-DMP position. ``out``'s last two
     columns are 1.0 where the sample was invalid and where ``tau_u`` was limited;
     ``counters[COUNTERS.events]`` add up the invalid (stuck ones included), rate-limited, torque-limited
@@ -177,7 +180,8 @@ def guard(
         tau = torch.where(okc, out[..., :n], hold_torque(tau_prev, lim, dt))
         tau, rate_hit, torque_hit = limit_torque(tau, tau_prev, lim, dt)
         hit = rate_hit | torque_hit
-        held = hit.reshape(-1, n).any(0)[:, None, None]  # [n, 1, 1]: joints limited in some sample
+        # joints limited, or whose reading may be stuck, in some sample: [n, 1, 1]
+        held = (hit | suspect(frozen, lim, dt)).reshape(-1, n).any(0)[:, None, None]
         w = torch.where(every & ~held, w, ptp_weight)
         rate_hit, torque_hit = rate_hit.any(-1), torque_hit.any(-1)
         parts = torch.where(okc, out[..., n : 3 * n], torch.zeros_like(out[..., n : 3 * n]))

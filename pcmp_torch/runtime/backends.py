@@ -12,11 +12,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 from ..fused import BACKENDS as FUSED
-
-LEARNERS = ("fel", "memory")
-"""The P-TP's on-line learners: ``"fel"`` (eq 21) and ``"memory"`` (:class:`~pcmp_torch.learn.MemoryFEL`)."""
-SIGNALS = ("tau_b", "deficit")
-"""What a learner learns from: the feedback torque (eq 21) or the torque deficit (:mod:`.deficit`)."""
+from ..presets import LEARNERS as LEARNERS  # the learners and signals of a configuration (pcmp_torch.presets)
+from ..presets import SIGNALS as SIGNALS
 
 
 class Backend(NamedTuple):

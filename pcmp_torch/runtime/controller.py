@@ -40,6 +40,7 @@ from ..safety import (
     measurement_ok,
     resolve,
     stuck_update,
+    suspect,
 )
 from .backends import LEARNERS, check_backend
 from .deficit import AccelerationFilter, inertial_deficit
@@ -56,7 +57,10 @@ def make_learner(ptp, learner: str, rate: float | None = None, gate: float | Non
                  **options) -> FEL | MemoryFEL:
     """The P-TP's on-line learner: ``"fel"`` (eq 21 at the rate iota = ``rate``, 1/s) or ``"memory"``
     (:class:`MemoryFEL` at the gain per period ``rate``); ``rate=None``: the learner's own default (FEL's
-    iota 10, MemoryFEL's gain 2); ``options`` are further keyword arguments of the learner's constructor."""
+    iota 10, MemoryFEL's gain 2); ``options`` are further keyword arguments of the learner's constructor (the
+    rate itself only as ``rate``)."""
+    if learner == "memory" and "gain" in options:  # FEL's is the rate parameter itself
+        raise ValueError("learner_options: the learner's rate is the rate argument, not learner_options['gain']")
     if learner == "fel":
         return FEL(ptp, gate=gate, **options) if rate is None else FEL(ptp, rate=rate, gate=gate, **options)
     if learner == "memory":
@@ -293,7 +297,7 @@ class StepController:
             self._events["torque_limited"] += int(torque_hit.any())
             tau_prev.copy_(tau_u)
             p_last.copy_(h.p if valid else self._state.dmp.y)  # the p_d commanded (held on an invalid step)
-            hit = (rate_hit | torque_hit).numpy()
+            hit = (rate_hit | torque_hit | suspect(frozen, lim, dt)).numpy()  # limited, or its reading may be stuck
             active = ~hit if active is None else active & ~hit
             if not valid:
                 zero = np.zeros(skill.n_dof)

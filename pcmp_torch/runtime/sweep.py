@@ -24,8 +24,7 @@ from pathlib import Path
 import torch
 
 from .._checks import float64_default
-from .._cli_choices import RATES
-from ..presets import describe, for_task, make_skill
+from ..presets import RATES, describe, for_task, make_skill
 from ..tasks import TASKS
 from .controller import fill_config
 from .records import sse_ratio

@@ -13,8 +13,9 @@ from pcmp_torch.tasks import TASKS
 
 
 def _single(task, freq, rate, periods, baseline, edit=None):
+    """A single FEL run (the learner of these tests' iotas) of the skill the batch tests start from."""
     skill = presets.make_skill(task, 2 * math.pi * freq)
-    runner = Runner(task, skill, rate=rate, backend="eager")
+    runner = Runner(task, skill, rate=rate, backend="eager", learner="fel")
     if edit is not None:
         edit(runner.plant.model)
         mujoco.mj_setConst(runner.plant.model, runner.plant.data)
@@ -41,7 +42,7 @@ def test_batched_runs_equal_single_runs():
     task = TASKS["lwr4"]()
     freqs, rates, periods = [1.0, 1.25, 2.0], [10.0, 4.0, 25.0], [3, 3, 4]
     skills = [presets.make_skill(task, 2 * math.pi * f) for f in freqs]
-    runner = BatchedRunner(task, skills, rates=rates)
+    runner = BatchedRunner(task, skills, rates=rates, learner="fel")
     recs = runner.execute(freqs, periods=periods, baseline_periods=1)
     singles = [_single(task, f, r, p, 1) for f, r, p in zip(freqs, rates, periods, strict=True)]
     _assert_equal_runs(recs, skills, singles)
@@ -56,7 +57,7 @@ def test_batched_patients_equal_single_runs_with_edited_models():
     task = TASKS["panda_elbow"]()
     scales = [0.7, 1.3]
     skills = [presets.make_skill(task, 2 * math.pi * 0.5) for _ in scales]
-    runner = BatchedRunner(task, skills, rates=10.0)
+    runner = BatchedRunner(task, skills, rates=10.0, learner="fel")
     m = runner.plant.model
     fid, jid = m.body("forearm").id, m.joint("elbow").id
     mass, inertia, stiffness = m.body_mass[fid], m.body_inertia[fid].copy(), m.jnt_stiffness[jid]
@@ -90,8 +91,7 @@ def test_batched_memory_runs_equal_single_runs_and_keep_their_covariances():
     for _ in range(2):
         recs = batched.execute(freqs, periods=periods)
     for r, (f, g, n) in enumerate(zip(freqs, gains, periods, strict=True)):
-        single = Runner(task, presets.make_skill(task, 2 * math.pi * f, freq_basis="poly"), learner="memory",
-                        learner_options={"gain": g})
+        single = Runner(task, presets.make_skill(task, 2 * math.pi * f, freq_basis="poly"), rate=g, learner="memory")
         for _ in range(2):
             ref = single.execute(f, periods=n)
         _assert_equal_runs([recs[r]], [skills[r]], [(ref, single.skill.ptp.weight.detach())])
@@ -110,7 +110,7 @@ def test_batched_runner_refuses_bad_arguments():
         BatchedRunner(task, [skill], rates=-1.0)
     with pytest.raises(TypeError, match="skills"):
         BatchedRunner(task, [])
-    other = presets.make_skill(task, 2 * math.pi, freq_basis="poly")
+    other = presets.make_skill(task, 2 * math.pi, freq_basis="gaussian")
     with pytest.raises(ValueError, match="skill 1"):
         BatchedRunner(task, [skill, other])
     runner = BatchedRunner(task, [skill])
@@ -147,7 +147,7 @@ def test_aoti_batch_leaves_finished_runs_and_serves_every_batch_size():
 
     def batch(backend, n=3):
         skills = [presets.make_skill(task, 2 * math.pi * f) for f in freqs[:n]]
-        return BatchedRunner(task, skills, rates=rates[:n], backend=backend), skills
+        return BatchedRunner(task, skills, rates=rates[:n], backend=backend, learner="fel"), skills
 
     (ref, ref_skills), (fast, fast_skills) = batch("eager"), batch("aoti")
     for _ in range(2):  # the second execute: all runs again from a fresh start, the step resized back
@@ -175,7 +175,7 @@ def test_aoti_batch_of_a_pinned_configuration_keeps_its_rows():
 
     def batch(backend):
         skills = [presets.make_skill(task, 2 * math.pi * f, oscillator=PAFO()) for f in freqs]
-        return BatchedRunner(task, skills, rates=[10.0, 25.0], backend=backend)
+        return BatchedRunner(task, skills, rates=[10.0, 25.0], backend=backend, learner="fel")
 
     fast, ref = batch("aoti"), batch("eager")
     a = fast.execute(freqs, periods=periods, baseline_periods=1)
@@ -196,11 +196,11 @@ def test_batched_runs_on_a_users_batched_torch_plant_equal_single_runs():
     masses, freqs, rates = [(0.8, 0.5), (1.2, 0.7)], [1.0, 1.25], [10.0, 20.0]
     skills = [presets.make_skill(task, 2 * math.pi * f) for f in freqs]
     plant = BatchedTorchPlant(masses, FRICTION, LOAD, 200.0)
-    recs = BatchedRunner(task, skills, rates=rates, plant=plant).execute(freqs, periods=3, baseline_periods=1)
+    recs = BatchedRunner(task, skills, rates=rates, plant=plant, learner="fel").execute(freqs, periods=3, baseline_periods=1)
     singles = []
     for mass, f, r in zip(masses, freqs, rates, strict=True):
         skill = presets.make_skill(task, 2 * math.pi * f)
-        single = Runner(task, skill, rate=r, backend="eager", plant=TorchPlant(mass, FRICTION, LOAD, (200.0, 200.0)))
+        single = Runner(task, skill, rate=r, backend="eager", learner="fel", plant=TorchPlant(mass, FRICTION, LOAD, (200.0, 200.0)))
         singles.append((single.execute(f, periods=3, baseline_periods=1), skill.ptp.weight.detach()))
     _assert_equal_runs(recs, skills, singles)
     assert recs[0][-1]["sse"] < recs[0][0]["sse"]  # it learned
@@ -238,7 +238,7 @@ def test_the_default_batched_step_is_safe_per_run():
     task = point_task()
     masses, freq = [(0.8, 0.5), (1.2, 0.7)], 1.0
     skills = [presets.make_skill(task, 2 * math.pi * freq) for _ in masses]
-    runner = BatchedRunner(task, skills, rates=10.0, plant=FaultySensor(masses, FRICTION, LOAD, 200.0))
+    runner = BatchedRunner(task, skills, rates=10.0, learner="fel", plant=FaultySensor(masses, FRICTION, LOAD, 200.0))
     recs = runner.execute(freq, periods=3, baseline_periods=1)
     steps = FaultySensor.steps
     # each corrupted sample the step read, held (not the last), and the stuck stretch from its 0.1 s on (the
@@ -250,7 +250,7 @@ def test_the_default_batched_step_is_safe_per_run():
     assert not all(math.isfinite(r["sse"]) for r in recs[1])  # its SSE, of its broken measurement, says so
     assert all(bool(torch.isfinite(s.ptp.weight).all()) for s in skills)
     alone = [presets.make_skill(task, 2 * math.pi * freq)]
-    ref = BatchedRunner(task, alone, rates=10.0, plant=BatchedTorchPlant(masses[:1], FRICTION, LOAD, 200.0))
+    ref = BatchedRunner(task, alone, rates=10.0, learner="fel", plant=BatchedTorchPlant(masses[:1], FRICTION, LOAD, 200.0))
     ref_recs = ref.execute(freq, periods=3, baseline_periods=1)
     assert [r["sse"] for r in recs[0]] == pytest.approx([r["sse"] for r in ref_recs[0]], rel=1e-12, abs=1e-15)
     torch.testing.assert_close(skills[0].ptp.weight, alone[0].ptp.weight, rtol=0, atol=1e-12)

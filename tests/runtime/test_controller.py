@@ -41,8 +41,8 @@ def _user_loop(ctl: StepController, plant, task, steps: int, freq_hz: float = 1.
     return np.array(taus), np.array(errors)
 
 
-def _system(task):
-    skill = make_skill(task, 2 * math.pi)
+def _system(task, freq_basis=None):
+    skill = make_skill(task, 2 * math.pi, freq_basis=freq_basis)
     return skill, CompliantController(task.kp, task.kd()).double()
 
 
@@ -50,8 +50,8 @@ def test_a_user_loop_on_a_torch_plant_learns():
     """A hand-written loop around ``StepController.step`` on a plant without MuJoCo: FEL (eq 21) takes the
     tracking error down (measured: last-second SSE 0.094x the first second's, 4.46 / 47.5 rad^2)."""
     task = point_task()
-    skill, ctrl = _system(task)
-    _, err = _user_loop(StepController(skill, ctrl, 1e-3, rate=20.0), torch_plant(), task, 6000)
+    skill, ctrl = _system(task, "gaussian")
+    _, err = _user_loop(StepController(skill, ctrl, 1e-3, learner="fel", rate=20.0), torch_plant(), task, 6000)
     first, last = (float((e**2).sum()) for e in (err[:1000], err[-1000:]))
     assert last < 0.2 * first, (first, last)
 
@@ -163,17 +163,20 @@ def test_the_registry_names_what_each_backend_supports():
 
 def test_the_documented_user_loop_runs_as_written():
     """docs/runtime.md, "Your own loop": the block runs as printed there (5 s of the LWR-4 at 1 Hz, safe eager
-    step, FEL learning from no feed-forward); no sample invalid or limited, and the last error is that of the
-    learning run (measured: max |p_d - q| 0.237 rad; the runner's per-period SSE over the same 5 s falls
-    210.7 -> 74.6 rad^2, learning takes tens of periods at the paper's rate)."""
+    step of ``StepController.for_task``: the task's preset, MemoryFEL on the poly P-TP, learning from no
+    feed-forward); no sample invalid or limited, and the last error is that of the learning run (measured: max
+    |p_d - q| 0.0144 rad at the end; the paper's FEL on the Gaussian P-TP left 0.237 rad over the same 5 s)."""
     text = (Path(__file__).parents[2] / "docs" / "runtime.md").read_text()
     section = text[text.index("## Your own loop"):]
     block = section[section.index("```python") + len("```python"):section.index("```\n", section.index("```python") + 9)]
     scope: dict = {}
     exec(compile(block, "docs/runtime.md", "exec"), scope)
+    from pcmp_torch.learn import MemoryFEL
+
     control, q = scope["control"], scope["q"]
     assert control.events == {"invalid": 0, "rate_limited": 0, "torque_limited": 0, "stuck": 0}
-    assert 0.08 < float(np.abs(control.p_d - q).max()) < 0.5
+    assert isinstance(control.learner, MemoryFEL)
+    assert 0.005 < float(np.abs(control.p_d - q).max()) < 0.04
 
 
 def test_for_task_builds_the_step_of_a_preset():
@@ -186,8 +189,8 @@ def test_for_task_builds_the_step_of_a_preset():
     plant = torch_plant()
     paper = StepController.for_task(task, make_skill(task, 2 * math.pi, freq_basis="gaussian"), PAPER)
     assert isinstance(paper.learner, FEL) and paper.signal == "tau_b"
-    skill, ctrl = _system(task)
-    by_hand = StepController(skill, ctrl, 1e-3)
+    skill, ctrl = _system(task, "gaussian")
+    by_hand = StepController(skill, ctrl, 1e-3, learner="fel", rate=10.0)
     a, _ = _user_loop(paper, plant, task, 300)
     b, _ = _user_loop(by_hand, torch_plant(), task, 300)
     np.testing.assert_array_equal(a, b)
@@ -198,5 +201,39 @@ def test_for_task_builds_the_step_of_a_preset():
     assert isinstance(recommended.learner, MemoryFEL) and recommended.signal == "tau_b"  # on a fused back end
     with pytest.raises(ValueError, match="^preset: freq_basis 'poly'"):
         StepController.for_task(task, make_skill(task, 2 * math.pi, freq_basis="gaussian"), RECOMMENDED)
-    with pytest.raises(ValueError, match="^preset: expected the keys"):
+    with pytest.raises(ValueError, match="^preset: expected a name of"):
         StepController.for_task(task, skill, {"learner": "fel"})
+    default = StepController.for_task(task, make_skill(task, 2 * math.pi))  # the task's preset: recommended
+    assert isinstance(default.learner, MemoryFEL) and default.learner.gain == 2.0 and default.signal == "tau_b"
+
+
+@pytest.mark.parametrize("backend", ["reference", "eager"])
+def test_a_joint_whose_reading_may_be_stuck_stops_learning_before_the_hold(backend):
+    """A sensor that repeats its reading while ``p_d`` moves: the step goes on (nothing invalid before the stuck
+    rule's 0.1 s), but a joint frozen for 10 steps (:func:`~pcmp_torch.safety.suspect`: its stuck count at a
+    tenth of the rule's 100) learns nothing from the sample, every other joint-step learns; once the reading
+    moves again, learning goes on. The same on the reference and the fused path."""
+    from pcmp_torch.safety import guard_parts
+
+    task = point_task()
+    skill, ctrl = _system(task)
+    ctl = StepController(skill, ctrl, 1e-3, backend=backend)
+    omega = 2 * math.pi
+    ctl.reset(skill.initial_state(phase=0.0, omega=omega, coef=0.0, y0=task.path[0])
+              ._replace(osc=skill.oscillator.initial_state((), 0.0, omega, 0.0)))
+    plant = torch_plant()
+    q, qd = (x.numpy().copy() for x in plant.reset(task.path[0], torch.zeros(task.n, dtype=torch.float64)))
+    stuck_from, stuck_to, paused = 300, 360, 0
+    for k in range(400):
+        if k == stuck_from:
+            frozen = q.copy(), qd.copy()
+        q_meas, qd_meas = frozen if stuck_from <= k < stuck_to else (q, qd)
+        before = skill.ptp.weight.detach().clone()
+        tau = ctl.step(math.cos(omega * k * 1e-3), q_meas, qd_meas)
+        moved = (skill.ptp.weight.detach() != before).flatten(1).any(1)  # per joint
+        count = guard_parts(ctl.guard)[2]  # each joint's stuck count after the step
+        assert torch.equal(moved, count < 10), (k, moved, count)
+        paused += int((count >= 10).sum())
+        q, qd = (x.numpy().copy() for x in plant.step(torch.from_numpy(tau.copy())))
+    assert paused > 80  # joint-steps without learning: most of the 60 stuck steps of both joints (measured 99)
+    assert ctl.events["invalid"] == 0 and ctl.events["stuck"] == 0

@@ -78,7 +78,7 @@ def test_saturations_are_the_plants(task):
 
 def test_resume_from_state_dict_is_bit_identical(task):
     def runner():
-        return Runner(task, make_skill(task, OMEGA), rate=20.0, plant=torch_plant(tau_max=(200.0, 6.0)))
+        return Runner(task, make_skill(task, OMEGA), plant=torch_plant(tau_max=(200.0, 6.0)))  # MemoryFEL, its C too
 
     straight = runner()
     straight.execute(F, periods=1)

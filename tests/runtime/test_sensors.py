@@ -228,7 +228,7 @@ def test_a_checkpointed_run_resumes_bit_for_bit(tmp_path):
 
     def runner(seed: int) -> Runner:
         plant = SensedPlant(torch_plant(tau_max=(200.0, 6.0)), seed=seed, **opts)
-        return Runner(task, make_skill(task, 2 * math.pi * freq), rate=20.0, plant=plant)
+        return Runner(task, make_skill(task, 2 * math.pi * freq), plant=plant)  # the task's preset: MemoryFEL
 
     straight = runner(3)
     straight.execute(freq, periods=1)

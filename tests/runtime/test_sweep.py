@@ -14,7 +14,7 @@ FREQS, RATES, PERIODS = [1.0, 2.0], [5.0, 20.0], 3
 
 @pytest.fixture(scope="module")
 def local():
-    return sweep.sweep("lwr4", FREQS, RATES, PERIODS, baseline_periods=1)
+    return sweep.sweep("lwr4", FREQS, RATES, PERIODS, baseline_periods=1, learner="fel")
 
 
 def test_grid_and_chunks():
@@ -30,7 +30,7 @@ def test_local_sweep_equals_single_runs(local):
     task = TASKS["lwr4"]()
     for run in local["runs"][1:3]:  # a different rate and a different frequency from the first
         skill = presets.make_skill(task, 2 * math.pi * run["freq_hz"], freq_basis="poly")
-        ref = Runner(task, skill, rate=run["rate"], backend="eager").execute(
+        ref = Runner(task, skill, rate=run["rate"], backend="eager", learner="fel").execute(
             run["freq_hz"], periods=PERIODS, baseline_periods=1)
         assert [p["sse"] for p in run["per_period"]] == pytest.approx([p["sse"] for p in ref], rel=1e-9)
         assert run["sse_ratio"] == pytest.approx(ref[0]["sse"] / ref[-1]["sse"], rel=1e-9)
@@ -48,7 +48,8 @@ def test_ray_sweep_equals_local(local):
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         done = []
-        res = sweep.sweep("lwr4", FREQS, RATES, PERIODS, baseline_periods=1, engine="ray", progress=done.append)
+        res = sweep.sweep("lwr4", FREQS, RATES, PERIODS, baseline_periods=1, engine="ray", progress=done.append,
+                          learner="fel")
     finally:
         ray.shutdown()
     assert res["chunks"] == 2 and sum(done) == 4 * PERIODS
