@@ -7,7 +7,9 @@ compliant controller (Kp = 50 Nm/rad) while the plant compensates the robot's ow
 the KUKA controller does. What is left (joint friction and the error of the compliant loop) is
 learned on-line by the P-TP with feedback-error learning (eq 21, iota = 10): two periods without
 learning, then six with. The tracking error per period (SSE) falls, and the feed-forward torque
-``tau_f`` takes over from the feedback torque ``tau_b``.
+``tau_f`` takes over from the feedback torque ``tau_b``. This is the paper's configuration
+(``presets.PAPER``: Gaussian frequency kernels, FEL); the task's own default, ``presets.RECOMMENDED``, is what
+``Runner(task, make_skill(task, omega))`` runs when nothing is named.
 """
 
 import math
@@ -15,7 +17,7 @@ import math
 import matplotlib.pyplot as plt
 import torch
 
-from pcmp_torch.presets import make_skill
+from pcmp_torch.presets import PAPER, make_skill
 from pcmp_torch.runtime import Runner
 from pcmp_torch.tasks import swing_task
 
@@ -23,8 +25,8 @@ torch.set_num_threads(1)
 
 task = swing_task()
 f_hz = 1.0
-skill = make_skill(task, 2 * math.pi * f_hz)          # P-AFO + fitted P-DMP + empty P-TP (25 x 6)
-runner = Runner(task, skill, rate=10.0)                # the modules' public API ("reference" back end)
+skill = make_skill(task, 2 * math.pi * f_hz, freq_basis=PAPER["freq_basis"])  # P-AFO + P-DMP + empty P-TP (25 x 6)
+runner = Runner(task, skill, rate=PAPER["rate"], learner=PAPER["learner"])     # the public API ("reference" back end)
 records = runner.execute(f_hz, periods=8, baseline_periods=2)
 
 sse = [r["sse"] for r in records]

@@ -150,3 +150,21 @@ def test_model_error_table_is_docs_bench_model_error_json():
     exact = d["rows"]["1"]
     assert all(abs(v["weight_norm"] / exact["weight_norm"] - 1) < 0.06 and v["ratio"] < 1.5 * exact["ratio"]
                for v in d["rows"].values())  # "bounded": the claims of the paragraph
+
+
+def test_the_recommended_learning_loop_figures_are_docs_bench_learn_recommended_json():
+    """docs/performance.md, "The learning loop": ``benchmarks/learn.py --preset recommended``'s
+    ``docs/bench_learn_recommended.json``, its configuration the preset's."""
+    d = _data("bench_learn_recommended.json")
+    b = d["backends"]
+    text = " ".join((ROOT / "docs" / "performance.md").read_text().split())
+    a = b["aoti"]
+    assert (f"aoti {a['sim_s_per_wall_s']:.1f}x real time, {a['us_per_step']:.1f} us per step (library "
+            f"{a['library_us']:.1f} us, plant {a['plant_us']:.1f} us, loop {a['loop_us']:.1f} us; target >= 20x: "
+            f"{'met' if a['sim_s_per_wall_s'] >= 20 else 'not met'})") in text
+    assert (f"reference {b['reference']['sim_s_per_wall_s']:.2f}x ({b['reference']['us_per_step']:.0f} us), eager "
+            f"{b['eager']['sim_s_per_wall_s']:.2f}x ({b['eager']['us_per_step']:.0f} us)") in text
+    assert f"to {a['max_rel_sse_diff_to_reference']:.1e}" in text
+    from pcmp_torch.presets import RECOMMENDED
+
+    assert d["preset"] == "recommended" and d["config"] == RECOMMENDED
