@@ -116,7 +116,7 @@ def _learn(args: argparse.Namespace) -> int:
         _no_ff_and_validation(args, task, skill, log, metrics)
     print(f"simulated {log.t[-1]:.1f} s in {wall:.1f} s wall ({log.t[-1] / wall:.2f}x real time, "
           f"back end {args.backend}, compile included)")
-    metrics["config"] = describe(_config(args), skill, backend=args.backend, dt=1e-3, sensors=_sensors(args))
+    metrics["config"] = describe(_config(args), skill, backend=args.backend, dt=1e-3, sensors=_sensed(args))
     skill.save(out / "skill.pt", robot=task.robot, dt=1e-3, compensation=task.compensation, config=metrics["config"])
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     for path in plots.learning_plots(log, out, freq_basis=args.freq_basis):
@@ -166,7 +166,7 @@ def _learn_from_leader(args: argparse.Namespace, task, out: Path) -> int:
     np.savez(out / "log.npz", t=t, leader=np.array([source.measure(float(x)) for x in t]), phase=np.asarray(log.phase),
              omega=np.asarray(log.omega), engaged=engaged, q=torch.stack(log.q).numpy(), p_d=torch.stack(log.p_d).numpy())
     config = describe(_config(args), skill, leader=str(args.leader), backend=args.backend, dt=1e-3,
-                      sensors=_sensors(args))
+                      sensors=_sensed(args))
     metrics = {"robot": args.robot, "leader": str(args.leader), "leader_freq_hz": f0, "duration_s": source.duration,
                "wall_s": wall, "sync_time_s": sync,
                "engaged_intervals_s": [] if sync is None else [[sync, end]],
@@ -184,21 +184,23 @@ def _learn_from_leader(args: argparse.Namespace, task, out: Path) -> int:
     return 0
 
 
-def _sensors(args: argparse.Namespace) -> dict:
-    """The ``--sensor-*`` options as a run records them."""
+def _sensed(args: argparse.Namespace) -> dict | None:
+    """The ``--sensor-*`` options as sensor options, or ``None`` when none is given (the exact state)."""
+    if args.sensor_noise == 0.0 and args.sensor_bits is None and args.velocity == "true":
+        return None
     return {"noise_std": args.sensor_noise, "bits": args.sensor_bits, "velocity": args.velocity}
 
 
 def _sensed_plant(args: argparse.Namespace, task):
     """The task's MuJoCo plant seen through the ``--sensor-*`` options (:class:`~pcmp_torch.runtime.sensors.SensedPlant`),
     or ``None`` (the plant's exact state) when none is given."""
-    if args.sensor_noise == 0.0 and args.sensor_bits is None and args.velocity == "true":
+    if _sensed(args) is None:
         return None
     from .runtime.sensors import SensedPlant
     from .sim import MujocoPlant
 
     plant = MujocoPlant(task.robot, compensation=task.compensation, timestep=1e-3)
-    return SensedPlant(plant, noise_std=args.sensor_noise, bits=args.sensor_bits, velocity=args.velocity)
+    return SensedPlant(plant, **_sensed(args))
 
 
 def _no_ff_and_validation(args: argparse.Namespace, task, skill, log, metrics: dict) -> None:
@@ -246,7 +248,7 @@ def _sweep(args: argparse.Namespace) -> int:
             tqdm(total=n * args.periods, unit="period", desc=f"sweep of {n} runs on {args.robot}", file=sys.stderr) as bar:
         res = sweep.sweep(args.robot, args.freq, args.rate, args.periods, engine=args.engine, chunks=args.chunks,
                           backend=args.backend, freq_basis=args.freq_basis, nthread=args.threads, progress=bar.update,
-                          learner=args.learner)
+                          learner=args.learner, sensors=_sensed(args))
     bad = [r for r in res["runs"] if not math.isfinite(r["sse_ratio"])]
     if bad:
         raise SystemExit(f"sweep: non-finite SSE ratio in {len(bad)} run(s), first at {bad[0]['freq_hz']} Hz, "
@@ -368,6 +370,17 @@ def _deploy(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sensor_options(p: argparse.ArgumentParser) -> None:
+    """The ``--sensor-*`` and ``--velocity`` options: the robots seen through their sensors."""
+    p.add_argument("--sensor-noise", type=float, default=0.0, metavar="RAD",
+                   help="std of the Gaussian noise on the measured joint positions (rad; runtime.sensors.SensedPlant)")
+    p.add_argument("--sensor-bits", type=int, default=None, metavar="BITS",
+                   help="quantise the measured positions to 2**BITS levels per turn (e.g. 20: 6e-6 rad)")
+    p.add_argument("--velocity", choices=VELOCITIES, default="true",
+                   help="measured velocity: true (the plant's), differenced (of the measured positions) or filtered "
+                   "(the difference low-passed at 100 Hz)")
+
+
 def _preset_option(p: argparse.ArgumentParser, parts: str) -> None:
     """``--preset`` of a subcommand that learns (``parts``: what its other options override)."""
     p.add_argument("--preset", choices=tuple(PRESETS), default=None,
@@ -419,13 +432,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "the frequencies and periods above; writes log.npz too (reference back end)")
     p.add_argument("--validate", type=float, nargs="*", default=[], metavar="F",
                    help="after learning, execute the frozen skill at these frequencies (Hz) and report SSE vs no feed-forward")
-    p.add_argument("--sensor-noise", type=float, default=0.0, metavar="RAD",
-                   help="std of the Gaussian noise on the measured joint positions (rad; runtime.sensors.SensedPlant)")
-    p.add_argument("--sensor-bits", type=int, default=None, metavar="BITS",
-                   help="quantise the measured positions to 2**BITS levels per turn (e.g. 20: 6e-6 rad)")
-    p.add_argument("--velocity", choices=VELOCITIES, default="true",
-                   help="measured velocity: true (the plant's), differenced (of the measured positions) or filtered "
-                   "(the difference low-passed at 100 Hz)")
+    _sensor_options(p)
     p.add_argument("--out", default="runs/learn", help="output directory")
     p.add_argument("--backend", default=None, choices=BACKENDS,
                    help="control-step path (pcmp_torch.fused): aoti compiles the fused step with AOTInductor (needs a C++ "
@@ -435,11 +442,12 @@ def build_parser() -> argparse.ArgumentParser:
                    "(the fused step learns from tau_b only)")
     p.set_defaults(func=_learn)
     p = sub.add_parser("sweep", help="learn on a grid of frequencies x learning rates, all runs batched",
-                       description="Learn a P-CMP (eq 21, the fused step) at every point of the grid of motion frequencies "
-                       "x FEL learning rates: one learning run per point, all stepped together in one batched "
-                       "simulation (engine local) or in chunks as Ray tasks (engine ray). Writes results.json (per run: "
+                       description="Learn a P-CMP (the fused step, the robot's task's preset) at every point of the grid "
+                       "of motion frequencies x learning rates (MemoryFEL gains or FEL iotas): one learning run per "
+                       "point, all stepped together in one batched simulation (engine local) or in chunks as Ray tasks "
+                       "(engine ray), through the robots' exact state or their sensors. Writes results.json (per run: "
                        "freq_hz, rate, sse_ratio = last baseline period SSE / last learning period SSE, as learn's "
-                       "metrics.json) and sweep.png.")
+                       "metrics.json; config: the whole configuration) and sweep.png.")
     p.add_argument("--robot", choices=ROBOTS, default="lwr4", help="robot and its task")
     p.add_argument("--freq", type=float, nargs="+", default=[0.5, 0.75, 1.0], help="motion frequencies in Hz")
     _preset_option(p, "the sweep learns from tau_b; the learner, rate and frequency-structure options override its parts")
@@ -465,6 +473,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="P-TP frequency structure: poly (1, Omega, Omega^2) or gaussian (eq 18, the paper's) "
                    "(default: the preset's)")
     p.add_argument("--threads", type=int, default=1, help="threads of the MuJoCo batch (0: all CPUs)")
+    _sensor_options(p)
     p.set_defaults(func=_sweep)
     p = sub.add_parser("reproduce", help="run the paper's experiments (section 4)")
     p.add_argument("experiment", choices=(*EXPERIMENTS, "all"), help="experiment to run")
@@ -534,9 +543,10 @@ def main(argv: list[str] | None = None) -> int:
         args.backend = "reference"
     if args.command == "learn" and args.backend is None:
         args.backend = "aoti" if args.signal == "tau_b" else "reference"
-    if args.command == "learn" and not (math.isfinite(args.sensor_noise) and args.sensor_noise >= 0):
+    sensed = args.command in ("learn", "sweep")
+    if sensed and not (math.isfinite(args.sensor_noise) and args.sensor_noise >= 0):
         raise SystemExit("--sensor-noise: must be a finite std >= 0 (rad)")
-    if args.command == "learn" and args.sensor_bits is not None and not 1 <= args.sensor_bits <= MAX_BITS:
+    if sensed and args.sensor_bits is not None and not 1 <= args.sensor_bits <= MAX_BITS:
         raise SystemExit(f"--sensor-bits: must be in [1, {MAX_BITS}]")
     if args.command == "learn" and args.periods < 3:
         raise SystemExit("--periods: must be >= 3 (2 baseline periods, then learning)")

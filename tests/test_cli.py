@@ -122,6 +122,9 @@ def test_learn_with_measured_sensors(tmp_path):
         main(["learn", "--sensor-noise", "-1"])
     with pytest.raises(SystemExit, match="--sensor-bits"):
         main(["learn", "--sensor-bits", "99"])
+    for bad in (["--sensor-noise", "nan"], ["--sensor-bits", "0"]):  # the sweep's sensors, the same checks
+        with pytest.raises(SystemExit, match=bad[0]):
+            main(["sweep", *bad])
 
 
 @pytest.mark.slow

@@ -21,7 +21,7 @@ from .leader import MeasuredLeader, SourceLeader
 from .plant import ArrayBatch, ArrayPlant, BatchedPlant, BatchPort, OwnModel, Plant, PlantPort, check_batched_plant, check_plant
 from .records import Log, PeriodRecord, StepRecord, sse_ratio
 from .runner import LEARNERS, SIGNALS, Runner, frequency_schedule, make_learner
-from .sensors import VELOCITIES, SensedPlant
+from .sensors import VELOCITIES, SensedBatchedPlant, SensedPlant
 from .sources import LeaderSource, LiveSource, PhaseSource, RecordedSource, SyntheticSource
 from .timing import Timings
 
@@ -50,6 +50,7 @@ __all__ = [
     "PlantPort",
     "RecordedSource",
     "Runner",
+    "SensedBatchedPlant",
     "SensedPlant",
     "SourceLeader",
     "StepRecord",

@@ -8,7 +8,10 @@ The measurement may arrive a number of control periods late. The wrapper is itse
 ``ArrayPlant``, and an ``OwnModel`` when the wrapped plant is one), so ``Runner(task, skill,
 plant=SensedPlant(MujocoPlant(...), ...))`` runs unchanged, and everything the runner sees (the controller's
 and learner's input, the SSE of its records) is the measurement. The true state stays readable
-(:attr:`SensedPlant.true_q`, :attr:`SensedPlant.true_qd`).
+(:attr:`SensedPlant.true_q`, :attr:`SensedPlant.true_qd`). :class:`SensedBatchedPlant` is the same for a
+:class:`~pcmp_torch.runtime.BatchedPlant` (a batched run or a sweep): robot ``i`` of the batch measured as a
+:class:`SensedPlant` with seed ``seed + i`` measures it. Both hold their measurement model in a
+:class:`Sensors` (the options and the state, on arrays ``[..., n]``).
 """
 
 from __future__ import annotations
@@ -20,9 +23,9 @@ import numpy as np
 import torch
 
 from .._checks import check_count, check_positive
-from .plant import ArrayPlant, OwnModel, Plant
+from .plant import ArrayPlant, BatchedPlant, OwnModel, Plant
 
-__all__ = ["MAX_BITS", "VELOCITIES", "SensedPlant"]
+__all__ = ["MAX_BITS", "VELOCITIES", "SensedBatchedPlant", "SensedPlant", "Sensors"]
 
 VELOCITIES = ("differenced", "filtered", "true")
 """Where :class:`SensedPlant`'s velocity comes from (its ``velocity`` argument)."""
@@ -35,6 +38,141 @@ to 50 times float64's spacing of an angle of 2 to 4 rad; a much finer grid would
 def _array(t: torch.Tensor) -> np.ndarray:
     """A float64 CPU copy of ``t``."""
     return t.detach().to("cpu", torch.float64).numpy().copy()
+
+
+class Sensors:
+    """The measurement model of :class:`SensedPlant` (its parameters, documented there) on float64 arrays
+    ``[..., n]`` of true joint states: one robot ``[n]``, a batch ``[B, n]``. Each robot (each row) has its own
+    noise generator, seeded ``seed + i`` for row ``i``, so row ``i`` of a batch is measured as a single robot
+    with seed ``seed + i`` is.
+
+    Use :meth:`start` at a reset, then :meth:`measure` once per control period; :attr:`q`, :attr:`qd` are the
+    last measurement (what :attr:`delay` periods ago was measured). :meth:`state_dict` holds the generators'
+    states and every array, so a checkpointed run resumes bit for bit."""
+
+    def __init__(self, shape: tuple[int, ...], dt: float, noise_std: float = 0.0, bits: int | None = None,
+                 velocity: str = "true", cutoff_hz: float = 100.0, velocity_noise_std: float = 0.0,
+                 delay: int = 0, seed: int = 0) -> None:
+        check_positive("noise_std", _number("noise_std", noise_std), allow_zero=True)
+        if bits is not None:
+            if isinstance(bits, bool) or not isinstance(bits, int):
+                raise TypeError(f"bits: expected an int or None, got {type(bits).__name__}")
+            if not 1 <= bits <= MAX_BITS:
+                raise ValueError(f"bits: must be in [1, {MAX_BITS}] or None, got {bits}")
+        if velocity not in VELOCITIES:
+            raise ValueError(f"velocity: expected one of {VELOCITIES}, got {velocity!r}")
+        check_positive("cutoff_hz", _number("cutoff_hz", cutoff_hz))
+        check_positive("velocity_noise_std", _number("velocity_noise_std", velocity_noise_std), allow_zero=True)
+        if velocity_noise_std > 0 and velocity != "true":
+            raise ValueError(f"velocity_noise_std: must be 0 unless velocity='true' (got {velocity_noise_std} "
+                             f"with velocity={velocity!r}: that velocity's noise comes from the positions)")
+        check_count("delay", delay, 0)
+        check_count("seed", seed, 0)
+        self.shape = tuple(shape)
+        self.dt = float(dt)
+        self.noise_std, self.bits, self.velocity = float(noise_std), bits, velocity
+        self.cutoff_hz, self.velocity_noise_std, self.delay = float(cutoff_hz), float(velocity_noise_std), delay
+        self.seed = seed
+        self._level = None if bits is None else 2 * math.pi / 2**bits
+        self._alpha = -math.expm1(-2 * math.pi * self.cutoff_hz * self.dt)
+        rows = math.prod(self.shape[:-1])
+        self._gens = [torch.Generator().manual_seed(seed + i) for i in range(rows)]
+
+    @property
+    def q(self) -> np.ndarray:
+        """The last measured positions (a copy)."""
+        return self._q.copy()
+
+    @property
+    def qd(self) -> np.ndarray:
+        """The last measured velocities (a copy)."""
+        return self._qd.copy()
+
+    def _noise(self, std: float) -> np.ndarray:
+        n = self.shape[-1]
+        draws = [torch.randn(n, generator=g, dtype=torch.float64).numpy() for g in self._gens]
+        return std * np.stack(draws).reshape(self.shape)
+
+    def _position(self, q: np.ndarray) -> np.ndarray:
+        """The encoder's reading of the true ``q``: noise added, then rounded to the grid."""
+        if self.noise_std > 0:
+            q = q + self._noise(self.noise_std)
+        if self._level is not None:
+            q = np.round(q / self._level) * self._level
+        return q
+
+    def start(self, q: np.ndarray, qd: np.ndarray) -> None:
+        """The sensors at a reset to the true ``(q, qd)``: the delay line filled with this measurement."""
+        q_meas = self._position(q)
+        if self.velocity == "true" and self.velocity_noise_std > 0:
+            qd = qd + self._noise(self.velocity_noise_std)
+        self._q_prev, self._v = q_meas, qd.copy()
+        self._buf_q = np.repeat(q_meas[None], self.delay, 0)
+        self._buf_qd = np.repeat(qd[None], self.delay, 0)
+        self._slot = 0
+        self._q, self._qd = q_meas.copy(), qd.copy()
+
+    def measure(self, q: np.ndarray, qd: np.ndarray) -> None:
+        """One step's measurement of the true ``(q, qd)``, through the delay line into :attr:`q`, :attr:`qd`."""
+        q_meas = self._position(q)
+        if self.velocity == "true":
+            v = qd + self._noise(self.velocity_noise_std) if self.velocity_noise_std > 0 else qd
+        else:
+            v = (q_meas - self._q_prev) / self.dt
+            if self.velocity == "filtered":
+                v = self._v = np.where(np.isfinite(v), self._v + self._alpha * (v - self._v), self._v)
+        self._q_prev = q_meas
+        if self.delay:
+            i = self._slot
+            self._q, self._qd = self._buf_q[i].copy(), self._buf_qd[i].copy()
+            self._buf_q[i], self._buf_qd[i] = q_meas, v
+            self._slot = (i + 1) % self.delay
+        else:
+            self._q, self._qd = q_meas, v
+
+    def options(self) -> dict:
+        """The constructor's measurement options (what a state must have been written with)."""
+        return {"noise_std": self.noise_std, "bits": self.bits, "velocity": self.velocity, "cutoff_hz": self.cutoff_hz,
+                "velocity_noise_std": self.velocity_noise_std, "delay": self.delay}
+
+    _ARRAYS = ("q_prev", "v", "buf_q", "buf_qd", "q", "qd")
+
+    def state_dict(self) -> dict:
+        """Options, the generators' states, the delay line's slot and every array, as tensors and plain values."""
+        state = {"options": self.options(), "generators": [g.get_state() for g in self._gens], "slot": self._slot}
+        for key in self._ARRAYS:
+            state[key] = torch.from_numpy(getattr(self, f"_{key}").copy())
+        return state
+
+    def check_state(self, s: object) -> list[torch.Generator]:
+        """``ValueError`` unless ``s`` is a :meth:`state_dict` of sensors like these; the generators it holds."""
+        keys = {"options", "generators", "slot", *self._ARRAYS}
+        if not isinstance(s, dict) or set(s) != keys:
+            raise ValueError(f"state_dict: not a sensor state (expected {sorted(keys)})")
+        if s["options"] != self.options():
+            raise ValueError(f"state_dict: sensor options {s['options']} differ from these sensors' {self.options()}")
+        lined = (self.delay, *self.shape)
+        shapes = {"q_prev": self.shape, "v": self.shape, "buf_q": lined, "buf_qd": lined, "q": self.shape,
+                  "qd": self.shape}
+        if (any(not isinstance(s[k], torch.Tensor) or tuple(s[k].shape) != shape for k, shape in shapes.items())
+                or not isinstance(s["slot"], int) or not 0 <= s["slot"] < max(self.delay, 1)
+                or not isinstance(s["generators"], list) or len(s["generators"]) != len(self._gens)):
+            raise ValueError(f"state_dict: sensor state is not of the shape {self.shape} with a delay of {self.delay}")
+        gens = []
+        for state in s["generators"]:
+            gen = torch.Generator()
+            try:
+                gen.set_state(state)
+            except (RuntimeError, TypeError) as exc:
+                raise ValueError(f"state_dict: a noise generator's state is not one: {exc}") from None
+            gens.append(gen)
+        return gens
+
+    def load_state_dict(self, s: dict, generators: list[torch.Generator]) -> None:
+        """Restore a state checked by :meth:`check_state` (``generators``: what it returned)."""
+        self._gens, self._slot = generators, s["slot"]
+        for key in self._ARRAYS:
+            setattr(self, f"_{key}", _array(s[key]))
 
 
 class SensedPlant:
@@ -86,6 +224,8 @@ class SensedPlant:
     ----------
     plant : Plant
         The wrapped plant.
+    sensors : Sensors
+        The measurement model (its options and state).
     own_mass_matrix : Callable[[torch.Tensor], torch.Tensor]
         The wrapped plant's :meth:`~pcmp_torch.runtime.OwnModel.own_mass_matrix`, present only when it has
         one (so ``Runner(signal="deficit")`` works through the wrapper, at the measured positions).
@@ -104,33 +244,14 @@ class SensedPlant:
                  cutoff_hz: float = 100.0, velocity_noise_std: float = 0.0, delay: int = 0, seed: int = 0) -> None:
         if not isinstance(plant, Plant):
             raise TypeError(f"plant: expected a runtime.Plant, got {type(plant).__name__}")
-        check_positive("noise_std", _number("noise_std", noise_std), allow_zero=True)
-        if bits is not None:
-            if isinstance(bits, bool) or not isinstance(bits, int):
-                raise TypeError(f"bits: expected an int or None, got {type(bits).__name__}")
-            if not 1 <= bits <= MAX_BITS:
-                raise ValueError(f"bits: must be in [1, {MAX_BITS}] or None, got {bits}")
-        if velocity not in VELOCITIES:
-            raise ValueError(f"velocity: expected one of {VELOCITIES}, got {velocity!r}")
-        check_positive("cutoff_hz", _number("cutoff_hz", cutoff_hz))
-        check_positive("velocity_noise_std", _number("velocity_noise_std", velocity_noise_std), allow_zero=True)
-        if velocity_noise_std > 0 and velocity != "true":
-            raise ValueError(f"velocity_noise_std: must be 0 unless velocity='true' (got {velocity_noise_std} "
-                             f"with velocity={velocity!r}: that velocity's noise comes from the positions)")
-        check_count("delay", delay, 0)
-        check_count("seed", seed, 0)
+        self.sensors = Sensors((plant.n,), plant.dt, noise_std, bits, velocity, cutoff_hz, velocity_noise_std,
+                               delay, seed)
         self.plant = plant
-        self.noise_std, self.bits, self.velocity = float(noise_std), bits, velocity
-        self.cutoff_hz, self.velocity_noise_std, self.delay = float(cutoff_hz), float(velocity_noise_std), delay
-        self.seed = seed
         self._fast = isinstance(plant, ArrayPlant)
         if isinstance(plant, OwnModel):
             self.own_mass_matrix = plant.own_mass_matrix
-        self._level = None if bits is None else 2 * math.pi / 2**bits
-        self._alpha = -math.expm1(-2 * math.pi * self.cutoff_hz * plant.dt)
-        self._gen = torch.Generator().manual_seed(seed)
         q, qd = plant.state()
-        self._start(_array(q), _array(qd))
+        self.sensors.start(_array(q), _array(qd))
 
     # ------------------------------------------------------------------ the protocol's pass-throughs
     @property
@@ -174,13 +295,13 @@ class SensedPlant:
         """Reset the wrapped plant to ``q [n]``, ``qd [n]`` (each optional: its default) and the sensors to
         that state (the delay line filled with its measurement); return the measured ``(q, qd)``."""
         q, qd = self.plant.reset(q, qd)
-        self._start(_array(q), _array(qd))
+        self.sensors.start(_array(q), _array(qd))
         return self.state()
 
     def step(self, tau: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Step the wrapped plant with ``tau [n]`` (its own input checks); return the measured ``(q, qd)``."""
         q, qd = self.plant.step(tau)
-        self._measure(_array(q), _array(qd))
+        self.sensors.measure(_array(q), _array(qd))
         return self.state()
 
     def step_array(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -190,94 +311,97 @@ class SensedPlant:
             q, qd = self.plant.step_array(tau)
         else:
             q, qd = (_array(x) for x in self.plant.step(torch.from_numpy(tau.copy())))
-        self._measure(q, qd)
-        return self._q.copy(), self._qd.copy()
+        self.sensors.measure(q, qd)
+        return self.sensors.q, self.sensors.qd
 
     def state(self) -> tuple[torch.Tensor, torch.Tensor]:
         """The last measured ``(q [n], qd [n])`` (float64 CPU tensors, copies)."""
-        return torch.from_numpy(self._q.copy()), torch.from_numpy(self._qd.copy())
+        return torch.from_numpy(self.sensors.q), torch.from_numpy(self.sensors.qd)
 
     def true_state(self) -> tuple[torch.Tensor, torch.Tensor]:
         """The wrapped plant's ``(q, qd)`` now: what the sensors measure, before noise, quantisation and delay."""
         return self.plant.state()
 
-    def _noise(self, std: float, n: int) -> np.ndarray:
-        return std * torch.randn(n, generator=self._gen, dtype=torch.float64).numpy()
-
-    def _position(self, q: np.ndarray) -> np.ndarray:
-        """The encoder's reading of the true ``q``: noise added, then rounded to the grid."""
-        if self.noise_std > 0:
-            q = q + self._noise(self.noise_std, q.shape[0])
-        if self._level is not None:
-            q = np.round(q / self._level) * self._level
-        return q
-
-    def _start(self, q: np.ndarray, qd: np.ndarray) -> None:
-        """The sensors at a reset to the true ``(q, qd)``."""
-        q_meas = self._position(q)
-        if self.velocity == "true" and self.velocity_noise_std > 0:
-            qd = qd + self._noise(self.velocity_noise_std, qd.shape[0])
-        self._q_prev, self._v = q_meas, qd.copy()
-        self._buf_q, self._buf_qd = np.tile(q_meas, (self.delay, 1)), np.tile(qd, (self.delay, 1))
-        self._slot = 0
-        self._q, self._qd = q_meas.copy(), qd.copy()
-
-    def _measure(self, q: np.ndarray, qd: np.ndarray) -> None:
-        """One step's measurement of the true ``(q, qd)``, through the delay line into ``_q, _qd``."""
-        q_meas = self._position(q)
-        if self.velocity == "true":
-            v = qd + self._noise(self.velocity_noise_std, qd.shape[0]) if self.velocity_noise_std > 0 else qd
-        else:
-            v = (q_meas - self._q_prev) / self.dt
-            if self.velocity == "filtered":
-                v = self._v = np.where(np.isfinite(v), self._v + self._alpha * (v - self._v), self._v)
-        self._q_prev = q_meas
-        if self.delay:
-            i = self._slot
-            self._q, self._qd = self._buf_q[i].copy(), self._buf_qd[i].copy()
-            self._buf_q[i], self._buf_qd[i] = q_meas, v
-            self._slot = (i + 1) % self.delay
-        else:
-            self._q, self._qd = q_meas, v
-
     # ------------------------------------------------------------------ checkpointing
-    def _options(self) -> dict:
-        return {"noise_std": self.noise_std, "bits": self.bits, "velocity": self.velocity, "cutoff_hz": self.cutoff_hz,
-                "velocity_noise_std": self.velocity_noise_std, "delay": self.delay}
-
     def state_dict(self) -> dict:
         """The wrapped plant's :meth:`~pcmp_torch.runtime.Plant.state_dict` (``"plant"``) and the sensors'
-        options and state (``"sensors"``: noise generator, last measured position, filter, delay line, last
-        measurement), tensors and plain values only."""
-        sensors = {"options": self._options(), "generator": self._gen.get_state(), "slot": self._slot}
-        for key in ("q_prev", "v", "buf_q", "buf_qd", "q", "qd"):
-            sensors[key] = torch.from_numpy(getattr(self, f"_{key}").copy())
-        return {"plant": self.plant.state_dict(), "sensors": sensors}
+        options and state (``"sensors"``: :meth:`Sensors.state_dict`), tensors and plain values only."""
+        return {"plant": self.plant.state_dict(), "sensors": self.sensors.state_dict()}
 
     def load_state_dict(self, sd: dict) -> None:
         """Restore a :meth:`state_dict`; ``ValueError`` if it comes from sensors with other options or of
         another number of joints, or if the wrapped plant refuses its part (nothing changed then)."""
-        s = sd.get("sensors") if isinstance(sd, dict) else None
-        keys = {"options", "generator", "slot", "q_prev", "v", "buf_q", "buf_qd", "q", "qd"}
-        if not isinstance(s, dict) or set(s) != keys or "plant" not in sd:
-            raise ValueError("state_dict: not a SensedPlant state (expected 'plant' and 'sensors' with "
-                             f"{sorted(keys)})")
-        if s["options"] != self._options():
-            raise ValueError(f"state_dict: sensor options {s['options']} differ from these sensors' {self._options()}")
-        shapes = {"q_prev": (self.n,), "v": (self.n,), "buf_q": (self.delay, self.n), "buf_qd": (self.delay, self.n),
-                  "q": (self.n,), "qd": (self.n,)}
-        if (any(not isinstance(s[k], torch.Tensor) or tuple(s[k].shape) != shape for k, shape in shapes.items())
-                or not isinstance(s["slot"], int) or not 0 <= s["slot"] < max(self.delay, 1)):
-            raise ValueError(f"state_dict: sensor state is not of {self.n} joints with a delay of {self.delay}")
-        gen = torch.Generator()
-        try:
-            gen.set_state(s["generator"])
-        except (RuntimeError, TypeError) as exc:
-            raise ValueError(f"state_dict: the noise generator's state is not one: {exc}") from None
+        if not isinstance(sd, dict) or set(sd) != {"plant", "sensors"}:
+            raise ValueError("state_dict: not a SensedPlant state (expected 'plant' and 'sensors')")
+        gens = self.sensors.check_state(sd["sensors"])
         self.plant.load_state_dict(sd["plant"])  # may refuse, before anything here changes
-        self._gen, self._slot = gen, s["slot"]
-        for key in shapes:
-            setattr(self, f"_{key}", _array(s[key]))
+        self.sensors.load_state_dict(sd["sensors"], gens)
+
+
+class SensedBatchedPlant:
+    """A :class:`~pcmp_torch.runtime.BatchedPlant` whose state is what the ``B`` robots' sensors report:
+    :class:`SensedPlant` for a batch (its parameters), robot ``i`` measured with the seed ``seed + i``.
+
+    Every state it returns is the measurement, float64 CPU tensors ``[B, n]``; everything else (``n``,
+    ``batch``, ``dt``, the saturation record) is the wrapped plant's. Every robot is stepped and measured every
+    step (it has no ``step_array``: :class:`~pcmp_torch.runtime.BatchPort` then steps the whole batch).
+    """
+
+    def __init__(self, plant: BatchedPlant, noise_std: float = 0.0, bits: int | None = None, velocity: str = "true",
+                 cutoff_hz: float = 100.0, velocity_noise_std: float = 0.0, delay: int = 0, seed: int = 0) -> None:
+        if not isinstance(plant, BatchedPlant):
+            raise TypeError(f"plant: expected a runtime.BatchedPlant, got {type(plant).__name__}")
+        self.sensors = Sensors((plant.batch, plant.n), plant.dt, noise_std, bits, velocity, cutoff_hz,
+                               velocity_noise_std, delay, seed)
+        self.plant = plant
+        # a batched plant has no state() to start from: the draws SensedPlant's start makes, so that robot i's
+        # noise is a SensedPlant's with seed + i; the first reset starts the sensors at the robots' state
+        zeros = np.zeros((plant.batch, plant.n))
+        self.sensors.start(zeros, zeros)
+        self._started = False
+
+    @property
+    def n(self) -> int:
+        """The wrapped plant's number of joints per robot."""
+        return self.plant.n
+
+    @property
+    def batch(self) -> int:
+        """The wrapped plant's number of robots."""
+        return self.plant.batch
+
+    @property
+    def dt(self) -> float:
+        """The wrapped plant's control period (s)."""
+        return self.plant.dt
+
+    @property
+    def saturated(self) -> torch.Tensor:
+        """The wrapped plant's :attr:`~pcmp_torch.runtime.BatchedPlant.saturated`."""
+        return self.plant.saturated
+
+    @property
+    def saturations(self) -> torch.Tensor:
+        """The wrapped plant's :attr:`~pcmp_torch.runtime.BatchedPlant.saturations`."""
+        return self.plant.saturations
+
+    def reset(self, q: torch.Tensor | None = None, qd: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Reset the wrapped plant to ``q, qd [B, n]`` and the sensors to that state; return the measurement."""
+        q, qd = self.plant.reset(q, qd)
+        self.sensors.start(_array(q), _array(qd))
+        self._started = True
+        return self._measured()
+
+    def step(self, tau: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Step the wrapped plant with ``tau [B, n]``; return the measured ``(q, qd) [B, n]``."""
+        if not self._started:
+            raise RuntimeError("SensedBatchedPlant: call reset() first (the sensors start at a reset)")
+        q, qd = self.plant.step(tau)
+        self.sensors.measure(_array(q), _array(qd))
+        return self._measured()
+
+    def _measured(self) -> tuple[torch.Tensor, torch.Tensor]:
+        return torch.from_numpy(self.sensors.q), torch.from_numpy(self.sensors.qd)
 
 
 def _number(name: str, value: object) -> float:

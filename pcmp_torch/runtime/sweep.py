@@ -39,11 +39,15 @@ def grid(freqs_hz: Sequence[float], rates: Sequence[float]) -> list[tuple[float,
 
 def run_points(robot: str, points: Sequence[tuple[float, float]], periods: int, baseline_periods: int = 2,
                backend: str = "eager", freq_basis: str | None = None, nthread: int = 1, learner: str | None = None,
-               progress: Callable[[int], None] | None = None) -> list[dict]:
+               progress: Callable[[int], None] | None = None, sensors: dict | None = None) -> list[dict]:
     """One batched simulation of the runs ``points`` (``(freq_hz, rate)`` each); one result per run:
     ``freq_hz``, ``rate``, ``sse_ratio``, ``sse_baseline`` and ``sse_last`` (rad^2), ``saturations``,
-    ``per_period`` (the runner's records) and ``weights`` (the learned P-TP weights, nested lists)."""
+    ``per_period`` (the runner's records) and ``weights`` (the learned P-TP weights, nested lists).
+    ``sensors``: the robots seen through :class:`~pcmp_torch.runtime.sensors.SensedBatchedPlant` with these
+    options (run ``i`` of ``points`` with the seed ``seed + i``), ``None``: their exact state."""
+    from ..sim import BatchedMujocoPlant
     from .batched import BatchedRunner
+    from .sensors import SensedBatchedPlant
 
     torch.set_num_threads(1)
     learner, freq_basis, _ = _config(robot, learner, freq_basis)
@@ -51,7 +55,12 @@ def run_points(robot: str, points: Sequence[tuple[float, float]], periods: int, 
         task = TASKS[robot]()
         freqs, rates = [p[0] for p in points], [p[1] for p in points]
         skills = [make_skill(task, 2 * math.pi * f, freq_basis=freq_basis) for f in freqs]
-        runner = BatchedRunner(task, skills, rates=rates, backend=backend, nthread=nthread, learner=learner)
+        plant = None
+        if sensors is not None:
+            plant = SensedBatchedPlant(BatchedMujocoPlant(task.robot, len(points), compensation=task.compensation,
+                                                          timestep=1e-3, nthread=nthread), **sensors)
+        runner = BatchedRunner(task, skills, rates=rates, backend=backend, nthread=nthread, learner=learner,
+                               plant=plant)
         records = runner.execute(freqs, periods=periods, baseline_periods=baseline_periods, progress=progress)
     results = []
     for f, r, recs, skill in zip(freqs, rates, records, skills, strict=True):
@@ -77,13 +86,16 @@ def chunked(points: Sequence, chunks: int) -> list[list]:
 def sweep(robot: str, freqs_hz: Sequence[float], rates: Sequence[float] | None = None, periods: int = 12,
           baseline_periods: int = 2, engine: str = "local", chunks: int | None = None, backend: str = "eager",
           freq_basis: str | None = None, nthread: int = 1, progress: Callable[[int], None] | None = None,
-          learner: str | None = None) -> dict:
+          learner: str | None = None, sensors: dict | None = None) -> dict:
     """Run the grid ``freqs_hz x rates`` (module docstring); returns the ``results.json`` content:
     ``runs`` (one :func:`run_points` result per grid point, in grid order) and the settings (``config``:
     the preset's name or ``"custom"``, the learner, signal, P-TP structure and back end), ``wall_s`` and
     ``sim_s`` (simulated robot-seconds, all runs). ``progress(k)``: ``k`` more periods done (with Ray, per
     finished chunk). ``chunks``: Ray tasks (default: the cluster's CPUs). ``rates=None``: the one rate of
-    the learner's preset (or the learner's own default)."""
+    the learner's preset (or the learner's own default). ``sensors``: options of
+    :class:`~pcmp_torch.runtime.sensors.SensedBatchedPlant` (noise, quantisation, velocity, ...; run ``i``
+    of the grid seeded ``seed + i`` on either engine, so the Ray grid measures as the local one), recorded in
+    ``config``; ``None``: the exact state."""
     if robot not in TASKS:
         raise ValueError(f"robot: expected one of {tuple(TASKS)}, got {robot!r}")
     learner, freq_basis, rate = _config(robot, learner, freq_basis)
@@ -99,14 +111,14 @@ def sweep(robot: str, freqs_hz: Sequence[float], rates: Sequence[float] | None =
     tic = time.perf_counter()
     args = (periods, baseline_periods, backend, freq_basis, nthread, learner)
     if engine == "local":
-        runs = run_points(robot, points, *args, progress=progress)
+        runs = run_points(robot, points, *args, progress=progress, sensors=sensors)
         n_chunks = 1
     else:
-        runs, n_chunks = _on_ray(robot, points, args, chunks, progress)
+        runs, n_chunks = _on_ray(robot, points, args, chunks, progress, sensors)
     wall = time.perf_counter() - tic
     config = {"freq_basis": freq_basis, "learner": learner, "signal": "tau_b"}
     config = describe({**config, "rate": float(rates[0])} if len(rates) == 1 else config, backend=backend, dt=1e-3,
-                      rates=[float(r) for r in rates])
+                      rates=[float(r) for r in rates], sensors=sensors)
     return {"robot": robot, "freqs_hz": [float(f) for f in freqs_hz], "rates": [float(r) for r in rates],
             "periods": periods, "baseline_periods": baseline_periods, "engine": engine, "chunks": n_chunks,
             "backend": backend, "freq_basis": freq_basis, "learner": learner, "config": config, "wall_s": wall,
@@ -120,7 +132,8 @@ def _config(robot: str, learner: str | None, freq_basis: str | None) -> tuple[st
     return learner, freq_basis or for_task(task)["freq_basis"], RATES[learner] if rate is None else rate
 
 
-def _on_ray(robot: str, points: list, args: tuple, chunks: int | None, progress) -> tuple[list[dict], int]:
+def _on_ray(robot: str, points: list, args: tuple, chunks: int | None, progress,
+            sensors: dict | None) -> tuple[list[dict], int]:
     try:
         import ray
     except ImportError as exc:
@@ -130,7 +143,9 @@ def _on_ray(robot: str, points: list, args: tuple, chunks: int | None, progress)
     n = chunks or max(1, int(ray.cluster_resources().get("CPU", 1)))
     pieces = chunked(points, n)
     task = ray.remote(num_cpus=1)(run_points)
-    pending = {task.remote(robot, piece, *args): i for i, piece in enumerate(pieces)}
+    starts = [sum(len(p) for p in pieces[:i]) for i in range(len(pieces))]  # run i of the grid: seed + i, as locally
+    pending = {task.remote(robot, piece, *args, sensors=_offset(sensors, start)): i
+               for i, (piece, start) in enumerate(zip(pieces, starts, strict=True))}
     done: dict[int, list[dict]] = {}
     while pending:
         ready, _ = ray.wait(list(pending), num_returns=1)
@@ -139,6 +154,11 @@ def _on_ray(robot: str, points: list, args: tuple, chunks: int | None, progress)
         if progress:
             progress(sum(len(r["per_period"]) for r in done[i]))
     return [r for i in range(len(pieces)) for r in done[i]], len(pieces)
+
+
+def _offset(sensors: dict | None, start: int) -> dict | None:
+    """The sensor options of a chunk whose first run is run ``start`` of the grid (its seed ``seed + start``)."""
+    return None if sensors is None else {**sensors, "seed": sensors.get("seed", 0) + start}
 
 
 def write(results: dict, out: Path) -> list[Path]:

@@ -256,7 +256,8 @@ def test_a_state_of_other_sensors_is_refused_and_changes_nothing(change):
         target.load_state_dict(source.state_dict())
     after = target.state_dict()
     assert torch.equal(after["plant"]["q"], before["plant"]["q"])
-    assert torch.equal(after["sensors"]["generator"], before["sensors"]["generator"])
+    assert all(torch.equal(a, b) for a, b in zip(after["sensors"]["generators"], before["sensors"]["generators"],
+                                                 strict=True))
     with pytest.raises(ValueError, match="^state_dict: not a SensedPlant state"):
         target.load_state_dict(before["plant"])
 
@@ -280,3 +281,56 @@ def test_the_documented_example_runs_as_written():
     assert all(math.isfinite(r["sse"]) for r in scope["records"])
     measured, true = scope["robot"].state()[0], scope["q_true"]
     assert 0 < float((measured - true).abs().max()) < 0.01
+
+
+def test_a_sensed_batch_measures_each_robot_as_a_sensed_plant_with_its_seed():
+    """Robot ``i`` of a :class:`SensedBatchedPlant` (noise, grid, filter and delay in use) is measured bit for bit
+    as the same robot alone through a :class:`SensedPlant` seeded ``seed + i``, under the same torques."""
+    from pcmp_torch.runtime import SensedBatchedPlant
+
+    from .torch_plant import FRICTION, LOAD, BatchedTorchPlant, TorchPlant
+
+    opts = {"noise_std": 1e-3, "bits": 16, "velocity": "filtered", "cutoff_hz": 50.0, "delay": 2, "seed": 5}
+    masses = [(0.8, 0.5), (1.2, 0.7), (1.0, 1.0)]
+    batch = SensedBatchedPlant(BatchedTorchPlant(masses, FRICTION, LOAD, 200.0), **opts)
+    alone = [SensedPlant(TorchPlant(m, FRICTION, LOAD, (200.0, 200.0)), **{**opts, "seed": 5 + i})
+             for i, m in enumerate(masses)]
+    q0 = torch.tensor([[0.1, -0.2]] * 3, dtype=torch.float64)
+    got = [batch.reset(q0, torch.zeros_like(q0))]
+    want = [[s.reset(q0[i], torch.zeros(2, dtype=torch.float64)) for i, s in enumerate(alone)]]
+    gen = torch.Generator().manual_seed(0)
+    for _ in range(50):
+        tau = torch.randn(3, 2, generator=gen, dtype=torch.float64)
+        got.append(batch.step(tau))
+        want.append([s.step(tau[i]) for i, s in enumerate(alone)])
+    for (q, qd), rows in zip(got, want, strict=True):
+        assert torch.equal(q, torch.stack([r[0] for r in rows])) and torch.equal(qd, torch.stack([r[1] for r in rows]))
+    assert not torch.equal(got[-1][0][0], got[-1][0][1])  # other robots, other noise
+    with pytest.raises(TypeError, match="^plant: expected a runtime.BatchedPlant"):
+        SensedBatchedPlant(torch_plant())
+    with pytest.raises(RuntimeError, match="reset"):
+        SensedBatchedPlant(BatchedTorchPlant(masses, FRICTION, LOAD, 200.0)).step(torch.zeros(3, 2))
+
+
+def test_a_batched_run_through_sensors_equals_single_runs_through_theirs():
+    """BatchedRunner on a SensedBatchedPlant (noisy, quantised, differenced) learns what each run learns alone on
+    a SensedPlant with its seed (the recommended MemoryFEL, eager): records and weights to 1e-9."""
+    from pcmp_torch.runtime import SensedBatchedPlant
+    from pcmp_torch.runtime.batched import BatchedRunner
+
+    from .torch_plant import FRICTION, LOAD, BatchedTorchPlant, TorchPlant
+
+    task = point_task()
+    opts = {"noise_std": 1e-3, "bits": 20, "velocity": "differenced"}
+    masses, freqs = [(0.8, 0.5), (1.2, 0.7)], [1.0, 1.25]
+    skills = [make_skill(task, 2 * math.pi * f) for f in freqs]
+    plant = SensedBatchedPlant(BatchedTorchPlant(masses, FRICTION, LOAD, 200.0), **opts)
+    recs = BatchedRunner(task, skills, plant=plant).execute(freqs, periods=3, baseline_periods=1)
+    for i, (m, f) in enumerate(zip(masses, freqs, strict=True)):
+        skill = make_skill(task, 2 * math.pi * f)
+        single = Runner(task, skill, backend="eager",
+                        plant=SensedPlant(TorchPlant(m, FRICTION, LOAD, (200.0, 200.0)), **opts, seed=i))
+        ref = single.execute(f, periods=3, baseline_periods=1)
+        assert [r["sse"] for r in recs[i]] == pytest.approx([r["sse"] for r in ref], rel=1e-9)
+        torch.testing.assert_close(skills[i].ptp.weight.detach(), skill.ptp.weight.detach(), rtol=0, atol=1e-9)
+    assert recs[0][-1]["sse"] < recs[0][0]["sse"]  # it learned through the sensors

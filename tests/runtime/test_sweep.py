@@ -66,3 +66,14 @@ def test_sweep_refuses_bad_arguments():
         sweep.sweep("lwr4", [1.0], [1.0], periods=2, baseline_periods=2)
     with pytest.raises(ValueError, match="freqs_hz"):
         sweep.sweep("lwr4", [], [1.0])
+
+
+def test_a_sweep_through_noisy_differenced_sensors_learns_and_records_them():
+    """``sweep(..., sensors=)``: the batch seen through :class:`~pcmp_torch.runtime.SensedBatchedPlant`; the
+    options recorded in ``config``; the recommended learner still lowers the error (measured at 2 Hz, 1e-3 rad,
+    20 bits, differenced: last baseline / last learning period 3.11; exact sensors 2.02)."""
+    opts = {"noise_std": 1e-3, "bits": 20, "velocity": "differenced"}
+    res = sweep.sweep("lwr4", [2.0], periods=3, baseline_periods=1, sensors=opts)
+    assert res["config"]["sensors"] == opts and res["config"]["preset"] == "recommended"
+    run = res["runs"][0]
+    assert math.isfinite(run["sse_ratio"]) and run["sse_ratio"] > 1.5, run["sse_ratio"]
