@@ -168,3 +168,20 @@ def test_the_recommended_learning_loop_figures_are_docs_bench_learn_recommended_
     from pcmp_torch.presets import RECOMMENDED
 
     assert d["preset"] == "recommended" and d["config"] == RECOMMENDED
+
+
+def test_the_frequency_step_table_is_docs_bench_frequency_step_json():
+    """docs/transfer.md, "A step of the leader's frequency": ``benchmarks/frequency_step.py``'s
+    ``docs/bench_frequency_step.json``, and the claims read from it."""
+    rows = _data("bench_frequency_step.json")["rows"]
+    text = (ROOT / "docs" / "transfer.md").read_text()
+    for name, r in rows.items():
+        fz = r.get("frozen_over_no_ff")
+        frozen = "-" if fz is None else f"{fz['0.5']:.4f} / {fz['0.65']:.4f}"
+        row = (f"| {name} | {r['max_after_over_no_ff']:.3f} | {r['last_over_no_ff']:.4f} | "
+               f"{r['saturations_after_step']} | {frozen} |")
+        assert row in text, row
+    rec, coarse = rows["recommended"], rows["recommended, resolution 1e-2"]
+    assert rec["max_after_over_no_ff"] > 1 and rec["saturations_after_step"] > 0  # above no-FF in the transition
+    assert coarse["max_after_over_no_ff"] < 0.2 and coarse["frozen_over_no_ff"]["0.5"] > 1  # fixed, transfer lost
+    assert rows["paper"]["max_after_over_no_ff"] < 1

@@ -1,6 +1,7 @@
 """Faults during execution on the MuJoCo LWR-4: a push, sensor noise, a sudden frequency change, torque
 saturation. The robot recovers, the learning gate keeps the push out of the P-TP, torques never exceed
-the limits and every saturation is counted."""
+the limits and every saturation is counted. The push and noise tests run the paper's configuration (FEL's gate
+on ``|tau_b|``, the values measured with it); the frequency step is measured with both."""
 
 import math
 
@@ -8,7 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from pcmp_torch.presets import make_skill
+from pcmp_torch.experiments.learning import frozen_sse, without_feedforward
+from pcmp_torch.presets import PAPER, make_skill
 from pcmp_torch.runtime import Runner
 from pcmp_torch.tasks import swing_task
 
@@ -17,15 +19,21 @@ pytestmark = pytest.mark.slow  # long tests (pytest --durations=0): not in the i
 F = 0.5  # Hz
 
 
+def _paper(task, freq_hz):
+    """A runner of the paper's configuration (Gaussian P-TP, FEL at iota 10)."""
+    skill = make_skill(task, 2 * math.pi * freq_hz, freq_basis=PAPER["freq_basis"])
+    return Runner(task, skill, PAPER["rate"], learner=PAPER["learner"])
+
+
 def _learned_state():
     task = swing_task()
-    r = Runner(task, make_skill(task, 2 * math.pi * F))
+    r = _paper(task, F)
     r.execute(F, periods=8)  # 16 s of learning
     return task, r.state_dict()
 
 
 def _resume(task, state, gate):
-    r = Runner(task, make_skill(task, 2 * math.pi * F))
+    r = _paper(task, F)
     r.load_state_dict(state)
     r.fel.gate = gate
     return r
@@ -59,7 +67,7 @@ def test_push_recovers_and_gate_keeps_it_out_of_the_primitive():
 
 def test_sensor_noise_and_frequency_change():
     task = swing_task()
-    r = Runner(task, make_skill(task, 2 * math.pi))
+    r = _paper(task, 1.0)
     r.execute(1.0, periods=3)
     noisy = r.execute(1.0, periods=3, reset=False, noise_std=1e-3)
     assert all(np.isfinite(x["sse"]) for x in noisy)
@@ -69,6 +77,21 @@ def test_sensor_noise_and_frequency_change():
     omega = torch.tensor(r.log.omega[-100:])
     assert float((omega - 2 * math.pi * 0.75).abs().max()) < 0.15  # measured 0.065 rad/s
     assert recs[-1]["sse"] < 0.5 * noisy[-1]["sse"]  # measured 14.2 vs 61.7
+
+
+def test_the_default_stays_bounded_through_a_step_of_the_leaders_frequency():
+    """The task's preset (MemoryFEL on the poly P-TP) learned at 1 Hz, then the leader steps to 0.75 Hz with
+    learning on while the P-AFO adapts (benchmarks/frequency_step.py): the error rises above no feed-forward in the
+    transition (measured max 1.62x no-FF, 138 saturated joint-steps: MemoryFEL at resolution 0 on a drifting
+    Omega, docs "A step of the leader's frequency") and is back to 5.8% of no-FF 8 periods after the step."""
+    task = swing_task()
+    r = Runner(task, make_skill(task, 2 * math.pi))
+    r.execute(1.0, periods=6)
+    after = r.execute(lambda t: 0.75, periods=8, reset=False)
+    no_ff = frozen_sse(task, without_feedforward(r.skill), 0.75)["sse"]
+    assert all(np.isfinite(x["sse"]) for x in after)
+    assert max(x["sse"] for x in after) < 3.0 * no_ff
+    assert after[-1]["sse"] < 0.15 * no_ff and after[-1]["saturations"] == 0
 
 
 def test_saturation_never_exceeded_and_counted():
