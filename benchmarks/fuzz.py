@@ -2,7 +2,8 @@
 
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/fuzz.py [--steps 100000] [--out docs/bench_fuzz.json]
 
-The LWR-4 swinging task at 1 Hz with FEL, the measurement of every step corrupted by
+The LWR-4 swinging task at 1 Hz with FEL (the paper's configuration; the last rows: the recommended preset, MemoryFEL),
+the measurement of every step corrupted by
 ``pcmp_torch.faults.schedule(steps, 7, seed=0)`` (NaN, inf and 1e6 entries, stuck sensors, missing inputs,
 late states), through ``pcmp_torch.experiments.fuzz.run`` on: the AOTInductor-compiled fused step with the
 robot's limits and with no limits given (the input guard), and the runners' step (``StepController.for_task``,
@@ -25,7 +26,8 @@ from pcmp_torch.deploy import deploy
 from pcmp_torch.experiments import fuzz
 from pcmp_torch.tasks import swing_task
 
-PATHS = (("fused-robot", "aoti"), ("fused-default", "aoti"), ("controller", "reference"), ("controller", "eager"))
+PATHS = (("fused-robot", "aoti", "paper"), ("fused-default", "aoti", "paper"), ("controller", "reference", "paper"),
+         ("controller", "eager", "paper"), ("fused-robot", "aoti", "recommended"), ("controller", "eager", "recommended"))
 
 
 def main(argv=None) -> dict:
@@ -36,17 +38,18 @@ def main(argv=None) -> dict:
     setup()
     result: dict = {"steps": args.steps, "paths": {}}
     with tempfile.TemporaryDirectory() as tmp:
-        for path, backend in PATHS:
+        for path, backend, preset in PATHS:
             tic = time.perf_counter()
-            r = fuzz.run(args.steps, path, backend, package_path=Path(tmp) / f"{path}.pt2")
+            r = fuzz.run(args.steps, path, backend, package_path=Path(tmp) / f"{path}-{preset}.pt2", preset=preset)
             r["wall_s"] = time.perf_counter() - tic
-            result["paths"][f"{path}, {backend}"] = r
+            result["paths"][f"{path}, {backend}" + ("" if preset == "paper" else f", {preset}")] = r
             print(path, backend, r["events"], f"{r['non_finite_torques']} non-finite torques, {r['wall_s']:.0f} s")
         task = swing_task()
         skill_path = Path(tmp) / "skill.pt"
-        presets.make_skill(task, 2 * math.pi).save(skill_path, robot=task.robot)
+        presets.make_skill(task, 2 * math.pi, freq_basis=presets.PAPER["freq_basis"]).save(skill_path, robot=task.robot)
         schedule = faults.schedule(args.steps, task.n, seed=0)
-        r = deploy("lwr4", skill_path, 1.0, args.steps, Path(tmp) / "deploy", faults=schedule)
+        r = deploy("lwr4", skill_path, 1.0, args.steps, Path(tmp) / "deploy", faults=schedule,
+                   learner=presets.PAPER["learner"], rate=presets.PAPER["rate"])
         r["injected"] = {name: int((schedule[:, 0] == c).sum()) for c, name in enumerate(faults.FAULTS) if c}
         result["cpp"] = r
         print("C++", r["events"], f"p50 {r['p50_us']:.1f} us, p99 {r['p99_us']:.1f} us")

@@ -1,6 +1,6 @@
-"""Fault fuzzing of the safe control paths: the LWR-4 swinging task at 1 Hz with FEL learning, in closed loop
-with MuJoCo, the measurement of every step corrupted by a :func:`pcmp_torch.faults.schedule` (NaN, inf and 1e6
-entries, stuck sensors, a missing input, a late state).
+"""Fault fuzzing of the safe control paths: the LWR-4 swinging task at 1 Hz with FEL (or a preset's learner)
+learning, in closed loop with MuJoCo, the measurement of every step corrupted by a
+:func:`pcmp_torch.faults.schedule` (NaN, inf and 1e6 entries, stuck sensors, a missing input, a late state).
 
 :func:`run` returns what a safety review asks (tests/experiments/test_fuzz.py asserts it; README "Deployment"
 quotes ``benchmarks/fuzz.py``'s output): non-finite torques, states and weights; the largest torque against
@@ -20,8 +20,8 @@ import torch
 from .. import faults, presets, safety
 from ..control import CompliantController
 from ..fused import FusedStep
-from ..learn import FEL
-from ..runtime import StepController
+from ..learn import FEL, MemoryFEL
+from ..runtime import StepController, make_learner
 from ..sim import MujocoPlant
 from ..tasks import swing_task
 
@@ -33,27 +33,33 @@ limits given (the input guard); ``"controller"``, the runners' step (``StepContr
 default: the LWR-4's limits) on any back end, the reference one included."""
 
 
-def _fused(path: str, skill, ctrl, backend: str, package_path) -> tuple[FusedStep, safety.Limits, FEL]:
-    fel = FEL(skill.ptp, rate=10.0)
+def _fused(path: str, skill, ctrl, backend: str, package_path,
+           config: dict) -> tuple[FusedStep, safety.Limits, FEL | MemoryFEL]:
+    fel = make_learner(skill.ptp, config["learner"], config["rate"])
     limits = safety.robot_limits("lwr4", rate_max=safety.RATE_LIMIT) if path == "fused-robot" else None
     fs = FusedStep(skill, ctrl, DT, fel, backend=backend, limits=limits, package_path=package_path)
     return fs, fs.limits, fel
 
 
 def run(steps: int, path: str = "fused-robot", backend: str = "eager", seed: int = 0,
-        package_path: str | Path | None = None) -> dict:
+        package_path: str | Path | None = None, preset: str = "paper") -> dict:
     """``steps`` control periods of ``path`` (:data:`PATHS`) on ``backend`` with the faults of
-    ``faults.schedule(steps, 7, seed)``; returns the figures (module docstring) as plain values."""
+    ``faults.schedule(steps, 7, seed)``, learning with ``preset`` (a name of :data:`~pcmp_torch.presets.PRESETS`;
+    default the paper's FEL on the Gaussian P-TP, what the stored figures were measured with); returns the
+    figures (module docstring) as plain values."""
     if path not in PATHS:
         raise ValueError(f"path: expected one of {PATHS}, got {path!r}")
+    config = presets.preset(preset)
+    if config["signal"] != "tau_b":
+        raise ValueError(f"preset: the fused paths learn from tau_b, {preset!r} from {config['signal']}")
     task = swing_task()
     n = task.n
-    skill = presets.make_skill(task, 2 * math.pi)
+    skill = presets.make_skill(task, 2 * math.pi, freq_basis=config["freq_basis"])
     ctrl = CompliantController(task.kp, task.kd()).double()
     state = skill.initial_state((), omega=2 * math.pi, y0=task.path[0])
     state = state._replace(osc=state.osc._replace(a=torch.tensor([0.0, 1.0, 0, 0, 0], dtype=torch.float64)))
     if path == "controller":
-        ctl = StepController.for_task(task, skill, backend=backend)
+        ctl = StepController.for_task(task, skill, config, backend=backend)
         lim, fel = ctl.limits, ctl.learner
         ctl.reset(state)
 
@@ -67,7 +73,7 @@ def run(steps: int, path: str = "fused-robot", backend: str = "eager", seed: int
         def events():
             return ctl.events
     else:
-        fs, lim, fel = _fused(path, skill, ctrl, backend, package_path)
+        fs, lim, fel = _fused(path, skill, ctrl, backend, package_path, config)
         fs.reset(state)
         meas, out = fs.meas.numpy(), fs.out.numpy()
 
@@ -118,7 +124,7 @@ def run(steps: int, path: str = "fused-robot", backend: str = "eager", seed: int
         seg_pos[k] = seg_pos[k - 1] + 1 if code[k] == 4 and code[k - 1] == 4 else 0
     in_stuck = (code == 4) & valid
     return {
-        "path": path, "backend": backend, "steps": steps, "seed": seed,
+        "path": path, "backend": backend, "steps": steps, "seed": seed, "preset": preset,
         "injected": {name: int((code == c).sum()) for c, name in enumerate(faults.FAULTS) if c},
         "injected_invalid": injected, "true_invalid": true_invalid, "expected_invalid": expected,
         "events": events(), "non_finite_torques": int((~np.isfinite(taus)).sum()),
@@ -144,7 +150,8 @@ def table(result: dict) -> str:
             "max \\|d tau_u / dt\\| (limit) |", "|---|---:|---:|---:|---:|---:|---:|"]
     for r in result["paths"].values():
         e = r["events"]
-        rows.append(f"| {LABELS[r['path']]}, {r['backend']} | {r['injected_invalid']} / {r['stuck_steps']} | "
+        preset = "" if r.get("preset", "paper") == "paper" else f", {r['preset']} preset"
+        rows.append(f"| {LABELS[r['path']]}, {r['backend']}{preset} | {r['injected_invalid']} / {r['stuck_steps']} | "
                     f"{e['invalid']} ({e['stuck']}) | {r['expected_invalid']} + {r['stuck_expected']} | "
                     f"{r['non_finite_torques']}, {r['non_finite_state_checks']}, {r['non_finite_weight_checks']} | "
                     f"{r['max_tau_over_limit']:.4f} | {r['max_rate_nm_s']:.1f} ({r['rate_max']:.0f}) Nm/s |")
