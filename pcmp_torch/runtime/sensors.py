@@ -175,7 +175,56 @@ class Sensors:
             setattr(self, f"_{key}", _array(s[key]))
 
 
-class SensedPlant:
+class _Sensed:
+    """What :class:`SensedPlant` and :class:`SensedBatchedPlant` share: the wrapped plant's pass-throughs, and
+    :meth:`reset`, :meth:`step` and :meth:`state` through the :class:`Sensors`."""
+
+    plant: Plant | BatchedPlant
+    sensors: Sensors
+    _started: bool
+
+    @property
+    def n(self) -> int:
+        """The wrapped plant's number of joints (per robot)."""
+        return self.plant.n
+
+    @property
+    def dt(self) -> float:
+        """The wrapped plant's control period (s)."""
+        return self.plant.dt
+
+    @property
+    def saturated(self) -> torch.Tensor:
+        """The wrapped plant's ``saturated`` (:class:`~pcmp_torch.runtime.Plant`, ``BatchedPlant``)."""
+        return self.plant.saturated
+
+    @property
+    def saturations(self) -> torch.Tensor:
+        """The wrapped plant's ``saturations`` (:class:`~pcmp_torch.runtime.Plant`, ``BatchedPlant``)."""
+        return self.plant.saturations
+
+    def reset(self, q: torch.Tensor | None = None, qd: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Reset the wrapped plant to ``q``, ``qd`` (``[n]``, a batch ``[B, n]``; each optional: its default) and
+        the sensors to that state (the delay line filled with its measurement); return the measured ``(q, qd)``."""
+        q, qd = self.plant.reset(q, qd)
+        self.sensors.start(_array(q), _array(qd))
+        self._started = True
+        return self.state()
+
+    def step(self, tau: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Step the wrapped plant with ``tau`` (its own input checks); return the measured ``(q, qd)``."""
+        if not self._started:
+            raise RuntimeError(f"{type(self).__name__}: call reset() first (the sensors start at a reset)")
+        q, qd = self.plant.step(tau)
+        self.sensors.measure(_array(q), _array(qd))
+        return self.state()
+
+    def state(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The last measured ``(q, qd)`` (float64 CPU tensors, copies)."""
+        return torch.from_numpy(self.sensors.q), torch.from_numpy(self.sensors.qd)
+
+
+class SensedPlant(_Sensed):
     """A :class:`~pcmp_torch.runtime.Plant` whose state is what the robot's sensors report.
 
     Every state it returns (:meth:`reset`, :meth:`step`, :meth:`step_array`, :meth:`state`) is the
@@ -252,27 +301,7 @@ class SensedPlant:
             self.own_mass_matrix = plant.own_mass_matrix
         q, qd = plant.state()
         self.sensors.start(_array(q), _array(qd))
-
-    # ------------------------------------------------------------------ the protocol's pass-throughs
-    @property
-    def n(self) -> int:
-        """The wrapped plant's number of joints."""
-        return self.plant.n
-
-    @property
-    def dt(self) -> float:
-        """The wrapped plant's control period (s)."""
-        return self.plant.dt
-
-    @property
-    def saturated(self) -> torch.Tensor:
-        """The wrapped plant's :attr:`~pcmp_torch.runtime.Plant.saturated`."""
-        return self.plant.saturated
-
-    @property
-    def saturations(self) -> torch.Tensor:
-        """The wrapped plant's :attr:`~pcmp_torch.runtime.Plant.saturations`."""
-        return self.plant.saturations
+        self._started = True
 
     @property
     def last_saturated(self) -> np.ndarray:
@@ -291,19 +320,6 @@ class SensedPlant:
         return self.plant.state()[1]
 
     # ------------------------------------------------------------------ stepping
-    def reset(self, q: torch.Tensor | None = None, qd: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-        """Reset the wrapped plant to ``q [n]``, ``qd [n]`` (each optional: its default) and the sensors to
-        that state (the delay line filled with its measurement); return the measured ``(q, qd)``."""
-        q, qd = self.plant.reset(q, qd)
-        self.sensors.start(_array(q), _array(qd))
-        return self.state()
-
-    def step(self, tau: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Step the wrapped plant with ``tau [n]`` (its own input checks); return the measured ``(q, qd)``."""
-        q, qd = self.plant.step(tau)
-        self.sensors.measure(_array(q), _array(qd))
-        return self.state()
-
     def step_array(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`step` on float64 arrays ``[n]`` (the :class:`~pcmp_torch.runtime.ArrayPlant` fast path: the
         wrapped plant's ``step_array`` when it has one); returns new arrays."""
@@ -313,10 +329,6 @@ class SensedPlant:
             q, qd = (_array(x) for x in self.plant.step(torch.from_numpy(tau.copy())))
         self.sensors.measure(q, qd)
         return self.sensors.q, self.sensors.qd
-
-    def state(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """The last measured ``(q [n], qd [n])`` (float64 CPU tensors, copies)."""
-        return torch.from_numpy(self.sensors.q), torch.from_numpy(self.sensors.qd)
 
     def true_state(self) -> tuple[torch.Tensor, torch.Tensor]:
         """The wrapped plant's ``(q, qd)`` now: what the sensors measure, before noise, quantisation and delay."""
@@ -338,7 +350,7 @@ class SensedPlant:
         self.sensors.load_state_dict(sd["sensors"], gens)
 
 
-class SensedBatchedPlant:
+class SensedBatchedPlant(_Sensed):
     """A :class:`~pcmp_torch.runtime.BatchedPlant` whose state is what the ``B`` robots' sensors report:
     :class:`SensedPlant` for a batch (its parameters), robot ``i`` measured with the seed ``seed + i``.
 
@@ -361,47 +373,9 @@ class SensedBatchedPlant:
         self._started = False
 
     @property
-    def n(self) -> int:
-        """The wrapped plant's number of joints per robot."""
-        return self.plant.n
-
-    @property
     def batch(self) -> int:
         """The wrapped plant's number of robots."""
         return self.plant.batch
-
-    @property
-    def dt(self) -> float:
-        """The wrapped plant's control period (s)."""
-        return self.plant.dt
-
-    @property
-    def saturated(self) -> torch.Tensor:
-        """The wrapped plant's :attr:`~pcmp_torch.runtime.BatchedPlant.saturated`."""
-        return self.plant.saturated
-
-    @property
-    def saturations(self) -> torch.Tensor:
-        """The wrapped plant's :attr:`~pcmp_torch.runtime.BatchedPlant.saturations`."""
-        return self.plant.saturations
-
-    def reset(self, q: torch.Tensor | None = None, qd: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-        """Reset the wrapped plant to ``q, qd [B, n]`` and the sensors to that state; return the measurement."""
-        q, qd = self.plant.reset(q, qd)
-        self.sensors.start(_array(q), _array(qd))
-        self._started = True
-        return self._measured()
-
-    def step(self, tau: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Step the wrapped plant with ``tau [B, n]``; return the measured ``(q, qd) [B, n]``."""
-        if not self._started:
-            raise RuntimeError("SensedBatchedPlant: call reset() first (the sensors start at a reset)")
-        q, qd = self.plant.step(tau)
-        self.sensors.measure(_array(q), _array(qd))
-        return self._measured()
-
-    def _measured(self) -> tuple[torch.Tensor, torch.Tensor]:
-        return torch.from_numpy(self.sensors.q), torch.from_numpy(self.sensors.qd)
 
 
 def _number(name: str, value: object) -> float:
