@@ -59,7 +59,7 @@ import torch
 from .control import CompliantController
 from .faults import Injector
 from .fused import COUNTERS, FusedStep, aoti
-from .presets import RATES, describe
+from .presets import describe
 from .primitive import PCMP, PCMPState
 from .robots import model_path
 from .runtime import Runner, StepController, make_learner
@@ -126,7 +126,8 @@ def export(skill_path: str | Path, task, freq_hz: float, steps: int, out: Path, 
     skill = PCMP.load(skill_path, robot=task.robot, allow_other_robot=allow_other_robot)
     omega = 2 * math.pi * freq_hz
     ctrl = CompliantController(task.kp, task.kd()).double()
-    fs = FusedStep(skill, ctrl, dt, make_learner(skill.ptp, *_learner(task, learner, rate)), backend="aoti",
+    learner, _, rate = fill_config(task, learner, "tau_b", rate)
+    fs = FusedStep(skill, ctrl, dt, make_learner(skill.ptp, learner, rate), backend="aoti",
                    package_path=out / "step.pt2", limits=robot_limits(task.robot),
                    inductor_configs=INDUCTOR_CONFIGS if inductor_configs is None else inductor_configs)
     state, q0, qd0 = _start(skill, task, omega)
@@ -146,13 +147,6 @@ def export(skill_path: str | Path, task, freq_hz: float, steps: int, out: Path, 
     return path
 
 
-def _learner(task, learner: str | None, rate: float | None) -> tuple[str, float]:
-    """The deployed step's learner and its rate: ``learner`` (default the task's preset's) at ``rate`` (default
-    the preset's rate when it is the preset's learner, else the learner's own, :func:`~pcmp_torch.runtime.make_learner`)."""
-    learner, _, rate = fill_config(task, learner, "tau_b", rate)
-    return learner, RATES[learner] if rate is None else rate
-
-
 def python_loop(skill_path: str | Path, task, freq_hz: float, steps: int, dt: float = 1e-3,
                 allow_other_robot: bool = False, faults: np.ndarray | None = None,
                 learner: str | None = None, rate: float | None = None) -> np.ndarray:
@@ -162,12 +156,12 @@ def python_loop(skill_path: str | Path, task, freq_hz: float, steps: int, dt: fl
     faults injected (module docstring)."""
     skill = PCMP.load(skill_path, robot=task.robot, allow_other_robot=allow_other_robot)
     if faults is None:
-        learner, rate = _learner(task, learner, rate)
+        learner, _, rate = fill_config(task, learner, "tau_b", rate)
         runner = Runner(task, skill, rate, dt=dt, backend="eager", learner=learner, limits=robot_limits(task.robot))
         runner.execute(freq_hz, seconds=steps * dt, window=steps * dt, log_every=1)
         return torch.stack(runner.log.q).numpy()
     omega, inject = 2 * math.pi * freq_hz, Injector(faults)
-    learner, rate = _learner(task, learner, rate)
+    learner, _, rate = fill_config(task, learner, "tau_b", rate)
     ctl = StepController(skill, CompliantController(task.kp, task.kd()).double(), dt, backend="eager",
                          learner=learner, rate=rate, limits=robot_limits(task.robot))
     state, q, qd = _start(skill, task, omega)
@@ -246,7 +240,7 @@ def deploy(robot: str, skill_path: str | Path, freq_hz: float, steps: int, out: 
     tau_cpp = np.fromfile(out / "tau.bin", dtype=np.float64).reshape(steps, n)
     step, it, cpu = (np.fromfile(out / f"{name}_ns.bin", dtype=np.int64) for name in ("step", "iter", "step_cpu"))
     events = dict(line.split() for line in (out / "events.txt").read_text().splitlines())
-    learner, rate = _learner(task, learner, rate)
+    learner, _, rate = fill_config(task, learner, "tau_b", rate)
     skill = PCMP.load(skill_path, robot=task.robot, allow_other_robot=allow_other_robot)
     config = describe({"freq_basis": skill.ptp.freq_basis, "learner": learner, "signal": "tau_b", "rate": rate},
                       skill, backend="aoti", dt=1e-3, limits=f"robot_limits({task.robot!r})")

@@ -27,7 +27,7 @@ from ..control import CompliantController
 from ..fused import FusedStep
 from ..fused.layout import EVENTS
 from ..learn import FEL, MemoryFEL
-from ..presets import RECOMMENDED, for_task
+from ..presets import RATES, RECOMMENDED, for_task
 from ..presets import preset as resolve_preset
 from ..primitive import PCMP, PCMPOutput, PCMPState
 from ..safety import (
@@ -69,14 +69,17 @@ def make_learner(ptp, learner: str, rate: float | None = None, gate: float | Non
 
 
 def fill_config(task: Task, learner: str | None, signal: str | None,
-                rate: float | None) -> tuple[str, str, float | None]:
+                rate: float | None) -> tuple[str, str, float]:
     """``(learner, signal, rate)`` with each part not given taken from ``task``'s preset
-    (:func:`~pcmp_torch.presets.for_task`); a learner given without a rate keeps its own default rate
-    (``rate`` ``None``: :func:`make_learner`), since a preset's rate is its learner's."""
+    (:func:`~pcmp_torch.presets.for_task`); a learner given without a rate runs at its own default rate
+    (:data:`~pcmp_torch.presets.RATES`), since a preset's rate is its learner's."""
     preset = for_task(task)
-    if rate is None and (learner is None or learner == preset["learner"]):
-        rate = preset["rate"]
-    return learner or preset["learner"], signal or preset["signal"], rate
+    learner = learner or preset["learner"]
+    if learner not in RATES:  # check_backend's message, before a rate is looked up for it
+        raise ValueError(f"learner: expected one of {LEARNERS}, got {learner!r}")
+    if rate is None:
+        rate = preset["rate"] if learner == preset["learner"] else RATES[learner]
+    return learner, signal or preset["signal"], rate
 
 
 class StepController:

@@ -24,7 +24,7 @@ from pathlib import Path
 import torch
 
 from .._checks import float64_default
-from ..presets import RATES, describe, for_task, make_skill
+from ..presets import describe, for_task, make_skill
 from ..tasks import TASKS
 from .controller import fill_config
 from .records import sse_ratio
@@ -125,11 +125,11 @@ def sweep(robot: str, freqs_hz: Sequence[float], rates: Sequence[float] | None =
             "sim_s": sum(r["sim_s"] for r in runs), "runs": runs}
 
 
-def _config(robot: str, learner: str | None, freq_basis: str | None) -> tuple[str, str, float | None]:
+def _config(robot: str, learner: str | None, freq_basis: str | None) -> tuple[str, str, float]:
     """``(learner, freq_basis, rate)``: each part not given from the task's preset (:func:`fill_config`)."""
     task = TASKS[robot]()
     learner, _, rate = fill_config(task, learner, "tau_b", None)
-    return learner, freq_basis or for_task(task)["freq_basis"], RATES[learner] if rate is None else rate
+    return learner, freq_basis or for_task(task)["freq_basis"], rate
 
 
 def _on_ray(robot: str, points: list, args: tuple, chunks: int | None, progress,
