@@ -48,12 +48,13 @@ class NumpyStep:
         osc, dt = self.osc, DT
         ct, st = np.cos(self.ci * self.phase), np.sin(self.si * self.phase)
         eps = min(max(u / self.scale, -5.0), 5.0) - (self.a @ ct + self.b @ st)
-        coupling = osc.kappa * eps * math.sin(self.phase)
+        c = abs(self.omega) / (2 * math.pi) if osc.per_period else 1.0  # rates per period (own frequency, Hz)
+        coupling = osc.kappa * c * eps * math.sin(self.phase)
         self.phase = (self.phase + dt * (self.omega - coupling)) % (2 * math.pi)
-        self.omega = max(self.omega - dt * coupling, osc.omega_min)
-        e = osc.eta * dt * eps
+        self.omega = max(self.omega - dt * c * coupling, osc.omega_min)
+        e = osc.eta * dt * c * eps
         self.a, self.b = self.a + e * ct, self.b + e * st
-        w = dt / osc.scale_time  # two-stage mean-square filter: level r_1, then s^2 / 2
+        w = dt * c / osc.scale_time  # two-stage mean-square filter: level r_1, then s^2 / 2
         s2 = (1.0 - w) * self.scale * self.scale + 2.0 * w * self.level
         self.level += w * (u * u - self.level)
         self.scale = max(math.sqrt(s2), 1e-9 * osc.input_scale)

@@ -97,17 +97,18 @@ def fresh(phase: torch.Tensor) -> torch.Tensor:
 
 
 def detect(osc: Host, old: State, new: State, eps: torch.Tensor, dphase: torch.Tensor,
-           dt: float) -> State:
+           own: torch.Tensor | float) -> State:
     """One step of the detector after the oscillator's step ``old -> new`` (its residual ``eps`` and phase
     increment ``dphase``): filter ``eps`` at the half-rate phase ``psi`` and, where its amplitude passes
     the thresholds, replace the state by :func:`halve`'s; where the odd harmonics vanish (and not
     halving), by :func:`double`'s."""
     sub = old.sub if old.sub is not None else fresh(old.phase)
     psi, z1, z, p = sub[..., 0], sub[..., 1:3], sub[..., 3:5], sub[..., 5]
-    w = dt / osc.detect_time
+    w = own / osc.detect_time  # the filters' rate per step, in the oscillator's own time
+    w2 = w.unsqueeze(-1) if isinstance(w, torch.Tensor) else w
     # (cos psi, sin psi) as cos(psi - (0, pi / 2)): one op
-    z1 = torch.lerp(z1, eps.unsqueeze(-1) * torch.cos(psi.unsqueeze(-1) - osc.quarter_turn), w)  # (c_1, d_1)
-    z = torch.lerp(z, z1, w)  # (c, d)
+    z1 = torch.lerp(z1, eps.unsqueeze(-1) * torch.cos(psi.unsqueeze(-1) - osc.quarter_turn), w2)  # (c_1, d_1)
+    z = torch.lerp(z, z1, w2)  # (c, d)
     p = torch.lerp(p, eps * eps, w)
     psi = wrap_phase(psi + 0.5 * dphase)
     amp2 = 4.0 * torch.linalg.vecdot(z, z)

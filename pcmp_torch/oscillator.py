@@ -25,7 +25,8 @@ The measurements behind these choices are in docs/design.md (the sections named 
 * Negative-frequency guard ``omega_min``: eqs 2-7 are invariant under ``(phi, Omega, B) -> (-phi, -Omega,
   -B)``, so a run can lock onto ``-omega`` and a P-CMP driven by it would replay backwards. With
   ``omega_min`` set, ``Omega`` is clamped from below after each step. Default ``0.2 Hz = 0.4 pi rad/s``
-  (docs/design.md, section 'Negative frequency guard'). ``omega_min=None`` gives the paper-faithful
+  (docs/design.md, section 'Negative frequency guard'); :data:`PER_PERIOD_OSCILLATOR` lowers it to 0.05 Hz.
+  ``omega_min=None`` gives the paper-faithful
   system. See tests/test_oscillator.py.
 * Amplitude: only ``kappa * amplitude`` and ``A(0)/amplitude`` matter (exact scaling invariance), so
   a fixed kappa suits a narrow range of input amplitudes (docs/design.md, section 'Input normalisation'). The
@@ -54,6 +55,29 @@ The measurements behind these choices are in docs/design.md (the sections named 
   the phase off, and the harmonic-lock detector below needs that lock stable. Its doubling rule covers
   the ``omega / 2`` locks that the weaker coupling lets through.
 
+Deviation from eqs 2-7: rates per period (``per_period=True``, :data:`PER_PERIOD_OSCILLATOR`)
+------------------------------------------------------------------------------------------
+With fixed ``kappa`` and ``eta`` in 1/s, eqs 2-7 behave differently at every frequency: measured in the
+input's periods, the coupling is 10x stronger at 0.1 Hz than at 1 Hz, and the filters above (time constants
+in seconds) span a tenth as many periods. With ``per_period`` every rate and time constant is that of a
+1 Hz oscillator and scales with the oscillator's own frequency ``c = |Omega| / (2 pi)`` (in Hz)::
+
+    phi_dot   = Omega - kappa c eps sin(phi)                                  (2')
+    Omega_dot = -kappa c^2 eps sin(phi)                                       (3')
+    A_i_dot   = eta c eps cos(i phi),  B_j_dot = eta c eps sin(j phi)         (6', 7')
+
+and the filters' time constants (``scale_time``, ``detect_time``) are in periods, ``scale_time / c``
+seconds. Then the system is invariant under a change of time scale: if ``(phi(t), Omega(t))`` answers an
+input ``q(t)``, ``(phi(k t), k Omega(k t))`` answers ``q(k t)``, so lock rate, lock time in periods and phase
+offset are the same at every frequency (up to the Euler step and ``omega_min``); at ``Omega = 2 pi`` it is
+eqs 2-7 with the same ``kappa`` and ``eta``. ``c`` is the state's own ``|Omega|`` (the input's frequency is
+not known). ``per_period=False`` (default) is eqs 2-7 as printed, time constants in seconds. Measured
+(``benchmarks/lock_frequency.py``, docs/leader.md, section 'Lock from 0.1 to 2 Hz'): on inputs whose 2nd
+harmonic dominates, :data:`PER_PERIOD_OSCILLATOR` locks at every frequency of 0.1-2 Hz, the per-second default
+only at 0.7 Hz and above; its cost, and why it is not the default yet: a start far below the input's frequency
+climbs slowly (the rates are those of the low ``Omega``), so on 1 Hz inputs with ``Omega(0)`` up to 50 % low a
+few runs stay low for 100 s where the default locks.
+
 Deviation from eqs 2-7: the harmonic-lock detector (``subharmonic=True``, default)
 ----------------------------------------------------------------------------------
 Eqs 2-3 can lock onto the input's second harmonic (``Omega = 2 omega``) or onto half its frequency
@@ -80,6 +104,11 @@ from .kernels import TWO_PI, wrap_phase
 
 PAPER_OSCILLATOR = {"order": 4, "kappa": 20.0, "eta": 2.0, "normalize": False, "subharmonic": False}
 """Section 4's settings (m 4, kappa 20, eta 2, unit-amplitude inputs, no normalisation): ``PAFO(**PAPER_OSCILLATOR)``."""
+
+PER_PERIOD_OSCILLATOR = {"per_period": True, "kappa": 4.0, "scale_time": 2.0, "omega_min": 0.1 * math.pi}
+"""Rates and time constants per period (module docstring), kappa 4 per period, a 2-period scale filter and the
+frequency floor at 0.05 Hz: for leaders anywhere in 0.1-2 Hz (docs/leader.md, 'Lock from 0.1 to 2 Hz', where these
+values were chosen): ``PAFO(**PER_PERIOD_OSCILLATOR)``."""
 
 _CLIP = 5.0  # bound on the normalised input |q / s| (normalize=True)
 _MIN_SCALE = 1e-9  # floor of s relative to input_scale: no 0/0 after a silent input
@@ -136,10 +165,11 @@ class AdaptiveOscillator(Configurable, nn.Module):
     order : int
         m, the number of harmonics of the adaptive Fourier series (eq 5). P-AFO needs ``m >= 2``.
     kappa : float
-        Coupling strength kappa (eqs 2-3), > 0. Default 6, the paper's experiments use 20
-        (``PAPER_OSCILLATOR``); see the module docstring.
+        Coupling strength kappa (eqs 2-3), > 0; per period with ``per_period``. Default 6, the paper's
+        experiments use 20 (``PAPER_OSCILLATOR``); see the module docstring.
     eta : float
-        Learning rate eta of the Fourier coefficients (eqs 6-7), > 0 (the paper's "mu").
+        Learning rate eta of the Fourier coefficients (eqs 6-7), > 0 (the paper's "mu"); per period with
+        ``per_period``.
     omega_min : float or None
         Lower bound on Omega in rad/s (negative-frequency guard, see module docstring); ``None``
         disables it (paper-faithful).
@@ -148,14 +178,15 @@ class AdaptiveOscillator(Configurable, nn.Module):
     input_scale : float
         ``s`` (fixed, ``normalize=False``) or its initial value (``normalize=True``), > 0.
     scale_time : float
-        Time constant of each of the two stages of the scale adaptation, seconds, > 0.
+        Time constant of each of the two stages of the scale adaptation, > 0: periods with ``per_period``,
+        else seconds.
     subharmonic : bool
         Run the harmonic-lock detector (:mod:`pcmp_torch.harmonic_lock`): when the residual holds a
         steady component at half the oscillator's frequency, the oscillator was locked onto a harmonic
         and is moved to half the frequency; when the series' odd harmonics vanish, it was locked at half the
         input's frequency and is moved to twice the frequency. ``False`` is paper-faithful.
     detect_time : float
-        Time constant of the detector's low-pass filters, seconds, > 0.
+        Time constant of the detector's low-pass filters, > 0: periods with ``per_period``, else seconds.
     detect_ratio : float
         The detector fires when the half-rate amplitude exceeds ``detect_ratio |A_1|`` ...
     detect_min : float
@@ -164,6 +195,9 @@ class AdaptiveOscillator(Configurable, nn.Module):
     detect_odd : float
         The detector doubles the frequency when the odd harmonics' amplitude is below ``detect_odd``
         times the even ones' (and the series explains the input), > 0.
+    per_period : bool
+        Rates and time constants per period of the oscillator's own frequency (module docstring, 'Rates per
+        period'); ``False`` (default) is eqs 2-7 as printed.
     """
 
     def __init__(
@@ -178,6 +212,7 @@ class AdaptiveOscillator(Configurable, nn.Module):
         scale_time: float = 5.0,
         subharmonic: bool = True,
         detect_time: float = 3.0,
+        per_period: bool = False,
         detect_ratio: float = 0.25,
         detect_min: float = 0.1,
         detect_odd: float = 0.1,
@@ -193,7 +228,7 @@ class AdaptiveOscillator(Configurable, nn.Module):
         check_positive("detect_ratio", detect_ratio)
         check_positive("detect_min", detect_min)
         check_positive("detect_odd", detect_odd)
-        for name, flag in (("normalize", normalize), ("subharmonic", subharmonic)):
+        for name, flag in (("normalize", normalize), ("subharmonic", subharmonic), ("per_period", per_period)):
             if not isinstance(flag, bool):
                 raise TypeError(f"{name}: expected a bool, got {type(flag).__name__}")
         if omega_min is not None and not math.isfinite(omega_min):
@@ -210,6 +245,7 @@ class AdaptiveOscillator(Configurable, nn.Module):
         self.detect_ratio = float(detect_ratio)
         self.detect_min = float(detect_min)
         self.detect_odd = float(detect_odd)
+        self.per_period = per_period
         self.register_buffer("cos_index", torch.arange(0, order + 1, dtype=torch.get_default_dtype()))
         self.register_buffer("sin_index", torch.arange(sine_start, order + 1, dtype=torch.get_default_dtype()))
         for name, value in harmonic_lock.buffers(order, sine_start, detect_odd).items():
@@ -218,18 +254,19 @@ class AdaptiveOscillator(Configurable, nn.Module):
     sine_start: int = 2
 
     def config(self) -> dict:
-        """Constructor arguments; saved in the ``state_dict`` and checked on load."""
+        """Constructor arguments; saved in the ``state_dict`` and checked on load (``per_period`` only when set)."""
         return {"order": self.order, "kappa": self.kappa, "eta": self.eta, "omega_min": self.omega_min,
                 "normalize": self.normalize, "input_scale": self.input_scale, "scale_time": self.scale_time,
                 "subharmonic": self.subharmonic, "detect_time": self.detect_time, "detect_ratio": self.detect_ratio,
-                "detect_min": self.detect_min, "detect_odd": self.detect_odd}
+                "detect_min": self.detect_min, "detect_odd": self.detect_odd,
+                **({"per_period": True} if self.per_period else {})}  # absent when False: older skill files load
 
     def extra_repr(self) -> str:
         return (
             f"order={self.order}, kappa={self.kappa}, eta={self.eta}, omega_min={self.omega_min}, "
             f"normalize={self.normalize}, input_scale={self.input_scale}, scale_time={self.scale_time}, "
             f"subharmonic={self.subharmonic}, detect_time={self.detect_time}, detect_ratio={self.detect_ratio}, "
-            f"detect_min={self.detect_min}, detect_odd={self.detect_odd}"
+            f"detect_min={self.detect_min}, detect_odd={self.detect_odd}, per_period={self.per_period}"
         )
 
     @property
@@ -306,6 +343,12 @@ class AdaptiveOscillator(Configurable, nn.Module):
             raise ValueError(f"q: expected shape {tuple(state.phase.shape)} (the state's batch shape), got {tuple(q.shape)}")
         return self._step(state, q, dt)
 
+    def own_time(self, omega: torch.Tensor, dt: float) -> torch.Tensor | float:
+        """``dt`` in the oscillator's own time (module docstring, 'Rates per period'): ``dt |Omega| / (2 pi)``
+        with ``per_period``, ``dt`` itself without; the time that ``kappa``, ``eta``, ``scale_time`` and
+        ``detect_time`` are measured in."""
+        return omega.abs() * (dt / TWO_PI) if self.per_period else dt
+
     def _step(self, state: OscillatorState, q: torch.Tensor, dt: float) -> OscillatorState:
         q_hat, cos_t, sin_t = self._q_hat(state)
         scale = self._scale(state)
@@ -314,32 +357,45 @@ class AdaptiveOscillator(Configurable, nn.Module):
             q_n = q_n.clamp(-_CLIP, _CLIP)
         eps = q_n - q_hat
         sin_eps = torch.sin(state.phase) * eps  # the coupling of eqs 2-3 is kappa * sin_eps
-        dphase = torch.add(state.omega, sin_eps, alpha=-self.kappa) * dt
+        own = self.own_time(state.omega, dt)
+        e = eps.unsqueeze(-1)
+        if self.per_period:  # eqs 2-3 and 6-7 with kappa, eta per period: kappa c in (2), kappa c^2 in (3), eta c
+            c = own / dt
+            coupling = (self.kappa * c) * sin_eps
+            dphase = (state.omega - coupling) * dt
+            omega = state.omega - (c * dt) * coupling
+            rate = (self.eta * own).unsqueeze(-1)
+            a, b = state.a + rate * e * cos_t, state.b + rate * e * sin_t
+        else:  # eqs 2-7 as printed
+            dphase = torch.add(state.omega, sin_eps, alpha=-self.kappa) * dt
+            omega = torch.add(state.omega, sin_eps, alpha=-self.kappa * dt)
+            a = torch.addcmul(state.a, e, cos_t, value=self.eta * dt)
+            b = torch.addcmul(state.b, e, sin_t, value=self.eta * dt)
         phase = wrap_phase(state.phase + dphase)
-        omega = torch.add(state.omega, sin_eps, alpha=-self.kappa * dt)
         if self.omega_min is not None:
             omega = omega.clamp(min=self.omega_min)
-        e = eps.unsqueeze(-1)
-        a = torch.addcmul(state.a, e, cos_t, value=self.eta * dt)
-        b = torch.addcmul(state.b, e, sin_t, value=self.eta * dt)
         if self.normalize:
-            level, scale = self._next_scale(scale, state.level, q, dt)
+            level, scale = self._next_scale(scale, state.level, q, own)
         else:
             level, scale = state.level, state.scale
         new = OscillatorState(phase, omega, a, b, scale, None, level)
-        return harmonic_lock.detect(self, state, new, eps, dphase, dt) if self.subharmonic else new
+        return harmonic_lock.detect(self, state, new, eps, dphase, own) if self.subharmonic else new
 
     def _next_scale(self, scale: torch.Tensor | float, level: torch.Tensor | None, q: torch.Tensor,
-                    dt: float) -> tuple[torch.Tensor, torch.Tensor]:
-        """One Euler step of the two-stage mean-square filter: the new ``(r_1, s)``."""
+                    own: torch.Tensor | float) -> tuple[torch.Tensor, torch.Tensor]:
+        """One Euler step of the two-stage mean-square filter over the own time ``own``: the new ``(r_1, s)``."""
         if not isinstance(scale, torch.Tensor):
             scale = torch.full_like(q, scale)
         if level is None:
             level = 0.5 * scale * scale
-        w = dt / self.scale_time
+        w = own / self.scale_time
         # s_new^2 = 2 r_new = (1 - w) s^2 + 2 w r_1 (r = s^2 / 2 is the second stage)
-        s2 = torch.addcmul((2.0 * w) * level, scale, scale, value=1.0 - w)
-        level = torch.addcmul((1.0 - w) * level, q, q, value=w)
+        if isinstance(w, torch.Tensor):  # per period: a rate per sample
+            s2 = torch.lerp(scale * scale, 2.0 * level, w)
+            level = torch.lerp(level, q * q, w)
+        else:
+            s2 = torch.addcmul((2.0 * w) * level, scale, scale, value=1.0 - w)
+            level = torch.addcmul((1.0 - w) * level, q, q, value=w)
         return level, torch.sqrt(s2).clamp(min=_MIN_SCALE * self.input_scale)
 
     def forward(self, q_seq: torch.Tensor, dt: float, state: OscillatorState | None = None) -> OscillatorTrace:

@@ -27,8 +27,8 @@ def test_oscillator_defaults():
         osc = cls()
         assert (osc.order, osc.kappa, osc.eta, osc.omega_min, osc.normalize, osc.input_scale, osc.scale_time) == (
             4, 6.0, 2.0, 0.4 * math.pi, True, 1.0, 5.0)
-        assert (osc.subharmonic, osc.detect_time, osc.detect_ratio, osc.detect_min, osc.detect_odd) == (
-            True, 3.0, 0.25, 0.1, 0.1)
+        assert (osc.subharmonic, osc.detect_time, osc.detect_ratio, osc.detect_min, osc.detect_odd, osc.per_period) == (
+            True, 3.0, 0.25, 0.1, 0.1, False)
         assert osc.n_sine == n_sine
         s = osc.initial_state()
         assert (float(s.phase), float(s.omega), float(s.scale)) == (0.0, 2 * math.pi, 1.0)

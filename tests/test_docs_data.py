@@ -3,6 +3,7 @@ cannot drift: each test renders the sentence or table row from the file and find
 fuzzing table: tests/experiments/test_fuzz.py.)"""
 
 import json
+import math
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -185,3 +186,27 @@ def test_the_frequency_step_table_is_docs_bench_frequency_step_json():
     assert rec["max_after_over_no_ff"] > 1 and rec["saturations_after_step"] > 0  # above no-FF in the transition
     assert coarse["max_after_over_no_ff"] < 0.2 and coarse["frozen_over_no_ff"]["0.5"] > 1  # fixed, transfer lost
     assert rows["paper"]["max_after_over_no_ff"] < 1
+
+
+def test_leader_lock_table_is_docs_bench_lock_frequency_json():
+    """docs/leader.md, "Lock from 0.1 to 2 Hz": ``benchmarks/lock_frequency.py``'s ``docs/bench_lock_frequency.json``."""
+    d = _data("bench_lock_frequency.json")
+    text = (ROOT / "docs" / "leader.md").read_text()
+    flat = " ".join(text.split())
+    per, sec = d["per_period"], d["per_second"]
+    for f, a in per["by_freq"].items():
+        b = sec["by_freq"][f]
+        row = (f"| {float(f):g} Hz | {a['locked']:.1%} | {a['median_periods']:.1f} / {a['max_periods']:.1f} | {b['locked']:.1%} | "
+               f"{b['median_periods']:.1f} / {b['max_periods']:.1f} |")
+        assert row in text, row
+    late = round((1 - per["locked"]) * per["runs"])
+    assert (f"Over all {per['runs']} runs: {per['locked']:.1%} locked within 30 periods with the rates per period (target 99 %: "
+            f"{'met' if per['locked'] >= 0.99 else 'not met'}, {late} of {per['runs']} runs locked later, all of them within "
+            f"{math.ceil(per['max_periods'])} periods), {sec['locked']:.1%} with them per second") in flat
+    assert all(abs(r - 1) < 0.02 for v in per["by_freq"].values() for r in v["final_ratio_unlocked"])  # "locked later"
+    assert "per_period=True" in per["config"] and "per_period=False" in sec["config"]
+    readme = " ".join(README.split())
+    assert (f"locks onto the fundamental of inputs whose second harmonic dominates at every frequency of 0.1-2 Hz: "
+            f"{per['locked']:.1%} of {per['runs']} runs within 30 periods, the default {sec['locked']:.1%} "
+            "(none below 0.7 Hz") in readme
+    assert all(v["locked"] == 0 for f, v in sec["by_freq"].items() if float(f) < 0.7)  # "none below 0.7 Hz"

@@ -308,3 +308,16 @@ def test_paper_configuration_has_no_detector():
     osc = pc.PAFO(**pc.oscillator.PAPER_OSCILLATOR)
     assert not osc.subharmonic and osc.initial_state((3,)).sub is None
     assert pc.PAFO().initial_state((3,)).sub.shape == (3, 6)
+
+
+def test_per_period_travels_in_the_configuration_only_when_set():
+    """``per_period`` is part of a per-period oscillator's saved configuration (a per-second one refuses its state,
+    naming the field), and absent from a per-second one's, so states saved before the option existed still load."""
+    per = pc.PAFO(**pc.oscillator.PER_PERIOD_OSCILLATOR)
+    assert per.config()["per_period"] is True and "per_period" not in pc.PAFO().config()
+    assert type(per)(**per.config()).config() == per.config()
+    skill = pc.PCMP(per, pc.PDMP(2, 8), pc.PTP(2, 8, 3))
+    pc.PCMP(pc.PAFO(**pc.oscillator.PER_PERIOD_OSCILLATOR), pc.PDMP(2, 8), pc.PTP(2, 8, 3)).load_state_dict(skill.state_dict())
+    with pytest.raises(ValueError, match="per_period"):
+        pc.PCMP(pc.PAFO(kappa=4.0, scale_time=2.0, omega_min=0.1 * math.pi), pc.PDMP(2, 8), pc.PTP(2, 8, 3)).load_state_dict(
+            skill.state_dict())

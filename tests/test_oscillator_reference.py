@@ -1,6 +1,6 @@
 """P-AFO and AFO (eqs 2-7) against a hand-written explicit-Euler reference in plain Python floats, with
-and without input normalisation (the two-stage running-RMS scale and the clip of the normalised input) and with
-the negative-frequency guard active."""
+and without input normalisation (the two-stage running-RMS scale and the clip of the normalised input), with
+the negative-frequency guard active, and with the rates per period (eqs 2'-7', oscillator module docstring)."""
 
 import math
 
@@ -11,8 +11,10 @@ import pcmp_torch as pc
 
 
 def _reference(q_seq, order, sine_start, kappa, eta, phase, omega, a, b, normalize, omega_min, s0=1.0, tau=5.0,
-               dt=1e-3):
-    """Eqs 2-7, explicit Euler from the old state; returns the (phase, omega, q_hat, a, b, s) history."""
+               dt=1e-3, per_period=False):
+    """Eqs 2-7 (with ``per_period``: kappa c in eq 2, kappa c^2 in eq 3, eta c, filter time constants in
+    periods, c = |Omega| / (2 pi)), explicit Euler from the old state; returns the (phase, omega, q_hat, a, b,
+    s) history."""
     a, b, s, r1 = list(a), list(b), s0, 0.5 * s0 * s0
     out = []
     for q in q_seq:
@@ -22,17 +24,19 @@ def _reference(q_seq, order, sine_start, kappa, eta, phase, omega, a, b, normali
         if normalize:
             qn = max(-5.0, min(5.0, qn))
         eps = qn - q_hat  # eq 4
-        c = kappa * eps * math.sin(phase)
+        f = abs(omega) / (2 * math.pi) if per_period else 1.0  # the own frequency c, Hz
+        c = kappa * f * eps * math.sin(phase)
         new_phase = (phase + dt * (omega - c)) % (2 * math.pi)  # eq 2
-        omega = omega - dt * c  # eq 3
+        omega = omega - dt * f * c  # eq 3
+        step = dt * f  # eta's and the filters' time step
         if omega_min is not None:
             omega = max(omega, omega_min)
-        a = [a[i] + dt * eta * eps * math.cos(i * phase) for i in range(order + 1)]  # eq 6
-        b = [b[j - sine_start] + dt * eta * eps * math.sin(j * phase) for j in range(sine_start, order + 1)]  # eq 7
+        a = [a[i] + step * eta * eps * math.cos(i * phase) for i in range(order + 1)]  # eq 6
+        b = [b[j - sine_start] + step * eta * eps * math.sin(j * phase) for j in range(sine_start, order + 1)]  # eq 7
         if normalize:  # two cascaded first-order filters of q^2: r_1, then r = s^2 / 2
             r = 0.5 * s * s
-            r += dt / tau * (r1 - r)
-            r1 += dt / tau * (q * q - r1)
+            r += step / tau * (r1 - r)
+            r1 += step / tau * (q * q - r1)
             s = math.sqrt(2 * r)
         phase = new_phase
         q_hat_new = sum(a[i] * math.cos(i * phase) for i in range(order + 1)) + sum(
@@ -42,19 +46,21 @@ def _reference(q_seq, order, sine_start, kappa, eta, phase, omega, a, b, normali
 
 
 CASES = {
-    # name: (class, order, normalize, omega_min, input amplitude, start omega)
-    "pafo": (pc.PAFO, 4, False, None, 1.0, 5.0),
-    "afo": (pc.AFO, 3, False, None, 1.0, 5.0),
-    "pafo_normalised_clipped": (pc.PAFO, 4, True, None, 30.0, 7.0),  # |q / s| up to 30: the clip is active
-    "pafo_guard": (pc.PAFO, 2, False, 3.0, 4.0, 3.05),  # Omega pushed below 3 rad/s: the guard is active
+    # name: (class, order, normalize, omega_min, input amplitude, start omega, per_period)
+    "pafo": (pc.PAFO, 4, False, None, 1.0, 5.0, False),
+    "afo": (pc.AFO, 3, False, None, 1.0, 5.0, False),
+    "pafo_normalised_clipped": (pc.PAFO, 4, True, None, 30.0, 7.0, False),  # |q / s| up to 30: the clip is active
+    "pafo_guard": (pc.PAFO, 2, False, 3.0, 4.0, 3.05, False),  # Omega pushed below 3 rad/s: the guard is active
+    "pafo_per_period": (pc.PAFO, 4, False, None, 1.0, 5.0, True),
+    "afo_per_period_normalised": (pc.AFO, 3, True, None, 30.0, 12.0, True),
 }
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_oscillator_equals_reference(case):
     """400 steps of a two-harmonic input: phase, Omega, q_hat and the Fourier coefficients to 1e-10."""
-    cls, order, normalize, omega_min, amp, om0 = CASES[case]
-    osc = cls(order, kappa=15.0, eta=3.0, omega_min=omega_min, normalize=normalize, scale_time=0.5)
+    cls, order, normalize, omega_min, amp, om0, per_period = CASES[case]
+    osc = cls(order, kappa=15.0, eta=3.0, omega_min=omega_min, normalize=normalize, scale_time=0.5, per_period=per_period)
     t = torch.arange(400) * 1e-3
     q = amp * (torch.cos(2 * math.pi * 1.3 * t + 0.4) + 0.3 * torch.sin(4 * math.pi * 1.3 * t))
     a0 = torch.linspace(0.1, 0.5, order + 1)
@@ -62,7 +68,7 @@ def test_oscillator_equals_reference(case):
     state = osc.initial_state((), phase=1.0, omega=om0, a=a0, b=b0)
     tr = osc(q, 1e-3, state)
     ref = _reference(q.tolist(), order, cls.sine_start, 15.0, 3.0, 1.0, om0, a0.tolist(), b0.tolist(), normalize,
-                     omega_min, tau=0.5)
+                     omega_min, tau=0.5, per_period=per_period)
     torch.testing.assert_close(tr.phase, torch.tensor([r[0] for r in ref]), rtol=0, atol=1e-10)
     torch.testing.assert_close(tr.omega, torch.tensor([r[1] for r in ref]), rtol=0, atol=1e-10)
     torch.testing.assert_close(tr.q_hat, torch.tensor([r[2] for r in ref]), rtol=0, atol=1e-10)
@@ -95,6 +101,7 @@ def test_paper_settings():
     """Section 4's oscillator: m = 4, kappa = 20, eta (the paper's mu) = 2, no input normalisation."""
     assert pc.oscillator.PAPER_OSCILLATOR == {"order": 4, "kappa": 20.0, "eta": 2.0, "normalize": False,
                                               "subharmonic": False}
+    assert not pc.PAFO(**pc.oscillator.PAPER_OSCILLATOR).per_period  # eqs 2-7 as printed
     osc = pc.PAFO(**pc.oscillator.PAPER_OSCILLATOR)
     assert (osc.order, osc.kappa, osc.eta, osc.normalize, osc.n_sine) == (4, 20.0, 2.0, False, 3)
 
@@ -122,3 +129,26 @@ def test_batched_forward_without_a_state():
         torch.testing.assert_close(tr.phase[:, b], osc(q[:, b], 1e-3).phase, rtol=0, atol=1e-15)
     s = osc.initial_state((2,), coef=torch.tensor([0.5, -0.5]))
     assert torch.equal(s.a, torch.tensor([[0.5] * 4, [-0.5] * 4])) and torch.equal(s.b, torch.tensor([[0.5] * 2, [-0.5] * 2]))
+
+
+def test_per_period_rates_make_the_oscillator_invariant_to_the_time_scale():
+    """With the rates per period (the default), an input ``k`` times slower sampled ``k`` times slower gives the same
+    phases and ``Omega / k``: bit for bit for ``k = 4`` (a power of two scales without rounding), the harmonic-lock
+    detector and the input normalisation included. Eqs 2-7 as printed (``per_period=False``) do not."""
+    g = torch.Generator().manual_seed(0)
+    n, steps = 6, 6000
+    phase0 = 2 * math.pi * torch.rand(n, generator=g, dtype=torch.float64)
+    ratio = 0.7 + 0.6 * torch.rand(n, generator=g, dtype=torch.float64)
+    x = 2 * math.pi * 2.0 * torch.arange(steps, dtype=torch.float64) * 1e-3  # 2 Hz at 1 ms
+    q = (0.4 * torch.cos(x) + torch.cos(2 * x + 1.0)).unsqueeze(-1) * torch.linspace(0.5, 3.0, n, dtype=torch.float64)
+    for per_period in (True, False):
+        osc = pc.PAFO(omega_min=None, per_period=per_period).double()
+        fast, slow = (osc.initial_state((n,), phase0, 2 * math.pi * 2.0 * ratio / k) for k in (1, 4))
+        for k in range(steps):
+            fast, slow = osc.step(fast, q[k], 1e-3), osc.step(slow, q[k], 4e-3)
+        if per_period:
+            assert torch.equal(fast.phase, slow.phase) and torch.equal(fast.omega, 4 * slow.omega)
+            assert torch.equal(fast.a, slow.a) and torch.equal(fast.sub, slow.sub)
+            assert float((fast.omega / (2 * math.pi * 2.0) - 1).abs().max()) < 0.02  # and they locked (12 periods)
+        else:
+            assert float((fast.phase - slow.phase).abs().max()) > 1e-3

@@ -32,6 +32,18 @@ SIGNALS: dict[str, Callable[[torch.Tensor, torch.Tensor], torch.Tensor]] = {
 (fundamental 1.0, second harmonic 0.79, mean 1.1)."""
 
 
+def _random_start(oscillator: AdaptiveOscillator, shape: tuple[int, ...],
+                  g: torch.Generator) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Random starts, drawn in this order: phase uniform on ``[0, 2 pi)``, a uniform draw for ``Omega(0)``,
+    the Fourier coefficients uniform on ``[-0.5, 0.5]`` (cosine, then sine)."""
+    d = oscillator.cos_index.dtype
+    phase = torch.rand(shape, generator=g, dtype=d) * 2 * math.pi
+    u = torch.rand(shape, generator=g, dtype=d)
+    a = torch.rand(*shape, oscillator.order + 1, generator=g, dtype=d) - 0.5
+    b = torch.rand(*shape, oscillator.n_sine, generator=g, dtype=d) - 0.5
+    return phase, u, a, b
+
+
 @torch.no_grad()
 def lock_rates(
     oscillator: AdaptiveOscillator,
@@ -55,10 +67,8 @@ def lock_rates(
     n_amp, n_sig = len(amplitudes), len(signals)
     shape = (n_sig, n_amp, n)
     like = oscillator.cos_index
-    phase = torch.rand(shape, generator=g, dtype=like.dtype) * 2 * math.pi
-    omega0 = w * (0.5 + torch.rand(shape, generator=g, dtype=like.dtype))
-    a = torch.rand(*shape, oscillator.order + 1, generator=g, dtype=like.dtype) - 0.5
-    b = torch.rand(*shape, oscillator.n_sine, generator=g, dtype=like.dtype) - 0.5
+    phase, u_omega, a, b = _random_start(oscillator, shape, g)
+    omega0 = w * (0.5 + u_omega)
     t0 = 2.0 * torch.rand(shape, generator=g, dtype=like.dtype)
     u = torch.rand(shape, generator=g, dtype=like.dtype)
     amp = torch.tensor(amplitudes, dtype=like.dtype).view(1, n_amp, 1)
@@ -109,8 +119,11 @@ def offset_spread(
     Each of ``len(freqs_hz) x n`` runs gets its own leader (:func:`pcmp_torch.signals.leader_signal`:
     knee profile, random gain, offset and start phase, ``noise_deg`` sensor noise) and a random
     oscillator start (phase uniform, ``Omega(0)`` off by up to ``omega_error`` relative, zero
-    coefficients). The offset ``phi - theta`` is circular-averaged over the last ``average_periods``
-    whole periods of each run. Returns the offsets (``[len(freqs_hz), n]``, rad, relative to their
+    coefficients). The offset ``phi(t_k) - theta(t_k)`` is circular-averaged over the last
+    ``average_periods`` whole periods of each run; ``phi(t_k)`` is the phase before the sample of ``t_k``
+    (the explicit-Euler step that takes that sample moves the phase to its estimate for ``t_k + dt``:
+    comparing that with ``theta(t_k)`` would add ``Omega dt`` to the offset, a spread of 0.004 rad over
+    0.7-1.3 Hz at 1 ms). Returns the offsets (``[len(freqs_hz), n]``, rad, relative to their
     circular mean), ``spread`` (max - min), the final frequencies and the lock fraction (2 %).
     """
     like = oscillator.cos_index
@@ -135,11 +148,11 @@ def offset_spread(
     sin_sum = torch.zeros(shape, dtype=like.dtype)
     cos_sum = torch.zeros(shape, dtype=like.dtype)
     for k in range(steps):
-        state = oscillator.step(state, q[k], dt)
-        if k >= first_min:
+        if k >= first_min:  # the phase at t_k (before the sample of t_k: after it, the estimate is for t_k+1)
             d, on = state.phase - theta[k], (k >= first).to(like.dtype)
             sin_sum = sin_sum + torch.sin(d) * on
             cos_sum = cos_sum + torch.cos(d) * on
+        state = oscillator.step(state, q[k], dt)
     offset = torch.atan2(sin_sum, cos_sum)
     centred = circular_deviation(offset)
     locked = (state.omega - w).abs() / w < 0.02
@@ -155,4 +168,75 @@ def offset_spread(
         "runs": n_f * n,
         "seconds": seconds,
         "dt": dt,
+    }
+
+
+@torch.no_grad()
+def frequency_lock(
+    oscillator: AdaptiveOscillator,
+    freqs_hz: Sequence[float] = (0.1, 0.2, 0.5, 1.0, 2.0),
+    n: int = 40,
+    ratio: tuple[float, float] = (1.2, 2.5),
+    periods: float = 60.0,
+    lock_periods: float = 30.0,
+    dt: float = 1e-3,
+    tolerance: float = 0.02,
+    noise: float = 0.01,
+    omega_error: float = 0.3,
+    seed: int = 0,
+) -> dict:
+    """Lock onto the fundamental of inputs whose second harmonic dominates, at fundamentals from ``freqs_hz``.
+
+    Each of ``len(freqs_hz) x n`` runs gets ``q = a (cos x + r cos(2 x + u)) + o + noise`` (``x = 2 pi f t``;
+    ratio ``r`` uniform on ``ratio``, ``u`` uniform on ``[0, 2 pi)``, amplitude ``a`` log-uniform on
+    ``[0.1, 10]``, offset ``o`` uniform on ``[-a, a]``, white noise of RMS ``noise a``), switched on at a
+    random time in the first 2 periods, and a random start (phase uniform, ``Omega(0)`` off by a uniform
+    relative error in ``[-omega_error, omega_error]``, as :class:`~pcmp_torch.runtime.MeasuredLeader` starts,
+    coefficients uniform on ``[-0.5, 0.5]``). A run's *lock time* is the last moment within its first
+    ``periods`` periods at which ``Omega`` was ``tolerance`` (relative) or more off ``2 pi f``, in periods
+    after the input appeared; it *locked* when that is at most ``lock_periods``. All runs are one batch
+    (explicit Euler, ``dt``); each is judged over its own ``periods``.
+
+    Returns ``{"by_freq": {f: {"locked", "median_periods", "max_periods", "final_ratio_unlocked"}}, "locked",
+    "runs", ...}`` (``final_ratio_unlocked``: ``Omega / (2 pi f)`` at the end of each run that did not lock).
+    """
+    like = oscillator.cos_index
+    d = like.dtype
+    g = torch.Generator().manual_seed(seed)
+    n_f = len(freqs_hz)
+    shape = (n_f, n)
+    f = torch.tensor(freqs_hz, dtype=d).view(n_f, 1).expand(shape)
+    w = 2 * math.pi * f
+    phase0, u_omega, a0, b0 = _random_start(oscillator, shape, g)
+    omega0 = w * (1.0 + omega_error * (2.0 * u_omega - 1.0))
+    r = ratio[0] + (ratio[1] - ratio[0]) * torch.rand(shape, generator=g, dtype=d)
+    u = 2 * math.pi * torch.rand(shape, generator=g, dtype=d)
+    amp = 10.0 ** (2.0 * torch.rand(shape, generator=g, dtype=d) - 1.0)
+    offset = amp * (2.0 * torch.rand(shape, generator=g, dtype=d) - 1.0)
+    t0 = 2.0 / f * torch.rand(shape, generator=g, dtype=d)
+    end = t0 + periods / f
+    state = oscillator.initial_state(shape, phase0, omega0, a=a0, b=b0)
+    last_out = t0.clone()
+    for k in range(round(float(end.max()) / dt)):
+        t = k * dt
+        x = w * t
+        wave = torch.cos(x) + r * torch.cos(2.0 * x + u) + noise * torch.randn(shape, generator=g, dtype=d)
+        q = (amp * wave + offset) * (t >= t0)
+        state = oscillator.step(state, q, dt)
+        out = ((state.omega - w).abs() >= tolerance * w) & (t < end)
+        last_out = torch.where(out, torch.full_like(last_out, t + dt), last_out)
+    lock = (last_out - t0) * f  # periods after the input appeared
+    locked = lock <= lock_periods
+    final = state.omega / w
+    return {
+        "by_freq": {float(fr): {"locked": float(locked[i].double().mean()), "median_periods": float(lock[i].median()),
+                                "max_periods": float(lock[i].max()),
+                                "final_ratio_unlocked": [round(float(v), 4) for v in final[i][~locked[i]]]}
+                    for i, fr in enumerate(freqs_hz)},
+        "locked": float(locked.double().mean()),
+        "runs": locked.numel(),
+        "median_periods": float(lock.median()),
+        "max_periods": float(lock.max()),
+        "periods": periods, "lock_periods": lock_periods, "ratio": list(ratio), "dt": dt, "tolerance": tolerance,
+        "noise": noise, "omega_error": omega_error, "seed": seed,
     }

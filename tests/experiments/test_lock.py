@@ -9,7 +9,7 @@ import pytest
 import torch
 
 import pcmp_torch as pc
-from pcmp_torch.experiments.lock import lock_rates, offset_spread
+from pcmp_torch.experiments.lock import frequency_lock, lock_rates, offset_spread
 from pcmp_torch.signals import fundamental_phase
 
 pytestmark = pytest.mark.slow  # long tests (pytest --durations=0): not in the inner loop
@@ -112,3 +112,18 @@ def test_phase_offset_is_the_same_at_every_stride_frequency():
     assert r["spread"] < 0.02
     # the P-AFO locks onto the fundamental cosine: offset = -theta_1 of the profile
     assert abs(math.remainder(r["offset_mean"] + fundamental_phase(), 2 * math.pi)) < 0.05
+
+
+def test_rates_per_period_lock_the_same_from_low_to_high_frequency():
+    """Inputs whose 2nd harmonic dominates (docs/leader.md, "Lock from 0.1 to 2 Hz"; 12 runs per frequency, 30
+    periods, locked within 20): with the rates per period (``PER_PERIOD_OSCILLATOR``) the P-AFO locks onto the
+    fundamental at 0.5 Hz as at 2 Hz, in as many periods (benchmark: 97.5-100 % at every frequency of 0.1-2 Hz);
+    the default (per-second rates, eqs 2-7 as printed) does at 2 Hz but not at 0.5 Hz (benchmark: none at
+    0.1-0.5 Hz). Measured: 12 / 12 and 12 / 12 per period, 12 / 12 at 2 Hz and 0 / 12 at 0.5 Hz per second."""
+    kw = dict(freqs_hz=(0.5, 2.0), n=12, periods=30.0, lock_periods=20.0, seed=3)
+    per = frequency_lock(pc.PAFO(**pc.oscillator.PER_PERIOD_OSCILLATOR).double(), **kw)["by_freq"]
+    sec = frequency_lock(pc.PAFO(omega_min=pc.oscillator.PER_PERIOD_OSCILLATOR["omega_min"]).double(), **kw)["by_freq"]
+    print({f: v["locked"] for f, v in per.items()}, {f: v["locked"] for f, v in sec.items()})
+    assert per[0.5]["locked"] >= 11 / 12 and per[2.0]["locked"] >= 11 / 12
+    assert abs(per[0.5]["median_periods"] - per[2.0]["median_periods"]) < 3.0  # lock time in periods alike (~8)
+    assert sec[2.0]["locked"] >= 10 / 12 and sec[0.5]["locked"] <= 2 / 12
