@@ -106,13 +106,14 @@ def fundamental_phase(shape: dict = KNEE_FLEXION) -> float:
 
 def frequency_phase(t: torch.Tensor, knots: Sequence[float], freqs_hz: Sequence[float]) -> tuple[torch.Tensor, torch.Tensor]:
     """Piecewise-linear frequency ``f(t)`` through ``(knots, freqs_hz)`` (constant outside) and its exact
-    integral ``2 pi int_0^t f`` (unwrapped), both ``[T]``. Equal consecutive knots make a step."""
+    integral ``2 pi int_0^t f`` (unwrapped), both ``[T]``. Equal consecutive knots make a step; a frequency of 0
+    is a leader standing still (stop and go: ``knots=(t1, t1, t2, t2), freqs_hz=(f, 0, 0, f')``)."""
     if len(knots) != len(freqs_hz) or len(knots) == 0:
         raise ValueError("knots/freqs_hz: expected two non-empty sequences of equal length")
     if any(k1 < k0 for k0, k1 in zip(knots, knots[1:], strict=False)) or min(knots) < 0:
         raise ValueError(f"knots: must be non-negative and non-decreasing, got {list(knots)}")
-    if min(freqs_hz) <= 0:
-        raise ValueError(f"freqs_hz: must be > 0, got {list(freqs_hz)}")
+    if min(freqs_hz) < 0 or freqs_hz[0] <= 0:
+        raise ValueError(f"freqs_hz: must be >= 0 (0: standing still), the first > 0, got {list(freqs_hz)}")
     # segments: [0, k0] at f0, then linear between knots, then constant at the last value
     ts = [0.0, *map(float, knots)]
     fs = [float(freqs_hz[0]), *map(float, freqs_hz)]

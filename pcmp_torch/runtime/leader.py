@@ -44,9 +44,27 @@ error below 0.2 of the input's RMS variation) reports the oscillator synchronise
 then on the motion is ramped in over ``ramp_seconds`` with the quintic ``r(s) = 10 s^3 - 15 s^4 + 6 s^5``,
 ``s = (t - t_sync) / ramp`` (continuous position, velocity and acceleration): the controller's reference is
 ``hold + r (p_d - hold)`` with the matching first and second derivatives, and ``tau_f`` is scaled by ``r``.
-The motion never stops again; FEL and RLS run only when the ramp is complete and, for FEL, only while the
-monitor reports synchronised (it drops out for a few seconds after a frequency step: learning pauses while
-the oscillator re-synchronises, so the transient does not enter the P-TP).
+FEL and RLS run only when the ramp is complete and, for FEL, only while the monitor reports synchronised (it
+drops out for a few seconds after a frequency step: learning pauses while the oscillator re-synchronises, so
+the transient does not enter the P-TP).
+
+Stop and go
+-----------
+When the leader stops (a patient pausing, a walker standing still), the robot disengages. The rule (on by
+default, ``stop_ratio=None`` turns it off) compares two running variances of the input: a fast one, time
+constant ``stop_periods`` (0.15) periods of the oscillator's ``Omega``, and a slow one, :data:`STOP_MEMORY`
+(3) periods, frozen while stopped so that it remembers the moving leader's. The leader *stops* when the fast
+RMS falls below ``stop_ratio`` (0.15) times the slow one, and moves again when it rises above it; both are in
+periods, so the rule is the same at every frequency. On the 1 Hz knee leader of the test below it never
+fired while the leader walked, and the ramp-out had begun within 0.5 s of the stop. On a stop the reference
+ramps out over ``release_seconds`` (1 s) to a hold at the pose it has then (the same quintic,
+``hold + r (p_d - p_d(t_stop))`` with ``r`` from its value at the stop to 0: position, velocity and
+acceleration continuous), ``tau_f`` fades with it, and FEL and RLS pause. The robot then holds
+that pose under the compliant controller (``tau_f = 0``), as at the start. When the leader moves again and
+the monitor reports synchronised (the oscillator has re-locked), the motion ramps in from the hold as after
+the first synchronisation. A loss of sync without a stop does not disengage (learning pauses, as above).
+Measured (docs/leader.md, "Stop and go"): ``tests/runtime/test_sources.py``,
+``test_the_robot_disengages_when_the_leader_stops_and_reengages_when_it_goes_again``.
 """
 
 from __future__ import annotations
@@ -60,6 +78,9 @@ from ..oscillator import AdaptiveOscillator, OscillatorState
 from ..primitive import PCMPOutput
 from ..signals import KNEE_FLEXION, SyncMonitor, SyncState, circular_mean
 from .sources import LeaderSource, PhaseSource, SyntheticSource
+
+STOP_MEMORY = 3.0
+"""Time constant of the slow running variance behind the stop rule, periods of ``Omega`` (:class:`SourceLeader`)."""
 
 
 class SourceLeader:
@@ -80,6 +101,14 @@ class SourceLeader:
         Duration of the ramp-in after synchronisation, > 0.
     dt : float
         Sampling period of the measurement = the control period, seconds.
+    stop_ratio : float or None
+        The leader *stops* when the RMS of its input's fast variation (filtered over ``stop_periods``) falls
+        below ``stop_ratio`` times the RMS of its variation over the sync window (module docstring, 'Stop and
+        go'); ``None`` never disengages on a stop. In ``(0, 1)``.
+    stop_periods : float
+        Time constant of the fast variation, in periods of the oscillator's ``Omega``, > 0.
+    release_seconds : float
+        Duration of the ramp-out to a hold at the current pose after a stop, > 0.
 
     Attributes
     ----------
@@ -89,26 +118,40 @@ class SourceLeader:
         When the criterion first passed since the last :meth:`start` (None: not yet).
     synced : bool
         Whether the criterion passed at the last gated step.
+    stopped : bool
+        Whether the stop rule held the leader stopped at the last gated step (module docstring, 'Stop and go').
     """
 
     def __init__(self, source: LeaderSource, *, start_seed: int = 0, omega_error: float = 0.3,
-                 monitor: SyncMonitor | None = None, ramp_seconds: float = 2.0, dt: float = 1e-3) -> None:
+                 monitor: SyncMonitor | None = None, ramp_seconds: float = 2.0, dt: float = 1e-3,
+                 stop_ratio: float | None = 0.15, stop_periods: float = 0.15, release_seconds: float = 1.0) -> None:
         if not isinstance(source, LeaderSource):
             raise TypeError(f"source: expected a LeaderSource (measure(t), freq_hz(t)), got {type(source).__name__}")
         if not 0.0 <= omega_error < 1.0:
             raise ValueError(f"omega_error: expected a relative error in [0, 1), got {omega_error}")
         if not ramp_seconds > 0 or not dt > 0:
             raise ValueError(f"ramp_seconds/dt: expected > 0, got {ramp_seconds}, {dt}")
+        if stop_ratio is not None and not 0.0 < stop_ratio < 1.0:
+            raise ValueError(f"stop_ratio: expected None or a ratio in (0, 1), got {stop_ratio}")
+        if not stop_periods > 0 or not release_seconds > 0:
+            raise ValueError(f"stop_periods/release_seconds: expected > 0, got {stop_periods}, {release_seconds}")
         self.source = source
         self._truth = source if isinstance(source, PhaseSource) else None
         self._estimate: tuple[float, float, float] | None = None  # the oscillator's (t, phi, Omega), phase unknown
         self.start_seed, self.omega_error = start_seed, omega_error
         self.monitor = monitor or SyncMonitor()
         self.ramp_seconds, self.dt = float(ramp_seconds), float(dt)
+        self.stop_ratio = None if stop_ratio is None else float(stop_ratio)
+        self.stop_periods, self.release_seconds = float(stop_periods), float(release_seconds)
         self.hold: torch.Tensor | None = None
         self.sync_time: float | None = None
         self.synced = False
+        self.stopped = False
         self._t = 0.0
+        self._engage: float | None = None  # start of the latest ramp-in
+        self._release: tuple[float, float] | None = None  # (start of the ramp-out, the weight then)
+        self._anchor: torch.Tensor | None = None  # the P-DMP position the reference is ramped about
+        self._fast = (0.0, 0.0, 0.0, 0.0)  # the input's fast and slow running means and variances
 
     # ------------------------------------------------------------------ the measured signal
     def measure(self, t: float) -> float:
@@ -159,6 +202,8 @@ class SourceLeader:
             self._estimate = (t, float(state.phase), float(state.omega))
         self.hold = hold.clone()
         self.sync_time, self.synced, self._t = None, False, t
+        self.stopped, self._engage, self._release, self._anchor = False, None, None, hold.clone()
+        self._fast = (self.measure(t), 0.0, self.measure(t), 0.0)
         self._mon = self.monitor.initial_state(state.omega, torch.tensor(self.measure(t), dtype=state.omega.dtype))
         return state
 
@@ -168,25 +213,25 @@ class SourceLeader:
         return self.sync_time is not None and self.weight(self._t) == 1.0
 
     def weight(self, t: float) -> float:
-        """The ramp weight ``r`` at ``t`` (0 before synchronisation)."""
+        """The ramp weight ``r`` at ``t`` (0 before synchronisation and after a ramp-out)."""
         return self._ramp(t)[0]
 
     def _ramp(self, t: float) -> tuple[float, float, float]:
-        """``(r, dr/dt, d2r/dt2)`` of the quintic ramp."""
-        if self.sync_time is None:
+        """``(r, dr/dt, d2r/dt2)``: the quintic ramp-in from the latest engagement, or the ramp-out after a stop."""
+        if self._release is not None:
+            t0, r0 = self._release
+            r, rd, rdd = _quintic((t - t0) / self.release_seconds, self.release_seconds)
+            return r0 * (1.0 - r), -r0 * rd, -r0 * rdd
+        if self._engage is None:
             return 0.0, 0.0, 0.0
-        T = self.ramp_seconds
-        s = (t - self.sync_time) / T
-        if s >= 1.0:
-            return 1.0, 0.0, 0.0
-        return (s**3 * (10 - 15 * s + 6 * s * s), 30 * s * s * (1 - s) ** 2 / T,
-                60 * s * (1 - s) * (1 - 2 * s) / (T * T))
+        return _quintic((t - self._engage) / self.ramp_seconds, self.ramp_seconds)
 
     # ------------------------------------------------------------------ checkpointing
     def _options(self) -> dict:
         m = self.monitor
         return {"start_seed": self.start_seed, "omega_error": self.omega_error, "ramp_seconds": self.ramp_seconds,
-                "dt": self.dt, "monitor": [m.window, m.freq_tol, m.error_tol]}
+                "dt": self.dt, "monitor": [m.window, m.freq_tol, m.error_tol], "stop_ratio": self.stop_ratio,
+                "stop_periods": self.stop_periods, "release_seconds": self.release_seconds}
 
     def state_dict(self) -> dict:
         """The gate's state (plain values and tensors): the options it was built with, the oscillator's last
@@ -197,12 +242,15 @@ class SourceLeader:
         return {"options": self._options(), "estimate": None if self._estimate is None else list(self._estimate),
                 "hold": None if self.hold is None else self.hold.clone(), "sync_time": self.sync_time,
                 "synced": self.synced, "t": self._t,
-                "monitor": None if mon is None else {k: v.clone() for k, v in mon._asdict().items()}}
+                "monitor": None if mon is None else {k: v.clone() for k, v in mon._asdict().items()},
+                "stop": {"stopped": self.stopped, "engage": self._engage,
+                         "release": None if self._release is None else list(self._release),
+                         "anchor": None if self._anchor is None else self._anchor.clone(), "fast": list(self._fast)}}
 
     def load_state_dict(self, sd: dict) -> None:
         """Restore a :meth:`state_dict`; ``ValueError`` if it is not one or comes from a gate of other options
         (nothing changed then)."""
-        keys = {"options", "estimate", "hold", "sync_time", "synced", "t", "monitor"}
+        keys = {"options", "estimate", "hold", "sync_time", "synced", "t", "monitor", "stop"}
         if not isinstance(sd, dict) or set(sd) != keys:
             raise ValueError(f"state_dict: not a SourceLeader state (expected the keys {sorted(keys)})")
         if sd["options"] != self._options():
@@ -216,6 +264,11 @@ class SourceLeader:
         self.synced, self._t = bool(sd["synced"]), float(sd["t"])
         if mon is not None:
             self._mon = SyncState(**{k: v.clone() for k, v in mon.items()})
+        st = sd["stop"]
+        self.stopped, self._engage = bool(st["stopped"]), None if st["engage"] is None else float(st["engage"])
+        self._release = None if st["release"] is None else (float(st["release"][0]), float(st["release"][1]))
+        self._anchor = None if st["anchor"] is None else st["anchor"].clone()
+        self._fast = tuple(float(v) for v in st["fast"])
 
     def gate(self, t: float, h: PCMPOutput, q_hat: torch.Tensor, u: float, learning: bool) -> tuple[PCMPOutput, bool]:
         """One control step of the gate: update the criterion with the input ``u``, the oscillator's
@@ -226,14 +279,48 @@ class SourceLeader:
             self._estimate = (t, float(h.phase), float(h.omega))
         self._mon, ok = self.monitor.step(self._mon, torch.tensor(u, dtype=q_hat.dtype), q_hat, h.omega, self.dt)
         self.synced = bool(ok)
+        self._watch_stop(u, float(h.omega))
         if self.synced and self.sync_time is None:
             self.sync_time = t
+        if self._release is None and self._engage is not None and self.stopped:  # ramp out about the pose now
+            r_now = self._ramp(t)[0]
+            self.hold = self.hold + r_now * (h.p - self._anchor)
+            self._anchor, self._release = h.p.clone(), (t, r_now)
+        elif self.synced and not self.stopped and (self._engage is None or self._ramp(t)[0] == 0.0):
+            self._engage, self._release, self._anchor = t, None, self.hold.clone()  # ramp in from the hold
         r, rd, rdd = self._ramp(t)
         if r == 1.0:
             return h, learning and self.synced
-        e = h.p - self.hold
+        e = h.p - self._anchor
         return h._replace(p=self.hold + r * e, pd=r * h.pd + rd * e, pdd=r * h.pdd + 2 * rd * h.pd + rdd * e,
                           tau_f=r * h.tau_f), False
+
+    def _watch_stop(self, u: float, omega: float) -> None:
+        """Update the input's fast and slow running variances (time constants ``stop_periods`` and
+        ``STOP_MEMORY`` periods of ``Omega``; the slow one frozen while stopped, so it remembers the walking
+        leader's) and :attr:`stopped` (the fast RMS below ``stop_ratio`` times the slow one)."""
+        if self.stop_ratio is None:
+            return
+        periods = self.dt * abs(omega) / (2 * math.pi)
+        mean, var, mean_s, var_s = self._fast
+        w = min(1.0, periods / self.stop_periods)
+        mean += w * (u - mean)
+        var += w * ((u - mean) ** 2 - var)
+        if not self.stopped:
+            w = min(1.0, periods / STOP_MEMORY)
+            mean_s += w * (u - mean_s)
+            var_s += w * ((u - mean_s) ** 2 - var_s)
+        self._fast = (mean, var, mean_s, var_s)
+        self.stopped = var < self.stop_ratio**2 * var_s
+
+
+def _quintic(s: float, T: float) -> tuple[float, float, float]:
+    """``(r, dr/dt, d2r/dt2)`` of ``r(s) = 10 s^3 - 15 s^4 + 6 s^5`` at ``s = (t - t0) / T``, clamped to [0, 1]."""
+    if s >= 1.0:
+        return 1.0, 0.0, 0.0
+    if s <= 0.0:
+        return 0.0, 0.0, 0.0
+    return s**3 * (10 - 15 * s + 6 * s * s), 30 * s * s * (1 - s) ** 2 / T, 60 * s * (1 - s) * (1 - 2 * s) / (T * T)
 
 
 class MeasuredLeader(SourceLeader):
@@ -244,9 +331,9 @@ class MeasuredLeader(SourceLeader):
     knots, freqs_hz, seed, noise_deg, gain, offset, theta0, shape
         The simulated leader: as :class:`~pcmp_torch.runtime.sources.SyntheticSource` (its frequency
         profile, draws, sensor noise and Fourier profile).
-    start_seed, omega_error, monitor, ramp_seconds, dt
-        The oscillator's unsynchronised start, the sync criterion, the ramp-in and the sampling period: as
-        :class:`SourceLeader`.
+    start_seed, omega_error, monitor, ramp_seconds, dt, stop_ratio, stop_periods, release_seconds
+        The oscillator's unsynchronised start, the sync criterion, the ramp-in, the sampling period and the
+        stop rule: as :class:`SourceLeader`.
 
     Attributes
     ----------
@@ -259,9 +346,11 @@ class MeasuredLeader(SourceLeader):
                  noise_deg: float = 0.5, gain: float | None = None, offset: float | None = None,
                  theta0: float | None = None, shape: dict = KNEE_FLEXION, start_seed: int = 0,
                  omega_error: float = 0.3, monitor: SyncMonitor | None = None, ramp_seconds: float = 2.0,
-                 dt: float = 1e-3) -> None:
+                 dt: float = 1e-3, stop_ratio: float | None = 0.15, stop_periods: float = 0.15,
+                 release_seconds: float = 1.0) -> None:
         source = SyntheticSource(knots, freqs_hz, seed=seed, noise_deg=noise_deg, gain=gain, offset=offset,
                                  theta0=theta0, shape=shape, dt=dt)
         super().__init__(source, start_seed=start_seed, omega_error=omega_error, monitor=monitor,
-                         ramp_seconds=ramp_seconds, dt=dt)
+                         ramp_seconds=ramp_seconds, dt=dt, stop_ratio=stop_ratio, stop_periods=stop_periods,
+                         release_seconds=release_seconds)
         self.gain, self.offset, self.theta0, self.theta_1 = source.gain, source.offset, source.theta0, source.theta_1

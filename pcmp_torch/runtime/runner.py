@@ -290,7 +290,8 @@ class Runner:
         the learning gate (``gated``). ``timings``: accumulate the wall time of the control and plant
         steps there (:class:`Timings`)."""
         f_of_t = frequency_schedule(freq_hz)
-        check_positive("freq_hz", f_of_t(self.t))
+        # a measured leader may stand still (frequency 0) where a run continues; then give seconds and window
+        check_positive("freq_hz", f_of_t(self.t), allow_zero=self.leader is not None and None not in (seconds, window))
         n_windows, n_steps = self._windows(f_of_t(self.t), periods, seconds, window)
         check_count("baseline_periods", baseline_periods, 0)
         check_count("log_every", log_every, 1)

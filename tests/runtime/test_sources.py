@@ -241,3 +241,69 @@ def test_a_leader_driven_run_resumes_bit_identically():
     task = swing_task()
     with pytest.raises(ValueError, match="a measured leader on/off differs"):
         Runner(task, make_skill(task, 2 * math.pi)).load_state_dict(first.state_dict())
+
+
+@pytest.mark.slow
+def test_the_robot_disengages_when_the_leader_stops_and_reengages_when_it_goes_again():
+    """Stop and go (docs/leader.md, "Stop and go"): a knee leader walks at 1 Hz, stands still 6 s at whatever angle
+    it reached, then walks on at 0.9 Hz. While it walks the stop rule never fires (engaged without a break from the
+    ramp-in to the stop); within 0.5 s of the stop the robot ramps out to a hold at its pose (weight 0 by 1.5 s),
+    the P-TP stops learning, and from 1.5 s after the stop until the leader moves again the joint speeds' RMS is
+    below 0.05 rad/s (measured: 0.046) with no saturation; after the restart the gate re-synchronises and ramps
+    the motion in again (measured: engaged again 5.5 s after the restart, with this test's quick criterion)."""
+    t_stop, t_go, t_end = 12.0, 18.0, 30.0
+    leader = MeasuredLeader((t_stop, t_stop, t_go, t_go), (1.0, 0.0, 0.0, 0.9), seed=1, start_seed=1, omega_error=0.1,
+                            monitor=SyncMonitor(**QUICK))
+    task = swing_task()
+    runner = Runner(task, make_skill(task, 2 * math.pi, PAFO(**swing.LEADER_OSCILLATOR), "poly"), leader=leader)
+    runner.execute(leader.freq_hz, seconds=t_end, window=0.25)
+    lg = runner.log
+    ends = torch.tensor([r["t"] for r in lg.periods])
+    engaged = torch.tensor([bool(r["engaged"]) for r in lg.periods])
+    first = int(engaged.nonzero()[0])
+    walking = ends <= t_stop
+    print("engaged", [(float(t), bool(e)) for t, e in zip(ends, engaged, strict=True)])
+    assert float(ends[first]) < 8.0 and bool(engaged[first:][walking[first:]].all())
+    assert not bool(engaged[(ends > t_stop + 0.5) & (ends <= t_go)].any())
+    assert leader.weight(t_go) == 0.0 or bool(engaged[-1])
+    t, q = torch.tensor(lg.t), torch.stack(lg.q)
+    speed = (q[1:] - q[:-1]) / (t[1:] - t[:-1]).unsqueeze(-1)
+    still = (t[1:] >= t_stop + 1.5) & (t[1:] < t_go)
+    rms = float(speed[still].square().mean().sqrt())
+    print("speed RMS while the leader stands", rms)
+    assert rms < 0.05
+    stopped = (ends > t_stop) & (ends <= t_go)
+    assert sum(r["saturations"] for r, s in zip(lg.periods, stopped, strict=True) if s) == 0
+    w = torch.stack(lg.weights)
+    held = stopped.nonzero().flatten()
+    assert torch.equal(w[held[1]], w[held[-1]])  # no learning while disengaged
+    again = (ends > t_go) & engaged
+    assert bool(again.any()), "re-engaged after the restart"
+    print("re-engaged", float(ends[again][0]) - t_go, "s after the restart")
+
+
+@pytest.mark.slow
+def test_a_run_resumes_bit_identically_across_a_stop():
+    """The gate's stop state (the running variances, the ramp-out's start and weight, its anchor) travels in
+    ``Runner.state_dict()``: 13.4 s straight equals 12.6 s (inside the ramp-out after a stop at 12 s),
+    checkpoint, 0.8 s in a new runner, bit for bit."""
+    import copy
+
+    def runner():
+        leader = MeasuredLeader((12.0, 12.0, 18.0, 18.0), (1.0, 0.0, 0.0, 0.9), seed=1, start_seed=1, omega_error=0.1,
+                                monitor=SyncMonitor(**QUICK))
+        task = swing_task()
+        return Runner(task, make_skill(task, 2 * math.pi, PAFO(**swing.LEADER_OSCILLATOR), "poly"), leader=leader)
+
+    straight = runner()
+    straight.execute(straight.leader.freq_hz, seconds=12.6, window=0.2)
+    checkpoint = copy.deepcopy(straight.state_dict())
+    assert straight.leader.stopped and 0.0 < straight.leader.weight(straight.t) < 1.0  # inside the ramp-out
+    straight.execute(straight.leader.freq_hz, seconds=0.8, window=0.2, reset=False)
+    resumed = runner()
+    resumed.load_state_dict(checkpoint)
+    resumed.execute(resumed.leader.freq_hz, seconds=0.8, window=0.2, reset=False)
+    assert resumed.log.periods == straight.log.periods[-len(resumed.log.periods):]
+    assert torch.equal(resumed.q, straight.q) and torch.equal(resumed.skill.ptp.weight, straight.skill.ptp.weight)
+    a, b = resumed.leader.state_dict()["stop"], straight.leader.state_dict()["stop"]
+    assert torch.equal(a.pop("anchor"), b.pop("anchor")) and a == b
