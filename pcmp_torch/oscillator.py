@@ -326,7 +326,7 @@ class AdaptiveOscillator(Configurable, nn.Module):
         return q_hat, cos_t, sin_t
 
     def step(self, state: OscillatorState, q: torch.Tensor | float, dt: float) -> OscillatorState:
-        """One explicit-Euler step of eqs 2-7.
+        """One explicit-Euler step of eqs 2-7 (eqs 2'-7' with ``per_period``).
 
         Parameters
         ----------

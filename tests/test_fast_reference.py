@@ -31,9 +31,9 @@ def _freq(om, lo, hi, k, h):
     return g / g.sum()
 
 
-def _system(n_dmp, seed=0, gate=None):
+def _system(n_dmp, seed=0, gate=None, oscillator=None):
     torch.manual_seed(seed)
-    skill = pc.PCMP(pc.PAFO(), pc.PDMP(N, n_dmp), pc.PTP(N, 25, 6, freq_basis="gaussian"))
+    skill = pc.PCMP(pc.PAFO(**(oscillator or {})), pc.PDMP(N, n_dmp), pc.PTP(N, 25, 6, freq_basis="gaussian"))
     with torch.no_grad():
         skill.dmp.weight.normal_()
         skill.dmp.goal.normal_()
@@ -116,12 +116,14 @@ def test_fused_omega_drive_equals_hand_written_reference(n_dmp, batch):
     assert learned > 30 and gated > 30  # of 120 learning steps
 
 
+@pytest.mark.parametrize("oscillator", [None, pc.oscillator.PER_PERIOD_OSCILLATOR], ids=["default", "per_period"])
 @pytest.mark.parametrize("batch", [(), (2,)])
-def test_fused_input_drive_equals_modules_on_every_output(batch):
+def test_fused_input_drive_equals_modules_on_every_output(batch, oscillator):
     """The input-driven step against PCMP.step + CompliantController + FEL.step: tau_u, tau_b, tau_f,
-    p_d at every step, then the oscillator and P-DMP state, the weights and both FEL counters."""
+    p_d at every step, then the oscillator and P-DMP state, the weights and both FEL counters; with the
+    default oscillator and with the rates per period."""
     gate = 77.0 if batch == () else 87.0  # near the median of max |tau_b|: both sides of the gate
-    ref, fast = _system(25, gate=gate), _system(25, gate=gate)
+    ref, fast = _system(25, gate=gate, oscillator=oscillator), _system(25, gate=gate, oscillator=oscillator)
     s = ref[0].initial_state(batch, phase=0.3, omega=5.0, coef=0.1)
     fs = FusedStep(fast[0], fast[1], DT, fast[2], drive="input")
     fs.reset(fast[0].initial_state(batch, phase=0.3, omega=5.0, coef=0.1))
