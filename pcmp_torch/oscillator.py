@@ -56,7 +56,7 @@ The measurements behind these choices are in docs/design.md (the sections named 
   the ``omega / 2`` locks that the weaker coupling lets through.
 
 Deviation from eqs 2-7: rates per period (``per_period=True``, :data:`PER_PERIOD_OSCILLATOR`)
-------------------------------------------------------------------------------------------
+---------------------------------------------------------------------------------------------
 With fixed ``kappa`` and ``eta`` in 1/s, eqs 2-7 behave differently at every frequency: measured in the
 input's periods, the coupling is 10x stronger at 0.1 Hz than at 1 Hz, and the filters above (time constants
 in seconds) span a tenth as many periods. With ``per_period`` every rate and time constant is that of a
