@@ -210,3 +210,28 @@ def test_leader_lock_table_is_docs_bench_lock_frequency_json():
             f"{per['locked']:.1%} of {per['runs']} runs within 30 periods, the default {sec['locked']:.1%} "
             "(none below 0.7 Hz") in readme
     assert all(v["locked"] == 0 for f, v in sec["by_freq"].items() if float(f) < 0.7)  # "none below 0.7 Hz"
+
+
+def test_phase_offset_figures_are_docs_phase_offset_json():
+    """README "Status" and docs/design.md (the detector table and 'Input normalisation'): the knee leaders'
+    phase-offset spread, ``benchmarks/phase_offset.py --n 6 --peer-n 3``'s ``docs/phase_offset.json``."""
+    d = _data("phase_offset.json")
+    design = " ".join((ROOT / "docs" / "design.md").read_text().split())
+    readme = " ".join(README.split())
+    default, kappa8, paper, peer = d["default"], d["kappa8"], d["paper"], d["peer"]
+    runs = default["runs"]
+
+    def on(r):
+        return round(r["locked"] * r["runs"])
+
+    grid = "| 50/50 | 50/50 | 50/50 | 50/50 |"
+    assert f"| default (kappa 6, detector) {grid} {default['spread']:.4f} rad, {on(default)}/{runs} |" in design
+    assert f"| kappa 8, detector {grid} {kappa8['spread']:.3f} rad, {on(kappa8)}/{runs} |" in design
+    assert f"| paper-faithful | 30/50 | 31/50 | 7/50 | 5/50 | {paper['spread']:.3f} rad, {on(paper)}/{runs} |" in design
+    per_freq = default["spread_per_freq"]
+    assert (f"it is {min(per_freq):.4f}-{max(per_freq):.4f} rad at every frequency and {default['spread']:.4f} rad over all "
+            f"{runs} runs") in design
+    assert f"one number to {default['spread']:.4f} rad over {runs} runs after 60 s" in readme
+    assert (f"{peer['spread']:.3f} rad over {peer['runs']} runs); paper-faithful {paper['spread']:.3f} rad, "
+            f"{on(paper)} of {runs}") in readme
+    assert max(abs(m) for m in default["mean_per_freq"]) <= 0.0003  # "within 0.0003 rad of the common one"
