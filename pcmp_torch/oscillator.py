@@ -212,10 +212,10 @@ class AdaptiveOscillator(Configurable, nn.Module):
         scale_time: float = 5.0,
         subharmonic: bool = True,
         detect_time: float = 3.0,
-        per_period: bool = False,
         detect_ratio: float = 0.25,
         detect_min: float = 0.1,
         detect_odd: float = 0.1,
+        per_period: bool = False,
     ) -> None:
         super().__init__()
         sine_start = self.sine_start

@@ -103,8 +103,8 @@ class SourceLeader:
         Sampling period of the measurement = the control period, seconds.
     stop_ratio : float or None
         The leader *stops* when the RMS of its input's fast variation (filtered over ``stop_periods``) falls
-        below ``stop_ratio`` times the RMS of its variation over the sync window (module docstring, 'Stop and
-        go'); ``None`` never disengages on a stop. In ``(0, 1)``.
+        below ``stop_ratio`` times that of its slow variation (over :data:`STOP_MEMORY` periods, frozen while
+        stopped; module docstring, 'Stop and go'); ``None`` never disengages on a stop. In ``(0, 1)``.
     stop_periods : float
         Time constant of the fast variation, in periods of the oscillator's ``Omega``, > 0.
     release_seconds : float
@@ -202,9 +202,10 @@ class SourceLeader:
             self._estimate = (t, float(state.phase), float(state.omega))
         self.hold = hold.clone()
         self.sync_time, self.synced, self._t = None, False, t
+        u = self.measure(t)  # one sample (a live source is read once)
         self.stopped, self._engage, self._release, self._anchor = False, None, None, hold.clone()
-        self._fast = (self.measure(t), 0.0, self.measure(t), 0.0)
-        self._mon = self.monitor.initial_state(state.omega, torch.tensor(self.measure(t), dtype=state.omega.dtype))
+        self._fast = (u, 0.0, u, 0.0)
+        self._mon = self.monitor.initial_state(state.omega, torch.tensor(u, dtype=state.omega.dtype))
         return state
 
     @property
@@ -303,15 +304,17 @@ class SourceLeader:
             return
         periods = self.dt * abs(omega) / (2 * math.pi)
         mean, var, mean_s, var_s = self._fast
-        w = min(1.0, periods / self.stop_periods)
-        mean += w * (u - mean)
-        var += w * ((u - mean) ** 2 - var)
+        mean, var = _running(mean, var, u, min(1.0, periods / self.stop_periods))
         if not self.stopped:
-            w = min(1.0, periods / STOP_MEMORY)
-            mean_s += w * (u - mean_s)
-            var_s += w * ((u - mean_s) ** 2 - var_s)
+            mean_s, var_s = _running(mean_s, var_s, u, min(1.0, periods / STOP_MEMORY))
         self._fast = (mean, var, mean_s, var_s)
         self.stopped = var < self.stop_ratio**2 * var_s
+
+
+def _running(mean: float, var: float, u: float, w: float) -> tuple[float, float]:
+    """One explicit-Euler step of a running mean and variance of ``u`` with rate ``w`` per sample."""
+    mean += w * (u - mean)
+    return mean, var + w * ((u - mean) ** 2 - var)
 
 
 def _quintic(s: float, T: float) -> tuple[float, float, float]:

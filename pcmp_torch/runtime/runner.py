@@ -291,8 +291,9 @@ class Runner:
         steps there (:class:`Timings`)."""
         f_of_t = frequency_schedule(freq_hz)
         # a measured leader may stand still (frequency 0) where a run continues; then give seconds and window
-        check_positive("freq_hz", f_of_t(self.t), allow_zero=self.leader is not None and None not in (seconds, window))
-        n_windows, n_steps = self._windows(f_of_t(self.t), periods, seconds, window)
+        f0 = f_of_t(self.t)
+        check_positive("freq_hz", f0, allow_zero=self.leader is not None and None not in (seconds, window))
+        n_windows, n_steps = self._windows(f0, periods, seconds, window)
         check_count("baseline_periods", baseline_periods, 0)
         check_count("log_every", log_every, 1)
         check_positive("noise_std", noise_std, allow_zero=True)
