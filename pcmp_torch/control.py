@@ -58,10 +58,10 @@ class CompliantController(nn.Module):
         tau = self.feedback(p_d, pd_d, p, pd)
         if pdd is not None:
             tau = tau + self.ki * (pdd_d - pdd)
-        elif bool((self.ki != 0).any()):
+        elif bool(self.ki.any()):
             raise ValueError("pdd: the measured acceleration is required when ki != 0")
         return tau
 
     def feedback(self, p_d: torch.Tensor, pd_d: torch.Tensor, p: torch.Tensor, pd: torch.Tensor) -> torch.Tensor:
         """The stiffness and damping part ``Kp (p_d - p) + Kd (pd_d - pd)`` of eq 20 (no checks)."""
-        return self.kp * (p_d - p) + self.kd * (pd_d - pd)
+        return torch.addcmul(self.kp * (p_d - p), self.kd, pd_d - pd)

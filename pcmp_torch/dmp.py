@@ -150,11 +150,18 @@ class PDMP(Configurable, nn.Module):
         """``(y_dot, z_dot)`` of eqs 8-9 at ``state``; ``phase, omega`` are ``[...]``; ``weight``
         ``[n_dof, N]`` replaces ``self.weight`` (functional use); ``basis`` is :meth:`basis` ``(phase)``
         when already computed."""
-        g = self.goal if goal is None else goal
         om = omega.unsqueeze(-1)
+        return om * state.z, self._z_dot(state, phase, om, goal, amplitude, weight, basis)
+
+    def _z_dot(self, state: DMPState, phase: torch.Tensor, om: torch.Tensor, goal: torch.Tensor | None,
+               amplitude: torch.Tensor | float, weight: torch.Tensor | None, basis: torch.Tensor | None) -> torch.Tensor:
+        """``z_dot`` of eq 8 (``om``: Omega with a trailing unit dimension)."""
+        g = self.goal if goal is None else goal
         f = (self.basis(phase) if basis is None else basis) @ (self.weight if weight is None else weight).T
-        zd = om * (self.alpha_z * (self.beta_z * (g - state.y) - state.z) + amplitude * f)
-        return om * state.z, zd
+        if not (isinstance(amplitude, float) and amplitude == 1.0):
+            f = amplitude * f
+        # om (alpha_z (beta_z (g - y) - z) + f), as f + alpha_z beta_z (g - y) - alpha_z z
+        return om * torch.add(torch.add(f, g - state.y, alpha=self.alpha_z * self.beta_z), state.z, alpha=-self.alpha_z)
 
     def step(
         self,
@@ -200,10 +207,10 @@ class PDMP(Configurable, nn.Module):
         basis: torch.Tensor | None = None,
     ) -> tuple[DMPState, torch.Tensor, torch.Tensor]:
         """Step and also return ``(yd, ydd)`` at the new state (used by :meth:`rollout` and PCMP)."""
-        _, zd = self.derivatives(state, phase, omega, goal, amplitude, weight, basis)
-        z = state.z + dt * zd
         om = omega.unsqueeze(-1)
-        y = state.y + dt * om * z
+        zd = self._z_dot(state, phase, om, goal, amplitude, weight, basis)
+        z = torch.add(state.z, zd, alpha=dt)
+        y = torch.addcmul(state.y, om, z, value=dt)  # semi-implicit: y moves with the new z
         return DMPState(y, z), om * z, zd * om
 
     def rollout(

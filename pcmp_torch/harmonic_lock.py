@@ -71,23 +71,20 @@ class Host(Protocol):
     detect_odd: float
     cos_index: torch.Tensor
     quarter_turn: torch.Tensor
-    odd_weight_a: torch.Tensor
-    odd_weight_b: torch.Tensor
-    power_weight_a: torch.Tensor
+    odd_weight: torch.Tensor
+    power_weight: torch.Tensor
 
 
-def buffers(order: int, sine_start: int, detect_odd: float) -> dict[str, torch.Tensor]:
+def buffers(order: int, sine_start: int, detect_odd: float, detect_ratio: float) -> dict[str, torch.Tensor]:
     """The constant tensors of the detector, in the default dtype, for the oscillator to register as
-    (non-persistent) buffers: ``quarter_turn = (0, pi / 2)``, the doubling test
-    ``sum_odd c^2 - detect_odd^2 sum_even c^2`` (harmonics >= 1) as weights of the squared cosine and sine
-    coefficients, and the series' power ``sum_{i >= 1}`` as weights of the squared cosine ones."""
-    odd_w = [(1.0 if i % 2 else -detect_odd**2) if i else 0.0 for i in range(order + 1)]
-    return {
-        "quarter_turn": torch.tensor([0.0, 0.5 * math.pi]),
-        "odd_weight_a": torch.tensor(odd_w),
-        "odd_weight_b": torch.tensor(odd_w[sine_start:]),
-        "power_weight_a": (torch.arange(order + 1) > 0).to(torch.get_default_dtype()),
-    }
+    (non-persistent) buffers: ``quarter_turn = (0, 1)`` (quarter turns, times ``pi / 2`` where used: exact in every
+    dtype) and the weights of the squared coefficients
+    ``(A_0..A_m, B_s..B_m)^2`` in the doubling test's two sums, ``odd_weight``: ``sum_odd c^2 - detect_odd^2
+    sum_even c^2`` (harmonics >= 1), and ``power_weight``: ``detect_ratio^2`` times the series' power ``sum_{i >= 1}``."""
+    odd = [(1.0 if i % 2 else -detect_odd**2) if i else 0.0 for i in range(order + 1)]
+    power = [detect_ratio**2 if i else 0.0 for i in range(order + 1)]
+    return {"quarter_turn": torch.tensor([0.0, 1.0]), "odd_weight": torch.tensor(odd + odd[sine_start:]),
+            "power_weight": torch.tensor(power + power[sine_start:])}
 
 
 def fresh(phase: torch.Tensor) -> torch.Tensor:
@@ -96,36 +93,41 @@ def fresh(phase: torch.Tensor) -> torch.Tensor:
     return torch.stack([0.5 * phase, zero, zero, zero, zero, zero], -1)
 
 
-def detect(osc: Host, old: State, new: State, eps: torch.Tensor, dphase: torch.Tensor,
+def detect(osc: Host, old: State, new: State, coef: torch.Tensor, e: torch.Tensor, dphase: torch.Tensor,
            own: torch.Tensor | float) -> State:
-    """One step of the detector after the oscillator's step ``old -> new`` (its residual ``eps`` and phase
-    increment ``dphase``): filter ``eps`` at the half-rate phase ``psi`` and, where its amplitude passes
-    the thresholds, replace the state by :func:`halve`'s; where the odd harmonics vanish (and not
-    halving), by :func:`double`'s."""
+    """One step of the detector after the oscillator's step ``old -> new`` (the new coefficients as one vector
+    ``coef = (A_0..A_m, B_s..B_m)``, the step's residual ``e = eps [..., 1]`` and phase increment ``dphase``):
+    filter ``eps`` at the half-rate phase ``psi`` and, where its amplitude passes the thresholds, replace the
+    state by :func:`halve`'s; where the odd harmonics vanish (and not halving), by :func:`double`'s."""
     sub = old.sub if old.sub is not None else fresh(old.phase)
-    psi, z1, z, p = sub[..., 0], sub[..., 1:3], sub[..., 3:5], sub[..., 5]
+    psi, z1, z, p = sub.split_with_sizes((1, 2, 2, 1), -1)  # [..., 1], (c_1, d_1), (c, d), [..., 1]
     w = own / osc.detect_time  # the filters' rate per step, in the oscillator's own time
-    w2 = w.unsqueeze(-1) if isinstance(w, torch.Tensor) else w
-    # (cos psi, sin psi) as cos(psi - (0, pi / 2)): one op
-    z1 = torch.lerp(z1, eps.unsqueeze(-1) * torch.cos(psi.unsqueeze(-1) - osc.quarter_turn), w2)  # (c_1, d_1)
-    z = torch.lerp(z, z1, w2)  # (c, d)
-    p = torch.lerp(p, eps * eps, w)
-    psi = wrap_phase(psi + 0.5 * dphase)
-    amp2 = 4.0 * torch.linalg.vecdot(z, z)
-    a1 = new.a[..., 1].abs()
-    # power amp2 / 2 at least half of p: amp2 >= p
-    bound = torch.maximum((osc.detect_ratio * a1).clamp(min=osc.detect_min) ** 2, p)
-    fire = (amp2 > bound) & (a1 > osc.detect_min)
-    # locked at half the frequency: odd harmonics below detect_odd times the even ones (and the even
-    # amplitude above detect_min, implied by the margin), and the series explains the input (residual
-    # power p below detect_ratio^2 times the series' power)
-    aa, bb = new.a * new.a, new.b * new.b
-    odd = torch.linalg.vecdot(aa, osc.odd_weight_a) + torch.linalg.vecdot(bb, osc.odd_weight_b)
-    power = torch.linalg.vecdot(aa, osc.power_weight_a) + bb.sum(-1)
-    dbl = (odd < -(osc.detect_odd * osc.detect_min) ** 2) & (p < osc.detect_ratio**2 * power)
-    kept = new._replace(sub=torch.cat([psi.unsqueeze(-1), z1, z, p.unsqueeze(-1)], -1))
-    if not is_traced(fire) and not bool((fire | dbl).any()):
-        return kept  # eager fast path: the halving and doubling below would select nothing
+    w = w.unsqueeze(-1) if isinstance(w, torch.Tensor) else w
+    # (cos psi, sin psi) as cos(psi - (0, 1) pi / 2)
+    z1 = torch.lerp(z1, e * torch.cos(torch.sub(psi, osc.quarter_turn, alpha=0.5 * math.pi)), w)  # (c_1, d_1)
+    z = torch.lerp(z, z1, w)  # (c, d)
+    p = torch.lerp(p, e * e, w)
+    psi = wrap_phase(torch.add(psi, dphase.unsqueeze(-1), alpha=0.5))
+    kept = new._replace(sub=torch.cat([psi, z1, z, p], -1))
+    # halving needs the half-rate power amp2 = 4 (c^2 + d^2) above detect_min^2; doubling, odd harmonics below
+    # detect_odd times the even ones (and the even amplitude above detect_min, implied by the margin)
+    zz = torch.linalg.vecdot(z, z)
+    sq = coef * coef
+    odd = torch.linalg.vecdot(sq, osc.odd_weight)
+    low_odd = odd < -(osc.detect_odd * osc.detect_min) ** 2
+    floor = osc.detect_min**2
+    traced = is_traced(zz)
+    if not traced and not bool(((zz > 0.25 * floor) | low_odd).any()):
+        return kept  # eager fast path: neither rule's first condition (amp2 > detect_min^2, few odd) holds anywhere
+    amp2, a1_2, p = 4.0 * zz, sq[..., 1], p.squeeze(-1)
+    # |A_1| > detect_min, amp2 above detect_ratio |A_1| and detect_min, and the power amp2 / 2 at least half of p
+    bound = torch.maximum((osc.detect_ratio**2 * a1_2).clamp(min=floor), p)
+    fire = (amp2 > bound) & (a1_2 > floor)
+    # ... and the series explains the input (residual power p below detect_ratio^2 times the series' power)
+    dbl = low_odd & (p < torch.linalg.vecdot(sq, osc.power_weight))
+    if not traced and not bool((fire | dbl).any()):
+        return kept
+    psi = psi.squeeze(-1)
     moves = [(fire, halve(osc, new, psi, z[..., 0], z[..., 1], torch.sqrt(amp2)))]
     if osc.order >= 2:  # order 1 has no even harmonic to double from
         moves.append((dbl & ~fire, double(osc, new)))

@@ -9,14 +9,11 @@ One implementation serves both primitives:
 * normalised bases ``psi_i / sum(psi)`` (eq 10) and ``psi_i Psi_j / sum(psi Psi)`` (eq 16).
 
 Normalised bases never underflow to ``0/0``: with frequency centres on ``[0, pi]`` every ``Psi_j`` at
-``Omega = 2 pi`` is below ``1e-30`` and the naive ratio is NaN above about 13.4 rad/s (docs/design.md, section 'Log-space bases').
-Frequency bases are therefore a softmax of log-activations (maximum subtracted). Phase kernels are
-bounded: ``log psi_i <= 0`` and the nearest centre is at most ``pi/N`` away, so
-``max_i log psi_i >= -h (1 - cos(pi/N))``; when that bound is above ``-50`` (always for the default
-``h = 2.5 N``: -0.05 at ``N = 25``) the plain ratio ``psi_i / sum psi`` cannot underflow even in float32
-and is used (the same value as the softmax up to rounding, at a quarter of its cost); otherwise the
-softmax. Far outside the covered range a frequency basis tends to the nearest edge kernel, the natural
-extrapolation of a normalised RBF model.
+``Omega = 2 pi`` is below ``1e-30`` and the naive ratio is NaN above about 13.4 rad/s (docs/design.md, section
+'Log-space bases'). Both normalised bases are therefore a softmax of log-activations (maximum subtracted); for the phase basis that is
+``softmax(h cos(phi - c_i))`` (the constant ``-h`` of ``log psi_i`` cancels), one exponential per kernel
+and finite for every width. Far outside the covered range a frequency basis tends to the nearest edge
+kernel, the natural extrapolation of a normalised RBF model.
 """
 
 from __future__ import annotations
@@ -89,16 +86,9 @@ def phase_kernels(phase: torch.Tensor, centres: torch.Tensor, width: float | tor
 
 
 def phase_basis(phase: torch.Tensor, centres: torch.Tensor, width: float | torch.Tensor) -> torch.Tensor:
-    """Normalised basis ``psi_i / sum_k psi_k``, shape ``[..., N]``, rows sum to 1 (eq 10); plain ratio
-    or softmax as the module docstring says."""
-    logits = log_phase_kernels(phase, centres, width)
-    if isinstance(width, torch.Tensor) or width * (1.0 - math.cos(math.pi / centres.shape[-1])) > _SAFE_LOG:
-        return torch.softmax(logits, dim=-1)
-    psi = torch.exp(logits)
-    return psi / psi.sum(-1, keepdim=True)
-
-
-_SAFE_LOG = 50.0  # -log of the smallest nearest-kernel activation for which the plain ratio is used
+    """Normalised basis ``psi_i / sum_k psi_k``, shape ``[..., N]``, rows sum to 1 (eq 10), as
+    ``softmax(h cos(phi - c_i))`` (module docstring)."""
+    return torch.softmax(width * torch.cos(phase.unsqueeze(-1) - centres), dim=-1)
 
 
 def phase_freq_basis(
@@ -167,4 +157,4 @@ def wrap_phase(phase: torch.Tensor) -> torch.Tensor:
     ``remainder`` of a tiny negative number rounds to exactly ``2 pi``; that value is mapped to 0.
     """
     r = torch.remainder(phase, TWO_PI)
-    return torch.where(r >= TWO_PI, r - TWO_PI, r)
+    return r.masked_fill(r >= TWO_PI, 0.0)

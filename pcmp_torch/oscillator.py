@@ -248,7 +248,12 @@ class AdaptiveOscillator(Configurable, nn.Module):
         self.per_period = per_period
         self.register_buffer("cos_index", torch.arange(0, order + 1, dtype=torch.get_default_dtype()))
         self.register_buffer("sin_index", torch.arange(sine_start, order + 1, dtype=torch.get_default_dtype()))
-        for name, value in harmonic_lock.buffers(order, sine_start, detect_odd).items():
+        # one cosine evaluates every term of eq 5 and the coupling's sin(phi): cos(i phi), cos(j phi - pi/2), cos(phi - pi/2)
+        # (the quarter turns as a 0/1 mask times a Python float: exact in every dtype, also after a cast)
+        self.register_buffer("trig_index", torch.cat([self.cos_index, self.sin_index, torch.ones(1)]), persistent=False)
+        self.register_buffer("trig_quarter", (torch.arange(order + 2 + self.n_sine) > order).to(self.cos_index),
+                             persistent=False)
+        for name, value in harmonic_lock.buffers(order, sine_start, detect_odd, detect_ratio).items():
             self.register_buffer(name, value, persistent=False)
 
     sine_start: int = 2
@@ -313,17 +318,16 @@ class AdaptiveOscillator(Configurable, nn.Module):
 
     def estimate(self, state: OscillatorState) -> torch.Tensor:
         """``q_hat`` of eq 5 (in input units), shape ``[...]``."""
-        return self._q_hat(state)[0] * self._scale(state)
+        coef = torch.cat([state.a, state.b], -1)
+        return torch.linalg.vecdot(coef, self._trig(state.phase)[..., :-1]) * self._scale(state)
 
     def _scale(self, state: OscillatorState) -> torch.Tensor | float:
         return self.input_scale if state.scale is None else state.scale
 
-    def _q_hat(self, state: OscillatorState) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        ph = state.phase.unsqueeze(-1)
-        cos_t = torch.cos(self.cos_index * ph)
-        sin_t = torch.sin(self.sin_index * ph)
-        q_hat = torch.linalg.vecdot(state.a, cos_t) + torch.linalg.vecdot(state.b, sin_t)
-        return q_hat, cos_t, sin_t
+    def _trig(self, phase: torch.Tensor) -> torch.Tensor:
+        """``(cos(i phi)_{i=0..m}, sin(j phi)_{j=s..m}, sin(phi))``, ``[..., m + 2 + n_sine]``: eq 5's terms, in
+        the order of ``(A, B)``, and the coupling's ``sin(phi)``, as one cosine (``sin x = cos(x - pi / 2)``)."""
+        return torch.cos(torch.sub(self.trig_index * phase.unsqueeze(-1), self.trig_quarter, alpha=0.5 * math.pi))
 
     def step(self, state: OscillatorState, q: torch.Tensor | float, dt: float) -> OscillatorState:
         """One explicit-Euler step of eqs 2-7 (eqs 2'-7' with ``per_period``).
@@ -350,13 +354,16 @@ class AdaptiveOscillator(Configurable, nn.Module):
         return omega.abs() * (dt / TWO_PI) if self.per_period else dt
 
     def _step(self, state: OscillatorState, q: torch.Tensor, dt: float) -> OscillatorState:
-        q_hat, cos_t, sin_t = self._q_hat(state)
+        # A and B as one vector (A_0..A_m, B_s..B_m) against the terms of eq 5: one product, one update
+        coef = torch.cat([state.a, state.b], -1)
+        trig = self._trig(state.phase)
+        terms = trig[..., :-1]
         scale = self._scale(state)
         q_n = q / scale
         if self.normalize:
             q_n = q_n.clamp(-_CLIP, _CLIP)
-        eps = q_n - q_hat
-        sin_eps = torch.sin(state.phase) * eps  # the coupling of eqs 2-3 is kappa * sin_eps
+        eps = q_n - torch.linalg.vecdot(coef, terms)
+        sin_eps = trig[..., -1] * eps  # the coupling of eqs 2-3 is kappa * sin_eps
         own = self.own_time(state.omega, dt)
         e = eps.unsqueeze(-1)
         if self.per_period:  # eqs 2-3 and 6-7 with kappa, eta per period: kappa c in (2), kappa c^2 in (3), eta c
@@ -364,13 +371,12 @@ class AdaptiveOscillator(Configurable, nn.Module):
             coupling = (self.kappa * c) * sin_eps
             dphase = (state.omega - coupling) * dt
             omega = state.omega - (c * dt) * coupling
-            rate = (self.eta * own).unsqueeze(-1)
-            a, b = state.a + rate * e * cos_t, state.b + rate * e * sin_t
+            coef = coef + (self.eta * own).unsqueeze(-1) * e * terms
         else:  # eqs 2-7 as printed
             dphase = torch.add(state.omega, sin_eps, alpha=-self.kappa) * dt
             omega = torch.add(state.omega, sin_eps, alpha=-self.kappa * dt)
-            a = torch.addcmul(state.a, e, cos_t, value=self.eta * dt)
-            b = torch.addcmul(state.b, e, sin_t, value=self.eta * dt)
+            coef = torch.addcmul(coef, e, terms, value=self.eta * dt)
+        a, b = coef[..., : self.order + 1], coef[..., self.order + 1 :]
         phase = wrap_phase(state.phase + dphase)
         if self.omega_min is not None:
             omega = omega.clamp(min=self.omega_min)
@@ -379,7 +385,7 @@ class AdaptiveOscillator(Configurable, nn.Module):
         else:
             level, scale = state.level, state.scale
         new = OscillatorState(phase, omega, a, b, scale, None, level)
-        return harmonic_lock.detect(self, state, new, eps, dphase, own) if self.subharmonic else new
+        return harmonic_lock.detect(self, state, new, coef, e, dphase, own) if self.subharmonic else new
 
     def _next_scale(self, scale: torch.Tensor | float, level: torch.Tensor | None, q: torch.Tensor,
                     own: torch.Tensor | float) -> tuple[torch.Tensor, torch.Tensor]:

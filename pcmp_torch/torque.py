@@ -171,12 +171,15 @@ class PTP(Configurable, nn.Module):
         return self.evaluate_factors(*self.factors(phase, omega))
 
     def evaluate_factors(self, p: torch.Tensor, f: torch.Tensor, weight: torch.Tensor | None = None) -> torch.Tensor:
-        """``tau_f`` from the basis factors of :meth:`factors`: ``sum_k f_k sum_m p_m v_dmk``, without
-        forming the ``M x K`` basis (a ``[.., M] x [M, n_dof K]`` product, then a weighted sum over K)."""
+        """``tau_f`` from the basis factors of :meth:`factors`: ``sum_m p_m sum_k v_dmk f_k``, without
+        forming the ``M x K`` basis: a ``[.., K] x [K, n_dof M]`` product on a view of the weights, then a sum
+        over M weighted by ``p``."""
         v = self.weight if weight is None else weight
         n, m, k = v.shape
-        h = (p.reshape(-1, m) @ v.permute(1, 0, 2).reshape(m, n * k)).reshape(*p.shape[:-1], n, k)
-        return (h * f.unsqueeze(-2)).sum(-1)
+        if p.dim() == 1 and f.dim() == 1:  # one sample: two matrix-vector products
+            return (v.reshape(n * m, k) @ f).reshape(n, m) @ p
+        h = (f @ v.reshape(n * m, k).T).unflatten(-1, (n, m))
+        return torch.linalg.vecdot(h, p.unsqueeze(-2))
 
     def evaluate(self, basis: torch.Tensor, weight: torch.Tensor | None = None) -> torch.Tensor:
         """``tau_f`` from a precomputed :meth:`basis` (lets a learner reuse the activations); ``weight``

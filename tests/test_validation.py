@@ -78,3 +78,16 @@ def test_bad_step_inputs():
 def test_extreme_frequency_is_finite():
     ptp = pc.PTP(2, freq_range=(0.0, math.pi))
     assert torch.isfinite(ptp(1.0, 1e4)).all()
+
+
+def test_finite_check_accepts_finite_values_whose_sum_overflows_and_names_a_nan():
+    """The finite check sums first: a sum that overflows (finite values) is settled element-wise, not refused."""
+    from pcmp_torch._checks import check_finite
+
+    big = torch.tensor([1e308, 1e308, -1e308, 1e308], dtype=torch.float64)
+    check_finite("x", big)  # sum = inf, every element finite
+    for bad in (float("nan"), float("inf"), -float("inf")):
+        with pytest.raises(ValueError, match="x: contains NaN or infinite values"):
+            check_finite("x", torch.tensor([1.0, bad, 2.0]))
+    with pytest.raises(ValueError, match="q: contains NaN"):
+        pc.PAFO().step(pc.PAFO().initial_state(), float("nan"), 1e-3)

@@ -76,7 +76,7 @@ class FeedbackLearner(OnlineLearner):
         """
         check_dt(dt)
         tau_b, basis, active = check_step_inputs(self.ptp, phase, omega, tau_b, basis, active)
-        if not bool(self.admits(tau_b)):
+        if self.gate is not None and not bool(self.admits(tau_b)):
             self.gated += 1
             return False
         if active is not None:
@@ -151,14 +151,16 @@ class FEL(FeedbackLearner):
         scale = dt * (self.rate if rate is None else rate) / max(tb.shape[0], 1)
         if self.rule == "literal":
             return (scale * tb.sum(0))[:, None, None].expand(d, m, k)
+        # Gaussian kernels (eq 18) are a softmax: |f|^2 <= (sum f)^2 = 1, the normalisation divides by 1
+        normalise = self.normalise and self.ptp.freq_basis != "gaussian"
         if isinstance(basis, tuple):
             p, f = basis
-            if self.normalise:
+            if normalise:
                 f = f / (f * f).sum(-1, keepdim=True).clamp(min=1.0)
-            x = (tb[:, :, None] * f.reshape(-1, 1, k)).reshape(-1, d * k)
+            x = ((scale * tb)[:, :, None] * f.reshape(-1, 1, k)).reshape(-1, d * k)
             outer = p.reshape(m, 1) * x if x.shape[0] == 1 else p.reshape(-1, m).T @ x
-            return scale * outer.reshape(m, d, k).permute(1, 0, 2)
-        if self.normalise:  # the frequency factor is the basis summed over the phase kernels (they sum to one)
+            return outer.reshape(m, d, k).permute(1, 0, 2)
+        if normalise:  # the frequency factor is the basis summed over the phase kernels (they sum to one)
             f = basis.sum(-2)
             basis = basis / (f * f).sum(-1).clamp(min=1.0)[..., None, None]
         return scale * (tb.T @ basis.reshape(-1, m * k)).reshape(d, m, k)
