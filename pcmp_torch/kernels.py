@@ -10,8 +10,8 @@ One implementation serves both primitives:
 
 Normalised bases never underflow to ``0/0``: with frequency centres on ``[0, pi]`` every ``Psi_j`` at
 ``Omega = 2 pi`` is below ``1e-30`` and the naive ratio is NaN above about 13.4 rad/s (docs/design.md, section
-'Log-space bases'). Both normalised bases are therefore a softmax of log-activations (maximum subtracted); for the phase basis that is
-``softmax(h cos(phi - c_i))`` (the constant ``-h`` of ``log psi_i`` cancels), one exponential per kernel
+'Log-space bases'). Both normalised bases are therefore a softmax of log-activations (maximum subtracted);
+for the phase basis that is ``softmax(h cos(phi - c_i))`` (the constant ``-h`` of ``log psi_i`` cancels), one exponential per kernel
 and finite for every width. Far outside the covered range a frequency basis tends to the nearest edge
 kernel, the natural extrapolation of a normalised RBF model.
 """
