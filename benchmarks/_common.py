@@ -32,6 +32,29 @@ def per_call(fn: Callable[[], object], calls: int, repeats: int = 7, warmup: int
     return statistics.median(times)
 
 
+def interleaved(fns: dict[str, Callable[[], object]], seconds: float = 0.05, rounds: int = 15) -> dict[str, float]:
+    """Median seconds per call of each of ``fns``, measured side by side: ``rounds`` rounds in each of which
+    every function runs in turn for about ``seconds`` (its number of calls set once from a short timing), so
+    that a change of the host's load hits every entry alike."""
+    calls = {}
+    for name, fn in fns.items():
+        for _ in range(5):
+            fn()
+        tic = time.perf_counter()
+        for _ in range(10):
+            fn()
+        calls[name] = max(10, round(seconds * 10 / max(time.perf_counter() - tic, 1e-9)))
+    times: dict[str, list[float]] = {name: [] for name in fns}
+    for _ in range(rounds):
+        for name, fn in fns.items():
+            n = calls[name]
+            tic = time.perf_counter()
+            for _ in range(n):
+                fn()
+            times[name].append((time.perf_counter() - tic) / n)
+    return {name: statistics.median(v) for name, v in times.items()}
+
+
 def machine() -> dict:
     """What the numbers were measured on."""
     cpu = platform.processor() or platform.machine()
@@ -74,16 +97,23 @@ def system(seed: int = 0):
     return skill, ctrl, FEL(skill.ptp, rate=10.0)
 
 
-def reference_step(skill, ctrl, fel, state, u: torch.Tensor, q: torch.Tensor, qd: torch.Tensor):
-    """The step through the modules' public API (``PCMP.step``, controller, ``FEL.step``) as a callable
-    that advances its own copy of ``state`` and returns ``tau_u``; the inputs are read at each call."""
-    box = [state]
+GRAD_MODES = {"no_grad": torch.no_grad, "inference_mode": torch.inference_mode, "autograd on": torch.enable_grad}
+"""How a Python loop may run the reference step: without autograd, in inference mode (no autograd and no
+version counters), or as written with no context (the weights are Parameters: every step records a graph)."""
 
-    @torch.no_grad()
+
+def reference_step(skill, ctrl, fel, state, u: torch.Tensor, q: torch.Tensor, qd: torch.Tensor, mode: str = "no_grad"):
+    """The step through the modules' public API (``PCMP.step``, controller, ``FEL.step``) as a callable
+    that advances its own copy of ``state`` and returns ``tau_u``; the inputs are read at each call;
+    ``mode`` is one of :data:`GRAD_MODES`."""
+    box = [state]
+    context = GRAD_MODES[mode]
+
     def step() -> torch.Tensor:
-        s, h = skill.step(box[0], u, DT)
-        tau_b = ctrl(h.p, h.pd, h.pdd, q, qd)
-        fel.step(h.phase, h.omega, tau_b, DT, basis=h.factors)
+        with context():
+            s, h = skill.step(box[0], u, DT)
+            tau_b = ctrl(h.p, h.pd, h.pdd, q, qd)
+            fel.step(h.phase, h.omega, tau_b, DT, basis=h.factors)
         box[0] = s
         return tau_b + h.tau_f
 

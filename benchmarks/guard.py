@@ -4,7 +4,7 @@
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/guard.py [--rounds 21] [--out docs/bench_guard.json]
 
 The benchmarked 7-DOF step of ``_common.system`` (FEL on), one call at a time through ``FusedStep.run``; each
-round times ``calls`` calls of each variant in turn, so that a change of the machine's load hits all three
+round runs each variant in turn for ``SECONDS`` of its back end, so that a change of the machine's load hits all three
 alike, and the median over the rounds is reported with its ratio to the plain step.
 """
 
@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import argparse
 
-from _common import setup, write
-from step import guard_cost
+from _common import interleaved, setup, write
+from step import fused_steps
 
-CALLS = {"aoti": 3000, "eager": 300}
+SECONDS = {"aoti": 0.06, "eager": 0.25}
 
 
 def main(argv=None) -> dict:
@@ -25,10 +25,11 @@ def main(argv=None) -> dict:
     args = parser.parse_args(argv)
     setup()
     result = {}
-    for backend, calls in CALLS.items():
-        times = guard_cost(backend, calls, args.rounds)
+    for backend, seconds in SECONDS.items():
+        times = interleaved(fused_steps(backend), seconds, args.rounds)
         plain = next(v for k, v in times.items() if k.endswith("unsafe"))
-        result[backend] = {"calls": calls, "rounds": args.rounds, "us_per_step": {k: v * 1e6 for k, v in times.items()},
+        result[backend] = {"seconds_per_round": seconds, "rounds": args.rounds,
+                           "us_per_step": {k: v * 1e6 for k, v in times.items()},
                            "ratio_to_unsafe": {k: v / plain for k, v in times.items()}}
         for k, v in times.items():
             print(f"{k:48s} {v * 1e6:8.2f} us  {v / plain:5.2f}x")

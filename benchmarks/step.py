@@ -1,7 +1,7 @@
 """One full 7-DOF P-CMP control step at batch 1 (P-AFO + P-DMP + P-TP + FEL update + controller),
 in every execution path of pcmp_torch, beside the same step in plain NumPy and the peers' DMP-only steps
 (movement_primitives DMP.step with "euler" and "euler-cython", pydmps DMPs_rhythmic.step; 7 DOF, 25
-kernels), all measured in this one run.
+kernels), all measured side by side in this one run (interleaved rounds: a change of load hits all alike).
 
     bash benchmarks/setup && .venv-bench/bin/python benchmarks/step.py [--out runs/bench_step.json]
 """
@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Callable
 
 import numpy as np
 import torch
-from _common import DT, N_DOF, N_KERNELS, per_call, reference_step, setup, system, write
+from _common import DT, N_DOF, N_KERNELS, interleaved, reference_step, setup, system, write
 
 
 class NumpyStep:
@@ -76,42 +77,43 @@ def _inputs(k: int) -> tuple[float, np.ndarray, np.ndarray]:
     return math.cos(2 * math.pi * k * DT), 0.01 * np.sin(np.arange(N_DOF) + k * DT), np.zeros(N_DOF)
 
 
-def pcmp_paths(calls: int) -> dict[str, float]:
-    """Seconds per step of each pcmp_torch path (and the NumPy version, checked equal first)."""
-
+def pcmp_paths() -> dict[str, Callable[[], object]]:
+    """The step of each pcmp_torch path as a callable (and the NumPy version, checked equal first): the
+    reference modules three ways (no autograd, inference mode, autograd on as a plain loop runs them) and
+    each fused back end three ways (:func:`fused_steps`)."""
     res = {}
     skill, ctrl, fel = system()
     state0 = skill.initial_state(coef=0.1)
     q_in = torch.tensor(1.0)
     q, qd = (torch.from_numpy(v) for v in _inputs(0)[1:])
-    res["pcmp_torch reference (modules, eager)"] = per_call(reference_step(skill, ctrl, fel, state0, q_in, q, qd), calls // 4)
+    for mode, label in (("no_grad", ""), ("inference_mode", ", inference_mode"), ("autograd on", ", autograd on")):
+        skill, ctrl, fel = system()
+        res[f"pcmp_torch reference (modules, eager{label})"] = reference_step(skill, ctrl, fel, state0, q_in, q, qd, mode)
 
     # NumPy version: equal to the reference over 300 steps before it is timed (inputs set in place)
     skill, ctrl, fel = system()
     npstep = NumpyStep(skill, ctrl, fel)
     npstep.reset(state0)
-    reference = reference_step(skill, ctrl, fel, state0, q_in, q, qd)
+    q_ref, qd_ref, u_ref = q.clone(), qd.clone(), q_in.clone()
+    reference = reference_step(skill, ctrl, fel, state0, u_ref, q_ref, qd_ref)
     for k in range(300):
         u, qn, qdn = _inputs(k)
-        q_in.fill_(u)
-        q.copy_(torch.from_numpy(qn))
-        qd.copy_(torch.from_numpy(qdn))
+        u_ref.fill_(u)
+        q_ref.copy_(torch.from_numpy(qn))
+        qd_ref.copy_(torch.from_numpy(qdn))
         err = float(np.abs(npstep(u, qn, qdn) - reference().numpy()).max())
         if err > 1e-12:
             raise AssertionError(f"NumPy step differs from the reference by {err}")
     u, qn, qdn = _inputs(0)
-    res["plain NumPy (same step)"] = per_call(lambda: npstep(u, qn, qdn), calls)
-
+    res["plain NumPy (same step)"] = lambda: npstep(u, qn, qdn)
     for backend in ("eager", "compile", "aoti"):
-        res.update(guard_cost(backend, calls if backend == "aoti" else calls // 4))
+        res.update(fused_steps(backend))
     return res
 
 
-def guard_cost(backend: str, calls: int, rounds: int = 15) -> dict[str, float]:
-    """Seconds per fused step on ``backend``: the default (safe step, input guard), with the LWR-4's torque and
-    rate limits, and ``unsafe=True`` (the plain step), side by side: ``rounds`` rounds of ``calls`` calls of
-    each in turn (so that a load change hits all three alike), the median per variant."""
-    import statistics
+def fused_steps(backend: str) -> dict[str, Callable[[], object]]:
+    """The fused step on ``backend`` three ways: the default (safe step, input guard), with the LWR-4's torque
+    and rate limits, and ``unsafe=True`` (the plain step)."""
     import warnings
 
     from pcmp_torch.fast import FusedStep
@@ -127,15 +129,11 @@ def guard_cost(backend: str, calls: int, rounds: int = 15) -> dict[str, float]:
         fs.reset(skill.initial_state(coef=0.1))
         fs.meas[fs.layout.u], fs.meas[fs.layout.q] = 1.0, torch.from_numpy(qn)
         steps[f"pcmp_torch fused, {backend}{name}"] = fs.run
-    times: dict[str, list[float]] = {k: [] for k in steps}
-    for _ in range(rounds):
-        for k, run in steps.items():
-            times[k].append(per_call(run, calls, repeats=1))
-    return {k: statistics.median(v) for k, v in times.items()}
+    return steps
 
 
-def peer_paths(calls: int) -> dict[str, float]:
-    """Seconds per step of the peers' DMP-only steps, 7 DOF and 25 kernels, from a fitted demonstration."""
+def peer_paths() -> dict[str, Callable[[], object]]:
+    """The peers' DMP-only steps as callables, 7 DOF and 25 kernels, from a fitted demonstration."""
     from movement_primitives.dmp import DMP
     from pydmps.dmp_rhythmic import DMPs_rhythmic
 
@@ -153,20 +151,20 @@ def peer_paths(calls: int) -> dict[str, float]:
                 dmp.reset()
             return dmp.step(y, yd, step_function=fn)
 
-        res[f"movement_primitives DMP.step ({fn}), DMP only"] = per_call(mp_step, calls)
+        res[f"movement_primitives DMP.step ({fn}), DMP only"] = mp_step
     rh = DMPs_rhythmic(n_dmps=N_DOF, n_bfs=N_KERNELS, dt=DT)
     rh.imitate_path(Y.T)
-    res["pydmps DMPs_rhythmic.step, DMP only"] = per_call(rh.step, calls)
+    res["pydmps DMPs_rhythmic.step, DMP only"] = rh.step
     return res
 
 
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--calls", type=int, default=4000, help="calls per repeat (7 repeats, median)")
+    parser.add_argument("--seconds", type=float, default=0.05, help="time per entry and round (15 rounds, median)")
     parser.add_argument("--out", default="runs/bench_step.json")
     args = parser.parse_args(argv)
     setup()
-    res = {**pcmp_paths(args.calls), **peer_paths(args.calls)}
+    res = interleaved({**pcmp_paths(), **peer_paths()}, args.seconds)
     base = res["movement_primitives DMP.step (euler), DMP only"]
     print(f"{'path':58s} {'us/step':>9s} {'vs mp euler':>12s}")
     for name, s in res.items():

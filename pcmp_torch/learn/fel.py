@@ -157,9 +157,10 @@ class FEL(FeedbackLearner):
             p, f = basis
             if normalise:
                 f = f / (f * f).sum(-1, keepdim=True).clamp(min=1.0)
+            if tb.shape[0] == 1:  # one sample: the outer product tau_b (x) p (x) f, in the weights' layout
+                return (scale * tb).reshape(d, 1, 1) * (p.reshape(m, 1) * f.reshape(1, k))
             x = ((scale * tb)[:, :, None] * f.reshape(-1, 1, k)).reshape(-1, d * k)
-            outer = p.reshape(m, 1) * x if x.shape[0] == 1 else p.reshape(-1, m).T @ x
-            return outer.reshape(m, d, k).permute(1, 0, 2)
+            return (p.reshape(-1, m).T @ x).reshape(m, d, k).permute(1, 0, 2)
         if normalise:  # the frequency factor is the basis summed over the phase kernels (they sum to one)
             f = basis.sum(-2)
             basis = basis / (f * f).sum(-1).clamp(min=1.0)[..., None, None]

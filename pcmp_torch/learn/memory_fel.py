@@ -165,8 +165,8 @@ class MemoryFEL(FeedbackLearner):
         g, C = direction_update(C, f, self.forgetting(om, dt).clamp(min=0.5), self.resolution)
         tb = tau_b if not self.leak else tau_b - self.leak * tau_f
         scale = (dt * (self.gain if rate is None else rate) * m / (2 * math.pi)) * om
-        x = ((scale * tb)[:, None] * g[None, :]).reshape(1, d * k)
-        return (p.reshape(m, 1) * x).reshape(m, d, k).permute(1, 0, 2), C
+        # the outer product (scale tau_b) (x) p (x) g, in the weights' layout [n_dof, M, K]
+        return (scale * tb).reshape(d, 1, 1) * (p.reshape(m, 1) * g.reshape(1, k)), C
 
 
 def direction_update(
