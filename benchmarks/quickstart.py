@@ -4,7 +4,10 @@ the cost of :func:`pcmp_torch.learn.fit_dmp_rollout` on its motion over 2 s at 1
 25 kernels) with the defaults and with the former defaults (zero weights, ``z0 = 0``, no warm start, 10
 L-BFGS iterations).
 
-``python benchmarks/quickstart.py [--part loop|fit|all] [--out runs/bench_quickstart.json]``
+The README's Quick start itself, run as a user runs it with an empty package cache and again with a warm one
+(``--part first-run``).
+
+``python benchmarks/quickstart.py [--part loop|fit|first-run|all] [--out runs/bench_quickstart.json]``
 """
 
 from __future__ import annotations
@@ -54,10 +57,11 @@ def loop(steps: int) -> dict:
     def user_step():
         k = box["k"] = box["k"] + 1
         q_in = torch.tensor(math.cos(OMEGA * k * DT))
-        box["state"], h = cmp.step(box["state"], q_in, DT)
-        tau_b = ctrl(h.p, h.pd, h.pdd, p, pd)
-        _ = tau_b + h.tau_f
-        fel.step(h.phase, h.omega, tau_b, DT, basis=h.factors)
+        with torch.inference_mode():  # as the Quick start runs its loop
+            box["state"], h = cmp.step(box["state"], q_in, DT)
+            tau_b = ctrl(h.p, h.pd, h.pdd, p, pd)
+            _ = tau_b + h.tau_f
+            fel.step(h.phase, h.omega, tau_b, DT, basis=h.factors)
 
     result["us_per_step"]["user loop (Quick start)"] = 1e6 * per_call(user_step, steps, repeats=5)
     for backend in ("eager", "aoti"):
@@ -109,9 +113,51 @@ def fit(seconds: float) -> dict:
     return result
 
 
+def readme_quick_start() -> str:
+    """The README's Quick start: the first ``python`` block after its heading."""
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = text[text.index("## Quick start"):]
+    start = section.index("```python\n") + len("```python\n")
+    return section[start:section.index("```", start)]
+
+
+def first_run(runs: int = 2) -> dict:
+    """Wall time of the README's Quick start as a user runs it (``python file.py`` in a fresh process, imports
+    included), with an empty package cache and then ``runs - 1`` times with the cache the first run filled
+    (after its background builder finished), and what it printed on standard error."""
+    import os
+    import subprocess
+    import tempfile
+
+    folder = Path(tempfile.mkdtemp(prefix="pcmp_quickstart_"))
+    script = folder / "quick_start.py"
+    script.write_text(readme_quick_start())
+    env = {**os.environ, "PCMP_TORCH_CACHE": str(folder / "cache"), "OMP_NUM_THREADS": "1"}
+    env.pop("PCMP_TORCH_QUIET", None)
+    result: dict = {"script": "README.md, Quick start", "runs": []}
+    for i in range(runs):
+        tic = time.perf_counter()
+        done = subprocess.run([sys.executable, str(script)], cwd=folder, env=env, capture_output=True, text=True)
+        wall = time.perf_counter() - tic
+        if done.returncode:
+            raise RuntimeError(f"the Quick start failed:\n{done.stderr[-3000:]}")
+        lines = [ln for ln in done.stderr.splitlines() if ln.startswith("[pcmp_torch]")]
+        result["runs"].append({"cache": "empty" if i == 0 else "warm", "wall_s": wall, "progress": lines})
+        print(f"Quick start run {i + 1} ({result['runs'][-1]['cache']} cache): {wall:.1f} s wall")
+        for ln in lines:
+            print("   ", ln)
+        if i == 0:  # let the background builder finish (it fills the cache for the next run)
+            tic = time.perf_counter()
+            while time.perf_counter() - tic < 300 and not any((folder / "cache" / "aoti").glob("*.pt2")):
+                time.sleep(1.0)
+            time.sleep(2.0)
+            result["background_build_done_s"] = wall + time.perf_counter() - tic
+    return result
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--part", choices=("loop", "fit", "all"), default="all")
+    ap.add_argument("--part", choices=("loop", "fit", "first-run", "all"), default="all")
     ap.add_argument("--steps", type=int, default=2000, help="steps per timed repeat of the loop")
     ap.add_argument("--seconds", type=float, default=2.0, help="length of the demonstration for the fit")
     ap.add_argument("--out", default="runs/bench_quickstart.json")
@@ -122,6 +168,8 @@ def main() -> None:
         result["loop"] = loop(args.steps)
     if args.part in ("fit", "all"):
         result["fit_dmp_rollout"] = fit(args.seconds)
+    if args.part in ("first-run", "all"):
+        result["first_run"] = first_run()
     write(args.out, result)
 
 

@@ -239,11 +239,6 @@ def _sweep(args: argparse.Namespace) -> int:
     n = len(args.freq) * len(args.rate)
     if args.backend == "compile":
         print("compiling the per-run fused control step (torch.compile) ...", file=sys.stderr)
-    elif args.backend == "aoti":
-        from .package_cache import cache_dir
-
-        print(f"the per-run fused control step (aoti): loaded from the package cache {cache_dir()} or, the first time "
-              "for this robot, built (~7-12 s) ...", file=sys.stderr)
     with _checked_run(Path(args.out), TASKS[args.robot]().robot), \
             tqdm(total=n * args.periods, unit="period", desc=f"sweep of {n} runs on {args.robot}", file=sys.stderr) as bar:
         res = sweep.sweep(args.robot, args.freq, args.rate, args.periods, engine=args.engine, chunks=args.chunks,
@@ -465,7 +460,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--chunks", type=int, default=None,
                    help="number of Ray tasks (engine ray); None: the Ray cluster's CPUs")
     p.add_argument("--backend", choices=FUSED_BACKENDS, default="aoti",
-                   help="fused-step back end (pcmp_torch.fused): aoti (AOTInductor, needs a C++ compiler; ~7-12 s to "
+                   help="fused-step back end (pcmp_torch.fused): aoti (AOTInductor, needs a C++ compiler; ~15-20 s to "
                    "build once per robot and machine, then loaded from the package cache) steps the batch fastest "
                    "and was the fastest including start-up in benchmarks/sweep.py; compile uses torch.compile; eager "
                    "needs no compiler but is ~3x slower")

@@ -1,7 +1,7 @@
 """On-disk cache of the fused step's AOTInductor packages (docs/performance.md, "Start-up").
 
 Building the ``"aoti"`` back end of :class:`~pcmp_torch.fused.FusedStep` (export, Inductor code
-generation, a C++ compile) takes 7-15 s on a 2-core machine, longer than many learning runs it serves.
+generation, a C++ compile) takes 15-20 s on a 2-core machine, longer than many learning runs it serves.
 The package depends only on the step's *configuration*, not on the weights, goal or state it is called
 with (those are inputs), so one build serves every later step of the same configuration: a sweep of
 other frequencies, the next process, each Ray worker on the machine.

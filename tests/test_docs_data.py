@@ -235,3 +235,23 @@ def test_phase_offset_figures_are_docs_phase_offset_json():
     assert (f"{peer['spread']:.3f} rad over {peer['runs']} runs); paper-faithful {paper['spread']:.3f} rad, "
             f"{on(paper)} of {runs}") in readme
     assert max(abs(m) for m in default["mean_per_freq"]) <= 0.0003  # "within 0.0003 rad of the common one"
+
+
+def test_quick_start_timings_are_docs_bench_quickstart_json():
+    """README "Quick start": the first and the cached run and the per-step costs are ``benchmarks/quickstart.py``'s
+    ``docs/bench_quickstart.json`` (the first run within the 15 s it is meant to take)."""
+    d = _data("bench_quickstart.json")
+    fr, lp = d["first_run"], d["loop"]["us_per_step"]
+    text = " ".join(README.split())
+    first, warm = fr["runs"]
+    assert first["cache"] == "empty" and warm["cache"] == "warm" and first["wall_s"] <= 15.0
+    assert any("in the background" in line for line in first["progress"])
+    for phrase in (f"this takes {first['wall_s']:.1f} s the first time", f"background {fr['background_build_done_s']:.0f} s after",
+                   f"and {warm['wall_s']:.1f} s once the package is cached",
+                   f"the loop above {lp['user loop (Quick start)']:.0f} us",
+                   f"on `\"aoti\"` {lp['FusedStep(aoti)']:.1f} us, on `\"eager\"` {lp['FusedStep(eager)']:.0f} us"):
+        assert phrase in text, phrase
+    step = _data("bench_step.json")["seconds_per_step"]
+    ref = "pcmp_torch reference (modules, eager, {})"
+    slower = step[ref.format("autograd on")] / step[ref.format("inference_mode")]
+    assert f"{slower:.1f}x slower on the 7-DOF step" in text

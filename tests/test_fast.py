@@ -1,6 +1,7 @@
 """The fused control step equals the reference modules (PCMP.step + CompliantController + FEL.step)."""
 
 import math
+import time
 
 import pytest
 import torch
@@ -275,3 +276,37 @@ def test_select_keeps_runs_and_resize_starts_over():
         one.select([0])
     with pytest.raises(RuntimeError, match="per-run"):
         one.resize(2)
+
+
+def test_background_needs_the_cached_aoti_step_of_one_run():
+    skill, ctrl, fel = _system()
+    for options in ({"backend": "eager"}, {"backend": "aoti", "cache": False}, {"backend": "aoti", "runs": 2}):
+        with pytest.raises(ValueError, match="background"):
+            FusedStep(skill, ctrl, 1e-3, fel, background=True, **options)
+
+
+@pytest.mark.slow
+def test_background_build_runs_eager_until_its_package_is_cached_then_the_same_step(tmp_path, monkeypatch):
+    """background=True with an empty cache: the step runs eager (no package) while a separate process builds
+    the aoti package, switches to it once it is in the cache (loaded, checked, ``cached``), and every output
+    before and after the switch equals the eager step's to 1e-12."""
+    monkeypatch.setenv("PCMP_TORCH_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr("pcmp_torch.fused.stepper.POLL_EVERY", 20)
+    ref, fast = _system(), _system()
+    state = ref[0].initial_state((), phase=0.3, omega=5.0, coef=0.1)
+    eager = FusedStep(*ref[:2], 1e-3, ref[2], backend="eager")
+    fs = FusedStep(*fast[:2], 1e-3, fast[2], backend="aoti", background=True)
+    eager.reset(state)
+    fs.reset(state)
+    assert fs.pending and fs.package is None
+    k, switched, deadline = 0, None, time.monotonic() + 300
+    while switched is None or k < switched + 100:
+        u, q, qd, active, learning = _inputs(k)
+        torch.testing.assert_close(fs(u, q, qd, learning, active).tau_u, eager(u, q, qd, learning, active).tau_u,
+                                   rtol=0, atol=1e-12)
+        if switched is None and not fs.pending:
+            switched = k
+        k += 1
+        assert time.monotonic() < deadline, "the background build did not finish within 300 s"
+    assert fs.package is not None and fs.cached and list((tmp_path / "cache" / "aoti").glob("*.pt2"))
+    torch.testing.assert_close(fast[0].ptp.weight, ref[0].ptp.weight, rtol=0, atol=1e-12)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import shutil
 import tempfile
+import time
 import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -26,6 +27,7 @@ from typing import NamedTuple
 import torch
 
 from .. import package_cache
+from .._progress import say
 
 
 class Package(NamedTuple):
@@ -92,6 +94,59 @@ def agrees(step: Callable[..., object], run: Callable[[list[torch.Tensor]], obje
     return True
 
 
+def keys(config: tuple, inputs: list[torch.Tensor], args: list[torch.Tensor], inductor_configs: dict,
+         per_run: bool, cache: bool) -> dict[bool, str | None]:
+    """The cache keys of the step's package forms, the symbolic number of runs first (the per-run step), then the
+    fixed one: ``{symbolic: key}`` (:func:`pcmp_torch.package_cache.key`; ``None`` without the cache or for a
+    configuration that cannot be pickled)."""
+    forms = [True, False] if per_run else [False]
+    return {d: package_cache.key(config, inputs, args, inductor_configs, d) if cache else None for d in forms}
+
+
+def from_cache(step: Callable[..., object], args: list[torch.Tensor], keys: dict[bool, str | None],
+               package_path: str | Path | None) -> Package | None:
+    """The cached package of one of ``keys`` that :func:`agrees` with the eager ``step`` (copied to
+    ``package_path`` when one is given), or ``None``; an entry that disagrees is reported (``RuntimeWarning``)."""
+    path = Path(package_path) if package_path else None
+    for k in keys.values():
+        if k is not None and package_cache.entry(k).is_file():
+            run = load(package_cache.entry(k))
+            if agrees(step, run, args):
+                if path is not None:
+                    path.parent.mkdir(parents=True, exist_ok=True)
+                    shutil.copyfile(package_cache.entry(k), path)
+                return Package(run, path or package_cache.entry(k), True, k == keys.get(True))
+            warnings.warn(f"the cached package {package_cache.entry(k)} does not compute this step; rebuilding it",
+                          RuntimeWarning, stacklevel=4)
+    return None
+
+
+def compile_package(step: torch.nn.Module, args: list[torch.Tensor], keys: dict[bool, str | None],
+                    package_path: str | Path | None, inductor_configs: dict) -> Package:
+    """Export ``step`` on ``args``, compile it with AOTInductor, load it and store it in the cache under the key
+    of the form it was exported in; each stage is reported (:func:`pcmp_torch._progress.say`). Raises
+    ``RuntimeError`` where AOTInductor cannot build the step (no working C++ compiler)."""
+    path = Path(package_path) if package_path else Path(tempfile.mkdtemp(prefix="pcmp_aoti_")) / "step.pt2"
+    start = time.perf_counter()
+    say("building the fused step's aoti package (once per configuration; export, then Inductor's C++ code "
+        "and its compile, 10-20 s on 2 cores) ...")
+    try:
+        ep, dynamic = export(step, args, list(keys))
+        exported = time.perf_counter()
+        say(f"  exported in {exported - start:.1f} s; generating and compiling C++ ...")
+        options = dict(inductor_configs)  # (Inductor adds its own entries to the dict it is given)
+        package = Path(torch._inductor.aoti_compile_and_package(ep, package_path=str(path), inductor_configs=options))
+        run = load(package)
+    except Exception as exc:  # compiler missing or failing: say which back ends need none
+        raise RuntimeError(f"backend 'aoti': AOTInductor could not build the step ({type(exc).__name__}: {exc}); "
+                           "it needs a working C++ compiler; backend='eager' needs none") from exc
+    where = ""
+    if keys[dynamic] is not None:
+        where = f", cached as {package_cache.store(keys[dynamic], package)}"
+    say(f"  built in {time.perf_counter() - start:.1f} s{where}")
+    return Package(run, package, False, dynamic)
+
+
 def build(
     step: torch.nn.Module,
     args: list[torch.Tensor],
@@ -114,28 +169,6 @@ def build(
     where AOTInductor cannot build the step (no working C++ compiler).
     """
     inductor_configs = CONFIGS if inductor_configs is None else inductor_configs
-    forms = [True, False] if per_run else [False]  # symbolic number of runs first
-    keys = {d: package_cache.key(config, inputs, args, inductor_configs, d) if cache else None for d in forms}
-    path = Path(package_path) if package_path else None
-    for k in keys.values():
-        if k is not None and package_cache.entry(k).is_file():
-            run = load(package_cache.entry(k))
-            if agrees(step, run, args):
-                if path is not None:
-                    path.parent.mkdir(parents=True, exist_ok=True)
-                    shutil.copyfile(package_cache.entry(k), path)
-                return Package(run, path or package_cache.entry(k), True, k == keys.get(True))
-            warnings.warn(f"the cached package {package_cache.entry(k)} does not compute this step; rebuilding it",
-                          RuntimeWarning, stacklevel=3)
-    path = path or Path(tempfile.mkdtemp(prefix="pcmp_aoti_")) / "step.pt2"
-    try:
-        ep, dynamic = export(step, args, forms)
-        options = dict(inductor_configs)  # (Inductor adds its own entries to the dict it is given)
-        package = Path(torch._inductor.aoti_compile_and_package(ep, package_path=str(path), inductor_configs=options))
-        run = load(package)
-    except Exception as exc:  # compiler missing or failing: say which back ends need none
-        raise RuntimeError(f"backend 'aoti': AOTInductor could not build the step ({type(exc).__name__}: {exc}); "
-                           "it needs a working C++ compiler; backend='eager' needs none") from exc
-    if keys[dynamic] is not None:
-        package_cache.store(keys[dynamic], package)
-    return Package(run, package, False, dynamic)
+    ks = keys(config, inputs, args, inductor_configs, per_run, cache)
+    hit = from_cache(step, args, ks, package_path)
+    return hit if hit is not None else compile_package(step, args, ks, package_path, inductor_configs)

@@ -25,11 +25,18 @@ configuration, dtype or device.
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+import tempfile
+import time
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
 import torch
 
+from .._progress import say
 from ..control import CompliantController
 from ..learn.fel import FEL
 from ..learn.memory_fel import MemoryFEL
@@ -116,6 +123,14 @@ class FusedStep:
         holds one of this configuration (checked against the eager step on first use; :attr:`cached`
         says whether it did) and put a new build there. The package is copied to ``package_path`` when
         one is given. Default True.
+    background : bool
+        ``"aoti"`` without a cached package: build it in a separate process (``python -m
+        pcmp_torch.fused.stepper``, detached: it finishes and fills the cache even if this process ends first)
+        and run the eager step meanwhile, the same function (``tests/test_fast.py`` holds the two equal to
+        1e-12); the first call after the package is in the cache (looked for every :data:`POLL_EVERY` calls)
+        loads it, checks it against the eager step and switches (:attr:`pending` tells whether it has not yet).
+        For notebooks and simulation: the switch is a pause of a few milliseconds and the eager step is not a
+        1 kHz step, so a robot's loop builds first (the default, False). Needs ``cache`` and ``runs=None``.
 
     Notes
     -----
@@ -146,9 +161,13 @@ class FusedStep:
         inductor_configs: dict | None = None,
         runs: int | None = None,
         cache: bool = True,
+        background: bool = False,
     ) -> None:
         if backend not in BACKENDS:
             raise ValueError(f"backend: expected one of {BACKENDS}, got {backend!r}")
+        if background and (backend != "aoti" or not cache or runs is not None):
+            raise ValueError("background: builds the 'aoti' package into the cache for one run: needs backend='aoti', "
+                             f"cache=True and runs=None (got {backend!r}, cache={cache}, runs={runs})")
         if runs is not None and (isinstance(runs, bool) or not isinstance(runs, int) or runs < 1):
             raise ValueError(f"runs: expected None or an int >= 1, got {runs!r}")
         self.skill, self.fel, self.backend, self.runs = skill, fel, backend, runs
@@ -159,6 +178,11 @@ class FusedStep:
         # what the compiled step is made of (the per-run step's package takes any number of runs)
         self._config = (skill, controller, fel, float(dt), drive, limits, runs is not None)
         self._package_path, self._inductor_configs, self._cache = package_path, inductor_configs, cache
+        self._background = background
+        self._pending: _Pending | None = None  # the background build being waited for
+        self._options = {"drive": drive, "limits": limits, "unsafe": limits is None, "runs": runs,
+                         "inductor_configs": inductor_configs}  # what a background builder rebuilds the step with
+        self._controller, self._dt = controller, float(dt)
         self.package: Path | None = None  # the AOTInductor .pt2, once built
         self.cached = False  # the "aoti" package came from the on-disk cache
         self._symbolic = False  # the "aoti" package takes any number of runs
@@ -321,18 +345,40 @@ class FusedStep:
         counts = self._counters[..., COUNTERS.events].reshape(-1, len(EVENTS)).sum(0)
         return dict(zip(EVENTS, counts.tolist(), strict=True))
 
+    @property
+    def pending(self) -> bool:
+        """Whether a background build (``background=True``) is still being waited for: the step runs eager until then."""
+        return self._pending is not None
+
     def _compile(self) -> Callable:
         if self.backend == "aoti":
             args = self._args()  # (first: it binds the FEL counters to views, which are inputs)
             skill, fel = self.skill, self.fel
             inputs = [skill.ptp.weight, skill.dmp.weight, skill.dmp.goal] + ([] if fel is None else [fel.updates, fel.gated])
             inputs += [fel.C] if self.layout.n_learn else []  # (state: its values are no part of the package)
-            built = aoti.build(self._step, args, self._config, inputs, per_run=self.runs is not None,
-                               package_path=self._package_path, inductor_configs=self._inductor_configs, cache=self._cache)
-            self.package, self._symbolic = built.path, built.symbolic
-            self.cached = self.cached or built.cached  # (set by a cache hit, not cleared by a later build)
-            return built.run
-        fn = self._step if self.backend == "eager" else torch.compile(self._step, fullgraph=True, dynamic=False)
+            configs = aoti.CONFIGS if self._inductor_configs is None else self._inductor_configs
+            keys = aoti.keys(self._config, inputs, args, configs, self.runs is not None, self._cache)
+            built = aoti.from_cache(self._step, args, keys, self._package_path)
+            if built is None and self._background and self._pending is None and keys[False] is not None:
+                self._pending = _Pending.start(self, keys)
+            if self._pending is not None:
+                return self._eager()
+            if built is None:
+                built = aoti.compile_package(self._step, args, keys, self._package_path, configs)
+            return self._use(built)
+        if self.backend == "compile":
+            say("compiling the fused step with torch.compile on its first call (seconds) ...")
+            return self._eager(torch.compile(self._step, fullgraph=True, dynamic=False))
+        return self._eager()
+
+    def _use(self, built: aoti.Package) -> Callable:
+        self.package, self._symbolic = built.path, built.symbolic
+        self.cached = self.cached or built.cached  # (set by a cache hit, not cleared by a later build)
+        return built.run
+
+    def _eager(self, fn: Callable | None = None) -> Callable:
+        """The step run eagerly (or ``fn``, its compiled form) under ``no_grad``, as a call on the argument list."""
+        fn = self._step if fn is None else fn
 
         def run(args: list[torch.Tensor]) -> tuple[()]:
             with torch.no_grad():
@@ -345,6 +391,8 @@ class FusedStep:
         the packed ``[tau_u, tau_b, tau_f, p_d]`` ``[..., 4 n_dof]`` (:meth:`__call__` splits it)."""
         if self._run is None or self._state is None:
             raise RuntimeError("FusedStep: call reset(state) first")
+        if self._pending is not None:
+            self._pending.poll(self)
         self._run(self._args())
         return self.out
 
@@ -371,3 +419,68 @@ class FusedStep:
         self.flags[..., lay.learn] = learning
         self.flags[..., lay.active] = True if active is None else active
         return FusedOutput(*self.run()[..., : lay.out].clone().split(lay.n_dof, -1))
+
+
+POLL_EVERY = 500
+"""Calls between two looks for a background build's package (:class:`FusedStep`, ``background=True``)."""
+
+
+class _Pending:
+    """A background build of a :class:`FusedStep`'s ``"aoti"`` package: the builder process, the keys its package
+    is stored under, its log, and a countdown to the next look."""
+
+    def __init__(self, proc: subprocess.Popen, keys: dict[bool, str | None], log: Path) -> None:
+        self.proc, self.keys, self.log = proc, keys, log
+        self.started, self.calls, self.countdown = time.perf_counter(), 0, POLL_EVERY
+
+    @classmethod
+    def start(cls, fs: FusedStep, keys: dict[bool, str | None]) -> _Pending:
+        """Start the builder of ``fs``'s step (detached), on a file with everything it rebuilds the step from."""
+        folder = Path(tempfile.mkdtemp(prefix="pcmp_background_"))
+        spec, log = folder / "spec.pt", folder / "build.log"
+        torch.save({"skill": fs.skill, "controller": fs._controller, "dt": fs._dt, "fel": fs.fel, **fs._options,
+                    "state": fs.state, "keys": keys, "dtype": torch.get_default_dtype()}, spec)
+        with open(log, "wb") as out:
+            proc = subprocess.Popen([sys.executable, "-m", "pcmp_torch.fused.stepper", str(spec)], stdin=subprocess.DEVNULL,
+                                    stdout=out, stderr=subprocess.STDOUT, start_new_session=True, env=dict(os.environ))
+        say(f"building the fused step's aoti package in the background (process {proc.pid}, log {log}); "
+            "running the eager step until it is ready")
+        return cls(proc, keys, log)
+
+    def poll(self, fs: FusedStep) -> None:
+        """Every :data:`POLL_EVERY` calls: switch ``fs`` to the package once it is in the cache; stop waiting (with a
+        ``RuntimeWarning`` naming the log) if the builder ended without one."""
+        self.calls += 1
+        self.countdown -= 1
+        if self.countdown > 0:
+            return
+        self.countdown = POLL_EVERY
+        ended = self.proc.poll() is not None  # (before the look: a package written before the end is seen)
+        built = aoti.from_cache(fs._step, fs._args(), self.keys, fs._package_path)
+        if built is not None:
+            fs._pending, fs._run = None, fs._use(built)
+            say(f"switched to the aoti package after {self.calls} eager steps ({time.perf_counter() - self.started:.1f} s)")
+        elif ended:
+            fs._pending = None
+            tail = self.log.read_text(errors="replace")[-2000:] if self.log.is_file() else ""
+            warnings.warn(f"FusedStep: the background build ended without a package (exit code {self.proc.returncode}); "
+                          f"staying on the eager step. Log {self.log}:\n{tail}", RuntimeWarning, stacklevel=4)
+
+
+def _build_in_background(spec_path: str) -> None:
+    """The builder process of ``background=True``: rebuild the step from the file :class:`_Pending` wrote and store
+    its package in the cache under the keys the file names (the parent's)."""
+    spec = torch.load(spec_path, weights_only=False)  # (a file this package wrote, in a folder of its own)
+    Path(spec_path).unlink()
+    torch.set_default_dtype(spec["dtype"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # (an unsafe step's warning was the parent's to give)
+        fs = FusedStep(spec["skill"], spec["controller"], spec["dt"], spec["fel"], drive=spec["drive"],
+                       limits=spec["limits"], unsafe=spec["unsafe"], inductor_configs=spec["inductor_configs"])
+    fs.reset(spec["state"])
+    configs = aoti.CONFIGS if spec["inductor_configs"] is None else spec["inductor_configs"]
+    aoti.compile_package(fs._step, fs._args(), spec["keys"], None, configs)
+
+
+if __name__ == "__main__":
+    _build_in_background(sys.argv[1])
