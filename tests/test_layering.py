@@ -16,7 +16,7 @@ ROOT = Path(pcmp_torch.__file__).parent
 # lowest first; a module may import modules of its own floor or below. A package's name stands for every
 # module in it. The package's __init__ (the public face, re-exporting) is left out.
 FLOORS: list[tuple[str, ...]] = [
-    ("_checks", "_config", "robots", "package_cache", "checkpoint"),
+    ("_checks", "_config", "_progress", "robots", "package_cache", "checkpoint"),
     ("kernels", "harmonic_lock", "control", "safety", "faults", "sim"),
     ("oscillator", "dmp", "torque", "signals"),
     ("primitive", "tasks", "learn"),
