@@ -532,10 +532,6 @@ def main(argv: list[str] | None = None) -> int:
     if args.command in ("sweep", "deploy") and args.signal != "tau_b":
         raise SystemExit(f"--preset: {args.command} learns from tau_b on the fused step; --preset {args.preset} "
                          f"learns from {args.signal}")
-    if args.command == "learn" and args.leader is not None:
-        if args.backend not in (None, "reference"):
-            raise SystemExit(f"--leader: a recorded leader runs on the reference back end, not --backend {args.backend}")
-        args.backend = "reference"
     if args.command == "learn" and args.backend is None:
         args.backend = "aoti" if args.signal == "tau_b" else "reference"
     sensed = args.command in ("learn", "sweep")

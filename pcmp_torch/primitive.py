@@ -54,6 +54,18 @@ class PCMPOutput(NamedTuple):
         """``(phase_basis, freq_basis)``, the form :meth:`FEL.step` takes as ``basis``."""
         return self.phase_basis, self.freq_basis
 
+    def ramped(self, hold: torch.Tensor, anchor: torch.Tensor, r: torch.Tensor, rd: torch.Tensor,
+               rdd: torch.Tensor) -> PCMPOutput:
+        """The output ramped between a hold pose and the P-CMP (a leader's engagement, docs/leader.md): the
+        reference ``hold + r e``, ``e = p - anchor``, with its derivatives ``r pd + r' e`` and ``r pdd + 2 r' pd +
+        r'' e``, and ``r tau_f``; exactly this output where ``r == 1``. ``hold, anchor [..., n_dof]``; the weight
+        ``r`` in ``[0, 1]`` and its time derivatives ``r', r''`` broadcast against them (``[..., 1]``)."""
+        e = self.p - anchor
+        full = r == 1.0
+        return self._replace(p=torch.where(full, self.p, hold + r * e), pd=torch.where(full, self.pd, r * self.pd + rd * e),
+                             pdd=torch.where(full, self.pdd, r * self.pdd + 2.0 * rd * self.pd + rdd * e),
+                             tau_f=torch.where(full, self.tau_f, r * self.tau_f))
+
 
 class PCMP(nn.Module):
     """Composition of eq 1: oscillator -> (P-DMP, P-TP).

@@ -134,8 +134,8 @@ def test_learn_follows_a_recorded_leader_and_writes_its_log(tmp_path):
     knee leader at 1 Hz), log.npz holds every step's t, leader input (the recording, interpolated), phase, omega,
     engaged, q and p_d; the oscillator starts unsynchronised, and with the default criterion it has not synchronised
     within 12 s (measured on this recording at 40 s: 34.4 s), so the robot holds its start pose throughout,
-    metrics.json's disengaged interval is the whole run and no window is engaged (~25 s). Bad files and a fused back
-    end are argument errors."""
+    metrics.json's disengaged interval is the whole run and no window is engaged (~25 s), on learn's default back end
+    (aoti). A bad file is an argument error."""
     import numpy as np
 
     from pcmp_torch.runtime.leader import MeasuredLeader
@@ -159,12 +159,11 @@ def test_learn_follows_a_recorded_leader_and_writes_its_log(tmp_path):
     assert m["sync_time_s"] is None and m["engaged_intervals_s"] == [] and not log["engaged"].any()
     assert m["disengaged_intervals_s"] == [[0.0, float(log["t"][-1])]]
     assert float(np.abs(log["q"] - log["q"][0]).max()) < 2e-3 and not any(r["engaged"] for r in m["per_period"])
-    assert pc.PCMP.load(out / "skill.pt", robot="lwr4").origin["config"]["leader"] == str(path)
+    config = pc.PCMP.load(out / "skill.pt", robot="lwr4").origin["config"]
+    assert config["leader"] == str(path) and config["backend"] == "aoti"  # learn's default back end, leader or not
     path.write_text("time,angle\n0,1\n")
     with pytest.raises(SystemExit, match="--leader: .*expected a header row naming 't'"):
         main(["learn", "--leader", str(path), "--out", str(out)])
-    with pytest.raises(SystemExit, match="--leader: a recorded leader runs on the reference back end"):
-        main(["learn", "--leader", str(path), "--backend", "aoti"])
 
 
 def test_learn_validate_reports_frozen_skill_against_no_feedforward(tmp_path):

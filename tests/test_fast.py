@@ -310,3 +310,31 @@ def test_background_build_runs_eager_until_its_package_is_cached_then_the_same_s
         assert time.monotonic() < deadline, "the background build did not finish within 300 s"
     assert fs.package is not None and fs.cached and list((tmp_path / "cache" / "aoti").glob("*.pt2"))
     torch.testing.assert_close(fast[0].ptp.weight, ref[0].ptp.weight, rtol=0, atol=1e-12)
+
+
+def test_ramped_step_equals_the_reference_output_ramped_before_the_controller():
+    """``ramped=True``: the step takes a leader's ramp ``[r, r', r'', hold, anchor]`` after ``[u, q, qd]`` and equals
+    ``PCMP.step`` -> ``PCMPOutput.ramped`` -> controller -> FEL to 1e-12 over 200 steps of ramp-in, full weight and
+    ramp-out (``r = 1`` exactly the plain step); ``reset`` starts at ``r = 1``."""
+    ref, fast = _system(), _system()
+    state = ref[0].initial_state((), phase=0.3, omega=5.0, coef=0.1)
+    fs = FusedStep(*fast[:2], 1e-3, fast[2], backend="eager", ramped=True, unsafe=True)
+    fs.reset(state)
+    lay = fs.layout
+    assert lay.meas == 1 + 2 * N + 3 + 2 * N and fs.meas[lay.ramp].tolist() == [1.0, 0.0, 0.0]
+    g = torch.Generator().manual_seed(5)
+    hold, anchor = 0.2 * torch.randn(N, generator=g), 0.2 * torch.randn(N, generator=g)
+    for k in range(200):
+        r = min(1.0, k / 80) if k < 140 else 1.0 - (k - 140) / 60  # ramp in, full, ramp out
+        ramp = torch.tensor([r, 0.3 * (k < 80), -0.2 * (k >= 140)])
+        u, q, qd, active, learning = _inputs(k)
+        state, h = ref[0].step(state, u, 1e-3)
+        h = h.ramped(hold, anchor, *ramp.unsqueeze(-1))
+        tau_b = ref[1](h.p, h.pd, h.pdd, q, qd)
+        if learning:
+            ref[2].step(h.phase, h.omega, tau_b, 1e-3, basis=h.factors, active=active)
+        fs.meas[lay.ramp], fs.meas[lay.hold], fs.meas[lay.anchor] = ramp, hold, anchor
+        out = fs(u, q, qd, learning, active)
+        torch.testing.assert_close(out.tau_u, tau_b + h.tau_f, rtol=0, atol=1e-12)
+        torch.testing.assert_close(out.p_d, h.p, rtol=0, atol=1e-12)
+    torch.testing.assert_close(fast[0].ptp.weight, ref[0].ptp.weight, rtol=0, atol=1e-12)

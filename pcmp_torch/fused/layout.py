@@ -65,6 +65,7 @@ class Layout(NamedTuple):
     n_sin: int
     n_sub: int = 0
     n_learn: int = 0
+    ramped: bool = False
 
     @property
     def state(self) -> int:
@@ -77,8 +78,9 @@ class Layout(NamedTuple):
 
     @property
     def meas(self) -> int:
-        """``[u, q (n_dof), qd (n_dof)]``."""
-        return 1 + 2 * self.n_dof
+        """``[u, q (n_dof), qd (n_dof)]``, then, for a step that takes a leader's ramp (``ramped``), ``[r, r', r'',
+        hold (n_dof), anchor (n_dof)]`` (:meth:`~pcmp_torch.PCMPOutput.ramped`)."""
+        return 1 + 2 * self.n_dof + (3 + 2 * self.n_dof if self.ramped else 0)
 
     # named positions in the packed tensors (index the last dimension: ``meas[..., lay.q]``)
     @property
@@ -116,6 +118,21 @@ class Layout(NamedTuple):
     def qd(self) -> slice:
         """The measured joint velocities in the measurement."""
         return slice(1 + self.n_dof, 1 + 2 * self.n_dof)
+
+    @property
+    def ramp(self) -> slice:
+        """The ramp weight and its derivatives ``(r, r', r'')`` in the measurement of a ``ramped`` step."""
+        return slice(1 + 2 * self.n_dof, 4 + 2 * self.n_dof)
+
+    @property
+    def hold(self) -> slice:
+        """The hold pose in the measurement of a ``ramped`` step."""
+        return slice(4 + 2 * self.n_dof, 4 + 3 * self.n_dof)
+
+    @property
+    def anchor(self) -> slice:
+        """The ramp's anchor (the P-DMP position it is taken about) in the measurement of a ``ramped`` step."""
+        return slice(4 + 3 * self.n_dof, 4 + 4 * self.n_dof)
 
     @property
     def learn(self) -> int:
@@ -203,8 +220,9 @@ class Layout(NamedTuple):
         return PCMPState(osc, DMPState(x[..., i + 2 : i + 2 + n], x[..., i + 2 + n : j]))
 
 
-def layout(skill: PCMP, learner: FeedbackLearner | None = None) -> Layout:
-    """The packed layout of ``skill``'s fused step with ``learner`` (its state, if it has one, is packed)."""
+def layout(skill: PCMP, learner: FeedbackLearner | None = None, ramped: bool = False) -> Layout:
+    """The packed layout of ``skill``'s fused step with ``learner`` (its state, if it has one, is packed); ``ramped``:
+    the step takes a leader's ramp in its measurement."""
     osc = skill.oscillator
     n_learn = skill.ptp.n_freq ** 2 if isinstance(learner, MemoryFEL) else 0
-    return Layout(skill.n_dof, osc.order + 1, osc.n_sine, harmonic_lock.SIZE if osc.subharmonic else 0, n_learn)
+    return Layout(skill.n_dof, osc.order + 1, osc.n_sine, harmonic_lock.SIZE if osc.subharmonic else 0, n_learn, ramped)

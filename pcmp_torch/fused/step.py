@@ -56,6 +56,7 @@ def make_step(
     drive: str = "input",
     limits: Limits | None = None,
     runs: bool = False,
+    ramped: bool = False,
 ) -> Callable[..., tuple[torch.Tensor, ...]]:
     """The pure fused step on packed tensors (few inputs and outputs: each costs the compiled call
     about a microsecond).
@@ -86,6 +87,11 @@ def make_step(
              goal [R, n], meas [R, L.meas], flags [R, 1 + n], rate [R])
           -> (state, ptp_weight, counters, out [R, 4 n])
 
+    With ``ramped`` the measurement goes on with a leader's ramp ``[r, r', r'', hold, anchor]``
+    (:attr:`~pcmp_torch.fused.layout.Layout.ramp`): the P-CMP's output is ramped
+    (:meth:`~pcmp_torch.PCMPOutput.ramped`) before the controller, as :class:`~pcmp_torch.runtime.StepController`
+    does on the reference path (``r = 1``: the plain step's output exactly).
+
     Run ``r`` computes exactly what the one-run step computes on its slices (tests/test_fast.py). With
     ``limits`` too, each run is the safe one-run step (its own ``guard [R, 4 n]`` after ``out``, then
     ``rate``; counters ``[R, N_COUNTERS]``): a bad sample holds that run only.
@@ -103,13 +109,16 @@ def make_step(
     if memory and fel.leak:
         raise ValueError("fel: the fused step runs MemoryFEL with leak=0 only (the reference back end has the leak)")
     by_input = drive == "input"
-    lay = layout(skill, fel)
+    lay = layout(skill, fel, ramped)
     k = skill.ptp.n_freq
 
     def step(state, ptp_weight, counters, dmp_weight, goal, meas, flags, rate=None):
         u, q, qd = meas[..., lay.u], meas[..., lay.q], meas[..., lay.qd]
         new, h = skill._step(lay.unpack(state), u if by_input else None, None if by_input else u, dt, dmp_weight, goal,
                              ptp_weight)
+        if ramped:
+            r = meas[..., lay.ramp]
+            h = h.ramped(meas[..., lay.hold], meas[..., lay.anchor], r[..., 0:1], r[..., 1:2], r[..., 2:3])
         tau_b = controller.feedback(h.p, h.pd, q, qd)
         cov = state[..., lay.learner].reshape(k, k) if memory else None
         if fel is not None:
@@ -171,7 +180,7 @@ def guard(
         # a sum is finite only if every term is (an overflow to inf counts as non-finite: conservative), and one
         # reduction is cheaper than an isfinite per element and an all()
         ok = ok & torch.isfinite(new.sum(-1) + out.sum(-1))
-        stuck, q_last, frozen = stuck_update(q, q_last, frozen, p_last, new[..., y], ok, lim, dt)
+        stuck, q_last, frozen = stuck_update(q, q_last, frozen, p_last, out[..., 3 * n :], ok, lim, dt)  # p_d commanded
         ok = ok & ~stuck
         every = ok.all() & torch.isfinite(w.sum())
         c = torch.where(every, c, counters[learner])

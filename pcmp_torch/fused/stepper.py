@@ -123,6 +123,10 @@ class FusedStep:
         holds one of this configuration (checked against the eager step on first use; :attr:`cached`
         says whether it did) and put a new build there. The package is copied to ``package_path`` when
         one is given. Default True.
+    ramped : bool
+        The step takes a leader's ramp ``[r, r', r'', hold, anchor]`` after ``[u, q, qd]`` in :attr:`meas` (write it in
+        place before each call; :func:`make_step`), as a :class:`~pcmp_torch.runtime.Runner` with a measured leader
+        does; :meth:`reset` sets ``r = 1`` (the plain step's output). Default False.
     background : bool
         ``"aoti"`` without a cached package: build it in a separate process (``python -m
         pcmp_torch.fused.stepper``, detached: it finishes and fills the cache even if this process ends first)
@@ -162,6 +166,7 @@ class FusedStep:
         runs: int | None = None,
         cache: bool = True,
         background: bool = False,
+        ramped: bool = False,
     ) -> None:
         if backend not in BACKENDS:
             raise ValueError(f"backend: expected one of {BACKENDS}, got {backend!r}")
@@ -171,17 +176,17 @@ class FusedStep:
         if runs is not None and (isinstance(runs, bool) or not isinstance(runs, int) or runs < 1):
             raise ValueError(f"runs: expected None or an int >= 1, got {runs!r}")
         self.skill, self.fel, self.backend, self.runs = skill, fel, backend, runs
-        self.layout = layout(skill, fel)
+        self.layout = layout(skill, fel, ramped)
         self.limits = limits = resolve(limits, unsafe, skill.n_dof, "FusedStep", robot)
-        self._step = InPlace(make_step(skill, controller, dt, fel, drive, limits, runs is not None), fel is not None,
+        self._step = InPlace(make_step(skill, controller, dt, fel, drive, limits, runs is not None, ramped), fel is not None,
                              limits is not None)
         # what the compiled step is made of (the per-run step's package takes any number of runs)
-        self._config = (skill, controller, fel, float(dt), drive, limits, runs is not None)
+        self._config = (skill, controller, fel, float(dt), drive, limits, runs is not None) + ((True,) if ramped else ())
         self._package_path, self._inductor_configs, self._cache = package_path, inductor_configs, cache
         self._background = background
         self._pending: _Pending | None = None  # the background build being waited for
         self._options = {"drive": drive, "limits": limits, "unsafe": limits is None, "runs": runs,
-                         "inductor_configs": inductor_configs}  # what a background builder rebuilds the step with
+                         "inductor_configs": inductor_configs, "ramped": ramped}  # what a background builder rebuilds
         self._controller, self._dt = controller, float(dt)
         self.package: Path | None = None  # the AOTInductor .pt2, once built
         self.cached = False  # the "aoti" package came from the on-disk cache
@@ -213,6 +218,8 @@ class FusedStep:
         self._state = lay.pack(state, skill.oscillator.input_scale, self.fel.C if lay.n_learn else None)
         self._cov = None
         self.meas = self._state.new_zeros(*batch, self.layout.meas)
+        if lay.ramped:  # the plain step's output until a ramp is written: r = 1, r' = r'' = 0
+            self.meas[..., lay.ramp.start] = 1.0
         self.out = self._state.new_zeros(*batch, self.layout.out + (0 if self.limits is None else 2))
         zero = self._state.new_zeros(*batch, n)
         self.guard = guard_state(zero if tau0 is None else zero + torch.as_tensor(tau0).to(zero))
@@ -476,7 +483,8 @@ def _build_in_background(spec_path: str) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # (an unsafe step's warning was the parent's to give)
         fs = FusedStep(spec["skill"], spec["controller"], spec["dt"], spec["fel"], drive=spec["drive"],
-                       limits=spec["limits"], unsafe=spec["unsafe"], inductor_configs=spec["inductor_configs"])
+                       limits=spec["limits"], unsafe=spec["unsafe"], inductor_configs=spec["inductor_configs"],
+                       ramped=spec["ramped"])
     fs.reset(spec["state"])
     configs = aoti.CONFIGS if spec["inductor_configs"] is None else spec["inductor_configs"]
     aoti.compile_package(fs._step, fs._args(), spec["keys"], None, configs)

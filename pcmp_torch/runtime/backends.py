@@ -1,7 +1,8 @@
 """The control step's back ends, what each supports, and the one argument check every runner makes.
 
 ``"reference"`` is the modules' public, validated API (``PCMP.step``, the controller, the learner's
-``step``): every learner, learning signal and measured leader, one run at a time. The fused back ends
+``step``): every learner, learning signal and measured leader, one run at a time; the fused back ends run
+measured leaders too (the leader's ramp is part of their measurement). The fused back ends
 (:class:`~pcmp_torch.fused.FusedStep`: ``"eager"``, ``"compile"``, ``"aoti"``) run the same math as one
 function of packed tensors (FEL, eq 21, or :class:`~pcmp_torch.learn.MemoryFEL`, on the feedback torque
 ``tau_b``), batched over runs.
@@ -28,7 +29,7 @@ class Backend(NamedTuple):
 
 REGISTRY: dict[str, Backend] = {
     "reference": Backend(LEARNERS, SIGNALS, leader=True, batched=False, fused=False),
-    **{name: Backend(LEARNERS, ("tau_b",), leader=False, batched=True, fused=True) for name in FUSED},
+    **{name: Backend(LEARNERS, ("tau_b",), leader=True, batched=True, fused=True) for name in FUSED},
 }
 """Every back end by name, with what it supports."""
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 import torch
@@ -29,7 +29,7 @@ from ..fused.layout import EVENTS
 from ..learn import FEL, MemoryFEL
 from ..presets import RATES, RECOMMENDED, for_task
 from ..presets import preset as resolve_preset
-from ..primitive import PCMP, PCMPOutput, PCMPState
+from ..primitive import PCMP, PCMPState
 from ..safety import (
     Limits,
     UnsafeWarning,
@@ -48,9 +48,18 @@ from .deficit import AccelerationFilter, inertial_deficit
 if TYPE_CHECKING:
     from ..tasks import Task
 
-SyncGate = Callable[[PCMPOutput, PCMPState, float, bool], tuple[PCMPOutput, bool]]
-"""``gate(h, state, u, learning) -> (h, learning)``: shapes the P-CMP's output and the learning flag after
-each step (a measured leader's sync gate, :meth:`~pcmp_torch.runtime.SourceLeader.gate`)."""
+class SyncGate(Protocol):
+    """A measured leader's engagement gate as the step controller calls it (:class:`~pcmp_torch.runtime.SourceLeader`
+    behind the :class:`~pcmp_torch.runtime.Runner`): before each step, the ramp that shapes the P-CMP's output
+    (:meth:`~pcmp_torch.PCMPOutput.ramped`) and whether the learner may learn; after a valid step, what it did."""
+
+    def ramp(self, learning: bool) -> tuple[torch.Tensor, torch.Tensor, tuple[float, float, float], bool]:
+        """``(hold, anchor, (r, r', r''), learning)`` for the coming step."""
+        ...
+
+    def observe(self, phase: float, omega: float, q_hat: torch.Tensor, p: torch.Tensor, u: float) -> None:
+        """The step's oscillator phase, ``Omega``, estimate ``q_hat``, P-DMP position ``p`` (before the ramp) and input."""
+        ...
 
 
 def make_learner(ptp, learner: str, rate: float | None = None, gate: float | None = None,
@@ -120,7 +129,8 @@ class StepController:
     accel_cutoff_hz : float
         Cut-off of the acceleration estimate's low-pass (``signal="deficit"``).
     sync_gate : SyncGate, optional
-        Called after each P-CMP step (the ``"reference"`` back end).
+        A measured leader's gate: its ramp shapes each step's P-CMP output and learning flag, and it observes every
+        valid step (on every back end: the fused step then takes the ramp as part of its measurement).
     inductor_configs : dict, optional
         Inductor options of the ``"aoti"`` build.
 
@@ -226,7 +236,7 @@ class StepController:
                     self._fused = FusedStep(self.skill, self.controller, self.dt, self._learner,
                                             drive="omega" if self.commanded else "input", backend=self.backend,
                                             limits=self.limits, unsafe=self.limits is None,
-                                            inductor_configs=self._inductor_configs)
+                                            inductor_configs=self._inductor_configs, ramped=self.sync_gate is not None)
             self._fused.reset(state, tau0)
             if guard is not None and self.limits is not None:
                 self._fused.guard.copy_(guard)
@@ -256,14 +266,21 @@ class StepController:
         return self._step_reference(u, q, qd, learn, active)
 
     def _step_fused(self, u, q, qd, learn, active) -> np.ndarray:
-        lay, m, fl = self._fused.layout, self._meas, self._flags
+        lay, m, fl, gate = self._fused.layout, self._meas, self._flags, self.sync_gate
         m[lay.u] = u
         m[lay.q] = q
         m[lay.qd] = qd
+        if gate is not None:
+            hold, anchor, ramp, learn = gate.ramp(learn)
+            m[lay.ramp], m[lay.hold], m[lay.anchor] = ramp, hold.numpy(), anchor.numpy()
         fl[lay.learn] = learn
         fl[lay.active] = True if active is None else active
         self._fused.run()
         out, state = self._out, self._packed  # views of the step's in-place buffers
+        if gate is not None and (self.limits is None or out[lay.invalid] == 0.0):
+            new = lay.unpack(self._fused.packed_state)
+            gate.observe(float(state[lay.phase]), float(state[lay.omega]), self.skill.oscillator.estimate(new.osc),
+                         new.dmp.y.clone(), float(u))
         self.p_d, self.tau_b, self.tau_f = out[lay.p_d], out[lay.tau_b], out[lay.tau_f]
         self.phase, self.omega = state[lay.phase], state[lay.omega]
         return out[lay.tau_u]
@@ -273,13 +290,16 @@ class StepController:
         q_t, qd_t = torch.from_numpy(q), torch.from_numpy(qd)
         u_t = torch.tensor(float(u), dtype=torch.float64)
         valid = lim is None or bool(measurement_ok(u_t, q_t, qd_t, lim))
+        gate = self.sync_gate
         if valid:
             if self.commanded:
                 state, h = skill.step(self._state, None, dt, omega=u_t)
             else:
                 state, h = skill.step(self._state, u_t, dt)
-                if self.sync_gate is not None:
-                    h, learn = self.sync_gate(h, state, float(u), learn)
+            raw = h
+            if gate is not None:
+                hold, anchor, ramp, learn = gate.ramp(learn)
+                h = h.ramped(hold, anchor, *(torch.tensor(v, dtype=h.p.dtype) for v in ramp))
             tau_b = self.controller(h.p, h.pd, h.pdd, q_t, qd_t)
             tau_u = tau_b + h.tau_f
             finite = (tau_u, *state.dmp, state.osc.phase, state.osc.omega)
@@ -308,6 +328,8 @@ class StepController:
                 self.phase, self.omega = self._state.osc.phase, self._state.osc.omega
                 return tau_u.numpy()
         self._state = state
+        if gate is not None:
+            gate.observe(float(raw.phase), float(raw.omega), skill.oscillator.estimate(state.osc), raw.p, float(u))
         signal = tau_b
         if self.signal == "deficit":
             signal = tau_b + inertial_deficit(self.mass_matrix(q), h.pdd.numpy(), self.accel.update(qd))

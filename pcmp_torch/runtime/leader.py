@@ -271,30 +271,52 @@ class SourceLeader:
         self._anchor = None if st["anchor"] is None else st["anchor"].clone()
         self._fast = tuple(float(v) for v in st["fast"])
 
-    def gate(self, t: float, h: PCMPOutput, q_hat: torch.Tensor, u: float, learning: bool) -> tuple[PCMPOutput, bool]:
-        """One control step of the gate: update the criterion with the input ``u``, the oscillator's
-        estimate ``q_hat`` and ``Omega`` (``h.omega``), and return the P-CMP output the controller
-        should track (held, ramped, or ``h`` itself) and whether the P-TP may learn now."""
+    @property
+    def anchor(self) -> torch.Tensor | None:
+        """The P-DMP position the reference is ramped about (:meth:`ramp`): the hold at an engagement, the P-DMP's
+        position at a stop."""
+        return self._anchor
+
+    def ramp(self, t: float, learning: bool) -> tuple[tuple[float, float, float], bool]:
+        """Before the control step at ``t``: the ramp weight and its time derivatives ``(r, r', r'')`` from the
+        decisions up to the last observed step (:meth:`observe`), and whether the P-TP may learn at ``t`` (``learning``,
+        synchronised and fully engaged). The step's P-CMP output is then ``h.ramped(hold, anchor, r, r', r'')``
+        (:meth:`~pcmp_torch.PCMPOutput.ramped`, :attr:`hold` and :attr:`anchor` as they are now)."""
+        r = self._ramp(t)
+        return r, learning and self.synced and r[0] == 1.0
+
+    def observe(self, t: float, phase: float, omega: float, q_hat: torch.Tensor, p: torch.Tensor, u: float) -> None:
+        """After the control step at ``t``: update the criterion with the input ``u``, the oscillator's estimate
+        ``q_hat`` and ``Omega`` (and its ``phase``, the estimate of a source without one), the stop rule, and the
+        engagement: a stop while engaged starts the ramp-out about the P-DMP position ``p`` (the step's, before any
+        ramp), a synchronisation while not stopped the ramp-in from the hold. The next step's :meth:`ramp` reads
+        the result: the gate acts one control period after what it observes, the same on every back end."""
         self._t = t
         if self._truth is None:
-            self._estimate = (t, float(h.phase), float(h.omega))
-        self._mon, ok = self.monitor.step(self._mon, torch.tensor(u, dtype=q_hat.dtype), q_hat, h.omega, self.dt)
+            self._estimate = (t, phase, omega)
+        self._mon, ok = self.monitor.step(self._mon, torch.tensor(u, dtype=q_hat.dtype), q_hat,
+                                          torch.tensor(omega, dtype=q_hat.dtype), self.dt)
         self.synced = bool(ok)
-        self._watch_stop(u, float(h.omega))
+        self._watch_stop(u, omega)
         if self.synced and self.sync_time is None:
             self.sync_time = t
         if self._release is None and self._engage is not None and self.stopped:  # ramp out about the pose now
             r_now = self._ramp(t)[0]
-            self.hold = self.hold + r_now * (h.p - self._anchor)
-            self._anchor, self._release = h.p.clone(), (t, r_now)
+            self.hold = self.hold + r_now * (p - self._anchor)
+            self._anchor, self._release = p.clone(), (t, r_now)
         elif self.synced and not self.stopped and (self._engage is None or self._ramp(t)[0] == 0.0):
             self._engage, self._release, self._anchor = t, None, self.hold.clone()  # ramp in from the hold
-        r, rd, rdd = self._ramp(t)
-        if r == 1.0:
-            return h, learning and self.synced
-        e = h.p - self._anchor
-        return h._replace(p=self.hold + r * e, pd=r * h.pd + rd * e, pdd=r * h.pdd + 2 * rd * h.pd + rdd * e,
-                          tau_f=r * h.tau_f), False
+
+    def gate(self, t: float, h: PCMPOutput, q_hat: torch.Tensor, u: float, learning: bool) -> tuple[PCMPOutput, bool]:
+        """One control step of the gate on the reference path: :meth:`ramp` at ``t`` applied to the step's output
+        ``h`` (held, ramped, or ``h`` itself), then :meth:`observe` of it; returns the output the controller
+        should track and whether the P-TP may learn now."""
+        (r, rd, rdd), learn = self.ramp(t, learning)
+        hold, anchor = self.hold, self._anchor
+        self.observe(t, float(h.phase), float(h.omega), q_hat, h.p, u)
+        like = h.p
+        ramped = h.ramped(hold, anchor, *(torch.tensor(v, dtype=like.dtype) for v in (r, rd, rdd)))
+        return ramped, learn
 
     def _watch_stop(self, u: float, omega: float) -> None:
         """Update the input's fast and slow running variances (time constants ``stop_periods`` and

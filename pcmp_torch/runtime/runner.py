@@ -35,7 +35,7 @@ from .._checks import check_count, check_positive
 from ..control import CompliantController
 from ..learn import FEL, RLS, MemoryFEL
 from ..oscillator import OscillatorState
-from ..primitive import PCMP, PCMPOutput, PCMPState
+from ..primitive import PCMP, PCMPState
 from ..safety import Limits
 from ..sim import MujocoPlant
 from .backends import LEARNERS, SIGNALS, check_backend
@@ -121,6 +121,23 @@ class _OnePlant:
 
     def saturations(self) -> np.ndarray:
         return np.array([self.port.saturations()])
+
+
+class _LeaderGate:
+    """The runner's measured leader as its step controller's :class:`~.controller.SyncGate`: the leader's
+    :meth:`~.leader.SourceLeader.ramp` and :meth:`~.leader.SourceLeader.observe` at the time of the step's end."""
+
+    def __init__(self, runner: Runner) -> None:
+        self.runner = runner
+
+    def ramp(self, learning: bool) -> tuple[torch.Tensor, torch.Tensor, tuple[float, float, float], bool]:
+        r = self.runner
+        weights, learn = r.leader.ramp(r.t + r.dt, learning)
+        return r.leader.hold, r.leader.anchor, weights, learn
+
+    def observe(self, phase: float, omega: float, q_hat: torch.Tensor, p: torch.Tensor, u: float) -> None:
+        r = self.runner
+        r.leader.observe(r.t + r.dt, phase, omega, q_hat, p, u)
 
 
 class Runner:
@@ -215,7 +232,7 @@ class Runner:
             skill, self.ctrl, dt, backend=backend, learner=learner, signal=signal, rate=rate, gate=gate,
             learner_options=learner_options, commanded=commanded, accel_cutoff_hz=accel_cutoff_hz,
             mass_matrix=self._port.own_mass_matrix if signal == "deficit" else None,
-            sync_gate=None if leader is None else self._sync_gate, unsafe=unsafe, limits=limits, robot=task.robot)
+            sync_gate=None if leader is None else _LeaderGate(self), unsafe=unsafe, limits=limits, robot=task.robot)
         self.accel = self.control.accel
         self.rls = RLS(skill.dmp, forgetting=0.998, mode="global") if rls else None
         self.demo = Demonstration.from_task(task)
@@ -240,10 +257,6 @@ class Runner:
     @state.setter
     def state(self, value: PCMPState) -> None:
         self.control.reset(value)
-
-    def _sync_gate(self, h: PCMPOutput, state: PCMPState, u: float, learning: bool) -> tuple[PCMPOutput, bool]:
-        """The measured leader's sync gate at the end of this step (:meth:`SourceLeader.gate`)."""
-        return self.leader.gate(self.t + self.dt, h, self.skill.oscillator.estimate(state.osc), u, learning)
 
     def reset(self, freq_hz: float, osc_state: OscillatorState | None = None) -> None:
         """A fresh start at the leader's phase: the robot on the demonstrated motion at ``freq_hz``, the

@@ -84,8 +84,8 @@ def test_bad_arguments():
     with pytest.raises(ValueError, match="t/phase"):
         MeasuredLeader().offset_to([], [])
     task = swing_task()
-    with pytest.raises(ValueError, match="leader"):
-        Runner(task, make_skill(task, 2 * math.pi), backend="eager", leader=MeasuredLeader())
+    with pytest.raises(ValueError, match="leader: a measured leader drives the oscillator's input"):
+        Runner(task, make_skill(task, 2 * math.pi), backend="eager", commanded=True, leader=MeasuredLeader())
 
 
 @pytest.mark.slow

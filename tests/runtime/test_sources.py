@@ -244,7 +244,31 @@ def test_a_leader_driven_run_resumes_bit_identically():
 
 
 @pytest.mark.slow
-def test_the_robot_disengages_when_the_leader_stops_and_reengages_when_it_goes_again():
+@pytest.mark.parametrize("backend", ["eager", "aoti"])
+def test_a_leader_driven_run_on_the_fused_step_equals_the_reference(backend):
+    """A measured leader on a fused back end (its ramp part of the step's measurement): 6.5 s across the gate
+    opening (a loose criterion that stays passed), the 2 s ramp-in and the first second of learning: the same sync
+    time, joint positions and P-TP weights as on the reference path to 1e-9 (float64)."""
+    def run(backend):
+        leader = MeasuredLeader((0.0,), (1.0,), seed=1, start_seed=0, omega_error=0.1,
+                                monitor=SyncMonitor(window=0.5, freq_tol=0.1, error_tol=1.0))
+        task = swing_task()
+        runner = Runner(task, make_skill(task, 2 * math.pi, PAFO(**swing.LEADER_OSCILLATOR), "poly"), leader=leader,
+                        backend=backend)
+        runner.execute(leader.freq_hz, seconds=6.5, window=0.5)
+        return runner
+
+    ref, fused = run("reference"), run(backend)
+    assert ref.leader.sync_time is not None and fused.leader.sync_time == ref.leader.sync_time
+    assert fused.leader.engaged == ref.leader.engaged
+    torch.testing.assert_close(torch.stack(fused.log.q), torch.stack(ref.log.q), rtol=0, atol=1e-9)
+    torch.testing.assert_close(fused.skill.ptp.weight, ref.skill.ptp.weight, rtol=0, atol=1e-9)
+    assert float(ref.skill.ptp.weight.detach().abs().max()) > 0  # it learned after the ramp-in
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("backend", ["reference", "aoti"])
+def test_the_robot_disengages_when_the_leader_stops_and_reengages_when_it_goes_again(backend):
     """Stop and go (docs/leader.md, "Stop and go"): a knee leader walks at 1 Hz, stands still 6 s at whatever angle
     it reached, then walks on at 0.9 Hz. While it walks the stop rule never fires (engaged without a break from the
     ramp-in to the stop); within 0.5 s of the stop the robot ramps out to a hold at its pose (weight 0 by 1.5 s),
@@ -255,7 +279,8 @@ def test_the_robot_disengages_when_the_leader_stops_and_reengages_when_it_goes_a
     leader = MeasuredLeader((t_stop, t_stop, t_go, t_go), (1.0, 0.0, 0.0, 0.9), seed=1, start_seed=1, omega_error=0.1,
                             monitor=SyncMonitor(**QUICK))
     task = swing_task()
-    runner = Runner(task, make_skill(task, 2 * math.pi, PAFO(**swing.LEADER_OSCILLATOR), "poly"), leader=leader)
+    runner = Runner(task, make_skill(task, 2 * math.pi, PAFO(**swing.LEADER_OSCILLATOR), "poly"), leader=leader,
+                    backend=backend)
     runner.execute(leader.freq_hz, seconds=t_end, window=0.25)
     lg = runner.log
     ends = torch.tensor([r["t"] for r in lg.periods])
@@ -283,7 +308,8 @@ def test_the_robot_disengages_when_the_leader_stops_and_reengages_when_it_goes_a
 
 
 @pytest.mark.slow
-def test_a_run_resumes_bit_identically_across_a_stop():
+@pytest.mark.parametrize("backend", ["reference", "aoti"])
+def test_a_run_resumes_bit_identically_across_a_stop(backend):
     """The gate's stop state (the running variances, the ramp-out's start and weight, its anchor) travels in
     ``Runner.state_dict()``: 13.4 s straight equals 12.6 s (inside the ramp-out after a stop at 12 s),
     checkpoint, 0.8 s in a new runner, bit for bit."""
@@ -293,7 +319,8 @@ def test_a_run_resumes_bit_identically_across_a_stop():
         leader = MeasuredLeader((12.0, 12.0, 18.0, 18.0), (1.0, 0.0, 0.0, 0.9), seed=1, start_seed=1, omega_error=0.1,
                                 monitor=SyncMonitor(**QUICK))
         task = swing_task()
-        return Runner(task, make_skill(task, 2 * math.pi, PAFO(**swing.LEADER_OSCILLATOR), "poly"), leader=leader)
+        return Runner(task, make_skill(task, 2 * math.pi, PAFO(**swing.LEADER_OSCILLATOR), "poly"), leader=leader,
+                      backend=backend)
 
     straight = runner()
     straight.execute(straight.leader.freq_hz, seconds=12.6, window=0.2)
