@@ -255,3 +255,15 @@ def test_quick_start_timings_are_docs_bench_quickstart_json():
     ref = "pcmp_torch reference (modules, eager, {})"
     slower = step[ref.format("autograd on")] / step[ref.format("inference_mode")]
     assert f"{slower:.1f}x slower on the 7-DOF step" in text
+
+
+def test_stop_go_table_is_docs_bench_stop_go_json():
+    """docs/leader.md, "Stop and go": the re-lock table is ``benchmarks/stop_go.py``'s ``docs/bench_stop_go.json``."""
+    d = _data("bench_stop_go.json")
+    text = (ROOT / "docs" / "leader.md").read_text()
+    for name in ("leader (kappa 4)", "per period", "default (kappa 6)"):
+        r = d[name]
+        row = (f"| {name} | {r['median_periods']:.1f} | {r['max_periods']:.1f} | {r['within_5']:.3f} | {r['within_8']:.3f} | "
+               f"{r['offset_spread_before']:.4f} | {r['offset_spread_after']:.4f} |")
+        assert row in text, row
+    assert f"{d['default (kappa 6)']['runs']} runs per oscillator" in " ".join(text.split())

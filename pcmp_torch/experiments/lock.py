@@ -240,3 +240,94 @@ def frequency_lock(
         "periods": periods, "lock_periods": lock_periods, "ratio": list(ratio), "dt": dt, "tolerance": tolerance,
         "noise": noise, "omega_error": omega_error, "seed": seed,
     }
+
+
+@torch.no_grad()
+def stop_go(
+    oscillator: AdaptiveOscillator,
+    n: int = 48,
+    freq_range: tuple[float, float] = (0.7, 1.3),
+    walk_seconds: float = 30.0,
+    stand_range: tuple[float, float] = (3.0, 8.0),
+    after_periods: float = 40.0,
+    average_periods: int = 5,
+    dt: float = 1e-3,
+    tolerance: float = 0.02,
+    omega_error: float = 0.3,
+    noise_deg: float = 0.5,
+    seed: int = 0,
+) -> dict:
+    """Re-lock after a stop and go: a knee leader walks, stands still, and walks on at another stride frequency.
+
+    Each of ``n`` runs gets its own knee-flexion leader (:func:`pcmp_torch.signals.leader_signal`: random gain,
+    offset and start phase, ``noise_deg`` sensor noise) that walks at ``f_1`` for ``walk_seconds``, stands still
+    for a time uniform on ``stand_range`` (its knee held at the angle it reached: the phase stops, the frequency
+    drops to 0 within 1 ms), then walks at ``f_2`` for ``after_periods`` periods (``f_1``, ``f_2`` uniform on
+    ``freq_range``), and a random oscillator start (phase uniform, ``Omega(0)`` within ``omega_error`` of ``f_1``,
+    zero coefficients). A run's *re-lock time* is the last moment after the restart at which ``Omega`` was
+    ``tolerance`` (relative) or more off ``2 pi f_2``, in periods of ``f_2`` after the restart (0: it never left);
+    the *phase offset* ``phi(t_k) - theta(t_k)`` (the phase before the step of ``t_k``, as in
+    :func:`offset_spread`) is circular-averaged over the last ``average_periods`` periods before the stop and
+    before the end. Runs not locked before the stop (2 %) are reported and left out of the re-lock figures.
+    Returns the re-lock times, their median and maximum, the fractions within 5 and 8 periods, the offsets'
+    spread before the stop and at the end (relative to their circular means, over the runs locked at both) and
+    the change of each run's offset across the stop.
+    """
+    like = oscillator.cos_index
+    d = like.dtype
+    g = torch.Generator().manual_seed(seed)
+    u = torch.rand(4, n, generator=g, dtype=d)
+    f1 = freq_range[0] + (freq_range[1] - freq_range[0]) * u[0]
+    f2 = freq_range[0] + (freq_range[1] - freq_range[0]) * u[1]
+    stand = stand_range[0] + (stand_range[1] - stand_range[0]) * u[2]
+    t_stop, t_go = torch.full_like(f1, walk_seconds), walk_seconds + stand
+    end = t_go + after_periods / f2
+    steps = round(float(end.max()) / dt)
+    t = torch.arange(steps, dtype=d) * dt
+    q, theta = torch.empty(steps, n, dtype=d), torch.empty(steps, n, dtype=d)
+    for j in range(n):
+        ts, tg = float(t_stop[j]), float(t_go[j])
+        sig = leader_signal(t, knots=(ts, ts, tg, tg), freqs_hz=(float(f1[j]), 0.0, 0.0, float(f2[j])),
+                            noise_deg=noise_deg, seed=seed * 100_003 + j)
+        q[:, j], theta[:, j] = sig.q, sig.theta
+    w1, w2 = 2 * math.pi * f1, 2 * math.pi * f2
+    state = oscillator.initial_state((n,), 2 * math.pi * u[3], w1 * (1.0 + omega_error * (2.0 * torch.rand(n, generator=g,
+                                     dtype=d) - 1.0)))
+    before = (t_stop - average_periods / f1, t_stop)
+    after = (end - average_periods / f2, end)
+    sums = torch.zeros(2, 2, n, dtype=d)  # (before, after) x (sin, cos)
+    last_out = t_go.clone()
+    locked_before = torch.zeros(n, dtype=torch.bool)
+    for k in range(steps):
+        tk = k * dt
+        dphi = state.phase - theta[k]
+        for i, (lo, hi) in enumerate((before, after)):
+            on = ((tk >= lo) & (tk < hi)).to(d)
+            sums[i, 0] += torch.sin(dphi) * on
+            sums[i, 1] += torch.cos(dphi) * on
+        state = oscillator.step(state, q[k], dt)
+        if abs(tk + dt - walk_seconds) < 0.5 * dt:
+            locked_before = (state.omega - w1).abs() < tolerance * w1
+        out = ((state.omega - w2).abs() >= tolerance * w2) & (tk >= t_go) & (tk < end)
+        last_out = torch.where(out, torch.full_like(last_out, tk + dt), last_out)
+    relock = ((last_out - t_go) * f2)[locked_before]
+    offsets = torch.atan2(sums[:, 0], sums[:, 1])  # [2, n]
+    final_locked = (state.omega - w2).abs() < tolerance * w2
+    both = locked_before & final_locked
+    centred = [circular_deviation(o[both]) for o in offsets]
+    change = torch.remainder(offsets[1] - offsets[0] + math.pi, 2 * math.pi) - math.pi
+    return {
+        "relock_periods": [round(float(v), 3) for v in relock],
+        "median_periods": float(relock.median()),
+        "max_periods": float(relock.max()),
+        "within_5": float((relock <= 5.0).double().mean()),
+        "within_8": float((relock <= 8.0).double().mean()),
+        "locked_before_stop": int(locked_before.sum()),
+        "locked_at_end": int(final_locked.sum()),
+        "offset_spread_before": float(centred[0].max() - centred[0].min()),
+        "offset_spread_after": float(centred[1].max() - centred[1].min()),
+        "offset_change_max": float(change[both].abs().max()),
+        "runs": n, "freq_range": list(freq_range), "walk_seconds": walk_seconds, "stand_range": list(stand_range),
+        "after_periods": after_periods, "tolerance": tolerance, "omega_error": omega_error, "noise_deg": noise_deg,
+        "dt": dt, "seed": seed,
+    }

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 import pcmp_torch as pc
-from pcmp_torch.experiments.lock import frequency_lock, lock_rates, offset_spread
+from pcmp_torch.experiments.lock import frequency_lock, lock_rates, offset_spread, stop_go
 from pcmp_torch.signals import fundamental_phase
 
 pytestmark = pytest.mark.slow  # long tests (pytest --durations=0): not in the inner loop
@@ -127,3 +127,15 @@ def test_rates_per_period_lock_the_same_from_low_to_high_frequency():
     assert per[0.5]["locked"] >= 11 / 12 and per[2.0]["locked"] >= 11 / 12
     assert abs(per[0.5]["median_periods"] - per[2.0]["median_periods"]) < 3.0  # lock time in periods alike (~8)
     assert sec[2.0]["locked"] >= 10 / 12 and sec[0.5]["locked"] <= 2 / 12
+
+
+@pytest.mark.slow
+def test_the_default_oscillator_relocks_after_a_short_stop_at_the_same_phase():
+    """Stop and go (:func:`~pcmp_torch.experiments.lock.stop_go`): 8 knee leaders walk 20 s at 0.9-1.1 Hz, stand
+    1-3 s, walk on at 0.9-1.1 Hz. Every run re-locks (2 %) within 8 periods (measured: at most 5.0, median 4.3)
+    and comes back to the offset it had (change at most 0.05 rad, measured 0.016; spread over the runs at the end
+    0.006 rad, measured 0.0021)."""
+    r = stop_go(pc.PAFO(), n=8, freq_range=(0.9, 1.1), walk_seconds=20.0, stand_range=(1.0, 3.0), after_periods=20.0)
+    assert r["locked_before_stop"] == r["locked_at_end"] == 8
+    assert r["max_periods"] <= 8.0 and r["median_periods"] <= 6.0
+    assert r["offset_change_max"] < 0.05 and r["offset_spread_after"] < 0.006
