@@ -267,3 +267,14 @@ def test_stop_go_table_is_docs_bench_stop_go_json():
                f"{r['offset_spread_before']:.4f} | {r['offset_spread_after']:.4f} |")
         assert row in text, row
     assert f"{d['default (kappa 6)']['runs']} runs per oscillator" in " ".join(text.split())
+
+
+def test_performance_step_targets_are_docs_bench_step_json():
+    """docs/performance.md, "One control step": the ratios stated against the targets are ``docs/bench_step.json``'s."""
+    d = _data("bench_step.json")["ratios_to_mp_euler"]
+    text = " ".join((ROOT / "docs" / "performance.md").read_text().split())
+    ref = "pcmp_torch reference (modules, eager{})"
+    for phrase in (f"the default AOTInductor step is {d['pcmp_torch fused, aoti']:.2f}x",
+                   f"one {d['pcmp_torch fused, aoti unsafe']:.2f}x (target <= 1.0",
+                   f"modules {d[ref.format('')]:.2f}x under `no_grad`, {d[ref.format(', inference_mode')]:.2f}x under"):
+        assert phrase in text, phrase

@@ -214,6 +214,11 @@ def elbow_plots(records: list, rel: list, weights: list, stages: tuple, log, out
     for a in ax:
         for s in stages:
             a.axvline(s, color="k", lw=0.6)
+    bounds = (0.0, *stages)
+    for s, name in zip(bounds, ("1: no feed-forward", "2: learning (FEL)", "3: frozen, validation"), strict=False):
+        ax[0].annotate(f"stage {name}", (s, 1.0), xycoords=("data", "axes fraction"), fontsize=7, xytext=(3, -11),
+                       textcoords="offset points")
+    ax[0].set_title("Panda elbow stretching, frequency sweep 0.1-0.45 Hz (Fig 8)", fontsize=9)
     paths = [_save(fig, out / "elbow_learning.png")]
     picks = [len(weights) // 4, len(weights) // 2, len(weights) - 1]
     fig, ax = plt.subplots(1, 3, figsize=(11, 3.2))
@@ -223,7 +228,7 @@ def elbow_plots(records: list, rel: list, weights: list, stages: tuple, log, out
         im = a.imshow(weights[i][joint].T.numpy(), aspect="auto", origin="lower", cmap="coolwarm", vmin=-vmax, vmax=vmax)
         a.set_title(f"joint 4 weights, t = {t[i]:.0f} s")
         a.set_xlabel("phase kernel i")
-    ax[0].set_ylabel("frequency kernel j")
-    fig.colorbar(im, ax=ax, label="v_ij [Nm]")
+    ax[0].set_ylabel("frequency kernel j (eq 18)")
+    fig.colorbar(im, ax=ax, label="weight v_ij [Nm]")
     paths.append(_save(fig, out / "elbow_weights.png", tight=False))
     return paths
