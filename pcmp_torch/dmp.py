@@ -160,8 +160,8 @@ class PDMP(Configurable, nn.Module):
         f = (self.basis(phase) if basis is None else basis) @ (self.weight if weight is None else weight).T
         if not (isinstance(amplitude, float) and amplitude == 1.0):
             f = amplitude * f
-        # om (alpha_z (beta_z (g - y) - z) + f), as f + alpha_z beta_z (g - y) - alpha_z z
-        return om * torch.add(torch.add(f, g - state.y, alpha=self.alpha_z * self.beta_z), state.z, alpha=-self.alpha_z)
+        # (not torch.add(f, ..., alpha=...): Inductor's matmul-epilogue fusion of torch 2.13 drops that alpha)
+        return om * (self.alpha_z * (self.beta_z * (g - state.y) - state.z) + f)
 
     def step(
         self,
@@ -209,7 +209,7 @@ class PDMP(Configurable, nn.Module):
         """Step and also return ``(yd, ydd)`` at the new state (used by :meth:`rollout` and PCMP)."""
         om = omega.unsqueeze(-1)
         zd = self._z_dot(state, phase, om, goal, amplitude, weight, basis)
-        z = torch.add(state.z, zd, alpha=dt)
+        z = state.z + dt * zd
         y = torch.addcmul(state.y, om, z, value=dt)  # semi-implicit: y moves with the new z
         return DMPState(y, z), om * z, zd * om
 

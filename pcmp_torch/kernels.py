@@ -22,7 +22,7 @@ import math
 
 import torch
 
-from ._checks import check_count, check_positive
+from ._checks import check_count, check_positive, is_traced
 
 TWO_PI = 2.0 * math.pi
 
@@ -158,3 +158,17 @@ def wrap_phase(phase: torch.Tensor) -> torch.Tensor:
     """
     r = torch.remainder(phase, TWO_PI)
     return r.masked_fill(r >= TWO_PI, 0.0)
+
+
+def join_last(parts: list[torch.Tensor]) -> torch.Tensor:
+    """``torch.cat(parts, -1)`` for parts of one leading shape; while traced (compiled, exported or under
+    ``torch.func``), written block by block into one new tensor instead: under ``vmap`` the rule of ``cat`` reads
+    the concrete batch size, which would pin an exported per-run step to one number of runs."""
+    if not is_traced(parts[0]):
+        return torch.cat(parts, -1)
+    x = parts[0].new_empty(*parts[0].shape[:-1], sum(p.shape[-1] for p in parts))
+    i = 0
+    for part in parts:
+        x[..., i : i + part.shape[-1]] = part
+        i += part.shape[-1]
+    return x

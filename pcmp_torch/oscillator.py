@@ -100,7 +100,7 @@ from torch import nn
 from . import harmonic_lock
 from ._checks import as_tensor, check_count, check_dt, check_finite, check_positive
 from ._config import Configurable
-from .kernels import TWO_PI, wrap_phase
+from .kernels import TWO_PI, join_last, wrap_phase
 
 PAPER_OSCILLATOR = {"order": 4, "kappa": 20.0, "eta": 2.0, "normalize": False, "subharmonic": False}
 """Section 4's settings (m 4, kappa 20, eta 2, unit-amplitude inputs, no normalisation): ``PAFO(**PAPER_OSCILLATOR)``."""
@@ -355,7 +355,7 @@ class AdaptiveOscillator(Configurable, nn.Module):
 
     def _step(self, state: OscillatorState, q: torch.Tensor, dt: float) -> OscillatorState:
         # A and B as one vector (A_0..A_m, B_s..B_m) against the terms of eq 5: one product, one update
-        coef = torch.cat([state.a, state.b], -1)
+        coef = join_last([state.a, state.b])
         trig = self._trig(state.phase)
         terms = trig[..., :-1]
         scale = self._scale(state)

@@ -15,6 +15,7 @@ import torch
 
 from .. import harmonic_lock
 from ..dmp import DMPState
+from ..kernels import join_last
 from ..learn.fel import FeedbackLearner
 from ..learn.memory_fel import MemoryFEL
 from ..oscillator import OscillatorState
@@ -201,14 +202,7 @@ class Layout(NamedTuple):
                 raise ValueError(f"learner: the layout holds {self.n_learn} values of learner state, got "
                                  f"{None if learner is None else learner.numel()}")
             parts.append(learner.reshape(self.n_learn).expand(*o.phase.shape, self.n_learn))
-        # written column block by column block, not torch.cat: vmap's rule for cat reads concrete batch sizes,
-        # which would pin the per-run step's export to one number of runs
-        x = o.phase.new_empty(*o.phase.shape, self.state)
-        i = 0
-        for part in parts:
-            x[..., i : i + part.shape[-1]] = part
-            i += part.shape[-1]
-        return x
+        return join_last(parts)  # (not torch.cat while traced: it would pin the per-run step's number of runs)
 
     def unpack(self, x: torch.Tensor) -> PCMPState:
         """Inverse of :meth:`pack` (views into ``x``)."""
