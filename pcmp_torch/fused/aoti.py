@@ -6,11 +6,11 @@ its C++ runner (``AOTIModelPackageLoader.run``): no guards, no Python in the ste
 The package is the kind PyTorch's C++ API loads (``torch::inductor::AOTIModelPackageLoader``) for a
 real-time loop: :mod:`pcmp_torch.deploy` and ``deploy/`` run it in a C++ loop against MuJoCo.
 
-A build takes seconds, so :func:`build` first looks in the on-disk cache of
-:mod:`pcmp_torch.package_cache` (docs/performance.md, "Start-up") and uses an entry only after
-:func:`agrees` has run it once beside the eager step. The per-run step is exported with a symbolic
-number of runs where its configuration allows (one package for every number of runs), else for the
-number it has. Everything a build needs is passed in; the caller keeps what it returns
+A build takes seconds, so the caller first looks in the on-disk cache of :mod:`pcmp_torch.package_cache`
+(:func:`keys`, :func:`from_cache`; docs/performance.md, "Start-up"), which uses an entry only after :func:`agrees`
+has run it once beside the eager step, and builds (:func:`compile_package`) only without one. The per-run step
+is exported with a symbolic number of runs where its configuration allows (one package for every number of
+runs), else for the number it has. Everything a build needs is passed in; the caller keeps what it returns
 (:class:`Package`).
 """
 
@@ -145,30 +145,3 @@ def compile_package(step: torch.nn.Module, args: list[torch.Tensor], keys: dict[
         where = f", cached as {package_cache.store(keys[dynamic], package)}"
     say(f"  built in {time.perf_counter() - start:.1f} s{where}")
     return Package(run, package, False, dynamic)
-
-
-def build(
-    step: torch.nn.Module,
-    args: list[torch.Tensor],
-    config: tuple,
-    inputs: list[torch.Tensor],
-    *,
-    per_run: bool,
-    package_path: str | Path | None,
-    inductor_configs: dict | None,
-    cache: bool,
-) -> Package:
-    """The ``"aoti"`` step of ``step`` for the argument list ``args``: from the package cache (verified
-    with :func:`agrees`) or built (and cached).
-
-    ``config`` is what the step was made of and ``inputs`` the tensors of ``config`` that are inputs of
-    the step (:func:`pcmp_torch.package_cache.key`); ``per_run``: the step of independent runs, exported
-    with a symbolic number of runs where it allows; ``package_path``: where the package is written (or
-    the cached one copied; default a temporary directory); ``inductor_configs``: Inductor options of the
-    build (default :data:`CONFIGS`); ``cache``: use and fill the on-disk cache. Raises ``RuntimeError``
-    where AOTInductor cannot build the step (no working C++ compiler).
-    """
-    inductor_configs = CONFIGS if inductor_configs is None else inductor_configs
-    ks = keys(config, inputs, args, inductor_configs, per_run, cache)
-    hit = from_cache(step, args, ks, package_path)
-    return hit if hit is not None else compile_package(step, args, ks, package_path, inductor_configs)

@@ -182,7 +182,8 @@ class FusedStep:
                              limits is not None)
         # what the compiled step is made of (the per-run step's package takes any number of runs)
         self._config = (skill, controller, fel, float(dt), drive, limits, runs is not None) + ((True,) if ramped else ())
-        self._package_path, self._inductor_configs, self._cache = package_path, inductor_configs, cache
+        self._package_path, self._cache = package_path, cache
+        self._inductor_configs = aoti.CONFIGS if inductor_configs is None else inductor_configs
         self._background = background
         self._pending: _Pending | None = None  # the background build being waited for
         self._options = {"drive": drive, "limits": limits, "unsafe": limits is None, "runs": runs,
@@ -363,15 +364,14 @@ class FusedStep:
             skill, fel = self.skill, self.fel
             inputs = [skill.ptp.weight, skill.dmp.weight, skill.dmp.goal] + ([] if fel is None else [fel.updates, fel.gated])
             inputs += [fel.C] if self.layout.n_learn else []  # (state: its values are no part of the package)
-            configs = aoti.CONFIGS if self._inductor_configs is None else self._inductor_configs
-            keys = aoti.keys(self._config, inputs, args, configs, self.runs is not None, self._cache)
+            keys = aoti.keys(self._config, inputs, args, self._inductor_configs, self.runs is not None, self._cache)
             built = aoti.from_cache(self._step, args, keys, self._package_path)
             if built is None and self._background and self._pending is None and keys[False] is not None:
                 self._pending = _Pending.start(self, keys)
             if self._pending is not None:
                 return self._eager()
             if built is None:
-                built = aoti.compile_package(self._step, args, keys, self._package_path, configs)
+                built = aoti.compile_package(self._step, args, keys, self._package_path, self._inductor_configs)
             return self._use(built)
         if self.backend == "compile":
             say("compiling the fused step with torch.compile on its first call (seconds) ...")
@@ -486,8 +486,7 @@ def _build_in_background(spec_path: str) -> None:
                        limits=spec["limits"], unsafe=spec["unsafe"], inductor_configs=spec["inductor_configs"],
                        ramped=spec["ramped"])
     fs.reset(spec["state"])
-    configs = aoti.CONFIGS if spec["inductor_configs"] is None else spec["inductor_configs"]
-    aoti.compile_package(fs._step, fs._args(), spec["keys"], None, configs)
+    aoti.compile_package(fs._step, fs._args(), spec["keys"], None, fs._inductor_configs)
 
 
 if __name__ == "__main__":

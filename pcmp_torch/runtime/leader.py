@@ -314,9 +314,7 @@ class SourceLeader:
         (r, rd, rdd), learn = self.ramp(t, learning)
         hold, anchor = self.hold, self._anchor
         self.observe(t, float(h.phase), float(h.omega), q_hat, h.p, u)
-        like = h.p
-        ramped = h.ramped(hold, anchor, *(torch.tensor(v, dtype=like.dtype) for v in (r, rd, rdd)))
-        return ramped, learn
+        return h.ramped(hold, anchor, *(torch.tensor(v, dtype=h.p.dtype) for v in (r, rd, rdd))), learn
 
     def _watch_stop(self, u: float, omega: float) -> None:
         """Update the input's fast and slow running variances (time constants ``stop_periods`` and
