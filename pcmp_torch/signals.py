@@ -34,6 +34,17 @@ Defaults (5 s, 1 %, 0.2), measured in ``tests/test_signals.py``: the default P-A
 at 0.8-1.25 Hz (0.5 deg noise, random gain, offset and start, Omega(0) off by up to 30 %, zero
 coefficients) meets them after 26-32 s, and from then on its phase offset to the leader stays within
 0.1 rad of the offset at 60 s.
+
+In periods
+~~~~~~~~~~
+A window in seconds is a different criterion at every frequency: 5 s are five periods of a 1 Hz leader and
+half a period of a 0.1 Hz one (the input's running variance then follows the signal within a period).
+``SyncMonitor(per_period=True)`` counts ``window`` (and the time before trusting) in periods of the
+oscillator's ``Omega``: its rate per step is ``dt |Omega| / (2 pi window)`` (at most 1). With the per-period
+oscillator (:data:`~pcmp_torch.oscillator.PER_PERIOD_OSCILLATOR`) the pair is invariant to the time scale: an
+input ``s`` times slower, sampled ``s`` times slower, passes the criterion at the same sample
+(``tests/test_signals.py``, ``test_a_per_period_monitor_is_invariant_to_the_time_scale``). Not the default: the
+leader experiments and their stored figures use the 5 s window.
 """
 
 from __future__ import annotations
@@ -178,7 +189,7 @@ class SyncState(NamedTuple):
     q_mean: torch.Tensor
     q_var: torch.Tensor
     err_pow: torch.Tensor
-    time: torch.Tensor
+    time: torch.Tensor  # seconds, or periods of Omega with SyncMonitor(per_period=True)
 
 
 class SyncMonitor:
@@ -187,18 +198,29 @@ class SyncMonitor:
     Parameters
     ----------
     window : float
-        Time constant of the running averages and the minimum time before trusting, seconds, > 0.
+        Time constant of the running averages and the minimum time before trusting, > 0: seconds, or periods
+        of the oscillator's ``Omega`` with ``per_period``.
     freq_tol : float
         Bound on the mean relative deviation of ``Omega`` from its running mean, > 0.
     error_tol : float
         Bound on RMS(q - q_hat) / RMS(q - mean q), > 0.
+    per_period : bool
+        Count ``window`` in periods (module docstring, 'In periods'): each step's rate is
+        ``dt |Omega| / (2 pi window)`` and :attr:`SyncState.time` counts periods, so the criterion means the same
+        at every frequency. Default False (seconds).
     """
 
-    def __init__(self, window: float = 5.0, freq_tol: float = 0.01, error_tol: float = 0.2) -> None:
+    def __init__(self, window: float = 5.0, freq_tol: float = 0.01, error_tol: float = 0.2,
+                 per_period: bool = False) -> None:
         check_positive("window", window)
         check_positive("freq_tol", freq_tol)
         check_positive("error_tol", error_tol)
         self.window, self.freq_tol, self.error_tol = float(window), float(freq_tol), float(error_tol)
+        self.per_period = bool(per_period)
+
+    def config(self) -> list:
+        """``[window, freq_tol, error_tol, per_period]``: what a checkpoint compares."""
+        return [self.window, self.freq_tol, self.error_tol, self.per_period]
 
     def initial_state(self, omega: torch.Tensor, q: torch.Tensor) -> SyncState:
         """Start from the first frequency estimate and input sample (any equal batch shape)."""
@@ -209,12 +231,15 @@ class SyncMonitor:
              dt: float) -> tuple[SyncState, torch.Tensor]:
         """Update with the input ``q``, the oscillator's ``q_hat`` and ``Omega``; return the new state
         and ``synced`` (bool tensor)."""
-        w = dt / self.window
+        elapsed = omega.abs() * (dt / (2 * math.pi)) if self.per_period else dt
+        w = elapsed / self.window
+        if self.per_period:
+            w = w.clamp(max=1.0)
         om = state.omega_mean + w * (omega - state.omega_mean)
         dev = state.omega_dev + w * ((omega - om).abs() / om.abs().clamp(min=1e-9) - state.omega_dev)
         qm = state.q_mean + w * (q - state.q_mean)
         var = state.q_var + w * ((q - qm) ** 2 - state.q_var)
         err = state.err_pow + w * ((q - q_hat) ** 2 - state.err_pow)
-        new = SyncState(om, dev, qm, var, err, state.time + dt)
+        new = SyncState(om, dev, qm, var, err, state.time + elapsed)
         synced = (new.time >= self.window) & (dev < self.freq_tol) & (err < self.error_tol**2 * var)
         return new, synced

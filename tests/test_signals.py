@@ -95,3 +95,42 @@ def test_sync_monitor_on_a_knee_leader():
     for j in range(n):
         d = offsets[int(first[j]) :, j] - offsets[-1, j]
         assert float(torch.atan2(torch.sin(d), torch.cos(d)).abs().max()) < 0.1
+
+
+@pytest.mark.slow
+def test_a_per_period_monitor_is_invariant_to_the_time_scale():
+    """``SyncMonitor(per_period=True)`` with the per-period oscillator: a knee leader 4 times slower, sampled 4 times
+    slower, passes the criterion at the same sample with the same running averages (``Omega``'s divided by 4,
+``time`` in periods), after
+    ``window`` periods and within 30; the 5 s window in seconds passes at other samples."""
+    n, steps = 4, 30_000
+    g = torch.Generator().manual_seed(3)
+    grid = torch.arange(steps, dtype=torch.float64) * 1e-3
+    sigs = [leader_signal(grid, freqs_hz=(0.8 + 0.15 * i,), seed=20 + i) for i in range(n)]
+    q = torch.stack([s.q for s in sigs], -1)
+    w = torch.stack([s.omega[0] for s in sigs]) * (0.8 + 0.4 * torch.rand(n, generator=g, dtype=torch.float64))
+    phase0 = 2 * math.pi * torch.rand(n, generator=g, dtype=torch.float64)
+    osc = pc.PAFO(**pc.oscillator.PER_PERIOD_OSCILLATOR).double()
+    first = {}
+    for per_period, window in ((True, 3.0), (False, 5.0)):
+        mon = SyncMonitor(window=window, per_period=per_period)
+        runs = []
+        for k in (1, 4):
+            st = osc.initial_state((n,), phase0, w / k)
+            ms, hit = mon.initial_state(st.omega, q[0]), torch.full((n,), -1)
+            for i in range(steps):
+                st = osc.step(st, q[i], 1e-3 * k)
+                ms, ok = mon.step(ms, q[i], osc.estimate(st), st.omega, 1e-3 * k)
+                hit = torch.where(ok & (hit < 0), torch.full_like(hit, i), hit)
+            runs.append((hit, ms))
+        first[per_period] = runs
+    (fast, fast_ms), (slow, slow_ms) = first[True]
+    assert torch.equal(fast, slow) and bool((fast >= 0).all())
+    assert torch.allclose(fast_ms.omega_mean, 4 * slow_ms.omega_mean, rtol=1e-12, atol=0)  # Omega / 4
+    for a, b in zip(fast_ms[1:], slow_ms[1:], strict=True):
+        assert torch.allclose(a, b, rtol=1e-12, atol=1e-12)
+    periods = fast.double() * 1e-3 * torch.tensor([0.8 + 0.15 * i for i in range(n)], dtype=torch.float64)
+    print("per period: synced after [periods]:", periods.tolist())
+    assert bool((periods >= 3.0 * 0.9).all()) and bool((periods < 30).all())
+    (sec_fast, _), (sec_slow, _) = first[False]
+    assert not torch.equal(sec_fast, sec_slow)

@@ -229,9 +229,8 @@ class SourceLeader:
 
     # ------------------------------------------------------------------ checkpointing
     def _options(self) -> dict:
-        m = self.monitor
         return {"start_seed": self.start_seed, "omega_error": self.omega_error, "ramp_seconds": self.ramp_seconds,
-                "dt": self.dt, "monitor": [m.window, m.freq_tol, m.error_tol], "stop_ratio": self.stop_ratio,
+                "dt": self.dt, "monitor": self.monitor.config(), "stop_ratio": self.stop_ratio,
                 "stop_periods": self.stop_periods, "release_seconds": self.release_seconds}
 
     def state_dict(self) -> dict:
