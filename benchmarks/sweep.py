@@ -1,11 +1,13 @@
 """Sweep throughput: simulated robot-seconds per wall second of batched learning runs on the LWR-4.
 
-1. A sweep of 32 runs (8 frequencies 0.5-1.0 Hz x 4 FEL rates, 12 periods each, the first 2 without
-   learning: ``pcmp_torch.runtime.sweep.sweep``, engine local), wall time from the call (skills fitted,
+1. A sweep of 32 runs (8 frequencies 0.5-1.0 Hz x 4 rates of the LWR-4's default learner, the recommended
+   preset's MemoryFEL, 12 periods each, the first 2 without learning: ``pcmp_torch.runtime.sweep.sweep``,
+   engine local), wall time from the call (skills fitted,
    plant built, step compiled or loaded: start-up included), once per fused back end; target >= 100
    robot-s per wall second. ``aoti`` twice: ``cold`` with an empty package cache (the step is built, as
    on a machine's first sweep; :mod:`pcmp_torch.package_cache`) and ``warm`` (the package of the cold
-   run is loaded, as in every later sweep of this configuration).
+   run is loaded, as in every later sweep of this configuration). Inductor's own cache is an empty
+   directory too, so ``compile`` compiles as on a machine's first run.
 2. Scaling: B = 1, 8, 32, 128 runs at 1 Hz with ``--scaling-backend`` (default aoti, the cheapest per
    step: benchmarks/batch.py), each ``--seconds`` simulated seconds per run after a one-period warm-up
    (compile excluded here, reported apart): robot-s per wall s (all runs) and per run (the real-time
@@ -25,6 +27,10 @@ import time
 import torch
 from _common import setup, write
 
+RATES = [2.5, 5.0, 10.0, 20.0]
+"""The sweep's four rates: gains of the LWR-4's default learner (the recommended preset's MemoryFEL, its gain per
+period) as a user's ``sweep --rate`` gives them."""
+
 
 def sweep_32(backend: str, periods: int, cache: str = "") -> dict:
     """Part 1 with one back end: wall time including start-up, simulated robot-seconds."""
@@ -32,17 +38,18 @@ def sweep_32(backend: str, periods: int, cache: str = "") -> dict:
 
     freqs = [0.5 + 0.5 * i / 7 for i in range(8)]
     tic = time.perf_counter()
-    res = sweep("lwr4", freqs, [2.5, 5.0, 10.0, 20.0], periods, backend=backend)
+    res = sweep("lwr4", freqs, RATES, periods, backend=backend)
     wall = time.perf_counter() - tic
     stepped = len(res["runs"]) * max(r["sim_s"] for r in res["runs"])  # every run is stepped until the longest ends
-    return {"backend": backend, "cache": cache, "runs": len(res["runs"]), "wall_s": wall, "sim_s": res["sim_s"],
+    return {"backend": backend, "cache": cache, "runs": len(res["runs"]), "learner": res["learner"],
+            "wall_s": wall, "sim_s": res["sim_s"],
             "stepped_s": stepped, "robot_s_per_wall_s": res["sim_s"] / wall,
             "median_sse_ratio": sorted(r["sse_ratio"] for r in res["runs"])[16]}
 
 
 def scaling(batch: int, backend: str, seconds: int, nthread: int) -> dict:
     """Part 2 for one batch size."""
-    from pcmp_torch.presets import make_skill
+    from pcmp_torch.presets import for_task, make_skill
     from pcmp_torch.runtime.batched import BatchedRunner
     from pcmp_torch.tasks import TASKS
 
@@ -55,7 +62,8 @@ def scaling(batch: int, backend: str, seconds: int, nthread: int) -> dict:
     tic = time.perf_counter()
     runner.execute(1.0, periods=seconds, baseline_periods=1)
     wall = time.perf_counter() - tic
-    return {"batch": batch, "start_s": start, "wall_s": wall, "robot_s_per_wall_s": batch * seconds / wall,
+    return {"batch": batch, "learner": for_task(task)["learner"], "start_s": start, "wall_s": wall,
+            "robot_s_per_wall_s": batch * seconds / wall,
             "per_run_real_time": seconds / wall, "us_per_step": wall / (1000 * seconds) * 1e6}
 
 
@@ -72,6 +80,7 @@ def main(argv=None) -> dict:
     setup()
     load = [os.getloadavg()[0]]  # the machine is shared: its load beside the figures
     os.environ["PCMP_TORCH_CACHE"] = tempfile.mkdtemp(prefix="pcmp_bench_cache_")  # empty: the first aoti sweep builds
+    os.environ["TORCHINDUCTOR_CACHE_DIR"] = tempfile.mkdtemp(prefix="pcmp_bench_inductor_")  # compile cold too
     part1 = []
     for backend, cache in [(b, c) for b in args.backends for c in (("cold", "warm") if b == "aoti" else ("",))]:
         r = sweep_32(backend, args.periods, cache)

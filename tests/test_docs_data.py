@@ -278,3 +278,43 @@ def test_performance_step_targets_are_docs_bench_step_json():
                    f"one {d['pcmp_torch fused, aoti unsafe']:.2f}x (target <= 1.0",
                    f"modules {d[ref.format('')]:.2f}x under `no_grad`, {d[ref.format(', inference_mode')]:.2f}x under"):
         assert phrase in text, phrase
+
+
+def _sweep_figures() -> tuple[list[str], dict]:
+    """The rows of the sweep tables (README "Sweeps", docs/sweeps.md) rendered from ``docs/sweep_scaling.json``
+    and its part-1 records by name."""
+    d = _data("sweep_scaling.json")
+    names = {("eager", ""): "eager", ("compile", ""): "compile",
+             ("aoti", "cold"): "aoti, empty package cache (first sweep: the step is built)",
+             ("aoti", "warm"): "aoti, package cached (every later sweep of this configuration)"}
+    part1 = {f"{r['backend']} {r['cache']}".strip(): r for r in d["sweep_32"]}
+    rows = [f"| {names[(r['backend'], r['cache'])]} | {r['wall_s']:.1f} | {r['robot_s_per_wall_s']:.1f} |"
+            for r in d["sweep_32"]]
+    rows += [f"| {r['batch']} | {r['start_s']:.1f} | {r['us_per_step']:.0f} | {r['robot_s_per_wall_s']:.1f} | "
+             f"{r['per_run_real_time']:.2f} |" for r in d["scaling"]]
+    a, b = d["load_average_1min"]
+    rows.append(f"Load average (1 min) at the start and the end of the benchmark: {a:.1f}, {b:.1f}")
+    assert {r["learner"] for r in d["sweep_32"]} == {"memory"}  # the LWR-4's default, as the text says
+    return rows, part1
+
+
+def test_sweep_tables_and_targets_are_docs_sweep_scaling_json():
+    """README "Sweeps", docs/sweeps.md "Throughput" and docs/performance.md: ``benchmarks/sweep.py``'s
+    ``docs/sweep_scaling.json`` (tables, the target statements and the figures they quote)."""
+    rows, p = _sweep_figures()
+    sweeps = (ROOT / "docs" / "sweeps.md").read_text()
+    for row in rows:
+        assert row in README and row in sweeps, row
+    cold, warm = p["aoti cold"], p["aoti warm"]
+    met = "met" if warm["robot_s_per_wall_s"] >= 100 else "not met"
+    claim = (f"with the step's package cached {warm['robot_s_per_wall_s']:.1f} ({met}), a configuration's first sweep "
+             f"{cold['robot_s_per_wall_s']:.1f} (not met)")
+    assert cold["robot_s_per_wall_s"] < 100
+    build = cold["wall_s"] - warm["wall_s"]
+    cost = f"the build, ~{build:.0f} s, is {build / warm['wall_s']:.0f}x the cached sweep's {warm['wall_s']:.1f} s"
+    perf = " ".join((ROOT / "docs" / "performance.md").read_text().split())
+    for text in (" ".join(README.split()), " ".join(sweeps.split())):
+        assert claim in text and cost in text
+    assert (f"the 32-run sweep takes {cold['wall_s']:.1f} s with an empty cache ({cold['robot_s_per_wall_s']:.1f} "
+            f"robot-s per wall second) and {warm['wall_s']:.1f} s with the package of the first sweep "
+            f"({warm['robot_s_per_wall_s']:.1f})") in perf
