@@ -65,6 +65,16 @@ TESTS: dict[str, list[str]] = {
     "pcmp_torch/runtime/backends.py": ["tests/runtime/test_controller.py"],
     "pcmp_torch/runtime/loop.py": ["tests/runtime/test_runner.py", "tests/runtime/test_batched.py"],
     "pcmp_torch/checkpoint.py": ["tests/test_checkpoint.py"],
+    "pcmp_torch/learn/memory_fel.py": ["tests/learn/test_memory_fel.py", "tests/learn/test_state_dict.py"],
+    "pcmp_torch/safety.py": ["tests/test_safety.py", "tests/test_fuzz.py"],
+    "pcmp_torch/signals.py": ["tests/test_signals.py", "tests/runtime/test_sources.py"],
+    "pcmp_torch/runtime/leader.py": ["tests/runtime/test_sources.py", "tests/experiments/test_leader.py"],
+    "pcmp_torch/runtime/sources.py": ["tests/runtime/test_sources.py"],
+    "pcmp_torch/runtime/sensors.py": ["tests/runtime/test_sensors.py"],
+    "pcmp_torch/runtime/records.py": ["tests/runtime/test_records.py", "tests/runtime/test_runner.py"],
+    "pcmp_torch/runtime/deficit.py": ["tests/runtime/test_deficit.py"],
+    "pcmp_torch/runtime/runner.py": ["tests/runtime/test_runner.py", "tests/runtime/test_controller.py"],
+    "pcmp_torch/runtime/batched.py": ["tests/runtime/test_batched.py", "tests/runtime/test_sweep.py"],
     "pcmp_torch/sim/plant.py": ["tests/sim/test_plant_reference.py", _DEFAULTS, "tests/sim/test_plant.py"],
     "pcmp_torch/sim/diff.py": ["tests/sim/test_diff_checks.py", "tests/sim/test_diff.py"],
 }
@@ -312,7 +322,7 @@ def main(argv: list[str] | None = None) -> int:
 
     work = Path(tempfile.mkdtemp(prefix="pcmp_mutation_"))
     try:
-        for part in ("pcmp_torch", "tests"):
+        for part in ("pcmp_torch", "tests", "docs", "models"):
             shutil.copytree(ROOT / part, work / part, ignore=shutil.ignore_patterns("__pycache__"))
         shutil.copy(ROOT / "pyproject.toml", work / "pyproject.toml")
         baseline: dict[str, float] = {}

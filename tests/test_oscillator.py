@@ -69,7 +69,9 @@ def test_pafo_phase_is_unambiguous(pafo_run):
         # measured 1.32e-9 / 8.94e-10 rad (inputs 0 / 1), the same under ATEN_CPU_CAPABILITY default, avx2, avx512
         assert spread < 4e-9
         # locked to the fundamental cosine itself: offset ~ 0
-        assert float((wrap_phase(offset[k] + math.pi) - math.pi).abs().max()) < 0.05
+        largest = float((wrap_phase(offset[k] + math.pi) - math.pi).abs().max())
+        print(f"P-AFO input {k}: max |offset| {largest:.2e} rad")
+        assert largest < 2e-4  # measured 4.2e-7 / 7.1e-5 rad
 
 
 @pytest.mark.slow
@@ -77,7 +79,8 @@ def test_default_pafo_phase_is_unambiguous():
     """The same grid with the library default (kappa 6, harmonic-lock detector): one offset from every
     initial condition, and every run on +omega."""
     s, offset = _run(pc.PAFO, 100.0, kappa=pc.PAFO().kappa)
-    assert float(((s.omega - W).abs() / W).max()) < 0.01
+    print(f"default P-AFO: max frequency error {float(((s.omega - W).abs() / W).max()):.2e}")
+    assert float(((s.omega - W).abs() / W).max()) < 2e-7  # measured 6.9e-8
     for k in range(2):
         spread = _circ_spread(offset[k])
         print(f"default P-AFO input {k}: offset spread {spread:.2e} rad")
@@ -88,7 +91,8 @@ def test_default_pafo_phase_is_unambiguous():
 def test_pafo_frequency_converges(pafo_run):
     s, _ = pafo_run
     rel = (s.omega - W).abs() / W
-    assert float(rel.max()) < 0.01
+    print(f"P-AFO: max frequency error {float(rel.max()):.2e}")
+    assert float(rel.max()) < 3e-7  # measured 1.1e-7
 
 
 @pytest.mark.slow
@@ -218,8 +222,8 @@ def test_subharmonic_detector_is_silent_on_the_fundamental_lock():
     rel = ((st.omega - W).abs() / W).max()
     offset = wrap_phase(st.phase - W * 30_000 * dt + math.pi) - math.pi
     print("frequency error", float(rel), "offsets", offset.tolist())
-    assert float(rel) < 0.01
-    assert float(offset.abs().max()) < 0.05
+    assert float(rel) < 2e-3  # measured 6.6e-4
+    assert float(offset.abs().max()) < 0.015  # measured 4.7e-3 rad
 
 
 @pytest.mark.slow
@@ -242,10 +246,11 @@ def test_detector_moves_a_half_frequency_lock_to_the_fundamental():
         rel = (st.omega - W).abs() / W
         print("final frequency / omega", (st.omega / W).tolist())
         if osc.subharmonic:
-            assert float(rel.max()) < 0.01
+            assert float(rel.max()) < 4e-5  # measured 1.2e-5
             assert jumps == theta.numel()  # once each
             offset = wrap_phase(st.phase - W * 20_000 * dt + math.pi) - math.pi
-            assert float(offset.abs().max()) < 0.05
+            print("frequency error", float(rel.max()), "max |offset|", float(offset.abs().max()))
+            assert float(offset.abs().max()) < 1.2e-3  # measured 3.7e-4 rad
         else:
             assert jumps == 0 and float(rel.min()) > 0.1
 
