@@ -117,24 +117,45 @@ def test_state_dict_gate_mask_and_errors(truth):
         pc.learn.MemoryFEL(pc.PDMP(2))
 
 
-def test_batched_update_is_the_mean_of_single_updates(truth):
-    """A batch of samples moves the weights by the mean of the single-sample moves (same C at the start
-    for each; C then sees the samples in order)."""
+@pytest.mark.parametrize("leak", [0.0, 0.5])
+def test_batched_update_is_the_mean_of_single_updates(truth, leak):
+    """A batch of samples moves the weights by the mean of the single-sample moves (same C and weights at the
+    start for each; C then sees the samples in order), the leak's ``sigma tau_f`` term too."""
     ph = torch.tensor([0.3, 2.0, 4.0], dtype=torch.float64)
     om = torch.tensor([3.0, 5.0, 6.0], dtype=torch.float64)
     tau_b = torch.randn(3, 2, dtype=torch.float64)
-    batched = pc.learn.MemoryFEL(pc.PTP(2, 12).double())
+    start = torch.randn(2, 12, 3, dtype=torch.float64)  # non-zero weights: tau_f != 0 for the leak
+
+    def learner():
+        ml = pc.learn.MemoryFEL(pc.PTP(2, 12).double(), leak=leak)
+        with torch.no_grad():
+            ml.ptp.weight.copy_(start)
+        return ml
+
+    batched = learner()
     batched.step(ph, om, tau_b, DT)
     moves = []
     C_seq = torch.eye(3, dtype=torch.float64)
     for i in range(3):
-        single = pc.learn.MemoryFEL(pc.PTP(2, 12).double())
+        single = learner()
         single.C = C_seq.clone()
         single.step(ph[i], om[i], tau_b[i], DT)
-        moves.append(single.ptp.weight.detach().clone())
+        moves.append(single.ptp.weight.detach() - start)
         C_seq = single.C
-    assert torch.allclose(batched.ptp.weight, torch.stack(moves).mean(0), atol=1e-15)
+    assert torch.allclose(batched.ptp.weight - start, torch.stack(moves).mean(0), atol=1e-15)
     assert torch.allclose(batched.C, C_seq, atol=1e-15)
+
+
+def test_forgetting_factor_and_its_bound():
+    """``lam = 1 - |Omega| dt / (2 pi memory)`` (module docstring), and a step where it reaches 0 raises."""
+    ml = pc.learn.MemoryFEL(pc.PTP(2, 12).double(), memory=4.0)
+    om = torch.tensor([-2 * math.pi, 3.0], dtype=torch.float64)
+    assert torch.allclose(ml.forgetting(om, 1e-3), torch.tensor([1 - 1e-3 / 4, 1 - 3e-3 / (8 * math.pi)],
+                                                                 dtype=torch.float64), rtol=0, atol=1e-16)
+    edge = torch.tensor(2 * math.pi * 4.0 / 0.5, dtype=torch.float64)  # |Omega| dt = 2 pi memory
+    assert float(ml.forgetting(edge, 0.5)) == 0.0
+    with pytest.raises(ValueError, match="omega"):
+        ml.step(torch.tensor(0.0, dtype=torch.float64), edge, torch.zeros(2, dtype=torch.float64), 0.5)
 
 
 def test_leak_bounds_learning_from_a_deficit_it_cannot_remove():

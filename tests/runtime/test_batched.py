@@ -135,6 +135,7 @@ def test_one_skill_learned_across_identical_runs_equals_a_single_run():
         BatchedRunner(task, skill, runs=2).execute([1.0, 2.0], periods=3)
     with pytest.raises(ValueError, match="runs"):
         BatchedRunner(task, skill)
+    assert BatchedRunner(task, skill, runs=1).runs == 1  # one run of a shared skill is a run
 
 
 @pytest.mark.slow
