@@ -27,6 +27,19 @@ def test_sine_lags_by_the_first_order_filter():
     assert np.abs(est[2000:]).max() == pytest.approx(w * gain, rel=0.01)
 
 
+def test_step_response_is_the_backward_euler_low_pass():
+    """A step of the raw acceleration (0 -> 1 from the third sample): ``qdd_k = 1 - (1 - alpha)^(k - 1)`` with
+    ``alpha = w / (1 + w)``, ``w = 2 pi cutoff dt`` (the class docstring's discretisation)."""
+    dt, cutoff = 1e-3, 20.0
+    w = 2 * math.pi * cutoff * dt
+    alpha = w / (1 + w)
+    f = AccelerationFilter(cutoff, dt)
+    qd = [0.0, 0.0] + [dt * k for k in range(1, 40)]  # raw: 0 (first step), 0, then 1 every step
+    est = [float(f.update(np.array([v]))[0]) for v in qd]
+    expected = [0.0, 0.0] + [1 - (1 - alpha) ** k for k in range(1, 40)]
+    np.testing.assert_allclose(est, expected, rtol=1e-9, atol=1e-12)
+
+
 def test_state_round_trip_and_reset():
     f = AccelerationFilter(50.0, 1e-3)
     assert f.state() == (None, None)

@@ -9,7 +9,8 @@ import pytest
 import torch
 
 from pcmp_torch.presets import make_skill
-from pcmp_torch.runtime import Log, PeriodRecord, Runner, StepRecord
+from pcmp_torch.runtime import Log, MeasuredLeader, PeriodRecord, Runner, StepRecord
+from pcmp_torch.runtime.records import sse_ratio
 
 from .torch_plant import point_task, torch_plant
 
@@ -59,3 +60,19 @@ def test_log_append_and_due():
     lg.append(rec)
     assert lg.step(0) == rec and lg.phase == [0.1]
     assert not lg.due(1.4, 1.0) and lg.due(1.5, 1.0)
+
+
+def test_sse_ratio_is_the_last_baseline_window_over_the_last_window():
+    recs = [{"sse": s, "learning": learn} for s, learn in ((9.0, False), (8.0, False), (4.0, True), (2.0, True))]
+    assert sse_ratio(recs) == 4.0
+    assert sse_ratio(recs[2:]) is None  # no baseline window
+
+
+def test_a_commanded_run_takes_no_leader():
+    """``commanded=True`` drives the phase by the commanded frequency: it runs, and refuses a measured leader."""
+    task = point_task()
+    runner = Runner(task, make_skill(task, 4 * math.pi), plant=torch_plant(), commanded=True)
+    assert len(runner.execute(2.0, periods=1)) == 1
+    leader = MeasuredLeader()
+    with pytest.raises(ValueError, match="leader"):
+        Runner(task, make_skill(task, 4 * math.pi), plant=torch_plant(), commanded=True, leader=leader)

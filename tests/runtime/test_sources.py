@@ -334,3 +334,59 @@ def test_a_run_resumes_bit_identically_across_a_stop(backend):
     assert torch.equal(resumed.q, straight.q) and torch.equal(resumed.skill.ptp.weight, straight.skill.ptp.weight)
     a, b = resumed.leader.state_dict()["stop"], straight.leader.state_dict()["stop"]
     assert torch.equal(a.pop("anchor"), b.pop("anchor")) and a == b
+
+
+def _gate_run(leader: SourceLeader, stop_at: float, go_at: float, seconds: float, dt: float = 1e-3) -> list[tuple]:
+    """Drive the gate alone (no robot) with a 1 Hz cosine that stands still from ``stop_at`` to ``go_at``: the
+    oscillator's estimate taken as exact, ``Omega = 2 pi``. Returns ``(t, stopped, weight)`` every 10 ms."""
+    leader.start(PAFO().double(), 0.0, torch.zeros(2, dtype=torch.float64))
+    out = []
+    for k in range(round(seconds / dt)):
+        t = k * dt
+        x = 2 * math.pi * (min(t, stop_at) + max(t - go_at, 0.0))  # the leader's phase stops while it stands
+        u = math.cos(x)
+        leader.ramp(t, True)
+        leader.observe(t, x % (2 * math.pi), 2 * math.pi, torch.tensor(u, dtype=torch.float64),
+                       torch.full((2,), math.sin(x), dtype=torch.float64), u)
+        if k % 10 == 0:
+            out.append((t, leader.stopped, leader.weight(t)))
+    return out
+
+
+def test_the_stop_rule_fires_on_a_stop_and_releases_on_the_restart():
+    """The gate alone on a clean 1 Hz cosine that stands still (at its peak) from 10 s to 13 s: engaged before
+    the stop, stopped 0.57 s after it and ramped out to weight 0 over ``release_seconds`` (1 s), moving again
+    0.14 s after the restart and ramped in again over ``ramp_seconds``; never stopped while it moves. ``stop_ratio=None``
+    never stops. A checkpoint taken during the ramp-out restores the same gate."""
+    monitor = SyncMonitor(window=0.5, freq_tol=0.05, error_tol=0.5)
+    source = LiveSource(lambda t: 0.0, freq_hz=1.0)  # only its frequency is read: the test feeds the input
+    trace = _gate_run(SourceLeader(source, monitor=monitor), 10.0, 13.0, 18.0)
+    # measured: engaged at 3.67 s, stopped at 10.57 s, weight 0 at 11.57 s, moving at 13.14 s, weight 1 at 15.14 s
+    assert not any(s for t, s, _ in trace if t < 10.5 or 13.2 <= t)
+    assert all(s for t, s, _ in trace if 10.6 <= t < 13.0)
+    assert all(w == 1.0 for t, _, w in trace if 3.7 <= t < 10.55)  # engaged until the stop is seen
+    assert all(w == 0.0 for t, _, w in trace if 11.6 <= t < 13.1)  # ramped out over release_seconds
+    assert all(0.0 < w < 1.0 for t, _, w in trace if 13.2 <= t < 15.1) and trace[-1][2] == 1.0  # ramped in (2 s)
+    assert not any(s for _, s, _ in _gate_run(SourceLeader(source, monitor=monitor, stop_ratio=None), 10.0, 13.0, 14.0))
+    a = SourceLeader(source, monitor=monitor)
+    _gate_run(a, 10.0, 13.0, 10.8)  # inside the ramp-out
+    b = SourceLeader(source, monitor=monitor)
+    b.load_state_dict(a.state_dict())
+    assert b.state_dict()["stop"]["release"] == a.state_dict()["stop"]["release"] is not None
+    assert [b.weight(t) for t in (10.9, 11.2)] == [a.weight(t) for t in (10.9, 11.2)]
+    with pytest.raises(ValueError, match="stop_ratio"):
+        SourceLeader(source, stop_ratio=0.0)
+
+
+def test_measured_leader_defaults_are_the_source_leaders():
+    """MeasuredLeader repeats SourceLeader's gate options; both carry the documented defaults (module docstring:
+    30 % start error, a 2 s ramp-in, stop below 0.15 of the slow RMS over 0.15 periods, a 1 s ramp-out)."""
+    import inspect
+
+    src, meas = (inspect.signature(c).parameters for c in (SourceLeader, MeasuredLeader))
+    shared = [p for p in src if p != "source"]
+    assert {p: meas[p].default for p in shared} == {p: src[p].default for p in shared}
+    assert {p: src[p].default for p in ("omega_error", "ramp_seconds", "stop_ratio", "stop_periods", "release_seconds",
+                                        "dt", "start_seed")} == {"omega_error": 0.3, "ramp_seconds": 2.0, "stop_ratio": 0.15,
+                                                                 "stop_periods": 0.15, "release_seconds": 1.0, "dt": 1e-3,
+                                                                 "start_seed": 0}
