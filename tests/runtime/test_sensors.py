@@ -334,3 +334,20 @@ def test_a_batched_run_through_sensors_equals_single_runs_through_theirs():
         assert [r["sse"] for r in recs[i]] == pytest.approx([r["sse"] for r in ref], rel=1e-9)
         torch.testing.assert_close(skills[i].ptp.weight.detach(), skill.ptp.weight.detach(), rtol=0, atol=1e-9)
     assert recs[0][-1]["sse"] < recs[0][0]["sse"]  # it learned through the sensors
+
+
+def test_sensed_plants_take_the_sensor_models_defaults():
+    """SensedPlant and SensedBatchedPlant repeat Sensors' measurement options: the same defaults (the class
+    docstring's: exact positions, the true velocity, a 100 Hz velocity filter when differenced, no delay)."""
+    import inspect
+
+    from pcmp_torch.runtime.sensors import SensedBatchedPlant, Sensors
+
+    base = inspect.signature(Sensors).parameters
+    options = [p for p in base if p not in ("shape", "dt")]
+    for cls in (SensedPlant, SensedBatchedPlant):
+        params = inspect.signature(cls).parameters
+        assert {p: params[p].default for p in options} == {p: base[p].default for p in options}, cls.__name__
+    assert {p: base[p].default for p in options} == {"noise_std": 0.0, "bits": None, "velocity": "true",
+                                                      "cutoff_hz": 100.0, "velocity_noise_std": 0.0, "delay": 0,
+                                                      "seed": 0}

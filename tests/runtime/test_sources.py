@@ -390,3 +390,16 @@ def test_measured_leader_defaults_are_the_source_leaders():
                                         "dt", "start_seed")} == {"omega_error": 0.3, "ramp_seconds": 2.0, "stop_ratio": 0.15,
                                                                  "stop_periods": 0.15, "release_seconds": 1.0, "dt": 1e-3,
                                                                  "start_seed": 0}
+
+
+def test_a_synthetic_source_past_its_first_chunk_keeps_the_leaders_phase():
+    """Past ``CHUNK_SECONDS`` (a new chunk, its own noise) the phase is still the leader's: ``theta0 + 2 pi f t``
+    at the nearest sample; and a live source's nominal frequency must be > 0."""
+    from pcmp_torch.runtime.sources import CHUNK_SECONDS
+
+    src = SyntheticSource((0.0,), (0.8,), seed=4)
+    for t in (3.2, CHUNK_SECONDS + 2.3456, 3 * CHUNK_SECONDS + 0.5):
+        expected = (src.theta0 + 2 * math.pi * 0.8 * round(t / 1e-3) * 1e-3) % (2 * math.pi)
+        assert src.theta(t) == pytest.approx(expected, abs=1e-9)
+    with pytest.raises(ValueError, match="freq_hz"):
+        LiveSource(lambda t: 0.0, freq_hz=0.0)
