@@ -374,8 +374,9 @@ def test_the_stop_rule_fires_on_a_stop_and_releases_on_the_restart():
     b.load_state_dict(a.state_dict())
     assert b.state_dict()["stop"]["release"] == a.state_dict()["stop"]["release"] is not None
     assert [b.weight(t) for t in (10.9, 11.2)] == [a.weight(t) for t in (10.9, 11.2)]
-    with pytest.raises(ValueError, match="stop_ratio"):
-        SourceLeader(source, stop_ratio=0.0)
+    for bad in (0.0, 1.0):  # a ratio in (0, 1)
+        with pytest.raises(ValueError, match="stop_ratio"):
+            SourceLeader(source, stop_ratio=bad)
 
 
 def test_measured_leader_defaults_are_the_source_leaders():
