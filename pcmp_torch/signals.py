@@ -231,10 +231,11 @@ class SyncMonitor:
              dt: float) -> tuple[SyncState, torch.Tensor]:
         """Update with the input ``q``, the oscillator's ``q_hat`` and ``Omega``; return the new state
         and ``synced`` (bool tensor)."""
-        elapsed = omega.abs() * (dt / (2 * math.pi)) if self.per_period else dt
-        w = elapsed / self.window
         if self.per_period:
-            w = w.clamp(max=1.0)
+            elapsed = omega.abs() * (dt / (2 * math.pi))
+            w = (elapsed / self.window).clamp(max=1.0)
+        else:
+            elapsed, w = dt, dt / self.window
         om = state.omega_mean + w * (omega - state.omega_mean)
         dev = state.omega_dev + w * ((omega - om).abs() / om.abs().clamp(min=1e-9) - state.omega_dev)
         qm = state.q_mean + w * (q - state.q_mean)

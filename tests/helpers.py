@@ -1,5 +1,6 @@
-"""Test signals shared by several test modules."""
+"""Test signals and checks shared by several test modules."""
 
+import inspect
 import math
 
 import torch
@@ -57,3 +58,10 @@ def fused_system(n: int = 7, n_dmp: int = 25, n_phase: int = 25, n_freq: int = 6
     kp = torch.linspace(20.0, 60.0, n) if kp is None else torch.full((n,), float(kp))
     kd = torch.linspace(1.0, 4.0, n) if kd is None else torch.full((n,), float(kd))
     return skill, pc.CompliantController(kp, kd), FEL(skill.ptp, rate=rate, gate=gate)
+
+
+def defaults(cls, names=None) -> dict:
+    """``{parameter: default}`` of ``cls``'s constructor (every parameter with a default, or ``names``)."""
+    params = inspect.signature(cls).parameters
+    names = [p for p, v in params.items() if v.default is not inspect.Parameter.empty] if names is None else names
+    return {p: params[p].default for p in names}

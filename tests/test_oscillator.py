@@ -79,8 +79,9 @@ def test_default_pafo_phase_is_unambiguous():
     """The same grid with the library default (kappa 6, harmonic-lock detector): one offset from every
     initial condition, and every run on +omega."""
     s, offset = _run(pc.PAFO, 100.0, kappa=pc.PAFO().kappa)
-    print(f"default P-AFO: max frequency error {float(((s.omega - W).abs() / W).max()):.2e}")
-    assert float(((s.omega - W).abs() / W).max()) < 2e-7  # measured 6.9e-8
+    rel = float(((s.omega - W).abs() / W).max())
+    print(f"default P-AFO: max frequency error {rel:.2e}")
+    assert rel < 2e-7  # measured 6.9e-8
     for k in range(2):
         spread = _circ_spread(offset[k])
         print(f"default P-AFO input {k}: offset spread {spread:.2e} rad")

@@ -100,9 +100,8 @@ def test_sync_monitor_on_a_knee_leader():
 @pytest.mark.slow
 def test_a_per_period_monitor_is_invariant_to_the_time_scale():
     """``SyncMonitor(per_period=True)`` with the per-period oscillator: a knee leader 4 times slower, sampled 4 times
-    slower, passes the criterion at the same sample with the same running averages (``Omega``'s divided by 4,
-``time`` in periods), after
-    ``window`` periods and within 30; the 5 s window in seconds passes at other samples."""
+        slower, passes the criterion at the same sample with the same running averages (``Omega``'s divided by 4,
+    ``time`` in periods), after ``window`` periods and within 30; the 5 s window in seconds passes at other samples."""
     n, steps = 4, 30_000
     g = torch.Generator().manual_seed(3)
     grid = torch.arange(steps, dtype=torch.float64) * 1e-3

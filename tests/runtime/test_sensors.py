@@ -19,6 +19,7 @@ from pcmp_torch.runtime.sensors import MAX_BITS
 from pcmp_torch.sim import MujocoPlant
 from pcmp_torch.tasks import swing_task
 
+from ..helpers import defaults
 from .torch_plant import point_task, torch_plant
 
 DT = 1e-3
@@ -339,15 +340,10 @@ def test_a_batched_run_through_sensors_equals_single_runs_through_theirs():
 def test_sensed_plants_take_the_sensor_models_defaults():
     """SensedPlant and SensedBatchedPlant repeat Sensors' measurement options: the same defaults (the class
     docstring's: exact positions, the true velocity, a 100 Hz velocity filter when differenced, no delay)."""
-    import inspect
-
     from pcmp_torch.runtime.sensors import SensedBatchedPlant, Sensors
 
-    base = inspect.signature(Sensors).parameters
-    options = [p for p in base if p not in ("shape", "dt")]
+    base = defaults(Sensors)
     for cls in (SensedPlant, SensedBatchedPlant):
-        params = inspect.signature(cls).parameters
-        assert {p: params[p].default for p in options} == {p: base[p].default for p in options}, cls.__name__
-    assert {p: base[p].default for p in options} == {"noise_std": 0.0, "bits": None, "velocity": "true",
-                                                      "cutoff_hz": 100.0, "velocity_noise_std": 0.0, "delay": 0,
-                                                      "seed": 0}
+        assert defaults(cls, list(base)) == base, cls.__name__
+    assert base == {"noise_std": 0.0, "bits": None, "velocity": "true", "cutoff_hz": 100.0, "velocity_noise_std": 0.0,
+                    "delay": 0, "seed": 0}

@@ -18,6 +18,8 @@ from pcmp_torch.runtime.sources import SyntheticSource
 from pcmp_torch.signals import SyncMonitor, leader_signal
 from pcmp_torch.tasks import swing_task
 
+from ..helpers import defaults
+
 QUICK = {"window": 0.5, "freq_tol": 0.05, "error_tol": 0.6}  # passes within ~2.5 s here: a gate test, not a lock
 
 
@@ -382,15 +384,11 @@ def test_the_stop_rule_fires_on_a_stop_and_releases_on_the_restart():
 def test_measured_leader_defaults_are_the_source_leaders():
     """MeasuredLeader repeats SourceLeader's gate options; both carry the documented defaults (module docstring:
     30 % start error, a 2 s ramp-in, stop below 0.15 of the slow RMS over 0.15 periods, a 1 s ramp-out)."""
-    import inspect
-
-    src, meas = (inspect.signature(c).parameters for c in (SourceLeader, MeasuredLeader))
-    shared = [p for p in src if p != "source"]
-    assert {p: meas[p].default for p in shared} == {p: src[p].default for p in shared}
-    assert {p: src[p].default for p in ("omega_error", "ramp_seconds", "stop_ratio", "stop_periods", "release_seconds",
-                                        "dt", "start_seed")} == {"omega_error": 0.3, "ramp_seconds": 2.0, "stop_ratio": 0.15,
-                                                                 "stop_periods": 0.15, "release_seconds": 1.0, "dt": 1e-3,
-                                                                 "start_seed": 0}
+    src = defaults(SourceLeader)
+    assert defaults(MeasuredLeader, list(src)) == src
+    assert {p: v for p, v in src.items() if p != "monitor"} == {
+        "start_seed": 0, "omega_error": 0.3, "ramp_seconds": 2.0, "dt": 1e-3, "stop_ratio": 0.15, "stop_periods": 0.15,
+        "release_seconds": 1.0}
 
 
 def test_a_synthetic_source_past_its_first_chunk_keeps_the_leaders_phase():
