@@ -1,6 +1,7 @@
 """Re-lock after a stop and go (docs/leader.md, "Stop and go"): knee leaders that walk, stand still 3-8 s and walk
 on at another stride frequency, over random starts, for the P-AFO of the measured-leader experiments (kappa 4),
-the per-period one (``PER_PERIOD_OSCILLATOR``) and the library's default (kappa 6).
+the per-period one (``PER_PERIOD_OSCILLATOR``), the same without its frequency-locked loop, and the library's
+default (kappa 6).
 
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/stop_go.py [--n 48] [--out runs/stop_go.json]
 
@@ -23,7 +24,8 @@ from pcmp_torch.experiments.lock import stop_go
 from pcmp_torch.experiments.swing import LEADER_OSCILLATOR
 from pcmp_torch.oscillator import PER_PERIOD_OSCILLATOR
 
-CONFIGS = {"leader (kappa 4)": LEADER_OSCILLATOR, "per period": PER_PERIOD_OSCILLATOR, "default (kappa 6)": {}}
+CONFIGS = {"leader (kappa 4)": LEADER_OSCILLATOR, "per period": PER_PERIOD_OSCILLATOR,
+           "per period, no FLL": {**PER_PERIOD_OSCILLATOR, "fll_gain": 0.0}, "default (kappa 6)": {}}
 
 
 def main(argv=None) -> dict:

@@ -18,8 +18,8 @@ the input has a steady component at ``Omega / 2``: the oscillator was locked ont
 and the state is replaced, in one step, by the one at ``Omega / 2`` that reproduces the same ``q_hat``
 (eq 5) plus the detected component as its fundamental cosine (:func:`halve`). That lands on the P-AFO's
 own lock (phase offset 0 to the fundamental cosine, ``A_1 > 0``), so the unique phase is kept; eqs 2-7
-are unchanged between such events. At the fundamental lock the residual has no component at
-``omega / 2`` (no input has one) and the detector stays silent.
+are unchanged between such events (the frequency-locked loop's filters, if on, restart). At the fundamental
+lock the residual has no component at ``omega / 2`` (no input has one) and the detector stays silent.
 
 The opposite mistake, a lock at ``Omega = omega / 2`` (the series' harmonics 2 and 4 represent the
 input's 1st and 2nd, its odd ones vanish), is also a fixed point of eqs 2-7, and a weak coupling lets
@@ -137,6 +137,7 @@ def detect(osc: Host, old: State, new: State, coef: torch.Tensor, e: torch.Tenso
         out = out._replace(
             phase=torch.where(sel, moved.phase, out.phase), omega=torch.where(sel, moved.omega, out.omega),
             a=torch.where(f, moved.a, out.a), b=torch.where(f, moved.b, out.b), sub=torch.where(f, moved.sub, out.sub),
+            fll=None if out.fll is None else torch.where(f, moved.fll, out.fll),
         )
     return out
 
@@ -166,7 +167,7 @@ def double(osc: Host, state: State) -> State:
     pad = (0, m - n_half)
     a_new = torch.cat([state.a[..., :1], torch.nn.functional.pad(a_k, pad)], -1)
     b_new = torch.cat([torch.zeros_like(state.a[..., :1]), torch.nn.functional.pad(b_k, pad)], -1)[..., osc.sine_start :]
-    return state._replace(phase=phase, omega=2.0 * state.omega, a=a_new, b=b_new, sub=fresh(phase))
+    return state._replace(phase=phase, omega=2.0 * state.omega, a=a_new, b=b_new, sub=fresh(phase), fll=_rest(state.fll))
 
 
 def halve(osc: Host, state: State, psi: torch.Tensor, c: torch.Tensor, d: torch.Tensor,
@@ -187,4 +188,9 @@ def halve(osc: Host, state: State, psi: torch.Tensor, c: torch.Tensor, d: torch.
     tail = m - 1  # harmonics 2 .. m, as (even, odd) pairs
     a_new = torch.cat([state.a[..., :1], amp.unsqueeze(-1), torch.stack([a_even, z], -1).flatten(-2)[..., :tail]], -1)
     b_new = torch.cat([zeros, zeros, torch.stack([b_even, z], -1).flatten(-2)[..., :tail]], -1)[..., s:]
-    return state._replace(phase=phase, omega=0.5 * state.omega, a=a_new, b=b_new, sub=fresh(phase))
+    return state._replace(phase=phase, omega=0.5 * state.omega, a=a_new, b=b_new, sub=fresh(phase), fll=_rest(state.fll))
+
+
+def _rest(fll: torch.Tensor | None) -> torch.Tensor | None:
+    """The frequency-locked loop's state (:mod:`pcmp_torch.frequency_loop`) restarted: the phase has jumped."""
+    return None if fll is None else torch.zeros_like(fll)

@@ -87,6 +87,13 @@ watches the residual ``eps`` at half the oscillator's frequency and the series' 
 such a lock, replaces the state in one step by the one at half or twice the frequency with the same
 ``q_hat``, on the P-AFO's own lock of the fundamental cosine, so the unique phase is kept; eqs 2-7 are
 unchanged between such events. ``subharmonic=False`` is paper-faithful.
+
+Deviation from eq 3: the frequency-locked loop (``fll_gain > 0``, :data:`PER_PERIOD_OSCILLATOR`)
+--------------------------------------------------------------------------------------------
+A frequency discriminator on the input's fundamental adds ``-fll_gain Delta`` to eq 3 (:mod:`pcmp_torch.frequency_loop`
+has the rule), so that after a change of the input's pace ``Omega`` follows the rate at which the phase runs away
+instead of waiting for the phase-locked loop of eqs 2-3 to pull in through cycle slips. ``fll_gain = 0`` (default)
+is eq 3 as printed.
 """
 
 from __future__ import annotations
@@ -97,7 +104,7 @@ from typing import NamedTuple
 import torch
 from torch import nn
 
-from . import harmonic_lock
+from . import frequency_loop, harmonic_lock
 from ._checks import as_tensor, check_count, check_dt, check_finite, check_positive
 from ._config import Configurable
 from .kernels import TWO_PI, join_last, wrap_phase
@@ -105,10 +112,12 @@ from .kernels import TWO_PI, join_last, wrap_phase
 PAPER_OSCILLATOR = {"order": 4, "kappa": 20.0, "eta": 2.0, "normalize": False, "subharmonic": False}
 """Section 4's settings (m 4, kappa 20, eta 2, unit-amplitude inputs, no normalisation): ``PAFO(**PAPER_OSCILLATOR)``."""
 
-PER_PERIOD_OSCILLATOR = {"per_period": True, "kappa": 4.0, "scale_time": 2.0, "omega_min": 0.1 * math.pi}
-"""Rates and time constants per period (module docstring), kappa 4 per period, a 2-period scale filter and the
-frequency floor at 0.05 Hz: for leaders anywhere in 0.1-2 Hz (docs/leader.md, 'Lock from 0.1 to 2 Hz', where these
-values were chosen): ``PAFO(**PER_PERIOD_OSCILLATOR)``."""
+PER_PERIOD_OSCILLATOR = {"per_period": True, "kappa": 4.0, "scale_time": 2.0, "omega_min": 0.1 * math.pi,
+                         "fll_gain": 0.5, "fll_time": 0.35}
+"""Rates and time constants per period (module docstring), kappa 4 per period, a 2-period scale filter, the
+frequency floor at 0.05 Hz and the frequency-locked loop (gain 0.5 per period, filters of 0.35 periods): for leaders
+anywhere in 0.1-2 Hz that change their pace (docs/leader.md, 'Lock from 0.1 to 2 Hz' and 'Changes of pace', where
+these values were chosen): ``PAFO(**PER_PERIOD_OSCILLATOR)``."""
 
 _CLIP = 5.0  # bound on the normalised input |q / s| (normalize=True)
 _MIN_SCALE = 1e-9  # floor of s relative to input_scale: no 0/0 after a silent input
@@ -136,6 +145,9 @@ class OscillatorState(NamedTuple):
     level : Tensor ``[...]`` or None
         First stage ``r_1`` of the input's mean square behind ``scale`` (module docstring); ``None``
         means ``scale^2 / 2`` (the filter at rest).
+    fll : Tensor ``[..., 4]`` or None
+        Frequency-locked loop ``(z_1, z)``: the two filter stages of the demodulated fundamental
+        (:mod:`pcmp_torch.frequency_loop`); ``None`` with the loop off, or a loop at rest.
     """
 
     phase: torch.Tensor
@@ -145,6 +157,7 @@ class OscillatorState(NamedTuple):
     scale: torch.Tensor | None = None
     sub: torch.Tensor | None = None
     level: torch.Tensor | None = None
+    fll: torch.Tensor | None = None
 
 
 class OscillatorTrace(NamedTuple):
@@ -198,6 +211,11 @@ class AdaptiveOscillator(Configurable, nn.Module):
     per_period : bool
         Rates and time constants per period of the oscillator's own frequency (module docstring, 'Rates per
         period'); ``False`` (default) is eqs 2-7 as printed.
+    fll_gain : float
+        Gain of the frequency-locked loop (:mod:`pcmp_torch.frequency_loop`), >= 0, per unit of own time (per
+        period with ``per_period``, else per second); 0 (default) turns it off (eq 3 as printed).
+    fll_time : float
+        Time constant of each of the loop's two filter stages, > 0: periods with ``per_period``, else seconds.
     """
 
     def __init__(
@@ -216,6 +234,8 @@ class AdaptiveOscillator(Configurable, nn.Module):
         detect_min: float = 0.1,
         detect_odd: float = 0.1,
         per_period: bool = False,
+        fll_gain: float = 0.0,
+        fll_time: float = 0.35,
     ) -> None:
         super().__init__()
         sine_start = self.sine_start
@@ -228,6 +248,8 @@ class AdaptiveOscillator(Configurable, nn.Module):
         check_positive("detect_ratio", detect_ratio)
         check_positive("detect_min", detect_min)
         check_positive("detect_odd", detect_odd)
+        check_positive("fll_gain", fll_gain, allow_zero=True)
+        check_positive("fll_time", fll_time)
         for name, flag in (("normalize", normalize), ("subharmonic", subharmonic), ("per_period", per_period)):
             if not isinstance(flag, bool):
                 raise TypeError(f"{name}: expected a bool, got {type(flag).__name__}")
@@ -246,6 +268,8 @@ class AdaptiveOscillator(Configurable, nn.Module):
         self.detect_min = float(detect_min)
         self.detect_odd = float(detect_odd)
         self.per_period = per_period
+        self.fll_gain = float(fll_gain)
+        self.fll_time = float(fll_time)
         self.register_buffer("cos_index", torch.arange(0, order + 1, dtype=torch.get_default_dtype()))
         self.register_buffer("sin_index", torch.arange(sine_start, order + 1, dtype=torch.get_default_dtype()))
         # one cosine evaluates every term of eq 5 and the coupling's sin(phi): cos(i phi), cos(j phi - pi/2), cos(phi - pi/2)
@@ -259,19 +283,22 @@ class AdaptiveOscillator(Configurable, nn.Module):
     sine_start: int = 2
 
     def config(self) -> dict:
-        """Constructor arguments; saved in the ``state_dict`` and checked on load (``per_period`` only when set)."""
+        """Constructor arguments; saved in the ``state_dict`` and checked on load (``per_period`` and the loop's
+        settings only when set)."""
         return {"order": self.order, "kappa": self.kappa, "eta": self.eta, "omega_min": self.omega_min,
                 "normalize": self.normalize, "input_scale": self.input_scale, "scale_time": self.scale_time,
                 "subharmonic": self.subharmonic, "detect_time": self.detect_time, "detect_ratio": self.detect_ratio,
                 "detect_min": self.detect_min, "detect_odd": self.detect_odd,
-                **({"per_period": True} if self.per_period else {})}  # absent when False: older skill files load
+                **({"per_period": True} if self.per_period else {}),  # absent when off: older skill files load
+                **({"fll_gain": self.fll_gain, "fll_time": self.fll_time} if self.fll_gain else {})}
 
     def extra_repr(self) -> str:
         return (
             f"order={self.order}, kappa={self.kappa}, eta={self.eta}, omega_min={self.omega_min}, "
             f"normalize={self.normalize}, input_scale={self.input_scale}, scale_time={self.scale_time}, "
             f"subharmonic={self.subharmonic}, detect_time={self.detect_time}, detect_ratio={self.detect_ratio}, "
-            f"detect_min={self.detect_min}, detect_odd={self.detect_odd}, per_period={self.per_period}"
+            f"detect_min={self.detect_min}, detect_odd={self.detect_odd}, per_period={self.per_period}, "
+            f"fll_gain={self.fll_gain}, fll_time={self.fll_time}"
         )
 
     @property
@@ -295,7 +322,7 @@ class AdaptiveOscillator(Configurable, nn.Module):
         B_j (the paper's experiments use 0.5; they are coefficients of the *normalised* input
         ``q / s``). ``a`` ``[..., m+1]`` and ``b`` ``[..., n_sine]`` override ``coef`` when given. The
         scale starts at ``input_scale``, its first stage at ``input_scale^2 / 2``, the harmonic-lock
-        detector (if on) at ``psi = phi / 2``, ``c = d = p = 0``.
+        detector (if on) at ``psi = phi / 2``, ``c = d = p = 0``, the frequency-locked loop (if on) at rest.
         """
         like = self.cos_index
         shape = torch.Size(batch_shape)
@@ -311,7 +338,8 @@ class AdaptiveOscillator(Configurable, nn.Module):
         if bv.shape != (*shape, self.n_sine):
             raise ValueError(f"b: expected shape {(*shape, self.n_sine)}, got {tuple(bv.shape)}")
         scale = torch.full_like(ph, self.input_scale)
-        return OscillatorState(ph, om, av, bv, scale, self._fresh_sub(ph), 0.5 * scale * scale)
+        fll = frequency_loop.fresh(ph) if self.fll_gain else None
+        return OscillatorState(ph, om, av, bv, scale, self._fresh_sub(ph), 0.5 * scale * scale, fll)
 
     def _fresh_sub(self, phase: torch.Tensor) -> torch.Tensor | None:
         return harmonic_lock.fresh(phase) if self.subharmonic else None
@@ -330,7 +358,7 @@ class AdaptiveOscillator(Configurable, nn.Module):
         return torch.cos(torch.sub(self.trig_index * phase.unsqueeze(-1), self.trig_quarter, alpha=0.5 * math.pi))
 
     def step(self, state: OscillatorState, q: torch.Tensor | float, dt: float) -> OscillatorState:
-        """One explicit-Euler step of eqs 2-7 (eqs 2'-7' with ``per_period``).
+        """One explicit-Euler step of eqs 2-7 (eqs 2'-7' with ``per_period``; the frequency-locked loop with ``fll_gain``).
 
         Parameters
         ----------
@@ -365,6 +393,10 @@ class AdaptiveOscillator(Configurable, nn.Module):
         eps = q_n - torch.linalg.vecdot(coef, terms)
         sin_eps = trig[..., -1] * eps  # the coupling of eqs 2-3 is kappa * sin_eps
         own = self.own_time(state.omega, dt)
+        fll = state.fll
+        if self.fll_gain:  # the fundamental channel eps + A_1 cos(phi), demodulated by (cos phi, sin phi)
+            fll, fll_step = frequency_loop.step(self, fll, state.omega, torch.addcmul(eps, coef[..., 1], trig[..., 1]),
+                                                trig[..., 1 :: self.order + self.n_sine], own, dt)  # (cos, sin): first, last
         e = eps.unsqueeze(-1)
         if self.per_period:  # eqs 2-3 and 6-7 with kappa, eta per period: kappa c in (2), kappa c^2 in (3), eta c
             c = own / dt
@@ -378,13 +410,15 @@ class AdaptiveOscillator(Configurable, nn.Module):
             coef = torch.addcmul(coef, e, terms, value=self.eta * dt)
         a, b = coef[..., : self.order + 1], coef[..., self.order + 1 :]
         phase = wrap_phase(state.phase + dphase)
+        if self.fll_gain:
+            omega = omega + fll_step
         if self.omega_min is not None:
             omega = omega.clamp(min=self.omega_min)
         if self.normalize:
             level, scale = self._next_scale(scale, state.level, q, own)
         else:
             level, scale = state.level, state.scale
-        new = OscillatorState(phase, omega, a, b, scale, None, level)
+        new = OscillatorState(phase, omega, a, b, scale, None, level, fll)
         return harmonic_lock.detect(self, state, new, coef, e, dphase, own) if self.subharmonic else new
 
     def _next_scale(self, scale: torch.Tensor | float, level: torch.Tensor | None, q: torch.Tensor,

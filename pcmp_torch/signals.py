@@ -66,6 +66,11 @@ KNEE_FLEXION = {
 """Fourier series of the knee flexion angle over one stride, degrees (module docstring):
 ``q(theta) = mean + sum_k cos[k-1] cos(k theta) + sin[k-1] sin(k theta)``, ``theta = 0`` at initial contact."""
 
+ELBOW_FLEXION = {"mean": 60.0, "cos": (-25.0, 3.0, 0.5), "sin": (5.0, -1.5, 0.3)}
+"""A synthetic elbow-flexion profile over one repetition of a flexion-extension exercise, degrees (the form of
+:data:`KNEE_FLEXION`): about 35-85 deg of flexion, the 2nd harmonic 0.13 of the fundamental (flexion and extension
+at slightly different speeds). Not a measured curve: a smooth leader for the elbow's rehabilitation range."""
+
 
 class LeaderSignal(NamedTuple):
     """A sampled leader, time-first ``[T]`` tensors (radians, rad/s).

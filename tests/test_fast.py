@@ -149,15 +149,21 @@ def test_fused_sees_weight_changes():
     torch.testing.assert_close(fs(u, q, qd).tau_f, 2 * a)
 
 
-def test_layout_round_trip():
+@pytest.mark.parametrize("oscillator", [{}, pc.oscillator.PER_PERIOD_OSCILLATOR], ids=["default", "per_period"])
+def test_layout_round_trip(oscillator):
+    """Pack and unpack give the state back, also the frequency-locked loop's (``n_fll``) of the per-period one."""
     skill, _, _ = _system()
+    skill.oscillator = pc.PAFO(**oscillator)
     lay = layout(skill)
+    assert lay.n_fll == (4 if oscillator else 0)
     s = skill.initial_state((2, 3), phase=torch.rand(2, 3), coef=0.2)
+    if oscillator:
+        s = s._replace(osc=s.osc._replace(fll=torch.rand(2, 3, 4)))
     x = lay.pack(s, 1.0)
     assert x.shape == (2, 3, lay.state)
     back = lay.unpack(x)
     for a, b in zip(list(s.osc) + list(s.dmp), list(back.osc) + list(back.dmp), strict=True):
-        assert torch.equal(a, b)
+        assert (a is None and b is None) or torch.equal(a, b)
 
 
 def test_fused_rejects_bad_configuration():

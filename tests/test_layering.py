@@ -17,7 +17,7 @@ ROOT = Path(pcmp_torch.__file__).parent
 # module in it. The package's __init__ (the public face, re-exporting) is left out.
 FLOORS: list[tuple[str, ...]] = [
     ("_checks", "_config", "_progress", "robots", "package_cache", "checkpoint"),
-    ("kernels", "harmonic_lock", "control", "safety", "faults", "sim"),
+    ("kernels", "harmonic_lock", "frequency_loop", "control", "safety", "faults", "sim"),
     ("oscillator", "dmp", "torque", "signals"),
     ("primitive", "tasks", "learn"),
     ("fused", "fast"),

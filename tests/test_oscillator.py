@@ -325,5 +325,10 @@ def test_per_period_travels_in_the_configuration_only_when_set():
     skill = pc.PCMP(per, pc.PDMP(2, 8), pc.PTP(2, 8, 3))
     pc.PCMP(pc.PAFO(**pc.oscillator.PER_PERIOD_OSCILLATOR), pc.PDMP(2, 8), pc.PTP(2, 8, 3)).load_state_dict(skill.state_dict())
     with pytest.raises(ValueError, match="per_period"):
-        pc.PCMP(pc.PAFO(kappa=4.0, scale_time=2.0, omega_min=0.1 * math.pi), pc.PDMP(2, 8), pc.PTP(2, 8, 3)).load_state_dict(
-            skill.state_dict())
+        pc.PCMP(pc.PAFO(**{**pc.oscillator.PER_PERIOD_OSCILLATOR, "per_period": False}), pc.PDMP(2, 8),
+                pc.PTP(2, 8, 3)).load_state_dict(skill.state_dict())
+    # the frequency-locked loop's settings the same way
+    assert per.config()["fll_gain"] == 0.5 and "fll_gain" not in pc.PAFO().config()
+    with pytest.raises(ValueError, match="fll_gain"):
+        pc.PCMP(pc.PAFO(**{**pc.oscillator.PER_PERIOD_OSCILLATOR, "fll_gain": 0.0}), pc.PDMP(2, 8),
+                pc.PTP(2, 8, 3)).load_state_dict(skill.state_dict())

@@ -19,7 +19,7 @@ from collections.abc import Callable, Sequence
 import torch
 
 from ..oscillator import AdaptiveOscillator
-from ..signals import KNEE_FLEXION, circular_deviation, circular_mean, fourier_profile, leader_signal
+from ..signals import ELBOW_FLEXION, KNEE_FLEXION, circular_deviation, circular_mean, fourier_profile, leader_signal
 
 SIGNALS: dict[str, Callable[[torch.Tensor, torch.Tensor], torch.Tensor]] = {
     "cosine": lambda x, u: torch.cos(x).expand_as(u),
@@ -331,3 +331,63 @@ def stop_go(
         "after_periods": after_periods, "tolerance": tolerance, "omega_error": omega_error, "noise_deg": noise_deg,
         "dt": dt, "seed": seed,
     }
+
+
+PACE_SHAPES = {"knee": KNEE_FLEXION, "elbow": ELBOW_FLEXION, "dominant_2nd": {"mean": 0.0, "cos": (8.0, 20.0), "sin": (0.0, 0.0)}}
+"""Leaders of :func:`pace_step` (degrees, :func:`pcmp_torch.signals.fourier_profile` form): the knee and elbow
+flexion profiles of :mod:`pcmp_torch.signals` and one whose 2nd harmonic is 2.5 times its fundamental."""
+
+
+def pace_step(
+    oscillator: AdaptiveOscillator,
+    ratios: Sequence[float] = (0.5, 0.67, 0.8, 1.25, 1.5, 2.0),
+    shapes: dict[str, dict] | None = None,
+    n: int = 4,
+    freq_hz: float = 0.3,
+    before_periods: float = 20.0,
+    after_periods: float = 30.0,
+    dt: float = 1e-3,
+    tolerance: float = 0.02,
+    noise_deg: float = 0.5,
+    seed: int = 0,
+) -> dict:
+    """Re-lock after a step of the leader's pace: ``freq_hz`` for ``before_periods``, then ``ratio * freq_hz``.
+
+    Per shape of ``shapes`` (default :data:`PACE_SHAPES`), ratio and seed ``0 .. n - 1`` one leader
+    (:func:`pcmp_torch.signals.leader_signal`: random gain, offset and start phase, ``noise_deg`` sensor noise) whose
+    pace steps at once (a person who changes pace), and an oscillator started at ``freq_hz`` with phase 1 and zero
+    coefficients. A run's *re-lock time* is the last moment after the step at which ``Omega`` was ``tolerance``
+    (relative) or more off the new frequency, in periods of the new frequency (0: it never left; ``after_periods``:
+    not re-locked). Returns, per shape and ratio, the re-lock times and their median and maximum, the overall median
+    and maximum, whether each run was locked at the step, and the settings. One batch, explicit Euler at ``dt``.
+    """
+    shapes = PACE_SHAPES if shapes is None else shapes
+    d = oscillator.cos_index.dtype
+    runs = [(name, r, j) for name in shapes for r in ratios for j in range(n)]
+    t_step = before_periods / freq_hz
+    steps = round((t_step + after_periods / (freq_hz * min(ratios))) / dt)
+    t = torch.arange(steps, dtype=d) * dt
+    q = torch.stack([leader_signal(t, knots=(t_step, t_step), freqs_hz=(freq_hz, freq_hz * r), shape=shapes[name],
+                                   noise_deg=noise_deg, seed=seed * 100_003 + j).q for name, r, j in runs], -1)
+    w2 = torch.tensor([2 * math.pi * freq_hz * r for _, r, _ in runs], dtype=d)
+    end = t_step + after_periods / (w2 / (2 * math.pi))
+    state = oscillator.initial_state((len(runs),), 1.0, 2 * math.pi * freq_hz)
+    last_out = torch.full_like(w2, t_step)
+    k_step = round(t_step / dt)
+    for k in range(steps):
+        state = oscillator.step(state, q[k], dt)
+        if k + 1 == k_step:
+            locked = ((state.omega - 2 * math.pi * freq_hz).abs() < tolerance * 2 * math.pi * freq_hz).tolist()
+        out = ((state.omega - w2).abs() >= tolerance * w2) & (k >= k_step) & (k * dt < end)
+        last_out = torch.where(out, torch.full_like(last_out, (k + 1) * dt), last_out)
+    relock = ((last_out - t_step) * w2 / (2 * math.pi)).tolist()
+    table: dict = {}
+    for (name, r, _), v in zip(runs, relock, strict=True):
+        table.setdefault(name, {}).setdefault(str(r), []).append(round(v, 2))
+    summary = {name: {r: {"periods": v, "median": float(torch.tensor(v).median()), "max": max(v)} for r, v in by.items()}
+               for name, by in table.items()}
+    every = torch.tensor(relock)
+    return {"by_shape": summary, "median_periods": float(every.median()), "max_periods": float(every.max()),
+            "locked_at_step": sum(locked), "runs": len(runs), "ratios": list(ratios), "freq_hz": freq_hz,
+            "before_periods": before_periods, "after_periods": after_periods, "tolerance": tolerance,
+            "noise_deg": noise_deg, "dt": dt, "seed": seed}

@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 import torch
 
-from .. import harmonic_lock
+from .. import frequency_loop, harmonic_lock
 from ..dmp import DMPState
 from ..kernels import join_last
 from ..learn.fel import FeedbackLearner
@@ -67,15 +67,17 @@ class Layout(NamedTuple):
     n_sub: int = 0
     n_learn: int = 0
     ramped: bool = False
+    n_fll: int = 0
 
     @property
     def state(self) -> int:
-        """``[phase, omega, A_0..A_m, B_s..B_m, scale, level, y (n_dof), z (n_dof), sub (n_sub), learner
-        (n_learn)]``; ``n_sub`` is 6 (:data:`pcmp_torch.harmonic_lock.SIZE`) with the oscillator's harmonic-lock
-        detector on, else 0; ``level`` is the first stage of its input-scale filter; ``learner`` is the
+        """``[phase, omega, A_0..A_m, B_s..B_m, scale, level, y (n_dof), z (n_dof), sub (n_sub), fll (n_fll),
+        learner (n_learn)]``; ``n_sub`` is 6 (:data:`pcmp_torch.harmonic_lock.SIZE`) with the oscillator's harmonic-lock
+        detector on, else 0; ``n_fll`` is 4 (:data:`pcmp_torch.frequency_loop.SIZE`) with its frequency-locked loop on,
+        else 0; ``level`` is the first stage of its input-scale filter; ``learner`` is the
         learner's own state (:class:`~pcmp_torch.learn.MemoryFEL`'s covariance ``C [K, K]``, row-major: ``n_learn =
         K^2``; 0 for FEL, which has none)."""
-        return 4 + self.n_cos + self.n_sin + 2 * self.n_dof + self.n_sub + self.n_learn
+        return 4 + self.n_cos + self.n_sin + 2 * self.n_dof + self.n_sub + self.n_fll + self.n_learn
 
     @property
     def meas(self) -> int:
@@ -197,6 +199,8 @@ class Layout(NamedTuple):
         if self.n_sub:
             fresh = torch.nn.functional.pad(0.5 * o.phase[..., None], (0, self.n_sub - 1))  # psi = phi / 2, filters 0
             parts.append(o.sub if o.sub is not None else fresh)
+        if self.n_fll:
+            parts.append(o.fll if o.fll is not None else o.phase.new_zeros((*o.phase.shape, self.n_fll)))  # at rest
         if self.n_learn:
             if learner is None or learner.numel() != self.n_learn:
                 raise ValueError(f"learner: the layout holds {self.n_learn} values of learner state, got "
@@ -210,7 +214,9 @@ class Layout(NamedTuple):
         i = 2 + c + s
         j = i + 2 + 2 * n
         sub = x[..., j : j + self.n_sub] if self.n_sub else None
-        osc = OscillatorState(x[..., 0], x[..., 1], x[..., 2 : 2 + c], x[..., 2 + c : i], x[..., i], sub, x[..., i + 1])
+        k = j + self.n_sub
+        fll = x[..., k : k + self.n_fll] if self.n_fll else None
+        osc = OscillatorState(x[..., 0], x[..., 1], x[..., 2 : 2 + c], x[..., 2 + c : i], x[..., i], sub, x[..., i + 1], fll)
         return PCMPState(osc, DMPState(x[..., i + 2 : i + 2 + n], x[..., i + 2 + n : j]))
 
 
@@ -219,4 +225,5 @@ def layout(skill: PCMP, learner: FeedbackLearner | None = None, ramped: bool = F
     the step takes a leader's ramp in its measurement."""
     osc = skill.oscillator
     n_learn = skill.ptp.n_freq ** 2 if isinstance(learner, MemoryFEL) else 0
-    return Layout(skill.n_dof, osc.order + 1, osc.n_sine, harmonic_lock.SIZE if osc.subharmonic else 0, n_learn, ramped)
+    return Layout(skill.n_dof, osc.order + 1, osc.n_sine, harmonic_lock.SIZE if osc.subharmonic else 0, n_learn, ramped,
+                  frequency_loop.SIZE if osc.fll_gain else 0)

@@ -68,7 +68,7 @@ def test_silence_then_loud_input_stays_finite():
         s = osc.step(s, torch.tensor(0.0), 1e-3)
     for k in range(20_000):
         s = osc.step(s, torch.tensor(10.0 * math.cos(2 * math.pi * k * 1e-3)), 1e-3)
-    assert all(bool(torch.isfinite(t).all()) for t in s)
+    assert all(bool(torch.isfinite(t).all()) for t in s if t is not None)
     assert float(s.a.abs().max()) < 10.0
 
 

@@ -1,0 +1,76 @@
+"""The oscillator's frequency-locked loop (pcmp_torch/frequency_loop.py): the discriminator, its silence, the
+restart on the harmonic-lock detector's moves, the configuration, and the re-lock after a step of pace."""
+
+import math
+
+import pytest
+import torch
+
+import pcmp_torch as pc
+from pcmp_torch import frequency_loop, harmonic_lock
+from pcmp_torch.experiments.lock import pace_step
+
+PER = pc.oscillator.PER_PERIOD_OSCILLATOR
+
+
+def _discriminate(x_of_t, omega=2 * math.pi, seconds=6.0, dt=1e-3, gain=1.0):
+    """Run the loop alone (per second, 0.35 s filters) against an oscillator turning at ``omega``: the increments
+    of ``Omega`` per step, ``[steps]``."""
+    osc = pc.PAFO(fll_gain=gain, fll_time=0.35).double()
+    om = torch.tensor(omega, dtype=torch.float64)
+    fll, incs = None, []
+    for k in range(round(seconds / dt)):
+        phi = omega * k * dt
+        cos_sin = torch.tensor([math.cos(phi), math.sin(phi)], dtype=torch.float64)
+        fll, inc = frequency_loop.step(osc, fll, om, torch.tensor(x_of_t(k * dt), dtype=torch.float64), cos_sin, dt, dt)
+        incs.append(float(inc))
+    return torch.tensor(incs)
+
+
+@pytest.mark.parametrize("ratio", [0.7, 1.2, 1.5])
+def test_the_discriminator_reads_the_frequency_difference(ratio):
+    """For an input at ``ratio`` times the oscillator's frequency the loop moves ``Omega`` by ``gain (omega_input -
+    Omega)`` per second once its filters have settled, whatever the number of cycles slipped: averaged over 5 s after
+    6 s (the ripple is at the beat frequency), within 1e-4 (measured 1.0e-5 / 1.3e-5 / 3.3e-5)."""
+    w, dt = 2 * math.pi, 1e-3
+    inc = _discriminate(lambda t: 0.8 * math.cos(ratio * w * t + 0.3), seconds=11.0, dt=dt)
+    rate = inc[-5000:].mean() / dt
+    assert rate == pytest.approx((ratio - 1.0) * w, rel=1e-4)
+
+
+def test_a_silent_input_moves_nothing():
+    """Sensor noise alone (1e-4 in normalised units) turns the filtered phasor at random, below the floor: Omega
+    moves by less than 1e-3 rad/s in 6 s (measured ~1e-6)."""
+    g = torch.Generator().manual_seed(0)
+    noise = (1e-4 * torch.randn(6000, generator=g, dtype=torch.float64)).tolist()
+    inc = _discriminate(lambda t: noise[round(t / 1e-3)])
+    assert float(inc.sum().abs()) < 1e-3
+
+
+def test_the_loop_state_is_batched_checked_and_restarted_by_the_harmonic_detector():
+    osc = pc.PAFO(**PER).double()
+    s = osc.initial_state((3, 2))
+    assert s.fll.shape == (3, 2, frequency_loop.SIZE) and not s.fll.any()
+    assert pc.PAFO().initial_state((3,)).fll is None
+    s = osc.step(s, torch.rand(3, 2, dtype=torch.float64), 1e-3)
+    assert s.fll.shape == (3, 2, 4) and s.fll.any()
+    # the detector's moves change the phase at once: the loop's filters restart
+    moved = s._replace(fll=torch.ones(3, 2, 4, dtype=torch.float64))
+    assert not harmonic_lock.double(osc, moved).fll.any()
+    assert not harmonic_lock.halve(osc, moved, moved.phase, moved.omega * 0 + 0.1, moved.omega * 0, moved.omega * 0 + 0.2).fll.any()
+    with pytest.raises(ValueError, match="fll_gain"):
+        pc.PAFO(fll_gain=-0.1)
+    with pytest.raises(ValueError, match="fll_time"):
+        pc.PAFO(fll_gain=0.5, fll_time=0.0)
+
+
+@pytest.mark.slow
+def test_a_step_of_pace_relocks_in_a_few_periods_with_the_loop():
+    """An elbow leader at 0.3 Hz whose pace steps to 0.67x and 1.5x: with the loop (``PER_PERIOD_OSCILLATOR``)
+    re-locked within 10 periods (measured 4.8-6.6), without it (``fll_gain=0``) 10-47 (the loop is what does it)."""
+    kw = dict(ratios=(0.67, 1.5), shapes={"elbow": pc.signals.ELBOW_FLEXION}, n=2, after_periods=25.0)
+    on = pace_step(pc.PAFO(**PER).double(), **kw)
+    off = pace_step(pc.PAFO(**{**PER, "fll_gain": 0.0}).double(), **kw)
+    print(on["by_shape"], off["by_shape"])
+    assert on["locked_at_step"] == on["runs"] == 4 and on["max_periods"] <= 10.0
+    assert off["median_periods"] > 10.0
