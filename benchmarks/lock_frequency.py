@@ -1,6 +1,7 @@
 """Lock onto the fundamental from 0.1 to 2 Hz, on inputs whose 2nd harmonic dominates (ratio 1.2-2.5): the
-P-AFO with rates and time constants per period (``PER_PERIOD_OSCILLATOR``) beside the default one (per second:
-eqs 2-7 as printed, kappa 6, a 5 s scale filter), both with the 0.05 Hz frequency floor.
+P-AFO with rates and time constants per period (``PER_PERIOD_OSCILLATOR``), the same without its frequency-locked
+loop, and the default one (per second: eqs 2-7 as printed, kappa 6, a 5 s scale filter), all with the 0.05 Hz
+frequency floor.
 
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/lock_frequency.py [--n 40] [--periods 60] \\
         [--out runs/lock_frequency.json]
@@ -26,6 +27,7 @@ from pcmp_torch.oscillator import PER_PERIOD_OSCILLATOR
 FREQS = (0.1, 0.15, 0.2, 0.3, 0.5, 0.7, 1.0, 1.4, 2.0)
 CONFIGS = {
     "per_period": PER_PERIOD_OSCILLATOR,
+    "per_period_no_fll": {**PER_PERIOD_OSCILLATOR, "fll_gain": 0.0},  # the same without its frequency-locked loop
     "per_second": {"omega_min": PER_PERIOD_OSCILLATOR["omega_min"]},  # the defaults, with the same floor
 }
 

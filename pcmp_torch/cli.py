@@ -258,13 +258,13 @@ def _sweep(args: argparse.Namespace) -> int:
     return 0
 
 
-EXPERIMENTS = ("afo", "swing", "phase-shift", "elbow")
+EXPERIMENTS = ("afo", "swing", "phase-shift", "elbow", "elbow-leader")
 
 
 def _reproduce(args: argparse.Namespace) -> int:
     import torch
 
-    from .experiments import afo, elbow, swing
+    from .experiments import afo, elbow, elbow_leader, swing
     from .tasks import swing_task
 
     torch.set_num_threads(1)
@@ -289,6 +289,8 @@ def _reproduce(args: argparse.Namespace) -> int:
                                config=config)
             elif name == "phase-shift":
                 m = swing.run_phase_shift(sub, quick=args.quick)  # measured leader: learns its own skill
+            elif name == "elbow-leader":  # the leader sets the pace; the elbow task's own configuration
+                m = elbow_leader.run(sub, quick=args.quick, progress=lambda line: print(line, flush=True))
             else:
                 m = elbow.run(sub, quick=args.quick, **config)
         m["preset"] = args.preset or "the experiment's own"
@@ -476,8 +478,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="runs/reproduce", help="output directory")
     p.add_argument("--preset", choices=tuple(PRESETS), default=None,
                    help="the learning configuration of the swing and elbow experiments (default: each one's own, "
-                   "what its stored figures were measured with: model-based for swing, swept for elbow; afo and "
-                   "phase-shift compare oscillators and keep theirs)")
+                   "what its stored figures were measured with: model-based for swing, swept for elbow; afo, "
+                   "phase-shift and elbow-leader keep theirs)")
     p.set_defaults(func=_reproduce)
     p = sub.add_parser("replay", help="execute a saved skill (no learning) and report tracking error")
     p.add_argument("skill", help="a skill.pt written by learn or reproduce")

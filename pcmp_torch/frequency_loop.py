@@ -32,8 +32,8 @@ At the lock ``z`` stands still (``Delta ~ 0``) and eqs 2-7 are unchanged but for
 phase is still the P-AFO's (eq 2 is untouched). The loop's gain and lag set its speed and its damping: it
 closes the frequency error with time constant ``1 / fll_gain`` (own time) behind a lag ``2 fll_time``. The
 harmonic-lock detector's moves (:mod:`pcmp_torch.harmonic_lock`) restart the filters (the phase jumps).
-Measured (docs/leader.md, "Changes of pace"): with ``fll_gain = 0.5``, ``fll_time = 0.35`` per period, the steps
-of pace that took 10-40 periods re-lock in 5-8.
+Measured (docs/leader.md, "Changes of pace"): with ``fll_gain = 0.5``, ``fll_time = 0.35`` per period, steps of
+pace by 0.5x-2x on three leader shapes re-lock in 6.0 periods median, 12.0 worst (9.4 and over 30 without the loop).
 
 The loop's state is ``OscillatorState.fll = (z_1, z)`` (:data:`SIZE` values); its settings live on the
 :class:`~pcmp_torch.AdaptiveOscillator`, which calls :func:`step` inside its step (:class:`Host`).

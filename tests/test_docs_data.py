@@ -200,9 +200,15 @@ def test_leader_lock_table_is_docs_bench_lock_frequency_json():
                f"{b['median_periods']:.1f} / {b['max_periods']:.1f} |")
         assert row in text, row
     late = round((1 - per["locked"]) * per["runs"])
+    later = f"{late} of {per['runs']} runs locked later, all of them" if late else "every run"
     assert (f"Over all {per['runs']} runs: {per['locked']:.1%} locked within 30 periods with the rates per period (target 99 %: "
-            f"{'met' if per['locked'] >= 0.99 else 'not met'}, {late} of {per['runs']} runs locked later, all of them within "
-            f"{math.ceil(per['max_periods'])} periods), {sec['locked']:.1%} with them per second") in flat
+            f"{'met' if per['locked'] >= 0.99 else 'not met'}, {later} within {math.ceil(per['max_periods'])} periods), "
+            f"{sec['locked']:.1%} with them per second") in flat
+    off = d["per_period_no_fll"]  # the same without its frequency-locked loop
+    assert (f"without it {off['locked']:.1%} locked within 30 periods (median {off['median_periods']:.1f}, worst "
+            f"{off['max_periods']:.1f} periods;") in flat
+    assert f"with it every run, median {per['median_periods']:.1f} periods, worst {per['max_periods']:.1f}." in flat
+    assert per["locked"] == 1.0 and "fll_gain=0.5" in per["config"] and "fll_gain=0.0" in off["config"]
     assert all(abs(r - 1) < 0.02 for v in per["by_freq"].values() for r in v["final_ratio_unlocked"])  # "locked later"
     assert "per_period=True" in per["config"] and "per_period=False" in sec["config"]
     readme = " ".join(README.split())
@@ -210,6 +216,9 @@ def test_leader_lock_table_is_docs_bench_lock_frequency_json():
             f"{per['locked']:.1%} of {per['runs']} runs within 30 periods, the default {sec['locked']:.1%} "
             "(none below 0.7 Hz") in readme
     assert all(v["locked"] == 0 for f, v in sec["by_freq"].items() if float(f) < 0.7)  # "none below 0.7 Hz"
+    pace = _data("bench_pace_step.json")["per period"]
+    assert (f"after a step of a leader's pace by 0.5x-2x it is within 2 % again in {pace['median_periods']:.1f} periods "
+            f"median, {pace['max_periods']:.1f} worst") in readme
 
 
 def test_phase_offset_figures_are_docs_phase_offset_json():
@@ -257,11 +266,29 @@ def test_quick_start_timings_are_docs_bench_quickstart_json():
     assert f"{slower:.1f}x slower on the 7-DOF step" in text
 
 
+def test_pace_step_table_is_docs_bench_pace_step_json():
+    """docs/leader.md, "Changes of pace": the re-lock table and its totals are ``benchmarks/pace_step.py``'s
+    ``docs/bench_pace_step.json``."""
+    d = _data("bench_pace_step.json")
+    text = (ROOT / "docs" / "leader.md").read_text()
+    on, off = d["per period"], d["per period, no FLL"]
+    for shape, by in on["by_shape"].items():
+        for r, a in by.items():
+            b = off["by_shape"][shape][r]
+            row = f"| {shape} | {float(r):g}x | {a['median']:.1f} / {a['max']:.1f} | {b['median']:.1f} / {b['max']:.1f} |"
+            assert row in text, row
+    flat = " ".join(text.split())
+    assert (f"Over all {on['runs']} runs: median {on['median_periods']:.1f} and worst {on['max_periods']:.1f} periods with the "
+            f"loop, {off['median_periods']:.1f} and {off['max_periods']:.1f} without it.") in flat
+    assert f"{on['runs'] // 18} per shape and step" in flat and on["locked_at_step"] == on["runs"]
+    assert "fll_gain=0.5" in on["config"] and "fll_gain=0.0" in off["config"]
+
+
 def test_stop_go_table_is_docs_bench_stop_go_json():
     """docs/leader.md, "Stop and go": the re-lock table is ``benchmarks/stop_go.py``'s ``docs/bench_stop_go.json``."""
     d = _data("bench_stop_go.json")
     text = (ROOT / "docs" / "leader.md").read_text()
-    for name in ("leader (kappa 4)", "per period", "default (kappa 6)"):
+    for name in ("leader (kappa 4)", "per period", "per period, no FLL", "default (kappa 6)"):
         r = d[name]
         row = (f"| {name} | {r['median_periods']:.1f} | {r['max_periods']:.1f} | {r['within_5']:.3f} | {r['within_8']:.3f} | "
                f"{r['offset_spread_before']:.4f} | {r['offset_spread_after']:.4f} |")

@@ -232,3 +232,38 @@ def elbow_plots(records: list, rel: list, weights: list, stages: tuple, log, out
     fig.colorbar(im, ax=ax, label="weight v_ij [Nm]")
     paths.append(_save(fig, out / "elbow_weights.png", tight=False))
     return paths
+
+
+def elbow_leader_plot(rows: list, log, leader, out: Path) -> Path:
+    """The leader-driven elbow run: the leader's pace and the oscillator's ``Omega / 2 pi``, the SSE per period of
+    every plateau (second half) by stage, the oscillator's phase offset to the leader's fundamental."""
+    plt = _plt()
+    fig, ax = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    ax[0].plot(log.t, [leader.source.freq_hz(t) for t in log.t], "k", lw=1.0, label="leader's pace")
+    ax[0].plot(log.t, [o / (2 * math.pi) for o in log.omega], lw=0.8, label="oscillator $\\Omega / 2\\pi$ (eqs 2-7)")
+    ax[0].set_ylabel("frequency [Hz]")
+    ax[0].legend(fontsize=7, loc="upper right")
+    colours = {"no feed-forward": "tab:red", "learning": "tab:blue", "frozen": "tab:green"}
+    for stage, c in colours.items():
+        sel = [r for r in rows if r["stage"] == stage]
+        ax[1].semilogy([(r["from_s"] + r["to_s"]) / 2 for r in sel], [r["sse"] for r in sel], "o", color=c, ms=4,
+                       label=stage)
+    ax[1].set_ylabel("SSE per period [rad$^2$]")
+    ax[1].legend(fontsize=7, loc="upper right")
+    d = [leader.offset_to([t], [p]) for t, p in zip(log.t[::20], log.phase[::20], strict=True)]
+    ax[2].plot(log.t[::20], d, lw=0.6)
+    ax[2].set_ylabel("phase offset to the leader [rad]")
+    ax[2].set_xlabel("time [s]")
+    firsts = [r for i, r in enumerate(rows) if i == 0 or r["pass"] != rows[i - 1]["pass"]]
+    for a in ax:
+        for r in rows:
+            a.axvline(r["from_s"], color="0.85", lw=0.5)  # a change of pace
+        for r in firsts:
+            a.axvline(r["from_s"], color="k", lw=0.7)
+    for r in firsts:
+        ax[0].annotate(f"pass {r['pass'] + 1}: {r['stage']}", (r["from_s"], 1.0), xycoords=("data", "axes fraction"),
+                       fontsize=7, xytext=(3, -11), textcoords="offset points")
+    ax[0].annotate("lead-in", (0.0, 1.0), xycoords=("data", "axes fraction"), fontsize=7, xytext=(3, -11),
+                   textcoords="offset points")
+    ax[0].set_title("Panda elbow stretching led by a measured elbow, paces 0.1-0.45 Hz", fontsize=9)
+    return _save(fig, out / "elbow_leader.png")

@@ -13,7 +13,7 @@ from nbclient import NotebookClient
 pytestmark = pytest.mark.slow  # long tests (pytest --durations=0): not in the inner loop
 
 ROOT = Path(__file__).resolve().parents[2]
-ORDER = ("afo", "swing", "phase_shift", "elbow")
+ORDER = ("afo", "swing", "phase_shift", "elbow", "elbow_leader")
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +30,8 @@ def results(tmp_path_factory):
             os.environ.pop("PCMP_NOTEBOOK_OUT")
         else:
             os.environ["PCMP_NOTEBOOK_OUT"] = old
-    return {name: json.loads((out / name / "metrics.json").read_text()) for name in ("afo", "swing", "phase-shift", "elbow")}
+    names = ("afo", "swing", "phase-shift", "elbow", "elbow-leader")
+    return {name: json.loads((out / name / "metrics.json").read_text()) for name in names}
 
 
 def test_pafo_offset_spread_much_smaller_than_afo(results):
@@ -85,6 +86,20 @@ def test_elbow_validation_stays_near_end_of_learning(results):
     assert m["sse_end_of_learning"] < 0.13 * m["sse_no_feedforward"]  # measured 40.0 / 940.7 = 0.043
     assert m["validation_over_no_feedforward"] <= 0.045
     assert m["saturations_per_joint_per_sweep"][2:] == [[0] * 7] * 2
+
+
+def test_the_elbow_led_by_a_leader_learns_while_synchronised_and_keeps_it_frozen(results):
+    """The elbow task led by an elbow-flexion leader stepping 0.3 -> 0.2 -> 0.3 Hz (quick: 15 periods per pace), the
+    per-period P-AFO with its frequency-locked loop: the frozen pass's SSE per period a small fraction of the pass
+    without feed-forward at both paces (measured 0.0023 / 1.0e-5 at 0.3 / 0.2 Hz, over both 9.1e-4), FEL learning
+    only while synchronised (synced 27-33 % of each plateau after the lead-in: the re-sync after each step takes ~10
+    periods), one phase offset to the leader (spread 0.0031 rad over the plateaus)."""
+    m = results["elbow-leader"]
+    assert m["quick"] and m["paces_hz"] == [0.3, 0.2]
+    assert m["validation_over_no_feedforward"] <= 3e-3
+    assert all(v["validation_over_no_feedforward"] <= 7e-3 for v in m["per_pace"].values()), m["per_pace"]
+    assert 0.1 <= m["synced_share_learning"] < 0.6
+    assert m["offset_spread_rad"] < 0.01
 
 
 def test_figures_written(results):
