@@ -18,9 +18,16 @@ which has no cycle slips, and feeds it to ``Omega`` directly. Here:
   is ``-theta`` and turns at ``-(omega_input - phi_dot)``, whatever the number of cycles slipped. Taking the
   fundamental channel rather than the raw input keeps the 2nd harmonic out (demodulated, it turns once per
   period: with a dominant 2nd harmonic the raw input's ripple passes the filters and the loop does not lock);
-* the discriminator is the angle increment of ``z`` per second, ``Delta = (z_old x z_new) / (|z_new|^2 +
-  floor) / dt`` (``floor = 1e-6``: a phasor below ``1e-3``, a silent input, turns nothing), clamped to
-  ``|Delta| <= |Omega|``;
+* the discriminator is the angle increment of ``z`` per second weighted by its strength,
+  ``Delta = (z_old x z_new) / (|z_new|^2 + floor) / dt`` (the angle's rate ``(z_old x z_new) / |z_new|^2 / dt``
+  times ``|z|^2 / (|z|^2 + floor)``), clamped to ``|Delta| <= |Omega|``. ``floor = 2.5e-4``: a phasor of 0.016 (a
+  fundamental of 3 % of the normalised input's amplitude of about 1) counts half. The rate of
+  the angle alone does not depend on the amplitude, so without the weight any faint residue drives ``Omega`` at
+  full gain: when a leader stops, what is left of the input once the series has learned the constant turns at
+  ``-Omega`` (the input's frequency *is* 0 then). Measured on 8 knee leaders locked at 1 Hz that stand still 6 s:
+  from 1 s to 6 s into the stand ``Omega`` fell by 0.002-0.48 Hz with ``floor = 1e-6``, by 0.001-0.084 Hz with
+  ``floor = 2.5e-3``, by 0.009-0.031 Hz without the loop; the floor was chosen between the re-lock after a stop
+  and after a doubling of the pace (docs/leader.md, "Changes of pace");
 * ``Omega`` moves by ``-fll_gain Delta`` per unit of the oscillator's own time (after eq 3, before the
   ``omega_min`` clamp)::
 
@@ -32,8 +39,9 @@ At the lock ``z`` stands still (``Delta ~ 0``) and eqs 2-7 are unchanged but for
 phase is still the P-AFO's (eq 2 is untouched). The loop's gain and lag set its speed and its damping: it
 closes the frequency error with time constant ``1 / fll_gain`` (own time) behind a lag ``2 fll_time``. The
 harmonic-lock detector's moves (:mod:`pcmp_torch.harmonic_lock`) restart the filters (the phase jumps).
-Measured (docs/leader.md, "Changes of pace"): with ``fll_gain = 0.5``, ``fll_time = 0.35`` per period, steps of
-pace by 0.5x-2x on three leader shapes re-lock in 6.0 periods median, 12.0 worst (9.4 and over 30 without the loop).
+Measured (docs/leader.md, "Changes of pace", "Stop and go"): with ``fll_gain = 0.5``, ``fll_time = 0.35`` per period,
+steps of pace by 0.5x-2x on three leader shapes re-lock in 6.0 periods median, 14.2 worst (9.4 and
+over 30 without the loop); after a stop and go of a knee leader 4.7 median, 15.8 worst (5.6 and 21.5 without).
 
 The loop's state is ``OscillatorState.fll = (z_1, z)`` (:data:`SIZE` values); its settings live on the
 :class:`~pcmp_torch.AdaptiveOscillator`, which calls :func:`step` inside its step (:class:`Host`).
@@ -48,8 +56,8 @@ import torch
 SIZE = 4
 """Length of the loop's state ``(z_1, z)`` (``OscillatorState.fll``): two phasors of two values."""
 
-FLOOR = 1e-6
-"""``|z|^2`` below which the discriminator reads a silent input (normalised units)."""
+FLOOR = 2.5e-4
+"""``|z|^2`` at which the discriminator's weight is one half (normalised units; module docstring)."""
 
 
 class Host(Protocol):

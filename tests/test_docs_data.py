@@ -284,6 +284,33 @@ def test_pace_step_table_is_docs_bench_pace_step_json():
     assert "fll_gain=0.5" in on["config"] and "fll_gain=0.0" in off["config"]
 
 
+def test_elbow_leader_table_is_docs_elbow_leader_metrics_json():
+    """docs/leader.md, "The elbow led by a leader": ``reproduce elbow-leader``'s ``metrics.json``, stored as
+    ``docs/elbow_leader_metrics.json``."""
+    m = _data("elbow_leader_metrics.json")
+    flat = " ".join((ROOT / "docs" / "leader.md").read_text().split())
+    assert not m["quick"] and m["paces_hz"] == [0.45, 0.3, 0.2, 0.1, 0.2, 0.3]
+    for f, v in m["per_pace"].items():
+        row = (f"| {f} Hz | {v['sse_no_feedforward']:.4g} | {v['sse_end_of_learning']:.3g} | {v['sse_validation']:.3g} | "
+               f"{v['validation_over_no_feedforward']:.2g} |")
+        assert row in flat, row
+    for phrase in (f"gain {m['leader_gain']:.2f}, offset {m['leader_offset_rad']:.3f} rad",
+                   f"{m['periods_per_pace']} periods each", f"synchronised after {m['sync_time_s']:.1f} s",
+                   f"Over the frozen pass: {m['validation_over_no_feedforward']:.2g} of the pass without feed-forward",
+                   f"synchronised {m['synced_share_learning']:.0%} of the learning passes' time",
+                   f"one number to {m['offset_spread_rad']:.4f} rad over all {len(m['plateaus'])} plateaus",
+                   f"{m['saturations']} steps saturated", f"{m['wall_s']:.0f} s on this machine",
+                   f"{m['per_pace']['0.45']['validation_over_no_feedforward']:.1%} of no feed-forward"):
+        assert phrase in flat, phrase
+    others = [v["validation_over_no_feedforward"] for f, v in m["per_pace"].items() if f != "0.45"]
+    assert max(others) < 1e-5  # "where the others are below 1e-5"
+    first = m["plateaus"][len(m["paces_hz"]):2 * len(m["paces_hz"])]  # the first learning pass
+    assert sum(r["saturations"] for r in first) == m["saturations"]  # "all in the first learning pass"
+    assert m["oscillator_config"]["fll_gain"] == 0.5 and m["monitor"] == {"window": 1.5, "per_period": True}
+    readme = " ".join(README.split())
+    assert f"the frozen pass tracks at {m['validation_over_no_feedforward']:.2g} of the pass without feed-forward" in readme
+
+
 def test_stop_go_table_is_docs_bench_stop_go_json():
     """docs/leader.md, "Stop and go": the re-lock table is ``benchmarks/stop_go.py``'s ``docs/bench_stop_go.json``."""
     d = _data("bench_stop_go.json")
@@ -294,6 +321,10 @@ def test_stop_go_table_is_docs_bench_stop_go_json():
                f"{r['offset_spread_before']:.4f} | {r['offset_spread_after']:.4f} |")
         assert row in text, row
     assert f"{d['default (kappa 6)']['runs']} runs per oscillator" in " ".join(text.split())
+    r = d["per period"]
+    assert (f"re-locks in {r['median_periods']:.1f} periods median (target 5: {'met' if r['median_periods'] <= 5 else 'not met'}), "
+            f"worst {r['max_periods']:.1f} (target 8: {'met' if r['max_periods'] <= 8 else 'not met'}; {r['within_8']:.1%} of runs "
+            "within 8)") in " ".join(text.split())
 
 
 def test_performance_step_targets_are_docs_bench_step_json():

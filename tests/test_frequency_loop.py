@@ -15,36 +15,42 @@ PER = pc.oscillator.PER_PERIOD_OSCILLATOR
 
 def _discriminate(x_of_t, omega=2 * math.pi, seconds=6.0, dt=1e-3, gain=1.0):
     """Run the loop alone (per second, 0.35 s filters) against an oscillator turning at ``omega``: the increments
-    of ``Omega`` per step, ``[steps]``."""
+    of ``Omega`` per step and the discriminator's weight ``|z|^2 / (|z|^2 + FLOOR)``, ``[steps]`` each."""
     osc = pc.PAFO(fll_gain=gain, fll_time=0.35).double()
     om = torch.tensor(omega, dtype=torch.float64)
-    fll, incs = None, []
+    fll, incs, weights = None, [], []
     for k in range(round(seconds / dt)):
         phi = omega * k * dt
         cos_sin = torch.tensor([math.cos(phi), math.sin(phi)], dtype=torch.float64)
         fll, inc = frequency_loop.step(osc, fll, om, torch.tensor(x_of_t(k * dt), dtype=torch.float64), cos_sin, dt, dt)
+        n2 = float(fll[2:] @ fll[2:])
         incs.append(float(inc))
-    return torch.tensor(incs)
+        weights.append(n2 / (n2 + frequency_loop.FLOOR))
+    return torch.tensor(incs), torch.tensor(weights)
 
 
 @pytest.mark.parametrize("ratio", [0.7, 1.2, 1.5])
 def test_the_discriminator_reads_the_frequency_difference(ratio):
     """For an input at ``ratio`` times the oscillator's frequency the loop moves ``Omega`` by ``gain (omega_input -
-    Omega)`` per second once its filters have settled, whatever the number of cycles slipped: averaged over 5 s after
-    6 s (the ripple is at the beat frequency), within 1e-4 (measured 1.0e-5 / 1.3e-5 / 3.3e-5)."""
+    Omega)`` per second times the discriminator's weight once its filters have settled, whatever the number of cycles
+    slipped: averaged over 5 s after 6 s (the ripple is at the beat frequency), within 5e-3 of the mean weight times
+    the difference (measured 1.4e-4 / 6.5e-5 / 2.3e-4). The weight (0.997 at 0.7x, 0.998 at 1.2x, 0.992 at 1.5x, where
+    the filters attenuate the faster-turning phasor more) is what the floor costs a strong input."""
     w, dt = 2 * math.pi, 1e-3
-    inc = _discriminate(lambda t: 0.8 * math.cos(ratio * w * t + 0.3), seconds=11.0, dt=dt)
+    inc, weight = _discriminate(lambda t: 0.8 * math.cos(ratio * w * t + 0.3), seconds=11.0, dt=dt)
     rate = inc[-5000:].mean() / dt
-    assert rate == pytest.approx((ratio - 1.0) * w, rel=1e-4)
+    assert rate == pytest.approx((ratio - 1.0) * w * float(weight[-5000:].mean()), rel=1e-3)
+    assert float(weight[-5000:].min()) > 0.97
 
 
 def test_a_silent_input_moves_nothing():
-    """Sensor noise alone (1e-4 in normalised units) turns the filtered phasor at random, below the floor: Omega
-    moves by less than 1e-3 rad/s in 6 s (measured ~1e-6)."""
+    """Sensor noise alone (0.01 in normalised units, 0.5 deg on a 50 deg motion) turns the filtered phasor at random,
+    far below the floor (weight at most 3e-3, measured 1.0e-3): Omega moves by less than 2e-3 rad/s in 6 s (measured
+    5.8e-4)."""
     g = torch.Generator().manual_seed(0)
-    noise = (1e-4 * torch.randn(6000, generator=g, dtype=torch.float64)).tolist()
-    inc = _discriminate(lambda t: noise[round(t / 1e-3)])
-    assert float(inc.sum().abs()) < 1e-3
+    noise = (1e-2 * torch.randn(6000, generator=g, dtype=torch.float64)).tolist()
+    inc, weight = _discriminate(lambda t: noise[round(t / 1e-3)])
+    assert float(inc.sum().abs()) < 2e-3 and float(weight.max()) < 3e-3
 
 
 def test_the_loop_state_is_batched_checked_and_restarted_by_the_harmonic_detector():

@@ -45,8 +45,9 @@ QUICK_PACES = (0.3, 0.2)
 
 MONITOR = {"window": 1.5, "per_period": True}
 """The sync criterion (:class:`~pcmp_torch.signals.SyncMonitor` arguments): a 1.5-period window, the default
-tolerances. After a step of pace from 0.45 to 0.3 Hz it reports synchronised again 11 periods later with this window,
-17 with 3 periods (the oscillator itself is within 2 % after about 5: docs/leader.md, "Changes of pace")."""
+tolerances. After a step of pace from 0.45 to 0.3 Hz it reported synchronised again 11 periods later with this window,
+17 with 3 periods (measured once, seed 0, the loop's floor then 1e-6; the oscillator itself is within 2 % after about
+5: docs/leader.md, "Changes of pace")."""
 
 STAGES = ("no feed-forward", "learning", "learning", "frozen")
 """What each pass does: stage 1, two passes of stage 2, stage 3."""

@@ -242,7 +242,7 @@ def elbow_leader_plot(rows: list, log, leader, out: Path) -> Path:
     ax[0].plot(log.t, [leader.source.freq_hz(t) for t in log.t], "k", lw=1.0, label="leader's pace")
     ax[0].plot(log.t, [o / (2 * math.pi) for o in log.omega], lw=0.8, label="oscillator $\\Omega / 2\\pi$ (eqs 2-7)")
     ax[0].set_ylabel("frequency [Hz]")
-    ax[0].legend(fontsize=7, loc="upper right")
+    ax[0].legend(fontsize=7, loc="lower right")
     colours = {"no feed-forward": "tab:red", "learning": "tab:blue", "frozen": "tab:green"}
     for stage, c in colours.items():
         sel = [r for r in rows if r["stage"] == stage]

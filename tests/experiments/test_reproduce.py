@@ -91,15 +91,15 @@ def test_elbow_validation_stays_near_end_of_learning(results):
 def test_the_elbow_led_by_a_leader_learns_while_synchronised_and_keeps_it_frozen(results):
     """The elbow task led by an elbow-flexion leader stepping 0.3 -> 0.2 -> 0.3 Hz (quick: 15 periods per pace), the
     per-period P-AFO with its frequency-locked loop: the frozen pass's SSE per period a small fraction of the pass
-    without feed-forward at both paces (measured 0.0023 / 1.0e-5 at 0.3 / 0.2 Hz, over both 9.1e-4), FEL learning
+    without feed-forward at both paces (measured 0.0015 / 7.8e-6 at 0.3 / 0.2 Hz, over both 5.9e-4), FEL learning
     only while synchronised (synced 27-33 % of each plateau after the lead-in: the re-sync after each step takes ~10
-    periods), one phase offset to the leader (spread 0.0031 rad over the plateaus)."""
+    periods), one phase offset to the leader (spread 0.0043 rad over the plateaus)."""
     m = results["elbow-leader"]
     assert m["quick"] and m["paces_hz"] == [0.3, 0.2]
-    assert m["validation_over_no_feedforward"] <= 3e-3
-    assert all(v["validation_over_no_feedforward"] <= 7e-3 for v in m["per_pace"].values()), m["per_pace"]
+    assert m["validation_over_no_feedforward"] <= 2e-3
+    assert all(v["validation_over_no_feedforward"] <= 5e-3 for v in m["per_pace"].values()), m["per_pace"]
     assert 0.1 <= m["synced_share_learning"] < 0.6
-    assert m["offset_spread_rad"] < 0.01
+    assert m["offset_spread_rad"] < 0.013
 
 
 def test_figures_written(results):
