@@ -18,16 +18,20 @@ SETTINGS = settings(max_examples=40, deadline=None)
 
 @SETTINGS
 @given(cls=st.sampled_from([pc.PAFO, pc.AFO]), order=st.integers(2, 6), kappa=st.floats(0.1, 100), eta=st.floats(0.01, 20),
-       shape=shapes, dtype=dtypes, q=finite, dt=st.floats(1e-4, 1e-2), omega=st.floats(-20, 20))
-def test_oscillator_step_finite_and_shaped(cls, order, kappa, eta, shape, dtype, q, dt, omega):
-    osc = cls(order, kappa, eta).to(dtype)
+       shape=shapes, dtype=dtypes, q=finite, dt=st.floats(1e-4, 1e-2), omega=st.floats(-20, 20),
+       per_period=st.booleans(), fll_gain=st.sampled_from([0.0, 0.5, 5.0]))
+def test_oscillator_step_finite_and_shaped(cls, order, kappa, eta, shape, dtype, q, dt, omega, per_period, fll_gain):
+    """Any settings (the rates per period and the frequency-locked loop included), any finite input: finite, wrapped,
+    shaped states."""
+    osc = cls(order, kappa, eta, per_period=per_period, fll_gain=fll_gain).to(dtype)
     s = osc.initial_state(shape, phase=1.0, omega=omega, coef=0.3)
     for _ in range(3):
         s = osc.step(s, torch.full(shape, q, dtype=dtype), dt)
     assert s.phase.shape == shape and s.a.shape == (*shape, order + 1) and s.b.shape == (*shape, osc.n_sine)
     assert s.phase.dtype == dtype
     assert bool(((s.phase >= 0) & (s.phase < 2 * math.pi)).all())
-    assert all(bool(torch.isfinite(t).all()) for t in s)
+    assert all(bool(torch.isfinite(t).all()) for t in s if t is not None)
+    assert (s.fll is None) == (fll_gain == 0.0)
 
 
 @SETTINGS

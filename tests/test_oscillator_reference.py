@@ -132,9 +132,10 @@ def test_batched_forward_without_a_state():
 
 
 def test_per_period_rates_make_the_oscillator_invariant_to_the_time_scale():
-    """With the rates per period (the default), an input ``k`` times slower sampled ``k`` times slower gives the same
+    """With the rates per period (``per_period=True``), an input ``k`` times slower sampled ``k`` times slower gives the same
     phases and ``Omega / k``: bit for bit for ``k = 4`` (a power of two scales without rounding), the harmonic-lock
-    detector and the input normalisation included. Eqs 2-7 as printed (``per_period=False``) do not."""
+    detector, the input normalisation and the frequency-locked loop included. Eqs 2-7 as printed
+    (``per_period=False``) do not."""
     g = torch.Generator().manual_seed(0)
     n, steps = 6, 6000
     phase0 = 2 * math.pi * torch.rand(n, generator=g, dtype=torch.float64)
@@ -142,13 +143,13 @@ def test_per_period_rates_make_the_oscillator_invariant_to_the_time_scale():
     x = 2 * math.pi * 2.0 * torch.arange(steps, dtype=torch.float64) * 1e-3  # 2 Hz at 1 ms
     q = (0.4 * torch.cos(x) + torch.cos(2 * x + 1.0)).unsqueeze(-1) * torch.linspace(0.5, 3.0, n, dtype=torch.float64)
     for per_period in (True, False):
-        osc = pc.PAFO(omega_min=None, per_period=per_period).double()
+        osc = pc.PAFO(omega_min=None, per_period=per_period, fll_gain=0.5 if per_period else 0.0).double()
         fast, slow = (osc.initial_state((n,), phase0, 2 * math.pi * 2.0 * ratio / k) for k in (1, 4))
         for k in range(steps):
             fast, slow = osc.step(fast, q[k], 1e-3), osc.step(slow, q[k], 4e-3)
         if per_period:
             assert torch.equal(fast.phase, slow.phase) and torch.equal(fast.omega, 4 * slow.omega)
-            assert torch.equal(fast.a, slow.a) and torch.equal(fast.sub, slow.sub)
+            assert torch.equal(fast.a, slow.a) and torch.equal(fast.sub, slow.sub) and torch.equal(fast.fll, slow.fll)
             assert float((fast.omega / (2 * math.pi * 2.0) - 1).abs().max()) < 0.02  # and they locked (12 periods)
         else:
             assert float((fast.phase - slow.phase).abs().max()) > 1e-3

@@ -359,7 +359,8 @@ def pace_step(
     coefficients. A run's *re-lock time* is the last moment after the step at which ``Omega`` was ``tolerance``
     (relative) or more off the new frequency, in periods of the new frequency (0: it never left; ``after_periods``:
     not re-locked). Returns, per shape and ratio, the re-lock times and their median and maximum, the overall median
-    and maximum, whether each run was locked at the step, and the settings. One batch, explicit Euler at ``dt``.
+    and maximum, how many runs were locked (within ``tolerance``) at the step, and the settings. One batch, explicit
+    Euler at ``dt``.
     """
     shapes = PACE_SHAPES if shapes is None else shapes
     d = oscillator.cos_index.dtype
