@@ -89,7 +89,7 @@ such a lock, replaces the state in one step by the one at half or twice the freq
 unchanged between such events. ``subharmonic=False`` is paper-faithful.
 
 Deviation from eq 3: the frequency-locked loop (``fll_gain > 0``, :data:`PER_PERIOD_OSCILLATOR`)
---------------------------------------------------------------------------------------------
+------------------------------------------------------------------------------------------------
 A frequency discriminator on the input's fundamental adds ``-fll_gain Delta`` to eq 3 (:mod:`pcmp_torch.frequency_loop`
 has the rule), so that after a change of the input's pace ``Omega`` follows the rate at which the phase runs away
 instead of waiting for the phase-locked loop of eqs 2-3 to pull in through cycle slips. ``fll_gain = 0`` (default)
