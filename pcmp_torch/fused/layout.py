@@ -200,7 +200,7 @@ class Layout(NamedTuple):
             fresh = torch.nn.functional.pad(0.5 * o.phase[..., None], (0, self.n_sub - 1))  # psi = phi / 2, filters 0
             parts.append(o.sub if o.sub is not None else fresh)
         if self.n_fll:
-            parts.append(o.fll if o.fll is not None else o.phase.new_zeros((*o.phase.shape, self.n_fll)))  # at rest
+            parts.append(o.fll if o.fll is not None else frequency_loop.fresh(o.phase))
         if self.n_learn:
             if learner is None or learner.numel() != self.n_learn:
                 raise ValueError(f"learner: the layout holds {self.n_learn} values of learner state, got "
