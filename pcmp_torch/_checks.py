@@ -57,9 +57,9 @@ def check_finite(name: str, t: torch.Tensor) -> None:
         raise TypeError(f"{name}: expected a torch.Tensor, got {type(t).__name__}")
     if torch.compiler.is_compiling() or _is_functorch_wrapped(t):
         return
-    # one reduction in the common case: a sum is finite only if every element is; a non-finite sum (NaN or
-    # infinity present, or finite values that overflow) is settled by the element-wise test
-    if not math.isfinite(float(t.sum())) and not bool(torch.isfinite(t).all()):
+    # one reduction in the common case (none for a single value): a sum is finite only if every element is; a
+    # non-finite sum (NaN or infinity present, or finite values that overflow) is settled by the element-wise test
+    if not math.isfinite(float(t.sum() if t.dim() else t)) and not bool(torch.isfinite(t).all()):
         raise ValueError(f"{name}: contains NaN or infinite values")
 
 

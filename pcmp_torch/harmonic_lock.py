@@ -114,11 +114,11 @@ def detect(osc: Host, old: State, new: State, coef: torch.Tensor, e: torch.Tenso
     zz = torch.linalg.vecdot(z, z)
     sq = coef * coef
     odd = torch.linalg.vecdot(sq, osc.odd_weight)
-    low_odd = odd < -(osc.detect_odd * osc.detect_min) ** 2
-    floor = osc.detect_min**2
+    floor, odd_bound = osc.detect_min**2, -(osc.detect_odd * osc.detect_min) ** 2
     traced = is_traced(zz)
-    if not traced and not bool(((zz > 0.25 * floor) | low_odd).any()):
+    if not traced and not _anywhere(zz, 0.25 * floor, odd, odd_bound):
         return kept  # eager fast path: neither rule's first condition (amp2 > detect_min^2, few odd) holds anywhere
+    low_odd = odd < odd_bound
     amp2, a1_2, p = 4.0 * zz, sq[..., 1], p.squeeze(-1)
     # |A_1| > detect_min, amp2 above detect_ratio |A_1| and detect_min, and the power amp2 / 2 at least half of p
     bound = torch.maximum((osc.detect_ratio**2 * a1_2).clamp(min=floor), p)
@@ -140,6 +140,14 @@ def detect(osc: Host, old: State, new: State, coef: torch.Tensor, e: torch.Tenso
             fll=None if out.fll is None else torch.where(f, moved.fll, out.fll),
         )
     return out
+
+
+def _anywhere(zz: torch.Tensor, zz_bound: float, odd: torch.Tensor, odd_bound: float) -> bool:
+    """Whether ``zz > zz_bound`` or ``odd < odd_bound`` for any oscillator of the batch (eager only): for one
+    oscillator as two Python comparisons, for a batch as one reduction."""
+    if zz.dim() == 0:
+        return float(zz) > zz_bound or float(odd) < odd_bound
+    return bool(((zz > zz_bound) | (odd < odd_bound)).any())
 
 
 def full_b(osc: Host, b: torch.Tensor) -> torch.Tensor:

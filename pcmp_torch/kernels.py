@@ -151,13 +151,19 @@ def check_width(name: str, width: float) -> float:
     return float(width)
 
 
+_BELOW_TWO_PI = {d: float(torch.nextafter(torch.tensor(TWO_PI, dtype=d), torch.tensor(0.0, dtype=d)))
+                 for d in (torch.float64, torch.float32, torch.float16, torch.bfloat16)}
+"""Per floating dtype, the largest value below that dtype's ``2 pi`` (the bound of :func:`wrap_phase`)."""
+
+
 def wrap_phase(phase: torch.Tensor) -> torch.Tensor:
     """Wrap to ``[0, 2 pi)`` (docs/design.md, section 'Wrapped phases').
 
-    ``remainder`` of a tiny negative number rounds to exactly ``2 pi``; that value is mapped to 0.
+    ``remainder`` of a tiny negative number rounds to exactly ``2 pi``; that value is clamped to the largest
+    value of the dtype below ``2 pi`` (the same angle to within one rounding, as 0 would be; one operation fewer
+    than a mask and a fill, on the path every step takes).
     """
-    r = torch.remainder(phase, TWO_PI)
-    return r.masked_fill(r >= TWO_PI, 0.0)
+    return torch.remainder(phase, TWO_PI).clamp(max=_BELOW_TWO_PI[phase.dtype])
 
 
 def join_last(parts: list[torch.Tensor]) -> torch.Tensor:

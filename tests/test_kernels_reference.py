@@ -125,10 +125,10 @@ def test_product_basis_and_torque_equal_direct_sum(m, k, h, phi, om):
 
 
 def test_wrap_phase_equals_modulo():
-    """wrap_phase against Python's float modulo, including the -tiny -> 2 pi rounding case."""
+    """wrap_phase against Python's float modulo, including -tiny, whose remainder rounds to 2 pi: the largest value below."""
     xs = [-1e-20, -2 * math.pi, 2 * math.pi, 7.0, -7.0, 1e6, -1e6, 3.0, 0.0]
     got = K.wrap_phase(torch.tensor(xs))
-    ref = [(x % (2 * math.pi)) if (x % (2 * math.pi)) < 2 * math.pi else 0.0 for x in xs]
+    ref = [x % (2 * math.pi) for x in xs]
     torch.testing.assert_close(got, torch.tensor(ref), rtol=0, atol=1e-9)
     assert bool(((got >= 0) & (got < 2 * math.pi)).all())
 
