@@ -36,6 +36,7 @@ class CompliantController(nn.Module):
                 raise ValueError(f"{name}: expected a scalar or a [n_dof] vector, got shape {tuple(t.shape)}")
             check_positive(name, t, allow_zero=True)
             self.register_buffer(name, t.clone())
+        self._ki_seen: tuple[int, int, bool] | None = None  # (id, version, any) of the ki last looked at
 
     def forward(
         self,
@@ -58,9 +59,22 @@ class CompliantController(nn.Module):
         tau = self.feedback(p_d, pd_d, p, pd)
         if pdd is not None:
             tau = tau + self.ki * (pdd_d - pdd)
-        elif bool(self.ki.any()):
+        elif self._uses_acceleration():
             raise ValueError("pdd: the measured acceleration is required when ki != 0")
         return tau
+
+    def _uses_acceleration(self) -> bool:
+        """Whether some ``ki`` is non-zero. Looked at again only when ``ki`` is another tensor or was changed in
+        place since the last look (its version counter): no reduction and no host read on the steps between."""
+        ki = self.ki
+        try:
+            key = (id(ki), ki._version)
+        except RuntimeError:  # an inference tensor (the controller built in inference mode) keeps no version
+            return bool(ki.any())
+        seen = self._ki_seen
+        if seen is None or seen[:2] != key:
+            seen = self._ki_seen = (*key, bool(ki.any()))
+        return seen[2]
 
     def feedback(self, p_d: torch.Tensor, pd_d: torch.Tensor, p: torch.Tensor, pd: torch.Tensor) -> torch.Tensor:
         """The stiffness and damping part ``Kp (p_d - p) + Kd (pd_d - pd)`` of eq 20 (no checks)."""

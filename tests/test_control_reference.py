@@ -25,6 +25,26 @@ def test_feedback_equals_eq_20_per_joint():
     torch.testing.assert_close(pd_only(p_d, pd_d, pdd_d, p, pd, pdd), kp * (p_d - p) + kd * (pd_d - pd), rtol=0, atol=1e-14)
 
 
+def test_a_changed_ki_is_seen_without_the_acceleration():
+    """The refusal without ``pdd`` follows ki however it changes: in place, by load_state_dict, replaced, and for a
+    controller built in inference mode."""
+    args = [torch.ones(2)] * 5
+    ctrl = pc.CompliantController(10.0, 1.0)
+    ctrl(*args)
+    ctrl.ki.fill_(0.5)
+    with pytest.raises(ValueError, match="pdd"):
+        ctrl(*args)
+    ctrl.load_state_dict({**ctrl.state_dict(), "ki": torch.tensor(0.0)})
+    ctrl(*args)
+    ctrl.ki = torch.tensor(2.0)
+    with pytest.raises(ValueError, match="pdd"):
+        ctrl(*args)
+    with torch.inference_mode():
+        built = pc.CompliantController(10.0, 1.0, 3.0)
+        with pytest.raises(ValueError, match="pdd"):
+            built(*args)
+
+
 def test_scalar_gains_and_refusals():
     ctrl = pc.CompliantController(10.0, 1.0)
     assert float(ctrl(torch.ones(2), torch.zeros(2), torch.zeros(2), torch.zeros(2), torch.ones(2))[0]) == 9.0

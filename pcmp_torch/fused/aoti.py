@@ -45,8 +45,11 @@ class Package(NamedTuple):
 def load(package: Path) -> Callable[[list[torch.Tensor]], object]:
     """The compiled call of an AOTInductor package: its C++ loader's ``run`` (what ``deploy/`` calls from
     C++; ``torch._inductor.aoti_load_package`` wraps the same loader after a CPU check that compiles
-    probe programs, a second per load, which the package cache's key makes redundant)."""
-    return torch._C._aoti.AOTIModelPackageLoader(str(package), "model", False, 1, -1).run
+    probe programs, a second per load, which the package cache's key makes redundant). Called as ``boxed_run``
+    on a copy of the argument list (the loader takes the list's references instead of copying each tensor
+    handle: ~1 us less per call than ``run`` on the 7-DOF step, the same outputs and in-place updates)."""
+    boxed = torch._C._aoti.AOTIModelPackageLoader(str(package), "model", False, 1, -1).boxed_run
+    return lambda args: boxed(list(args))
 
 
 CONFIGS: dict = {"post_grad_fusion_options": {"decompose_mm_pass": {}}, "memory_planning": True}
