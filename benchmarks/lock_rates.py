@@ -1,7 +1,8 @@
 """Oscillator lock rates over input amplitudes 0.1-10 and random initial conditions, on a cosine, a signal
 with weak harmonics, inputs whose 2nd harmonic is 2.5 times the fundamental and the knee flexion profile
 (1 % noise): the default P-AFO (kappa 6, harmonic-lock detector, two-stage input normalisation, Omega >= 0.2 Hz)
-beside it with kappa 8, without the detector (kappa 6 and 20), and the paper-faithful one.
+beside it with kappa 8, without the detector (kappa 6 and 20), the paper-faithful one, and the rates per period
+(``PER_PERIOD_OSCILLATOR``, with and without its frequency-locked loop).
 
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/lock_rates.py [--n 20] [--seconds 100] [--out runs/lock_rates.json]
 """
@@ -17,7 +18,7 @@ import torch
 
 import pcmp_torch as pc
 from pcmp_torch.experiments.lock import lock_rates
-from pcmp_torch.oscillator import PAPER_OSCILLATOR
+from pcmp_torch.oscillator import PAPER_OSCILLATOR, PER_PERIOD_OSCILLATOR
 
 CONFIGS = {
     "default": {},
@@ -25,6 +26,8 @@ CONFIGS = {
     "no_detector": {"subharmonic": False},
     "kappa20_no_detector": {"kappa": 20.0, "subharmonic": False},
     "paper": {**PAPER_OSCILLATOR, "omega_min": None},
+    "per_period": PER_PERIOD_OSCILLATOR,
+    "per_period_no_fll": {**PER_PERIOD_OSCILLATOR, "fll_gain": 0.0},
 }
 
 
