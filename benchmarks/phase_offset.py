@@ -1,5 +1,6 @@
 """Phase offset to a knee-flexion leader's own phase over stride frequencies 0.7-1.3 Hz and random starts:
-the default P-AFO, the same with kappa 8, the paper-faithful one, and the gait-phase adaptive oscillator of PyPI
+the default P-AFO, the same with kappa 8, the paper-faithful one, the rates per period (``PER_PERIOD_OSCILLATOR``,
+with its frequency-locked loop), and the gait-phase adaptive oscillator of PyPI
 ``adaptive-oscillator`` 0.2.1 (multi-harmonic, one phase per harmonic; installed by benchmarks/setup),
 with the microseconds each spends per input sample.
 
@@ -24,7 +25,7 @@ from _common import per_call, setup, write
 
 import pcmp_torch as pc
 from pcmp_torch.experiments.lock import offset_spread
-from pcmp_torch.oscillator import PAPER_OSCILLATOR
+from pcmp_torch.oscillator import PAPER_OSCILLATOR, PER_PERIOD_OSCILLATOR
 from pcmp_torch.signals import circular_deviation, leader_signal
 
 FREQS = (0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3)
@@ -87,7 +88,8 @@ def main(argv=None) -> dict:
     args = parser.parse_args(argv)
     setup()
     out = {"freqs_hz": list(FREQS), "seconds": args.seconds}
-    configs = {"default": pc.PAFO(), "kappa8": pc.PAFO(kappa=8.0), "paper": pc.PAFO(**PAPER_OSCILLATOR)}
+    configs = {"default": pc.PAFO(), "kappa8": pc.PAFO(kappa=8.0), "paper": pc.PAFO(**PAPER_OSCILLATOR),
+               "per_period": pc.PAFO(**PER_PERIOD_OSCILLATOR)}
     for name, osc in configs.items():
         tic = time.perf_counter()
         r = offset_spread(osc, FREQS, n=args.n, seconds=args.seconds)

@@ -74,9 +74,9 @@ eqs 2-7 with the same ``kappa`` and ``eta``. ``c`` is the state's own ``|Omega|`
 not known). ``per_period=False`` (default) is eqs 2-7 as printed, time constants in seconds. Measured
 (``benchmarks/lock_frequency.py``, docs/leader.md, section 'Lock from 0.1 to 2 Hz'): on inputs whose 2nd
 harmonic dominates, :data:`PER_PERIOD_OSCILLATOR` locks at every frequency of 0.1-2 Hz, the per-second default
-only at 0.7 Hz and above; its cost, and why it is not the default yet: a start far below the input's frequency
-climbs slowly (the rates are those of the low ``Omega``), so on 1 Hz inputs with ``Omega(0)`` up to 50 % low a
-few runs stay low for 100 s where the default locks.
+only at 0.7 Hz and above; at 1 Hz it locks as the default does (every run of ``benchmarks/lock_rates.py``'s grid,
+``Omega(0)`` up to 50 % off; without its frequency-locked loop one knee-profile run ends at 0.44 Hz: the rates are
+those of the low ``Omega``). Why it is not the default yet: docs/design.md, "Rates per period (an option)".
 
 Deviation from eqs 2-7: the harmonic-lock detector (``subharmonic=True``, default)
 ----------------------------------------------------------------------------------

@@ -237,6 +237,20 @@ def test_phase_offset_figures_are_docs_phase_offset_json():
     assert f"| default (kappa 6, detector) {grid} {default['spread']:.4f} rad, {on(default)}/{runs} |" in design
     assert f"| kappa 8, detector {grid} {kappa8['spread']:.3f} rad, {on(kappa8)}/{runs} |" in design
     assert f"| paper-faithful | 30/50 | 31/50 | 7/50 | 5/50 | {paper['spread']:.3f} rad, {on(paper)}/{runs} |" in design
+    per = d["per_period"]
+    lock = _data("lock_rates.json")
+    cells = {name: " | ".join(f"{round(lock[name]['by_signal'][s] * 50)}/50" for s in ("cosine", "harmonics", "dominant_2nd",
+                                                                                      "knee")) for name in lock}
+    assert (f"| per period (`PER_PERIOD_OSCILLATOR`: kappa 4, detector, frequency-locked loop) | {cells['per_period']} | "
+            f"{per['spread']:.4f} rad, {on(per)}/{runs} |") in design
+    assert f"| per period, no frequency-locked loop | {cells['per_period_no_fll']} | |" in design
+    assert f"offset spread is {per['spread']:.4f} rad against the default's {default['spread']:.4f}" in design
+    for name, row in (("default", "default (kappa 6, detector)"), ("kappa8", "kappa 8, detector"),
+                      ("no_detector", "kappa 6, no detector"), ("kappa20_no_detector", "kappa 20, no detector"),
+                      ("paper", "paper-faithful")):
+        assert f"| {row} | {cells[name]} |" in design, name
+    stuck = lock["per_period_no_fll"]["unlocked_final_hz"]["knee"]
+    assert len(stuck) == 1 and f"one knee-profile run ends at {stuck[0]:.2f} Hz" in design
     per_freq = default["spread_per_freq"]
     assert (f"it is {min(per_freq):.4f}-{max(per_freq):.4f} rad at every frequency and {default['spread']:.4f} rad over all "
             f"{runs} runs") in design
