@@ -34,7 +34,7 @@ def as_tensor(name: str, value: Tensorish, like: torch.Tensor | None = None) -> 
         raise TypeError(f"{name}: expected a number or tensor, got bool")
     if isinstance(value, torch.Tensor):
         t = value
-        if like is not None:
+        if like is not None and (t.dtype != like.dtype or t.device != like.device):
             t = t.to(device=like.device, dtype=like.dtype)
         elif not t.is_floating_point():
             t = t.to(torch.get_default_dtype())

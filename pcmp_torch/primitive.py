@@ -278,10 +278,11 @@ class PCMP(nn.Module):
         else:
             osc = osc._replace(phase=wrap_phase(osc.phase + dt * omega), omega=omega)
         # the oscillator's outputs are finite whenever its inputs were: no second validation
-        pb, fb = self.ptp._factors(osc.phase, osc.omega)
+        ptp = self.ptp
+        pb, fb = ptp._factors(osc.phase, osc.omega)
         shared = pb if self._shared_phase_basis else None
         dmp_state, pd, pdd = self.dmp._step(state.dmp, osc.phase, osc.omega, dt, goal, 1.0, dmp_weight, shared)
-        tau_f = self.ptp.evaluate_factors(pb, fb, ptp_weight)
+        tau_f = ptp.evaluate_factors(pb, fb, ptp_weight)
         return PCMPState(osc, dmp_state), PCMPOutput(dmp_state.y, pd, pdd, tau_f, osc.phase, osc.omega, pb, fb)
 
 

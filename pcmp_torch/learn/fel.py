@@ -146,7 +146,8 @@ class FEL(FeedbackLearner):
         ``[M, B] x [B, n_dof K]`` product that never forms the ``[B, M, K]`` basis; for one sample
         (``B = 1``) it is an outer product, computed elementwise (the same products, no sum), which a
         compiler fuses into its own loops instead of calling a GEMM."""
-        d, m, k = self.ptp.weight.shape
+        ptp = self.ptp
+        d, m, k = ptp.n_dof, ptp.n_phase, ptp.n_freq
         tb = tau_b.reshape(-1, d)
         scale = dt * (self.rate if rate is None else rate) / max(tb.shape[0], 1)
         if self.rule == "literal":
