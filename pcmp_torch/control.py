@@ -28,6 +28,10 @@ class CompliantController(nn.Module):
         Stiffness (Nm/rad), damping (Nms/rad) and acceleration-error gain (Nms^2/rad), all >= 0.
     """
 
+    METADATA = ("_ki_seen",)
+    """Attributes that are no part of the controller's configuration (the package cache's key leaves them out):
+    the memo of :meth:`_uses_acceleration`, which holds an object id."""
+
     def __init__(self, kp: Gain, kd: Gain, ki: Gain = 0.0) -> None:
         super().__init__()
         for name, g in (("kp", kp), ("kd", kd), ("ki", ki)):

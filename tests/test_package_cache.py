@@ -20,6 +20,13 @@ def _system(seed=0, kp=30.0, rate=10.0):
     return fused_system(N, 10, 10, 4, kp=kp, kd=2.0, rate=rate, seed=seed)
 
 
+def _used_system():
+    """:func:`_system` after one step of the controller, as after a user's own loop (the Quick start's)."""
+    skill, ctrl, fel = _system()
+    ctrl(*[torch.zeros(N)] * 5)
+    return skill, ctrl, fel
+
+
 def _key(skill, ctrl, fel, runs=None, configs=None):
     fs = FusedStep(skill, ctrl, 1e-3, fel, runs=runs)
     fs.reset(skill.initial_state(() if runs is None else (runs,), phase=0.2, omega=5.0, coef=0.1))
@@ -47,6 +54,7 @@ def test_key_follows_the_configuration_not_the_weights():
     skill, ctrl, fel = _system()
     skill.origin = {"robot": "lwr4", "config": {"rate": 10.0}}  # what the skill was learned on: metadata, not math
     assert base == _key(skill, ctrl, fel)
+    assert base == _key(*_used_system())  # the controller's memo of its ki (an object id): not its configuration
     skill, ctrl, fel = _system()
     skill.oscillator.note = lambda: None  # a configuration that cannot be pickled is not cached
     assert _key(skill, ctrl, fel) is None
@@ -54,10 +62,10 @@ def test_key_follows_the_configuration_not_the_weights():
 
 def test_key_is_the_same_in_another_process():
     code = ("import torch; torch.set_default_dtype(torch.float64); import tests.test_package_cache as t; "
-            "print(t._key(*t._system()))")
+            "print(t._key(*t._used_system()))")
     keys = {subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
             for _ in range(2)}
-    assert keys == {_key(*_system())}
+    assert keys == {_key(*_used_system())}
 
 
 def test_cache_dir_follows_the_environment(monkeypatch, tmp_path):
