@@ -274,6 +274,11 @@ def test_quick_start_timings_are_docs_bench_quickstart_json():
                    f"the loop above {lp['user loop (Quick start)']:.0f} us",
                    f"on `\"aoti\"` {lp['FusedStep(aoti)']:.1f} us, on `\"eager\"` {lp['FusedStep(eager)']:.0f} us"):
         assert phrase in text, phrase
+    perf = " ".join((ROOT / "docs" / "performance.md").read_text().split())
+    for phrase in (f"({d['loop']['aoti_build_s']:.1f} s for the Quick start's step",
+                   f"user runs it, {first['wall_s']:.1f} s wall the first time (empty cache; the background build done "
+                   f"{fr['background_build_done_s']:.0f} s after the start) and {warm['wall_s']:.1f} s the second"):
+        assert phrase in perf, phrase
     step = _data("bench_step.json")["seconds_per_step"]
     ref = "pcmp_torch reference (modules, eager, {})"
     slower = step[ref.format("autograd on")] / step[ref.format("inference_mode")]
