@@ -313,10 +313,7 @@ int main(int argc, char** argv) {
       stuck_held = code == 4;
       clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c1);
       const auto t1 = clock::now();
-      // boxed_run takes the references of a copy of the argument list (the same buffers): run() would allocate a
-      // new tensor handle per argument on every call
-      std::vector<torch::Tensor> call(args);
-      loader.boxed_run(std::move(call));
+      loader.run(args);
       const auto t2 = clock::now();
       clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c2);
       // own-model compensation (pcmp_torch.sim.MujocoPlant.compensation_torque), then actuator clipping
