@@ -26,7 +26,10 @@ def test_readme_deployment_latency_table_is_docs_deploy_latency_json():
             f"acted on {r['events']['rate_limited']} steps"]
     for row in rows:
         assert row in README, row
-    assert r["events"]["saturations"] == 0 and r["events"]["overruns"] == 0  # "no actuator saturated, no overrun"
+    text = " ".join(README.split())
+    assert r["events"]["saturations"] == 0  # "no actuator saturated"
+    assert (f"{r['events']['overruns']} iterations overran the 1 ms period: host stalls (the wall-clock maximum "
+            f"{r['iter_max_us'] / 1000:.0f} ms against {r['step_cpu_max_us']:.0f} us of the thread's CPU time") in text
 
 
 def test_readme_recommended_deploy_latency_is_docs_deploy_latency_memory_json():
@@ -40,7 +43,8 @@ def test_readme_recommended_deploy_latency_is_docs_deploy_latency_memory_json():
     assert f"max \\|q_cpp - q_python\\| {r['max_abs_q_diff']:.1e} rad" in text and r["targets"]["max_abs_q_diff <= 1e-9"]
     e = r["events"]
     assert (f"acted on {e['rate_limited']} steps, the actuators saturated on {e['saturations']} joint-steps and "
-            f"{e['overruns']} iterations overran") in text
+            f"{e['overruns']} iterations overran the period (max iteration {r['iter_max_us'] / 1000:.0f} ms, a host stall: "
+            f"the thread's CPU time for the worst step call {r['step_cpu_max_us']:.0f} us)") in text
 
 
 def test_readme_faulted_cpp_latency_is_docs_bench_fuzz_json():
