@@ -399,3 +399,43 @@ def test_sweep_tables_and_targets_are_docs_sweep_scaling_json():
     assert (f"the 32-run sweep takes {cold['wall_s']:.1f} s with an empty cache ({cold['robot_s_per_wall_s']:.1f} "
             f"robot-s per wall second) and {warm['wall_s']:.1f} s with the package of the first sweep "
             f"({warm['robot_s_per_wall_s']:.1f})") in perf
+
+
+def _g(x: float) -> str:
+    """Three significant digits, as the Fig 6 table writes them."""
+    return f"{float(f'{x:.3g}'):g}"
+
+
+def test_fig6_table_and_claim_are_the_full_runs_phase_shift_entry():
+    """docs/leader.md, "Fig 6 as the paper means it" (every row) and README's Fig 6 claim: entry ``phase-shift`` of
+    ``docs/full_run_metrics.json`` (``python -m pcmp_torch reproduce phase-shift``)."""
+    m = _data("full_run_metrics.json")["phase-shift"]
+    assert not m["quick"] and m["starts"] == 20 and m["freqs_hz"] == [1.0, 0.75]
+    leader = " ".join((ROOT / "docs" / "leader.md").read_text().split())
+    readme = " ".join(README.split())
+    for key, s in m["summary"].items():
+        osc, f = key.split("/")
+        name = ("P-AFO" if osc == "PAFO" else "AFO") + f" / {f}" + (" (trained)" if f == "1.0" else "")
+        e, t = s["sse"], s["sync_time_s"]
+        row = (f"| {name} | {s['runs']} | {s['synced']} | {_g(e['mean'])} | {_g(e['min'])} | {_g(e['max'])} | "
+               f"{_g(e['max'] / e['min'])} | {s['phase_offset_mean_rad']:.3f} | {s['phase_offset_spread_rad']:.3f} | "
+               f"{t['min']:.1f}-{t['max']:.1f} |")
+        assert row in leader, row
+    p = [r["phase_offset_rad"] for r in m["runs"] if r["oscillator"] == "PAFO" and r["freq_hz"] == 1.0]
+    a = [r["phase_offset_rad"] for r in m["runs"] if r["oscillator"] == "AFO" and r["freq_hz"] == 1.0 and r["sse"] is not None]
+    s1 = m["summary"]["PAFO/1.0"]
+    assert (f"SSE per period at 1 Hz P-AFO {_g(s1['sse']['min'])}-{_g(s1['sse']['max'])} (all {s1['synced']} synchronised, "
+            f"offsets {min(p):.3f} to {max(p):.3f} rad), AFO {_g(m['summary']['AFO/1.0']['sse']['min'])}-"
+            f"{_g(m['summary']['AFO/1.0']['sse']['max'])} ({m['summary']['AFO/1.0']['synced']} of 20 synchronised, offsets "
+            f"{min(a):.2f} to {max(a):.2f} rad)") in readme
+    assert s1["synced"] == 20 and max(abs(v) for v in p) < 0.05  # "synchronises from every start", the unique phase
+
+
+def test_reproduce_all_time_is_the_full_runs_wall_times():
+    """README "Reproducing the paper": the minutes of ``reproduce all`` are the sum of its experiments' ``wall_s`` in
+    ``docs/full_run_metrics.json`` and ``docs/elbow_leader_metrics.json`` (one run's ``metrics.json``)."""
+    full, el = _data("full_run_metrics.json"), _data("elbow_leader_metrics.json")
+    parts = [full[k] for k in ("afo", "swing", "phase-shift", "elbow")] + [el]
+    assert not any(p["quick"] for p in parts)
+    total = sum(p["wall_s"] for p in parts)
+    assert f"reproduce all --out runs/full     # {total / 60:.0f} min on 2 cores, timed as one run" in README
