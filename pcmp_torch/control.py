@@ -30,7 +30,7 @@ class CompliantController(nn.Module):
 
     METADATA = ("_ki_seen",)
     """Attributes that are no part of the controller's configuration (the package cache's key leaves them out):
-    the memo of :meth:`_uses_acceleration`, which holds an object id."""
+    the memo of :meth:`_uses_acceleration` (the ``ki`` tensor it looked at and that tensor's version counter)."""
 
     def __init__(self, kp: Gain, kd: Gain, ki: Gain = 0.0) -> None:
         super().__init__()
@@ -40,7 +40,7 @@ class CompliantController(nn.Module):
                 raise ValueError(f"{name}: expected a scalar or a [n_dof] vector, got shape {tuple(t.shape)}")
             check_positive(name, t, allow_zero=True)
             self.register_buffer(name, t.clone())
-        self._ki_seen: tuple[int, int, bool] | None = None  # (id, version, any) of the ki last looked at
+        self._ki_seen: tuple[torch.Tensor, int, bool] | None = None  # (ki, its version, any) when last looked at
 
     def forward(
         self,
@@ -72,12 +72,12 @@ class CompliantController(nn.Module):
         place since the last look (its version counter): no reduction and no host read on the steps between."""
         ki = self.ki
         try:
-            key = (id(ki), ki._version)
+            version = ki._version
         except RuntimeError:  # an inference tensor (the controller built in inference mode) keeps no version
             return bool(ki.any())
         seen = self._ki_seen
-        if seen is None or seen[:2] != key:
-            seen = self._ki_seen = (*key, bool(ki.any()))
+        if seen is None or seen[0] is not ki or seen[1] != version:
+            seen = self._ki_seen = (ki, version, bool(ki.any()))
         return seen[2]
 
     def feedback(self, p_d: torch.Tensor, pd_d: torch.Tensor, p: torch.Tensor, pd: torch.Tensor) -> torch.Tensor:

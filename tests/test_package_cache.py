@@ -54,7 +54,7 @@ def test_key_follows_the_configuration_not_the_weights():
     skill, ctrl, fel = _system()
     skill.origin = {"robot": "lwr4", "config": {"rate": 10.0}}  # what the skill was learned on: metadata, not math
     assert base == _key(skill, ctrl, fel)
-    assert base == _key(*_used_system())  # the controller's memo of its ki (an object id): not its configuration
+    assert base == _key(*_used_system())  # the controller's memo of its ki: not its configuration
     skill, ctrl, fel = _system()
     skill.oscillator.note = lambda: None  # a configuration that cannot be pickled is not cached
     assert _key(skill, ctrl, fel) is None
