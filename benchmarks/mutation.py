@@ -1,4 +1,4 @@
-"""Mutation testing of the core modules against a fast test selection.
+"""Mutation testing of the library against its fast test selections, in one run.
 
 Each mutant is one small change to one module, made on the abstract syntax tree: an arithmetic
 operator swapped (``+ -``, ``* /``, ``** -> *``, ``// -> /``, ``% -> //``), a comparison moved across
@@ -7,21 +7,29 @@ swapped, a unary ``-`` or ``not`` dropped, a number changed (``0 -> 1``, integer
 ``x -> 2 x``) or a boolean flipped. Not mutated: strings, annotations, decorators, ``raise``
 statements (their messages), docstrings, and ``extra_repr`` (display only).
 
-The package and tests are copied to a temporary directory; for every mutant the mutated module is
-written there and the module's own test files (:data:`TESTS`) run with
-``pytest -x -q -p no:cacheprovider -m "not slow"`` (compile/AOTI back ends and the long convergence
-runs of :data:`DESELECT` left out) in a child
-forked from a parent that has already imported torch, NumPy, MuJoCo and pytest, so a mutant costs
-its tests' run time, not the imports. A mutant is *killed* when the selection fails, errors or
-exceeds the per-mutant timeout, and *survives* when it passes.
+Every module has a test selection (:data:`TESTS`: its own test files, the independent reference tests
+first), run with ``pytest -x -q -p no:cacheprovider -m "not slow"`` (compile/AOTI back ends and the long
+convergence runs of :data:`DESELECT` left out). The package and tests are copied to one work directory per
+job (``--jobs``, default the cores). First each module's selection runs once on the unmodified module under
+``coverage``, one coverage context per test and phase (set-up, call, tear-down): it must pass, and it tells
+which tests execute each line. A mutant is then judged by the tests of the selection that execute its
+node's lines, in the selection's order, together with every test that shares a fixture (class, module or
+session scope) set up while executing them and every test that starts a subprocess (whose lines coverage
+does not see); a node executed at import or between tests is judged by the whole selection. A test that
+never executes the mutated code runs the unmutated program, so it cannot tell the mutant apart; with
+``--confirm`` a survivor is judged again by all the other tests of the selection (which checks that claim;
+it costs the whole selection per survivor). Each selection runs in a child forked from a parent that has
+already imported torch, NumPy, MuJoCo, pytest and every other module the coverage runs imported outside
+this package, so a mutant costs its tests' run time, not the imports. A mutant is *killed* when the
+selection fails, errors or exceeds the per-mutant timeout, and *survives* when it passes.
 
-A full run enumerates every mutant; ``--sample N --seed S`` runs a uniform random sample of ``N``
-(``random.Random(S).sample`` over the enumeration order: module by module, in source order).
+A full run enumerates every mutant of every module of :data:`TESTS` but :data:`SLOW_MODULES`;
+``--sample N --seed S`` runs a uniform random sample of ``N`` (``random.Random(S).sample`` over the
+enumeration order: module by module, in source order).
 
 Usage::
 
-    OMP_NUM_THREADS=1 nice -n 10 .venv/bin/python benchmarks/mutation.py --sample 320 --seed 16 \\
-        --out docs/mutation.json
+    OMP_NUM_THREADS=1 nice -n 10 .venv/bin/python benchmarks/mutation.py --out docs/mutation.json
     .venv/bin/python benchmarks/mutation.py --list            # count the mutants per module
 """
 
@@ -39,6 +47,8 @@ import tempfile
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -78,7 +88,34 @@ TESTS: dict[str, list[str]] = {
     "pcmp_torch/runtime/batched.py": ["tests/runtime/test_batched.py", "tests/runtime/test_sweep.py"],
     "pcmp_torch/sim/plant.py": ["tests/sim/test_plant_reference.py", _DEFAULTS, "tests/sim/test_plant.py"],
     "pcmp_torch/sim/diff.py": ["tests/sim/test_diff_checks.py", "tests/sim/test_diff.py"],
+    "pcmp_torch/sim/batch.py": ["tests/sim/test_batch.py", "tests/runtime/test_batched.py"],
+    "pcmp_torch/sim/log.py": ["tests/test_cli.py"],
+    "pcmp_torch/__init__.py": ["tests/test_cli.py", "tests/test_layering.py"],
+    "pcmp_torch/_checks.py": [_VALIDATION, "tests/test_primitive.py", "tests/runtime/test_controller.py",
+                              "tests/test_checkpoint.py", "tests/learn/test_ilc.py"],
+    "pcmp_torch/_config.py": ["tests/test_presets.py", "tests/test_oscillator.py", "tests/runtime/test_batched.py"],
+    "pcmp_torch/_progress.py": ["tests/learn/test_fit.py"],
+    "pcmp_torch/_cli_choices.py": ["tests/test_cli.py"],
+    "pcmp_torch/cli.py": ["tests/test_cli.py"],
+    "pcmp_torch/deploy.py": ["tests/test_deploy.py"],
+    "pcmp_torch/faults.py": ["tests/test_fuzz.py", "tests/runtime/test_sensors.py", "tests/runtime/test_sources.py"],
+    "pcmp_torch/frequency_loop.py": ["tests/test_frequency_loop.py"],
+    "pcmp_torch/fused/memory.py": ["tests/test_fast.py", "tests/runtime/test_batched.py"],
+    "pcmp_torch/learn/demo.py": ["tests/learn/test_demo.py"],
+    "pcmp_torch/learn/ilc.py": ["tests/learn/test_ilc.py"],
+    "pcmp_torch/package_cache.py": ["tests/test_package_cache.py"],
+    "pcmp_torch/presets.py": ["tests/test_presets.py", "tests/runtime/test_controller.py"],
+    "pcmp_torch/robots.py": ["tests/test_robots.py", "tests/sim/test_plant.py", "tests/sim/test_batch.py"],
+    "pcmp_torch/tasks.py": ["tests/test_tasks.py", "tests/runtime/test_plant.py"],
+    "pcmp_torch/runtime/demo.py": ["tests/runtime/test_demo.py"],
+    "pcmp_torch/runtime/plant.py": ["tests/runtime/test_plant.py", "tests/runtime/test_runner.py"],
+    "pcmp_torch/runtime/sweep.py": ["tests/runtime/test_sweep.py"],
+    "pcmp_torch/runtime/timing.py": ["tests/runtime/test_runner.py"],
 }
+
+# modules whose every selection is end-to-end runs: cli.py (each test of tests/test_cli.py runs a command; the
+# selection takes ~40 s, 176 mutants ~1 core-hour); judged only when named with --modules
+SLOW_MODULES = ("pcmp_torch/cli.py",)
 
 # long convergence runs left out of the fast selection (each > 4 s; their properties are covered by
 # the reference tests in the selection): mutants are judged without them
@@ -114,9 +151,12 @@ class Mutant:
     index: int  # position among the module's mutation sites, in traversal order
     line: int
     description: str
+    end_line: int = 0  # the last line of the mutated node
     outcome: str = ""  # "killed", "survived", "timeout" (counted as killed)
     seconds: float = 0.0
     rerun: bool = False  # judged again by --resume after tests were added
+    covering: int = -1  # tests of the selection that execute the mutated node (-1: all, it runs outside a test)
+    stage: str = ""  # the stage that judged it: "covering" (those tests), "rest" (with --confirm: all the others)
 
 
 def _skipped_nodes(tree: ast.AST) -> set[int]:
@@ -213,56 +253,239 @@ def enumerate_mutants(modules: list[str]) -> list[Mutant]:
     out = []
     for mod in modules:
         tree = ast.parse((ROOT / mod).read_text())
-        out.extend(Mutant(mod, i, line, kind) for i, (_, kind, line) in enumerate(_sites(tree)))
+        out.extend(Mutant(mod, i, line, kind, getattr(node, "end_lineno", None) or line)
+                   for i, (node, kind, line) in enumerate(_sites(tree)))
     return out
 
 
-def mutated_source(mod: str, index: int) -> tuple[str, str]:
-    """The source of ``mod`` with mutation ``index`` applied, and its description."""
-    tree = ast.parse((ROOT / mod).read_text())
+def mutated_source(source: str, index: int) -> tuple[str, str]:
+    """``source`` (a module's text) with mutation ``index`` applied, and its description."""
+    tree = ast.parse(source)
     node, kind, line = _sites(tree)[index]
     t = _Apply(node, kind)
     tree = ast.fix_missing_locations(t.visit(tree))
     return ast.unparse(tree), f"line {line}: {t.description}"
 
 
-def _run_tests(workdir: Path, tests: list[str], timeout: float) -> tuple[str, float]:
-    """Fork, run the selection in the child, return ("killed" | "survived" | "timeout", seconds)."""
-    t0 = time.perf_counter()
-    pid = os.fork()
-    if pid == 0:  # child: fresh import of the (mutated) package from workdir
+_SHARED_SCOPES = ("class", "module", "package", "session")
+
+
+class _Probe:
+    """pytest plugin of the coverage run: one coverage context per test phase, and each test's shared fixtures."""
+
+    def __init__(self, cov) -> None:
+        self.cov, self.order, self.shared, self.spawns = cov, [], {}, []
+
+    def pytest_collection_modifyitems(self, items) -> None:
+        import inspect
+
+        for item in items:
+            defs = getattr(getattr(item, "_fixtureinfo", None), "name2fixturedefs", {})
+            self.shared[item.nodeid] = sorted(n for n, d in defs.items() if d and d[-1].scope in _SHARED_SCOPES)
+            fn = getattr(item, "function", None)
+            try:
+                src = inspect.getsource(fn) if fn is not None else ""
+            except (OSError, TypeError):
+                src = ""
+            if "subprocess" in src or "sys.executable" in src:
+                self.spawns.append(item.nodeid)
+
+    def _phase(self, item, phase: str):
+        self.cov.switch_context(f"{item.nodeid}|{phase}")
         try:
-            os.chdir(workdir)
-            sys.path.insert(0, str(workdir))
-            fd = os.open(os.devnull, os.O_WRONLY)
-            os.dup2(fd, 1)
-            os.dup2(fd, 2)
-            import pytest
+            return (yield)
+        finally:
+            self.cov.switch_context("between tests")
 
-            import pcmp_torch
+    @pytest.hookimpl(wrapper=True)
+    def pytest_runtest_setup(self, item):
+        return (yield from self._phase(item, "setup"))
 
-            if not pcmp_torch.__file__.startswith(str(workdir)):  # the copy, not the installed package
-                os._exit(98)
-            rc = pytest.main([*tests, *PYTEST_ARGS])
-        except BaseException:
-            rc = 99
-        os._exit(int(rc))
-    deadline = t0 + timeout
-    while True:
-        done, status = os.waitpid(pid, os.WNOHANG)
-        if done:
-            break
-        if time.perf_counter() > deadline:
-            os.kill(pid, signal.SIGKILL)
-            os.waitpid(pid, 0)
-            return "timeout", time.perf_counter() - t0
-        time.sleep(0.05)
-    rc = os.waitstatus_to_exitcode(status)
-    if rc == 98:
-        raise RuntimeError("the forked child imported pcmp_torch from outside the mutated copy")
-    if rc == 5:
-        raise RuntimeError(f"no tests collected from {tests}")
-    return ("survived" if rc == 0 else "killed"), time.perf_counter() - t0
+    @pytest.hookimpl(wrapper=True)
+    def pytest_runtest_call(self, item):
+        self.order.append(item.nodeid)
+        return (yield from self._phase(item, "call"))
+
+    @pytest.hookimpl(wrapper=True)
+    def pytest_runtest_teardown(self, item):
+        return (yield from self._phase(item, "teardown"))
+
+
+def _child(workdir: Path, tests: list[str], probe: tuple[str, Path] | None) -> None:
+    """Body of a forked child: run ``tests`` on the copy in ``workdir``; with ``probe = (module, out)`` record,
+    per test phase, the lines of ``module`` executed, and write them to ``out`` (with the modules imported)."""
+    rc = 99
+    try:
+        os.chdir(workdir)
+        sys.path.insert(0, str(workdir))
+        fd = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(fd, 1)
+        os.dup2(fd, 2)
+        before, plugins, cov = set(sys.modules), [], None
+        if probe is not None:
+            import coverage
+
+            cov = coverage.Coverage(data_file=None, include=[str(workdir / probe[0])], config_file=False)
+            cov.start()
+            plugins.append(_Probe(cov))
+        import pcmp_torch
+
+        if not pcmp_torch.__file__.startswith(str(workdir)):  # the copy, not the installed package
+            os._exit(98)
+        rc = int(pytest.main([*tests, *PYTEST_ARGS], plugins=plugins))
+        if probe is not None:
+            cov.stop()
+            lines = cov.get_data().contexts_by_lineno(str(workdir / probe[0]))
+            ours = ("pcmp_torch", "tests", "conftest")
+            imported = [m for m in sys.modules if m not in before and m.split(".")[0] not in ours]
+            probe[1].write_text(json.dumps({"rc": rc, "order": plugins[0].order, "shared": plugins[0].shared,
+                                            "spawns": plugins[0].spawns, "imported": imported,
+                                            "lines": {str(k): sorted(v) for k, v in lines.items()}}))
+    except BaseException:
+        rc = 99
+    os._exit(rc)
+
+
+@dataclass
+class _Job:
+    """One forked child in flight: the mutant it judges (None for a coverage run) and its stage."""
+
+    pid: int
+    worker: int
+    t0: float
+    deadline: float
+    mutant: Mutant | None = None
+    stage: str = "covering"  # "covering" (the tests that execute the site), "rest" (the others), "probe"
+    module: str = ""
+
+
+class _Coverage:
+    """The coverage run of one module's selection: which tests execute each line, and in which order they ran."""
+
+    def __init__(self, report: dict) -> None:
+        self.order: list[str] = report["order"]
+        self.lines = {int(k): v for k, v in report["lines"].items()}
+        users: dict[str, set[str]] = {}
+        for test, names in report["shared"].items():
+            for n in names:
+                users.setdefault(n, set()).add(test)
+        self.shared = {t: set().union(*(users[n] for n in names)) if names else set() for t, names in report["shared"].items()}
+        self.spawns = set(report["spawns"])
+
+    def covering(self, first: int, last: int) -> list[str] | None:
+        """The tests whose run executes a line of ``first..last`` (None: every test - the line runs outside a test,
+        at import or between tests), with every test that shares a fixture set up while executing it, and the
+        tests that start a subprocess (whose lines coverage does not see)."""
+        chosen = set(self.spawns)
+        for line in range(first, last + 1):
+            for ctx in self.lines.get(line, ()):
+                test, _, phase = ctx.rpartition("|")
+                if not test:
+                    return None
+                chosen.add(test)
+                if phase == "setup":
+                    chosen |= self.shared.get(test, set())
+        return [t for t in self.order if t in chosen]
+
+
+class _Pool:
+    """Forked children, one per work directory at most, each judging one selection on that directory's copy."""
+
+    def __init__(self, workers: list[Path]) -> None:
+        self.workers, self.free, self.jobs = workers, list(range(len(workers))), []
+
+    def start(self, worker: int, tests: list[str], timeout: float, probe: tuple[str, Path] | None = None, **kw) -> None:
+        t0 = time.perf_counter()
+        pid = os.fork()
+        if pid == 0:
+            _child(self.workers[worker], tests, probe)
+        self.jobs.append(_Job(pid, worker, t0, t0 + timeout, **kw))
+
+    def finished(self) -> list[tuple[_Job, str, float]]:
+        """Wait for at least one child; each finished one as (job, "killed" | "survived" | "timeout", seconds)."""
+        while True:
+            out = []
+            for job in list(self.jobs):
+                done, status = os.waitpid(job.pid, os.WNOHANG)
+                now = time.perf_counter()
+                if done:
+                    rc = os.waitstatus_to_exitcode(status)
+                    if rc == 98:
+                        raise RuntimeError("the forked child imported pcmp_torch from outside the mutated copy")
+                    if rc == 5:
+                        raise RuntimeError(f"no tests collected ({job})")
+                    out.append((job, "survived" if rc == 0 else "killed", now - job.t0))
+                elif now > job.deadline:
+                    os.kill(job.pid, signal.SIGKILL)
+                    os.waitpid(job.pid, 0)
+                    out.append((job, "timeout", now - job.t0))
+                else:
+                    continue
+                self.jobs.remove(job)
+            if out:
+                return out
+            time.sleep(0.02)
+
+
+def _coverage_runs(modules: list[str], workers: list[Path], source: dict[str, str], cover: dict, baseline: dict) -> None:
+    """Run each module's selection once on the unmutated module under coverage (line numbers of the source, as the
+    mutants'); fill ``cover`` and ``baseline``; import in this process what the tests imported, for every later child."""
+    for mod in modules:  # a mutant is written unparsed: the unparsed module must be the same program
+        tree = ast.parse(source[mod])
+        if ast.dump(ast.parse(ast.unparse(tree))) != ast.dump(tree):
+            raise RuntimeError(f"{mod}: ast.unparse does not round-trip")
+    pool, queue = _Pool(workers), list(modules)
+    while queue or pool.jobs:
+        while queue and pool.free:
+            mod, w = queue.pop(0), pool.free.pop(0)
+            report = workers[w] / f".coverage_{mod.replace('/', '_')}.json"
+            pool.start(w, TESTS[mod], 1800.0, probe=(mod, report), stage="probe", module=mod)
+        for job, outcome, secs in pool.finished():
+            w, mod = job.worker, job.module
+            pool.free.append(w)
+            if outcome != "survived":
+                raise RuntimeError(f"baseline: the test selection of {mod} fails on the unmutated module ({outcome})")
+            report = json.loads((workers[w] / f".coverage_{mod.replace('/', '_')}.json").read_text())
+            cover[mod], baseline[mod] = _Coverage(report), secs
+            for name in report["imported"]:
+                try:
+                    __import__(name)
+                except Exception:  # noqa: BLE001 - a module that imports only in its own context: the child imports it
+                    pass
+            print(f"baseline {mod}: {secs:.1f} s under coverage, {len(cover[mod].order)} tests", flush=True)
+
+
+def _judge(todo: list[Mutant], workers: list[Path], source: dict[str, str], cover: dict, baseline: dict,
+           timeout: float, confirm: bool, checkpoint) -> None:
+    """Judge every mutant of ``todo`` by the tests that execute it; with ``confirm``, a survivor then by all the others."""
+    pool, queue, done = _Pool(workers), list(todo), 0
+    while queue or pool.jobs:
+        while queue and pool.free:
+            m, w = queue.pop(0), pool.free.pop(0)
+            src, m.description = mutated_source(source[m.module], m.index)
+            (workers[w] / m.module).write_text(src)
+            c = cover[m.module]
+            tests = c.covering(m.line, m.end_line)
+            m.covering, m.seconds = (-1 if tests is None else len(tests)), 0.0
+            stage = "covering" if tests else "rest"
+            pool.start(w, tests or c.order, timeout or 3.0 * baseline[m.module] + 10.0, mutant=m, stage=stage)
+        for job, outcome, secs in pool.finished():
+            m, w = job.mutant, job.worker
+            m.seconds += secs
+            c = cover[m.module]
+            if confirm and outcome == "survived" and job.stage == "covering":
+                chosen = set(c.covering(m.line, m.end_line))
+                rest = [t for t in c.order if t not in chosen]
+                if rest:
+                    pool.start(w, rest, timeout or 3.0 * baseline[m.module] + 10.0, mutant=m, stage="rest")
+                    continue
+            m.outcome, m.stage = outcome, job.stage
+            (workers[w] / m.module).write_text(source[m.module])
+            pool.free.append(w)
+            done += 1
+            print(f"[{done}/{len(todo)}] {m.module} {m.description}: {m.outcome} ({m.seconds:.1f} s, {m.stage}, "
+                  f"{m.covering} covering tests)", flush=True)
+            checkpoint()
 
 
 def _summary(mutants: list[Mutant]) -> dict:
@@ -282,11 +505,15 @@ def _summary(mutants: list[Mutant]) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--modules", nargs="*", default=list(TESTS), help="modules to mutate (default: all core modules)")
+    ap.add_argument("--modules", nargs="*", default=[m for m in TESTS if m not in SLOW_MODULES],
+                    help="modules to mutate (default: every module of TESTS but SLOW_MODULES)")
     ap.add_argument("--sample", type=int, default=0, help="run a random sample of this many mutants (0: all)")
     ap.add_argument("--seed", type=int, default=16)
     ap.add_argument("--timeout", type=float, default=0.0, help="per-mutant timeout in s (default: 3x the module's baseline + 10 s)")
     ap.add_argument("--out", type=Path, default=None, help="write the results JSON here (rewritten after every mutant)")
+    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="mutants judged at once (default: the cores)")
+    ap.add_argument("--confirm", action="store_true",
+                    help="judge a survivor again by the tests that do not execute it (the whole selection in all)")
     ap.add_argument("--list", action="store_true", help="only count the mutants per module")
     ap.add_argument("--resume", action="store_true",
                     help="keep the killed mutants recorded in --out and run the rest (unrun or survived) again")
@@ -316,40 +543,25 @@ def main(argv: list[str] | None = None) -> int:
 
     import mujoco  # noqa: F401  (imported once here, inherited by every forked child)
     import numpy  # noqa: F401
-    import pytest  # noqa: F401
     import torch
 
     torch.set_num_threads(1)
-
-    work = Path(tempfile.mkdtemp(prefix="pcmp_mutation_"))
+    source = {mod: (ROOT / mod).read_text() for mod in args.modules}  # as at the start: edits meanwhile do not count
+    workers = [Path(tempfile.mkdtemp(prefix=f"pcmp_mutation_{k}_")) for k in range(args.jobs)]
+    cover: dict[str, _Coverage] = {}
+    baseline: dict[str, float] = {}
+    t_start = time.perf_counter()
     try:
-        for part in ("pcmp_torch", "tests", "docs", "models"):
-            shutil.copytree(ROOT / part, work / part, ignore=shutil.ignore_patterns("__pycache__"))
-        shutil.copy(ROOT / "pyproject.toml", work / "pyproject.toml")
-        baseline: dict[str, float] = {}
-        for mod in sorted({m.module for m in todo}):
-            # the unparsed, unmutated module must pass its selection (checks the round trip too)
-            (work / mod).write_text(ast.unparse(ast.parse((ROOT / mod).read_text())))
-            outcome, secs = _run_tests(work, TESTS[mod], 600.0)
-            (work / mod).write_text((ROOT / mod).read_text())
-            if outcome != "survived":
-                raise RuntimeError(f"baseline: the test selection of {mod} fails on the unmutated module ({outcome})")
-            baseline[mod] = secs
-            print(f"baseline {mod}: {secs:.1f} s", flush=True)
-        t_start = time.perf_counter()
-        for k, m in enumerate(todo):
-            src, m.description = mutated_source(m.module, m.index)
-            (work / m.module).write_text(src)
-            try:
-                timeout = args.timeout or 3.0 * baseline[m.module] + 10.0
-                m.outcome, m.seconds = _run_tests(work, TESTS[m.module], timeout)
-            finally:
-                (work / m.module).write_text((ROOT / m.module).read_text())
-            print(f"[{k + 1}/{len(todo)}] {m.module} {m.description}: {m.outcome} ({m.seconds:.1f} s)", flush=True)
-            if args.out:
-                _write(args, counts, baseline, chosen, elapsed0 + time.perf_counter() - t_start)
+        for w in workers:
+            for part in ("pcmp_torch", "tests", "docs", "models", "deploy"):
+                shutil.copytree(ROOT / part, w / part, ignore=shutil.ignore_patterns("__pycache__", "build*"))
+            shutil.copy(ROOT / "pyproject.toml", w / "pyproject.toml")
+        _coverage_runs(sorted({m.module for m in todo}), workers, source, cover, baseline)
+        _judge(todo, workers, source, cover, baseline, args.timeout, args.confirm,
+               lambda: args.out and _write(args, counts, baseline, chosen, elapsed0 + time.perf_counter() - t_start))
     finally:
-        shutil.rmtree(work, ignore_errors=True)
+        for w in workers:
+            shutil.rmtree(w, ignore_errors=True)
     if args.out:
         _write(args, counts, baseline, chosen, elapsed0 + time.perf_counter() - t_start)
     s = _summary(chosen)
@@ -365,9 +577,13 @@ def main(argv: list[str] | None = None) -> int:
 def _write(args, counts, baseline, chosen, elapsed) -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     cmd = ("OMP_NUM_THREADS=1 nice -n 10 .venv/bin/python benchmarks/mutation.py "
-           + (f"--sample {args.sample} --seed {args.seed} " if args.sample else "") + f"--out {args.out}")
+           + (f"--sample {args.sample} --seed {args.seed} " if args.sample else "") + ("--confirm " if args.confirm else "")
+           + f"--out {args.out}")
+    library = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "pcmp_torch").rglob("*.py"))
     res = {
         "command": cmd + (" (then, after tests were added, again with --resume)" if args.resume else ""),
+        "jobs": args.jobs,
+        "not_mutated": {m: len(enumerate_mutants([m])) for m in library if m not in args.modules and enumerate_mutants([m])},
         "pytest_args": PYTEST_ARGS,
         "tests": {m: TESTS[m] for m in args.modules},
         "mutants_per_module": counts,
