@@ -12,16 +12,17 @@ first), run with ``pytest -x -q -p no:cacheprovider -m "not slow"`` (compile/AOT
 convergence runs of :data:`DESELECT` left out). The package and tests are copied to one work directory per
 job (``--jobs``, default the cores). First each module's selection runs once on the unmodified module under
 ``coverage``, one coverage context per test and phase (set-up, call, tear-down): it must pass, and it tells
-which tests execute each line. A mutant is then judged by the tests of the selection that execute its
-node's lines, in the selection's order, together with every test that shares a fixture (class, module or
-session scope) set up while executing them and every test that starts a subprocess (whose lines coverage
-does not see); a node executed at import or between tests is judged by the whole selection. A test that
-never executes the mutated code runs the unmutated program, so it cannot tell the mutant apart; with
-``--confirm`` a survivor is judged again by all the other tests of the selection (which checks that claim;
-it costs the whole selection per survivor). Each selection runs in a child forked from a parent that has
-already imported torch, NumPy, MuJoCo, pytest and every other module the coverage runs imported outside
-this package, so a mutant costs its tests' run time, not the imports. A mutant is *killed* when the
-selection fails, errors or exceeds the per-mutant timeout, and *survives* when it passes.
+which tests execute each line. A mutant is then judged by the tests of the selection that execute its node's
+lines, in the selection's order, together with every test that shares a fixture (class, module or session
+scope) set up while executing them and every test that starts a subprocess (whose lines coverage does not
+see); a node executed at import or between tests is judged by the whole selection. A test that never executes
+the mutated code runs the unmutated program, so it cannot tell the mutant apart (a mutant no test executes
+survives without a run: stage ``uncovered``); with ``--confirm`` a survivor is judged again by all the other
+tests of the selection (which checks that claim; it costs the whole selection per survivor). Each selection
+runs in a child forked from a parent that has already imported torch, NumPy, MuJoCo, pytest and every other
+module the coverage runs imported outside this package, so a mutant costs its tests' run time, not the
+imports. A mutant is *killed* when the selection fails, errors or exceeds the per-mutant timeout, and
+*survives* when it passes.
 
 A full run enumerates every mutant of every module of :data:`TESTS` but :data:`SLOW_MODULES`;
 ``--sample N --seed S`` runs a uniform random sample of ``N`` (``random.Random(S).sample`` over the
@@ -156,7 +157,9 @@ class Mutant:
     seconds: float = 0.0
     rerun: bool = False  # judged again by --resume after tests were added
     covering: int = -1  # tests of the selection that execute the mutated node (-1: all, it runs outside a test)
-    stage: str = ""  # the stage that judged it: "covering" (those tests), "rest" (with --confirm: all the others)
+    # what judged it: "covering" (those tests), "rest" (the whole selection for a node executed at import, covering -1;
+    # with --confirm, a survivor's other tests too), "uncovered" (no test executes it: survived without a run)
+    stage: str = ""
 
 
 def _skipped_nodes(tree: ast.AST) -> set[int]:
@@ -467,6 +470,13 @@ def _judge(todo: list[Mutant], workers: list[Path], source: dict[str, str], cove
             c = cover[m.module]
             tests = c.covering(m.line, m.end_line)
             m.covering, m.seconds = (-1 if tests is None else len(tests)), 0.0
+            if tests == [] and not confirm:  # no test executes it: the selection runs the unmutated program
+                m.outcome, m.stage = "survived", "uncovered"
+                (workers[w] / m.module).write_text(source[m.module])
+                pool.free.append(w)
+                done += 1
+                print(f"[{done}/{len(todo)}] {m.module} {m.description}: survived (no test executes it)", flush=True)
+                continue
             stage = "covering" if tests else "rest"
             pool.start(w, tests or c.order, timeout or 3.0 * baseline[m.module] + 10.0, mutant=m, stage=stage)
         for job, outcome, secs in pool.finished():
