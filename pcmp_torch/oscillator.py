@@ -123,6 +123,12 @@ _CLIP = 5.0  # bound on the normalised input |q / s| (normalize=True)
 _MIN_SCALE = 1e-9  # floor of s relative to input_scale: no 0/0 after a silent input
 
 
+def rest_level(scale: torch.Tensor) -> torch.Tensor:
+    """The input-scale filter's second stage ``r_1`` at rest for the scale ``s``: ``s^2 / 2`` (its mean square of a
+    cosine of amplitude ``s``; docs/design.md, section 'Input normalisation')."""
+    return 0.5 * scale * scale
+
+
 class OscillatorState(NamedTuple):
     """Integrator state of an (P-)AFO.
 
@@ -339,7 +345,7 @@ class AdaptiveOscillator(Configurable, nn.Module):
             raise ValueError(f"b: expected shape {(*shape, self.n_sine)}, got {tuple(bv.shape)}")
         scale = torch.full_like(ph, self.input_scale)
         fll = frequency_loop.fresh(ph) if self.fll_gain else None
-        return OscillatorState(ph, om, av, bv, scale, self._fresh_sub(ph), 0.5 * scale * scale, fll)
+        return OscillatorState(ph, om, av, bv, scale, self._fresh_sub(ph), rest_level(scale), fll)
 
     def _fresh_sub(self, phase: torch.Tensor) -> torch.Tensor | None:
         return harmonic_lock.fresh(phase) if self.subharmonic else None
@@ -427,7 +433,7 @@ class AdaptiveOscillator(Configurable, nn.Module):
         if not isinstance(scale, torch.Tensor):
             scale = torch.full_like(q, scale)
         if level is None:
-            level = 0.5 * scale * scale
+            level = rest_level(scale)
         w = own / self.scale_time
         # s_new^2 = 2 r_new = (1 - w) s^2 + 2 w r_1 (r = s^2 / 2 is the second stage)
         if isinstance(w, torch.Tensor):  # per period: a rate per sample

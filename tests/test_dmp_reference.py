@@ -120,3 +120,26 @@ def test_fit_without_ridge_is_least_squares():
     fd = dmp.forcing_target(torch.full_like(ph, OMEGA), y, yd, ydd, torch.zeros(3)).detach().numpy()
     np.testing.assert_allclose(dmp.weight.detach().numpy(), np.linalg.lstsq(X, fd, rcond=None)[0].T, rtol=0, atol=2e-13)
     assert not dmp.goal.detach().any()
+
+
+def test_fit_with_a_large_ridge_is_the_documented_tikhonov_solution():
+    """ridge r: w = (X^T X + r mean(diag X^T X) I)^-1 X^T f_d, written out with NumPy (a ridge large enough to matter)."""
+    ph = torch.linspace(0.0, 2 * math.pi, 300)[:-1]
+    y, yd, ydd = demo_3dof(ph)
+    dmp = pc.PDMP(3, 12)
+    dmp.fit(ph, OMEGA, y, yd, ydd, goal=torch.zeros(3), ridge=0.3)
+    X = np.array([[math.exp(dmp.width * (math.cos(p - 2 * math.pi * i / 12) - 1.0)) for i in range(12)] for p in ph.tolist()])
+    X /= X.sum(1, keepdims=True)
+    fd = dmp.forcing_target(torch.full_like(ph, OMEGA), y, yd, ydd, torch.zeros(3)).detach().numpy()
+    A = X.T @ X
+    w = np.linalg.solve(A + 0.3 * np.diag(A).mean() * np.eye(12), X.T @ fd).T
+    np.testing.assert_allclose(dmp.weight.detach().numpy(), w, rtol=1e-12, atol=1e-12)
+    assert np.abs(w - np.linalg.lstsq(X, fd, rcond=None)[0].T).max() > 1e-3  # the ridge changed the weights
+
+
+def test_initial_state_from_a_number_or_a_vector():
+    dmp = pc.PDMP(3, 8)
+    s = dmp.initial_state(0.25)  # one number: every DOF
+    assert torch.equal(s.y, torch.full((3,), 0.25)) and torch.equal(s.z, torch.zeros(3))
+    s = dmp.initial_state(torch.tensor([0.1, 0.2, 0.3]), 0.5)
+    assert torch.equal(s.y, torch.tensor([0.1, 0.2, 0.3])) and torch.equal(s.z, torch.full((3,), 0.5))

@@ -29,8 +29,8 @@ def _discriminate(x_of_t, omega=2 * math.pi, seconds=6.0, dt=1e-3, gain=1.0):
     return torch.tensor(incs), torch.tensor(weights)
 
 
-@pytest.mark.parametrize("ratio", [0.7, 1.2, 1.5])
-def test_the_discriminator_reads_the_frequency_difference(ratio):
+@pytest.mark.parametrize("ratio, measured_weight", [(0.7, 0.99677), (1.2, 0.99778), (1.5, 0.99242)])
+def test_the_discriminator_reads_the_frequency_difference(ratio, measured_weight):
     """For an input at ``ratio`` times the oscillator's frequency the loop moves ``Omega`` by ``gain (omega_input -
     Omega)`` per second times the discriminator's weight once its filters have settled, whatever the number of cycles
     slipped: averaged over 5 s after 6 s (the ripple is at the beat frequency), within 5e-3 of the mean weight times
@@ -40,7 +40,7 @@ def test_the_discriminator_reads_the_frequency_difference(ratio):
     inc, weight = _discriminate(lambda t: 0.8 * math.cos(ratio * w * t + 0.3), seconds=11.0, dt=dt)
     rate = inc[-5000:].mean() / dt
     assert rate == pytest.approx((ratio - 1.0) * w * float(weight[-5000:].mean()), rel=1e-3)
-    assert float(weight[-5000:].min()) > 0.97
+    assert float(weight[-5000:].mean()) == pytest.approx(measured_weight, abs=5e-4)  # 1 - weight ~ FLOOR / |z|^2
 
 
 def test_a_silent_input_moves_nothing():
@@ -60,6 +60,14 @@ def test_the_loop_state_is_batched_checked_and_restarted_by_the_harmonic_detecto
     assert pc.PAFO().initial_state((3,)).fll is None
     s = osc.step(s, torch.rand(3, 2, dtype=torch.float64), 1e-3)
     assert s.fll.shape == (3, 2, 4) and s.fll.any()
+    # each element of a batch at its own frequency (its own filter weight, per period) steps as it would alone
+    s = s._replace(omega=torch.linspace(1.0, 12.0, 6, dtype=torch.float64).reshape(3, 2))
+    q = torch.rand(3, 2, dtype=torch.float64)
+    batched = osc.step(s, q, 1e-3).fll
+    for i in range(3):
+        for j in range(2):
+            alone = osc.step(type(s)(*(None if v is None else v[i, j] for v in s)), q[i, j], 1e-3).fll
+            torch.testing.assert_close(batched[i, j], alone, rtol=0, atol=1e-15)
     # the detector's moves change the phase at once: the loop's filters restart
     moved = s._replace(fll=torch.ones(3, 2, 4, dtype=torch.float64))
     assert not harmonic_lock.double(osc, moved).fll.any()

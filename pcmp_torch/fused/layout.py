@@ -18,7 +18,7 @@ from ..dmp import DMPState
 from ..kernels import join_last
 from ..learn.fel import FeedbackLearner
 from ..learn.memory_fel import MemoryFEL
-from ..oscillator import OscillatorState
+from ..oscillator import OscillatorState, rest_level
 from ..primitive import PCMP, PCMPState
 
 
@@ -193,12 +193,11 @@ class Layout(NamedTuple):
         shape, the same for every sample; required when ``n_learn > 0``) as one ``[..., state]`` tensor."""
         o = state.osc
         scale = o.scale if o.scale is not None else torch.full_like(o.phase, input_scale)
-        level = o.level if o.level is not None else 0.5 * scale * scale
+        level = o.level if o.level is not None else rest_level(scale)
         parts = [o.phase[..., None], o.omega[..., None], o.a, o.b, scale[..., None], level[..., None], state.dmp.y,
                  state.dmp.z]
         if self.n_sub:
-            fresh = torch.nn.functional.pad(0.5 * o.phase[..., None], (0, self.n_sub - 1))  # psi = phi / 2, filters 0
-            parts.append(o.sub if o.sub is not None else fresh)
+            parts.append(o.sub if o.sub is not None else harmonic_lock.fresh(o.phase))
         if self.n_fll:
             parts.append(o.fll if o.fll is not None else frequency_loop.fresh(o.phase))
         if self.n_learn:
