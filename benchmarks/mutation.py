@@ -97,7 +97,7 @@ TESTS: dict[str, list[str]] = {
                               "tests/test_checkpoint.py", "tests/learn/test_ilc.py"],
     "pcmp_torch/_config.py": ["tests/test_config.py", "tests/test_presets.py", "tests/test_oscillator.py",
                               "tests/runtime/test_batched.py"],
-    "pcmp_torch/_progress.py": ["tests/learn/test_fit.py"],
+    "pcmp_torch/_progress.py": ["tests/test_progress.py", "tests/learn/test_fit.py"],
     "pcmp_torch/_cli_choices.py": ["tests/test_cli.py"],
     "pcmp_torch/cli.py": ["tests/test_cli.py"],
     "pcmp_torch/deploy.py": ["tests/test_deploy.py"],
