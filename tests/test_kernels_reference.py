@@ -145,3 +145,21 @@ def test_centres_and_default_widths():
     assert math.isclose(K.default_freq_width((1.0, 3.0), 2), math.log(2), rel_tol=1e-15)
     assert math.isclose(K.default_freq_width((1.0, 3.0), 1), math.log(2), rel_tol=1e-15)
     assert math.isclose(K.default_freq_width((0.0, 0.5), 1), 4 * math.log(2), rel_tol=1e-15)
+
+
+def test_join_last_equals_cat_eager_and_under_vmap():
+    """Eager, ``join_last`` is ``torch.cat``; traced (here under ``vmap``) it writes the parts block by block: the same."""
+    g = torch.Generator().manual_seed(3)
+    parts = [torch.randn(5, 2, k, generator=g, dtype=torch.float64) for k in (1, 3, 2)]
+    ref = torch.cat(parts, -1)
+    assert torch.equal(pc.kernels.join_last(parts), ref)
+    out = torch.func.vmap(lambda a, b, c: pc.kernels.join_last([a, b, c]))(*parts)
+    assert out.shape == (5, 2, 6) and torch.equal(out, ref)
+
+
+@pytest.mark.parametrize("ref, x_max", [(2.0, 1.5), (5.0, 10.0)])
+def test_poly_freq_features_are_the_powers_of_the_held_ratio(ref, x_max):
+    omega = torch.tensor([-20.0, -3.0, 0.0, 1.0, 4.0, 30.0], dtype=torch.float64)
+    x = (omega / ref).clamp(-x_max, x_max)
+    expect = torch.stack([x**j for j in range(4)], -1)
+    torch.testing.assert_close(pc.kernels.poly_freq_features(omega, ref, 4, x_max), expect, rtol=1e-15, atol=0)
