@@ -280,3 +280,23 @@ def test_skill_file_fuzz_no_silent_acceptance(tmp_path):
     with pytest.raises(ValueError, match="not a readable skill file") as info:
         pc.PCMP.load(tmp_path / "pickle.pt")
     assert "weights_only=False" not in str(info.value)
+
+
+def test_ramped_output_is_the_documented_blend_and_exactly_the_output_at_full_weight():
+    """``hold + r e`` (``e = p - anchor``), ``r pd + r' e``, ``r pdd + 2 r' pd + r'' e``, ``r tau_f``, per sample."""
+    g = torch.Generator().manual_seed(7)
+    rnd = lambda *s: torch.randn(*s, generator=g, dtype=torch.float64)  # noqa: E731
+    out = pc.PCMPOutput(rnd(3, 2), rnd(3, 2), rnd(3, 2), rnd(3, 2), rnd(3), rnd(3), rnd(3, 4), rnd(3, 2))
+    hold, anchor = rnd(3, 2), rnd(3, 2)
+    r = torch.tensor([[0.25], [1.0], [0.0]], dtype=torch.float64)
+    rd, rdd = rnd(3, 1), rnd(3, 1)
+    h = out.ramped(hold, anchor, r, rd, rdd)
+    e = out.p - anchor
+    for i in (0, 2):  # partial weight and none: the blend
+        torch.testing.assert_close(h.p[i], hold[i] + r[i] * e[i], rtol=0, atol=1e-15)
+        torch.testing.assert_close(h.pd[i], r[i] * out.pd[i] + rd[i] * e[i], rtol=0, atol=1e-15)
+        torch.testing.assert_close(h.pdd[i], r[i] * out.pdd[i] + 2.0 * rd[i] * out.pd[i] + rdd[i] * e[i], rtol=0, atol=1e-15)
+        torch.testing.assert_close(h.tau_f[i], r[i] * out.tau_f[i], rtol=0, atol=1e-15)
+    for name in ("p", "pd", "pdd", "tau_f"):  # at r == 1, bit for bit the output (whatever r' and r'' say)
+        assert torch.equal(getattr(h, name)[1], getattr(out, name)[1]), name
+    assert torch.equal(h.phase, out.phase) and torch.equal(h.phase_basis, out.phase_basis)
