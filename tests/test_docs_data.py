@@ -443,26 +443,27 @@ def test_reproduce_all_time_is_the_full_runs_wall_times():
 
 def test_mutation_table_and_readme_score_are_docs_mutation_json():
     """docs/mutation.md's per-module table and the README's score: ``benchmarks/mutation.py``'s ``docs/mutation.json``
-    (one run over every module it names; killed includes timeouts)."""
+    (one pass; killed includes timeouts; a module's "mutants" are all of it, "judged" those the run reached)."""
     d = _data("mutation.json")
     text = (ROOT / "docs" / "mutation.md").read_text()
     assert d["command"].startswith("OMP_NUM_THREADS=1 nice -n 10 .venv/bin/python benchmarks/mutation.py --out ")  # all modules
-    uncovered = {}
+    uncovered: dict[str, int] = {}
     for m in d["mutants"]:
         uncovered[m["module"]] = uncovered.get(m["module"], 0) + (m["stage"] == "uncovered")
         assert m["outcome"] in ("killed", "survived", "timeout") and not m["rerun"]  # one pass: nothing judged again
-    assert len(d["mutants"]) == d["run"] == sum(d["mutants_per_module"][m] for m in d["per_module"])  # every mutant
+    assert len(d["mutants"]) == d["run"]
     for mod, r in d["per_module"].items():
         killed, n = r["killed"] + r["timeout"], r["killed"] + r["timeout"] + r["survived"]
-        row = f"| {mod.removeprefix('pcmp_torch/')} | {n} | {killed} | {r['survived']} | {uncovered[mod]} | "
-        assert f"{row}{100 * r['score']:.1f}% |" in text, row
+        row = (f"| {mod.removeprefix('pcmp_torch/')} | {d['mutants_per_module'][mod]} | {n} | {killed} | {r['survived']} | "
+               f"{uncovered[mod]} | {100 * r['score']:.1f}% |")
+        assert row in text, row
     survived = sum(r["survived"] for r in d["per_module"].values())
-    total = (f"| **all {len(d['per_module'])} modules** | {d['run']} | {d['killed']} | {survived} | "
-             f"{sum(uncovered.values())} | {100 * d['score']:.1f}% |")
+    total = (f"| **{len(d['per_module'])} modules** | {sum(d['mutants_per_module'][m] for m in d['per_module'])} | {d['run']} | "
+             f"{d['killed']} | {survived} | {sum(uncovered.values())} | {100 * d['score']:.1f}% |")
     assert total in text, total
-    for mod, n in d["not_mutated"].items():
+    for mod, n in {**d["not_mutated"], **{m: n for m, n in d["mutants_per_module"].items() if m not in d["per_module"]}}.items():
         assert f"`{mod.removeprefix('pcmp_torch/')}` ({n})" in text, mod
     minutes = f"{d['elapsed_seconds'] / 60:.0f} minutes"
     readme = " ".join(README.split())
-    assert f"{d['killed']} of {d['run']} mutants killed ({100 * d['score']:.1f}%)" in readme and minutes in readme
+    assert f"{d['killed']} of {d['run']} judged mutants killed ({100 * d['score']:.1f}%)" in readme and minutes in readme
     assert minutes in " ".join(text.split())
