@@ -467,3 +467,19 @@ def test_mutation_table_and_readme_score_are_docs_mutation_json():
     readme = " ".join(README.split())
     assert f"{d['killed']} of {d['run']} judged mutants killed ({100 * d['score']:.1f}%)" in readme and minutes in readme
     assert minutes in " ".join(text.split())
+
+
+def test_mutation_after_the_run_table_is_docs_mutation_after_json():
+    """docs/mutation.md, "After the run": the modules judged again with the tests added during the run."""
+    d = _data("mutation_after.json")
+    text = (ROOT / "docs" / "mutation.md").read_text()
+    assert d["command"].startswith("OMP_NUM_THREADS=1 nice -n 10 .venv/bin/python benchmarks/mutation.py --out ")
+    assert all(not m["rerun"] for m in d["mutants"]) and len(d["mutants"]) == d["run"]
+    before = _data("mutation.json")["per_module"]
+    for mod, r in d["per_module"].items():
+        killed, n = r["killed"] + r["timeout"], r["killed"] + r["timeout"] + r["survived"]
+        assert n == d["mutants_per_module"][mod]  # every mutant of the module
+        uncovered = sum(m["module"] == mod and m["stage"] == "uncovered" for m in d["mutants"])
+        row = (f"| {mod.removeprefix('pcmp_torch/')} | {n} | {killed} | {r['survived']} | {uncovered} | "
+               f"{100 * before[mod]['score']:.1f}% | {100 * r['score']:.1f}% |")
+        assert row in text, row
