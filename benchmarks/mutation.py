@@ -434,6 +434,11 @@ class _Pool:
             time.sleep(0.02)
 
 
+def _report_path(workdir: Path, mod: str) -> Path:
+    """Where the coverage run of ``mod`` in ``workdir`` writes its report."""
+    return workdir / f".coverage_{mod.replace('/', '_')}.json"
+
+
 def _coverage_runs(modules: list[str], workers: list[Path], source: dict[str, str], cover: dict, baseline: dict) -> None:
     """Run each module's selection once on the unmutated module under coverage (line numbers of the source, as the
     mutants'); fill ``cover`` and ``baseline``; import in this process what the tests imported, for every later child."""
@@ -445,14 +450,13 @@ def _coverage_runs(modules: list[str], workers: list[Path], source: dict[str, st
     while queue or pool.jobs:
         while queue and pool.free:
             mod, w = queue.pop(0), pool.free.pop(0)
-            report = workers[w] / f".coverage_{mod.replace('/', '_')}.json"
-            pool.start(w, TESTS[mod], 1800.0, probe=(mod, report), stage="probe", module=mod)
+            pool.start(w, TESTS[mod], 1800.0, probe=(mod, _report_path(workers[w], mod)), stage="probe", module=mod)
         for job, outcome, secs in pool.finished():
             w, mod = job.worker, job.module
             pool.free.append(w)
             if outcome != "survived":
                 raise RuntimeError(f"baseline: the test selection of {mod} fails on the unmutated module ({outcome})")
-            report = json.loads((workers[w] / f".coverage_{mod.replace('/', '_')}.json").read_text())
+            report = json.loads(_report_path(workers[w], mod).read_text())
             cover[mod], baseline[mod] = _Coverage(report), secs
             for name in report["imported"]:
                 try:
@@ -468,19 +472,18 @@ def _judge(todo: list[Mutant], workers: list[Path], source: dict[str, str], cove
     pool, queue, done = _Pool(workers), list(todo), 0
     while queue or pool.jobs:
         while queue and pool.free:
-            m, w = queue.pop(0), pool.free.pop(0)
+            m = queue.pop(0)
             src, m.description = mutated_source(source[m.module], m.index)
-            (workers[w] / m.module).write_text(src)
             c = cover[m.module]
             tests = c.covering(m.line, m.end_line)
             m.covering, m.seconds = (-1 if tests is None else len(tests)), 0.0
             if tests == [] and not confirm:  # no test executes it: the selection runs the unmutated program
                 m.outcome, m.stage = "survived", "uncovered"
-                (workers[w] / m.module).write_text(source[m.module])
-                pool.free.append(w)
                 done += 1
                 print(f"[{done}/{len(todo)}] {m.module} {m.description}: survived (no test executes it)", flush=True)
                 continue
+            w = pool.free.pop(0)
+            (workers[w] / m.module).write_text(src)
             stage = "covering" if tests else "rest"
             pool.start(w, tests or c.order, timeout or 3.0 * baseline[m.module] + 10.0, mutant=m, stage=stage)
         for job, outcome, secs in pool.finished():
@@ -536,6 +539,8 @@ def main(argv: list[str] | None = None) -> int:
 
     mutants = enumerate_mutants(args.modules)
     counts = {m: sum(1 for x in mutants if x.module == m) for m in args.modules}
+    library = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "pcmp_torch").rglob("*.py"))
+    not_mutated = {m: n for m in library if m not in args.modules and (n := len(enumerate_mutants([m])))}
     if args.list:
         print(json.dumps(counts, indent=1), "total", len(mutants))
         return 0
@@ -572,12 +577,12 @@ def main(argv: list[str] | None = None) -> int:
             shutil.copy(ROOT / "pyproject.toml", w / "pyproject.toml")
         _coverage_runs(sorted({m.module for m in todo}), workers, source, cover, baseline)
         _judge(todo, workers, source, cover, baseline, args.timeout, args.confirm,
-               lambda: args.out and _write(args, counts, baseline, chosen, elapsed0 + time.perf_counter() - t_start))
+               lambda: args.out and _write(args, counts, not_mutated, baseline, chosen, elapsed0 + time.perf_counter() - t_start))
     finally:
         for w in workers:
             shutil.rmtree(w, ignore_errors=True)
     if args.out:
-        _write(args, counts, baseline, chosen, elapsed0 + time.perf_counter() - t_start)
+        _write(args, counts, not_mutated, baseline, chosen, elapsed0 + time.perf_counter() - t_start)
     s = _summary(chosen)
     for mod, d in s["per_module"].items():
         print(f"{mod}: {d}")
@@ -588,16 +593,15 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _write(args, counts, baseline, chosen, elapsed) -> None:
+def _write(args, counts, not_mutated, baseline, chosen, elapsed) -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     cmd = ("OMP_NUM_THREADS=1 nice -n 10 .venv/bin/python benchmarks/mutation.py "
            + (f"--sample {args.sample} --seed {args.seed} " if args.sample else "") + ("--confirm " if args.confirm else "")
            + f"--out {args.out}")
-    library = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "pcmp_torch").rglob("*.py"))
     res = {
         "command": cmd + (" (then, after tests were added, again with --resume)" if args.resume else ""),
         "jobs": args.jobs,
-        "not_mutated": {m: len(enumerate_mutants([m])) for m in library if m not in args.modules and enumerate_mutants([m])},
+        "not_mutated": not_mutated,
         "pytest_args": PYTEST_ARGS,
         "tests": {m: TESTS[m] for m in args.modules},
         "mutants_per_module": counts,

@@ -109,28 +109,29 @@ def test_batched_rollout_from_the_default_state():
         np.testing.assert_allclose(tr.y[:, b].detach().numpy(), np.array([r[0] for r in ref]), rtol=0, atol=1e-12)
 
 
-def test_fit_without_ridge_is_least_squares():
-    """ridge = 0 (allowed) gives NumPy's least-squares weights to rounding (measured 3.7e-14)."""
+def _fit_at_goal_zero(ridge: float) -> tuple[pc.PDMP, np.ndarray, np.ndarray]:
+    """A 12-kernel P-DMP fitted with ``ridge`` to the 3-DOF demonstration about goal 0, with the hand-built
+    normalised basis ``X [T, 12]`` and eq 12's target ``f_d [T, 3]`` that the fit regressed on."""
     ph = torch.linspace(0.0, 2 * math.pi, 300)[:-1]
     y, yd, ydd = demo_3dof(ph)
     dmp = pc.PDMP(3, 12)
-    dmp.fit(ph, OMEGA, y, yd, ydd, goal=torch.zeros(3), ridge=0.0)
+    dmp.fit(ph, OMEGA, y, yd, ydd, goal=torch.zeros(3), ridge=ridge)
     X = np.array([[math.exp(dmp.width * (math.cos(p - 2 * math.pi * i / 12) - 1.0)) for i in range(12)] for p in ph.tolist()])
     X /= X.sum(1, keepdims=True)
     fd = dmp.forcing_target(torch.full_like(ph, OMEGA), y, yd, ydd, torch.zeros(3)).detach().numpy()
+    return dmp, X, fd
+
+
+def test_fit_without_ridge_is_least_squares():
+    """ridge = 0 (allowed) gives NumPy's least-squares weights to rounding (measured 3.7e-14)."""
+    dmp, X, fd = _fit_at_goal_zero(0.0)
     np.testing.assert_allclose(dmp.weight.detach().numpy(), np.linalg.lstsq(X, fd, rcond=None)[0].T, rtol=0, atol=2e-13)
     assert not dmp.goal.detach().any()
 
 
 def test_fit_with_a_large_ridge_is_the_documented_tikhonov_solution():
     """ridge r: w = (X^T X + r mean(diag X^T X) I)^-1 X^T f_d, written out with NumPy (a ridge large enough to matter)."""
-    ph = torch.linspace(0.0, 2 * math.pi, 300)[:-1]
-    y, yd, ydd = demo_3dof(ph)
-    dmp = pc.PDMP(3, 12)
-    dmp.fit(ph, OMEGA, y, yd, ydd, goal=torch.zeros(3), ridge=0.3)
-    X = np.array([[math.exp(dmp.width * (math.cos(p - 2 * math.pi * i / 12) - 1.0)) for i in range(12)] for p in ph.tolist()])
-    X /= X.sum(1, keepdims=True)
-    fd = dmp.forcing_target(torch.full_like(ph, OMEGA), y, yd, ydd, torch.zeros(3)).detach().numpy()
+    dmp, X, fd = _fit_at_goal_zero(0.3)
     A = X.T @ X
     w = np.linalg.solve(A + 0.3 * np.diag(A).mean() * np.eye(12), X.T @ fd).T
     np.testing.assert_allclose(dmp.weight.detach().numpy(), w, rtol=1e-12, atol=1e-12)
