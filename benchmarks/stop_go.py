@@ -1,7 +1,8 @@
 """Re-lock after a stop and go (docs/leader.md, "Stop and go"): knee leaders that walk, stand still 3-8 s and walk
 on at another stride frequency, over random starts, for the P-AFO of the measured-leader experiments (kappa 4),
 the per-period one (``PER_PERIOD_OSCILLATOR``), the same without its frequency-locked loop, and the library's
-default (kappa 6).
+default (kappa 6), each as the oscillator alone; and the first two held through the stand-still by the leader's
+stop rule as a ``SourceLeader`` holds them (``held``: :mod:`pcmp_torch.runtime.stop_hold`).
 
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/stop_go.py [--n 48] [--out runs/stop_go.json]
 
@@ -24,8 +25,10 @@ from pcmp_torch.experiments.lock import stop_go
 from pcmp_torch.experiments.swing import LEADER_OSCILLATOR
 from pcmp_torch.oscillator import PER_PERIOD_OSCILLATOR
 
-CONFIGS = {"leader (kappa 4)": LEADER_OSCILLATOR, "per period": PER_PERIOD_OSCILLATOR,
-           "per period, no FLL": {**PER_PERIOD_OSCILLATOR, "fll_gain": 0.0}, "default (kappa 6)": {}}
+CONFIGS = {"leader (kappa 4)": (LEADER_OSCILLATOR, False), "per period": (PER_PERIOD_OSCILLATOR, False),
+           "per period, no FLL": ({**PER_PERIOD_OSCILLATOR, "fll_gain": 0.0}, False), "default (kappa 6)": ({}, False),
+           "per period, held": (PER_PERIOD_OSCILLATOR, True), "leader (kappa 4), held": (LEADER_OSCILLATOR, True)}
+"""name -> (oscillator settings, whether the leader's stop rule holds the oscillator through the stand-still)."""
 
 
 def main(argv=None) -> dict:
@@ -35,10 +38,10 @@ def main(argv=None) -> dict:
     args = parser.parse_args(argv)
     setup()
     out = {}
-    for name, cfg in CONFIGS.items():
+    for name, (cfg, hold) in CONFIGS.items():
         tic = time.perf_counter()
         osc = pc.PAFO(**cfg)
-        r = stop_go(osc, n=args.n)
+        r = stop_go(osc, n=args.n, hold=hold)
         r["config"], r["wall_s"] = osc.extra_repr(), time.perf_counter() - tic
         out[name] = r
         print(f"{name}: re-locked median {r['median_periods']:.1f} periods, max {r['max_periods']:.1f}, within 5 / 8 "

@@ -338,13 +338,14 @@ def test_stop_go_table_is_docs_bench_stop_go_json():
     """docs/leader.md, "Stop and go": the re-lock table is ``benchmarks/stop_go.py``'s ``docs/bench_stop_go.json``."""
     d = _data("bench_stop_go.json")
     text = (ROOT / "docs" / "leader.md").read_text()
-    for name in ("leader (kappa 4)", "per period", "per period, no FLL", "default (kappa 6)"):
+    for name in ("leader (kappa 4)", "per period", "per period, no FLL", "default (kappa 6)", "per period, held",
+                 "leader (kappa 4), held"):
         r = d[name]
         row = (f"| {name} | {r['median_periods']:.1f} | {r['max_periods']:.1f} | {r['within_5']:.3f} | {r['within_8']:.3f} | "
                f"{r['offset_spread_before']:.4f} | {r['offset_spread_after']:.4f} |")
         assert row in text, row
     assert f"{d['default (kappa 6)']['runs']} runs per oscillator" in " ".join(text.split())
-    r = d["per period"]
+    r = d["per period, held"]
     assert (f"re-locks in {r['median_periods']:.1f} periods median (target 5: {'met' if r['median_periods'] <= 5 else 'not met'}), "
             f"worst {r['max_periods']:.1f} (target 8: {'met' if r['max_periods'] <= 8 else 'not met'}; {r['within_8']:.1%} of runs "
             "within 8)") in " ".join(text.split())

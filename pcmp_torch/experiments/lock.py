@@ -19,6 +19,7 @@ from collections.abc import Callable, Sequence
 import torch
 
 from ..oscillator import AdaptiveOscillator
+from ..runtime.stop_hold import StopHold
 from ..signals import ELBOW_FLEXION, KNEE_FLEXION, circular_deviation, circular_mean, fourier_profile, leader_signal
 
 SIGNALS: dict[str, Callable[[torch.Tensor, torch.Tensor], torch.Tensor]] = {
@@ -256,6 +257,7 @@ def stop_go(
     omega_error: float = 0.3,
     noise_deg: float = 0.5,
     seed: int = 0,
+    hold: bool = False,
 ) -> dict:
     """Re-lock after a stop and go: a knee leader walks, stands still, and walks on at another stride frequency.
 
@@ -271,7 +273,9 @@ def stop_go(
     before the end. Runs not locked before the stop (2 %) are reported and left out of the re-lock figures.
     Returns the re-lock times, their median and maximum, the fractions within 5 and 8 periods, the offsets'
     spread before the stop and at the end (relative to their circular means, over the runs locked at both) and
-    the change of each run's offset across the stop.
+    the change of each run's offset across the stop. With ``hold`` the leaders' stop rule holds the oscillator
+    through the stand-still as a :class:`~pcmp_torch.runtime.SourceLeader` does (:mod:`pcmp_torch.runtime.stop_hold`:
+    its own estimate as the input while stopped, phase and ``Omega`` set at the restart).
     """
     like = oscillator.cos_index
     d = like.dtype
@@ -298,6 +302,8 @@ def stop_go(
     sums = torch.zeros(2, 2, n, dtype=d)  # (before, after) x (sin, cos)
     last_out = t_go.clone()
     locked_before = torch.zeros(n, dtype=torch.bool)
+    rule = StopHold(n, dt, omega_low=oscillator.omega_min or 0.1 * math.pi) if hold else None
+    rule_u = q.numpy()
     for k in range(steps):
         tk = k * dt
         dphi = state.phase - theta[k]
@@ -305,7 +311,16 @@ def stop_go(
             on = ((tk >= lo) & (tk < hi)).to(d)
             sums[i, 0] += torch.sin(dphi) * on
             sums[i, 1] += torch.cos(dphi) * on
-        state = oscillator.step(state, q[k], dt)
+        if rule is None:
+            state = oscillator.step(state, q[k], dt)
+        else:  # while stopped the input is the oscillator's own estimate; at a restart, phase and Omega are set
+            held = torch.from_numpy(rule.stopped)
+            state = oscillator.step(state, torch.where(held, oscillator.estimate(state), q[k]), dt)
+            went = rule.update(rule_u[k], state.phase.numpy(), state.omega.numpy())
+            if went.any():
+                phase, omega = (torch.from_numpy(v).to(d) for v in rule.restart())
+                go = torch.from_numpy(went)
+                state = state._replace(phase=torch.where(go, phase, state.phase), omega=torch.where(go, omega, state.omega))
         if abs(tk + dt - walk_seconds) < 0.5 * dt:
             locked_before = (state.omega - w1).abs() < tolerance * w1
         out = ((state.omega - w2).abs() >= tolerance * w2) & (tk >= t_go) & (tk < end)
@@ -329,7 +344,7 @@ def stop_go(
         "offset_change_max": float(change[both].abs().max()),
         "runs": n, "freq_range": list(freq_range), "walk_seconds": walk_seconds, "stand_range": list(stand_range),
         "after_periods": after_periods, "tolerance": tolerance, "omega_error": omega_error, "noise_deg": noise_deg,
-        "dt": dt, "seed": seed,
+        "dt": dt, "seed": seed, "hold": hold,
     }
 
 

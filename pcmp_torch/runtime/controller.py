@@ -57,8 +57,10 @@ class SyncGate(Protocol):
         """``(hold, anchor, (r, r', r''), learning)`` for the coming step."""
         ...
 
-    def observe(self, phase: float, omega: float, q_hat: torch.Tensor, p: torch.Tensor, u: float) -> None:
-        """The step's oscillator phase, ``Omega``, estimate ``q_hat``, P-DMP position ``p`` (before the ramp) and input."""
+    def observe(self, phase: float, omega: float, q_hat: torch.Tensor, p: torch.Tensor, u: float) -> tuple[float, float] | None:
+        """The step's oscillator phase, ``Omega``, estimate ``q_hat``, P-DMP position ``p`` (before the ramp) and input;
+        returns the oscillator's ``(phase, Omega)`` to set before the next step (a leader that moves again after a
+        stop, :class:`~pcmp_torch.runtime.SourceLeader`), or None."""
         ...
 
 
@@ -279,8 +281,10 @@ class StepController:
         out, state = self._out, self._packed  # views of the step's in-place buffers
         if gate is not None and (self.limits is None or out[lay.invalid] == 0.0):
             new = lay.unpack(self._fused.packed_state)
-            gate.observe(float(state[lay.phase]), float(state[lay.omega]), self.skill.oscillator.estimate(new.osc),
-                         new.dmp.y.clone(), float(u))
+            restart = gate.observe(float(state[lay.phase]), float(state[lay.omega]), self.skill.oscillator.estimate(new.osc),
+                                   new.dmp.y.clone(), float(u))
+            if restart is not None:  # into the packed state the next step reads
+                state[lay.phase], state[lay.omega] = restart
         self.p_d, self.tau_b, self.tau_f = out[lay.p_d], out[lay.tau_b], out[lay.tau_f]
         self.phase, self.omega = state[lay.phase], state[lay.omega]
         return out[lay.tau_u]
@@ -329,7 +333,11 @@ class StepController:
                 return tau_u.numpy()
         self._state = state
         if gate is not None:
-            gate.observe(float(raw.phase), float(raw.omega), skill.oscillator.estimate(state.osc), raw.p, float(u))
+            restart = gate.observe(float(raw.phase), float(raw.omega), skill.oscillator.estimate(state.osc), raw.p, float(u))
+            if restart is not None:
+                osc = state.osc
+                self._state = state._replace(osc=osc._replace(phase=torch.full_like(osc.phase, restart[0]),
+                                                              omega=torch.full_like(osc.omega, restart[1])))
         signal = tau_b
         if self.signal == "deficit":
             signal = tau_b + inertial_deficit(self.mass_matrix(q), h.pdd.numpy(), self.accel.update(qd))

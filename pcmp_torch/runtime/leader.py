@@ -52,7 +52,7 @@ Stop and go
 -----------
 When the leader stops (a patient pausing, a walker standing still), the robot disengages. The rule (on by
 default, ``stop_ratio=None`` turns it off) compares two running variances of the input: a fast one, time
-constant ``stop_periods`` (0.15) periods of the oscillator's ``Omega``, and a slow one, :data:`STOP_MEMORY`
+constant ``stop_periods`` (0.15) periods of the oscillator's ``Omega``, and a slow one, :data:`~.stop_hold.STOP_MEMORY`
 (3) periods, frozen while stopped so that it remembers the moving leader's. The leader *stops* when the fast
 RMS falls below ``stop_ratio`` (0.15) times the slow one, and moves again when it rises above it; both are in
 periods, so the rule is the same at every frequency. On the 1 Hz knee leader of the test below it never
@@ -63,7 +63,11 @@ acceleration continuous), ``tau_f`` fades with it, and FEL and RLS pause. The ro
 that pose under the compliant controller (``tau_f = 0``), as at the start. When the leader moves again and
 the monitor reports synchronised (the oscillator has re-locked), the motion ramps in from the hold as after
 the first synchronisation. A loss of sync without a stop does not disengage (learning pauses, as above).
-Measured (docs/leader.md, "Stop and go"): ``tests/runtime/test_sources.py``,
+The oscillator is held through the stand-still (``hold_oscillator=True``, default; :mod:`.stop_hold` has the
+rule and the hold): while stopped its input is its own estimate ``q_hat`` (:meth:`SourceLeader.input`), so that
+``Omega`` and the series do not drift towards the still input, and when the leader moves again its phase and
+``Omega`` are set to those of the stop (:attr:`SourceLeader.restart`, which the step controller writes into the
+state: the same on every back end). Measured (docs/leader.md, "Stop and go"): ``tests/runtime/test_sources.py``,
 ``test_the_robot_disengages_when_the_leader_stops_and_reengages_when_it_goes_again``.
 """
 
@@ -78,9 +82,7 @@ from ..oscillator import AdaptiveOscillator, OscillatorState
 from ..primitive import PCMPOutput
 from ..signals import KNEE_FLEXION, SyncMonitor, SyncState, circular_mean
 from .sources import LeaderSource, PhaseSource, SyntheticSource
-
-STOP_MEMORY = 3.0
-"""Time constant of the slow running variance behind the stop rule, periods of ``Omega`` (:class:`SourceLeader`)."""
+from .stop_hold import StopHold
 
 
 class SourceLeader:
@@ -103,12 +105,15 @@ class SourceLeader:
         Sampling period of the measurement = the control period, seconds.
     stop_ratio : float or None
         The leader *stops* when the RMS of its input's fast variation (filtered over ``stop_periods``) falls
-        below ``stop_ratio`` times that of its slow variation (over :data:`STOP_MEMORY` periods, frozen while
+        below ``stop_ratio`` times that of its slow variation (over :data:`~.stop_hold.STOP_MEMORY` periods, frozen while
         stopped; module docstring, 'Stop and go'); ``None`` never disengages on a stop. In ``(0, 1)``.
     stop_periods : float
         Time constant of the fast variation, in periods of the oscillator's ``Omega``, > 0.
     release_seconds : float
         Duration of the ramp-out to a hold at the current pose after a stop, > 0.
+    hold_oscillator : bool
+        Hold the oscillator while the leader is stopped and set its phase and ``Omega`` at the restart (module
+        docstring, 'Stop and go'; only with the stop rule).
 
     Attributes
     ----------
@@ -120,11 +125,15 @@ class SourceLeader:
         Whether the criterion passed at the last gated step.
     stopped : bool
         Whether the stop rule held the leader stopped at the last gated step (module docstring, 'Stop and go').
+    restart : tuple of float or None
+        ``(phase, Omega)`` the oscillator takes now: set by the gated step at which the leader moved again (with
+        ``hold_oscillator``), None otherwise; the step controller writes it into the oscillator's state.
     """
 
     def __init__(self, source: LeaderSource, *, start_seed: int = 0, omega_error: float = 0.3,
                  monitor: SyncMonitor | None = None, ramp_seconds: float = 2.0, dt: float = 1e-3,
-                 stop_ratio: float | None = 0.15, stop_periods: float = 0.15, release_seconds: float = 1.0) -> None:
+                 stop_ratio: float | None = 0.15, stop_periods: float = 0.15, release_seconds: float = 1.0,
+                 hold_oscillator: bool = True) -> None:
         if not isinstance(source, LeaderSource):
             raise TypeError(f"source: expected a LeaderSource (measure(t), freq_hz(t)), got {type(source).__name__}")
         if not 0.0 <= omega_error < 1.0:
@@ -143,6 +152,9 @@ class SourceLeader:
         self.ramp_seconds, self.dt = float(ramp_seconds), float(dt)
         self.stop_ratio = None if stop_ratio is None else float(stop_ratio)
         self.stop_periods, self.release_seconds = float(stop_periods), float(release_seconds)
+        if not isinstance(hold_oscillator, bool):
+            raise TypeError(f"hold_oscillator: expected a bool, got {type(hold_oscillator).__name__}")
+        self.hold_oscillator = hold_oscillator
         self.hold: torch.Tensor | None = None
         self.sync_time: float | None = None
         self.synced = False
@@ -151,12 +163,24 @@ class SourceLeader:
         self._engage: float | None = None  # start of the latest ramp-in
         self._release: tuple[float, float] | None = None  # (start of the ramp-out, the weight then)
         self._anchor: torch.Tensor | None = None  # the P-DMP position the reference is ramped about
-        self._fast = (0.0, 0.0, 0.0, 0.0)  # the input's fast and slow running means and variances
+        self._rule: StopHold | None = None  # the stop rule (and the oscillator's hold), built at start
+        self._raw: float | None = None  # the measurement behind the last input()
+        self._q_hat: float | None = None  # the oscillator's estimate after the last gated step
+        self.restart: tuple[float, float] | None = None
 
     # ------------------------------------------------------------------ the measured signal
     def measure(self, t: float) -> float:
-        """The measured joint angle at time ``t`` (rad): the oscillator's input."""
+        """The measured joint angle at time ``t`` (rad)."""
         return self.source.measure(t)
+
+    def input(self, t: float) -> float:
+        """The oscillator's input at ``t``: the measurement (:meth:`measure`, read once), or while the leader is
+        stopped and the oscillator held, the oscillator's own estimate ``q_hat`` after the last gated step (module
+        docstring, 'Stop and go'). The next :meth:`observe` judges the measurement, not the input."""
+        self._raw = self.measure(t)
+        if self.stopped and self.hold_oscillator and self._q_hat is not None:
+            return self._q_hat
+        return self._raw
 
     def theta(self, t: float) -> float | None:
         """The leader's own phase at ``t`` (known in simulation only; else None)."""
@@ -204,7 +228,12 @@ class SourceLeader:
         self.sync_time, self.synced, self._t = None, False, t
         u = self.measure(t)  # one sample (a live source is read once)
         self.stopped, self._engage, self._release, self._anchor = False, None, None, hold.clone()
-        self._fast = (u, 0.0, u, 0.0)
+        self._raw, self._q_hat, self.restart = None, None, None
+        self._rule = None
+        if self.stop_ratio is not None:
+            self._rule = StopHold(1, self.dt, stop_ratio=self.stop_ratio, stop_periods=self.stop_periods,
+                                  hold=self.hold_oscillator, omega_low=oscillator.omega_min or 0.1 * math.pi)
+            self._rule.reset([u])
         self._mon = self.monitor.initial_state(state.omega, torch.tensor(u, dtype=state.omega.dtype))
         return state
 
@@ -231,7 +260,8 @@ class SourceLeader:
     def _options(self) -> dict:
         return {"start_seed": self.start_seed, "omega_error": self.omega_error, "ramp_seconds": self.ramp_seconds,
                 "dt": self.dt, "monitor": self.monitor.config(), "stop_ratio": self.stop_ratio,
-                "stop_periods": self.stop_periods, "release_seconds": self.release_seconds}
+                "stop_periods": self.stop_periods, "release_seconds": self.release_seconds,
+                "hold_oscillator": self.hold_oscillator}
 
     def state_dict(self) -> dict:
         """The gate's state (plain values and tensors): the options it was built with, the oscillator's last
@@ -245,7 +275,9 @@ class SourceLeader:
                 "monitor": None if mon is None else {k: v.clone() for k, v in mon._asdict().items()},
                 "stop": {"stopped": self.stopped, "engage": self._engage,
                          "release": None if self._release is None else list(self._release),
-                         "anchor": None if self._anchor is None else self._anchor.clone(), "fast": list(self._fast)}}
+                         "anchor": None if self._anchor is None else self._anchor.clone(),
+                         "rule": None if self._rule is None else self._rule.state_dict(), "q_hat": self._q_hat,
+                         "restart": None if self.restart is None else list(self.restart)}}
 
     def load_state_dict(self, sd: dict) -> None:
         """Restore a :meth:`state_dict`; ``ValueError`` if it is not one or comes from a gate of other options
@@ -268,7 +300,14 @@ class SourceLeader:
         self.stopped, self._engage = bool(st["stopped"]), None if st["engage"] is None else float(st["engage"])
         self._release = None if st["release"] is None else (float(st["release"][0]), float(st["release"][1]))
         self._anchor = None if st["anchor"] is None else st["anchor"].clone()
-        self._fast = tuple(float(v) for v in st["fast"])
+        rule = st["rule"]
+        if rule is not None and not (isinstance(rule, dict) and isinstance(rule.get("options"), dict)):
+            raise ValueError("state_dict: the stop rule's state is not a StopHold state")
+        self._rule = None if rule is None else StopHold(**rule["options"])
+        if rule is not None:
+            self._rule.load_state_dict(rule)
+        self._q_hat = None if st["q_hat"] is None else float(st["q_hat"])
+        self.restart = None if st["restart"] is None else (float(st["restart"][0]), float(st["restart"][1]))
 
     @property
     def anchor(self) -> torch.Tensor | None:
@@ -284,19 +323,29 @@ class SourceLeader:
         r = self._ramp(t)
         return r, learning and self.synced and r[0] == 1.0
 
-    def observe(self, t: float, phase: float, omega: float, q_hat: torch.Tensor, p: torch.Tensor, u: float) -> None:
+    def observe(self, t: float, phase: float, omega: float, q_hat: torch.Tensor, p: torch.Tensor,
+                u: float) -> tuple[float, float] | None:
         """After the control step at ``t``: update the criterion with the input ``u``, the oscillator's estimate
         ``q_hat`` and ``Omega`` (and its ``phase``, the estimate of a source without one), the stop rule, and the
         engagement: a stop while engaged starts the ramp-out about the P-DMP position ``p`` (the step's, before any
         ramp), a synchronisation while not stopped the ramp-in from the hold. The next step's :meth:`ramp` reads
-        the result: the gate acts one control period after what it observes, the same on every back end."""
+        the result: the gate acts one control period after what it observes, the same on every back end. The
+        measurement judged is that of the last :meth:`input` (``u`` where there was none); returns :attr:`restart`,
+        the oscillator's ``(phase, Omega)`` to write into its state now, or None."""
         self._t = t
+        u = u if self._raw is None else self._raw
+        self._raw, self._q_hat = None, float(q_hat)
         if self._truth is None:
             self._estimate = (t, phase, omega)
         self._mon, ok = self.monitor.step(self._mon, torch.tensor(u, dtype=q_hat.dtype), q_hat,
                                           torch.tensor(omega, dtype=q_hat.dtype), self.dt)
         self.synced = bool(ok)
-        self._watch_stop(u, omega)
+        self.restart = None
+        if self._rule is not None:
+            went = self._rule.update([u], [phase], [omega])
+            self.stopped = bool(self._rule.stopped[0])
+            if went[0] and self.hold_oscillator:
+                self.restart = tuple(float(v[0]) for v in self._rule.restart())
         if self.synced and self.sync_time is None:
             self.sync_time = t
         if self._release is None and self._engage is not None and self.stopped:  # ramp out about the pose now
@@ -305,35 +354,17 @@ class SourceLeader:
             self._anchor, self._release = p.clone(), (t, r_now)
         elif self.synced and not self.stopped and (self._engage is None or self._ramp(t)[0] == 0.0):
             self._engage, self._release, self._anchor = t, None, self.hold.clone()  # ramp in from the hold
+        return self.restart
 
     def gate(self, t: float, h: PCMPOutput, q_hat: torch.Tensor, u: float, learning: bool) -> tuple[PCMPOutput, bool]:
         """One control step of the gate on the reference path: :meth:`ramp` at ``t`` applied to the step's output
         ``h`` (held, ramped, or ``h`` itself), then :meth:`observe` of it; returns the output the controller
-        should track and whether the P-TP may learn now."""
+        should track and whether the P-TP may learn now (and :attr:`restart`, the oscillator's phase and ``Omega`` to
+        set before the next step, or None)."""
         (r, rd, rdd), learn = self.ramp(t, learning)
         hold, anchor = self.hold, self._anchor
         self.observe(t, float(h.phase), float(h.omega), q_hat, h.p, u)
         return h.ramped(hold, anchor, *(torch.tensor(v, dtype=h.p.dtype) for v in (r, rd, rdd))), learn
-
-    def _watch_stop(self, u: float, omega: float) -> None:
-        """Update the input's fast and slow running variances (time constants ``stop_periods`` and
-        ``STOP_MEMORY`` periods of ``Omega``; the slow one frozen while stopped, so it remembers the walking
-        leader's) and :attr:`stopped` (the fast RMS below ``stop_ratio`` times the slow one)."""
-        if self.stop_ratio is None:
-            return
-        periods = self.dt * abs(omega) / (2 * math.pi)
-        mean, var, mean_s, var_s = self._fast
-        mean, var = _running(mean, var, u, min(1.0, periods / self.stop_periods))
-        if not self.stopped:
-            mean_s, var_s = _running(mean_s, var_s, u, min(1.0, periods / STOP_MEMORY))
-        self._fast = (mean, var, mean_s, var_s)
-        self.stopped = var < self.stop_ratio**2 * var_s
-
-
-def _running(mean: float, var: float, u: float, w: float) -> tuple[float, float]:
-    """One explicit-Euler step of a running mean and variance of ``u`` with rate ``w`` per sample."""
-    mean += w * (u - mean)
-    return mean, var + w * ((u - mean) ** 2 - var)
 
 
 def _quintic(s: float, T: float) -> tuple[float, float, float]:
@@ -353,7 +384,7 @@ class MeasuredLeader(SourceLeader):
     knots, freqs_hz, seed, noise_deg, gain, offset, theta0, shape
         The simulated leader: as :class:`~pcmp_torch.runtime.sources.SyntheticSource` (its frequency
         profile, draws, sensor noise and Fourier profile).
-    start_seed, omega_error, monitor, ramp_seconds, dt, stop_ratio, stop_periods, release_seconds
+    start_seed, omega_error, monitor, ramp_seconds, dt, stop_ratio, stop_periods, release_seconds, hold_oscillator
         The oscillator's unsynchronised start, the sync criterion, the ramp-in, the sampling period and the
         stop rule: as :class:`SourceLeader`.
 
@@ -369,10 +400,10 @@ class MeasuredLeader(SourceLeader):
                  theta0: float | None = None, shape: dict = KNEE_FLEXION, start_seed: int = 0,
                  omega_error: float = 0.3, monitor: SyncMonitor | None = None, ramp_seconds: float = 2.0,
                  dt: float = 1e-3, stop_ratio: float | None = 0.15, stop_periods: float = 0.15,
-                 release_seconds: float = 1.0) -> None:
+                 release_seconds: float = 1.0, hold_oscillator: bool = True) -> None:
         source = SyntheticSource(knots, freqs_hz, seed=seed, noise_deg=noise_deg, gain=gain, offset=offset,
                                  theta0=theta0, shape=shape, dt=dt)
         super().__init__(source, start_seed=start_seed, omega_error=omega_error, monitor=monitor,
                          ramp_seconds=ramp_seconds, dt=dt, stop_ratio=stop_ratio, stop_periods=stop_periods,
-                         release_seconds=release_seconds)
+                         release_seconds=release_seconds, hold_oscillator=hold_oscillator)
         self.gain, self.offset, self.theta0, self.theta_1 = source.gain, source.offset, source.theta0, source.theta_1

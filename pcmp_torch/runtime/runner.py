@@ -85,7 +85,7 @@ class _Input:
             r.leader_phase = r.leader.phase(t + r.dt)
         if r.commanded:
             return np.array([om])
-        return np.array([math.cos(r.leader_phase) if r.leader is None else r.leader.measure(t)])
+        return np.array([math.cos(r.leader_phase) if r.leader is None else r.leader.input(t)])
 
 
 class _OneRun:
@@ -135,9 +135,9 @@ class _LeaderGate:
         weights, learn = r.leader.ramp(r.t + r.dt, learning)
         return r.leader.hold, r.leader.anchor, weights, learn
 
-    def observe(self, phase: float, omega: float, q_hat: torch.Tensor, p: torch.Tensor, u: float) -> None:
+    def observe(self, phase: float, omega: float, q_hat: torch.Tensor, p: torch.Tensor, u: float) -> tuple[float, float] | None:
         r = self.runner
-        r.leader.observe(r.t + r.dt, phase, omega, q_hat, p, u)
+        return r.leader.observe(r.t + r.dt, phase, omega, q_hat, p, u)
 
 
 class Runner:

@@ -312,8 +312,8 @@ def test_the_robot_disengages_when_the_leader_stops_and_reengages_when_it_goes_a
 @pytest.mark.slow
 @pytest.mark.parametrize("backend", ["reference", "aoti"])
 def test_a_run_resumes_bit_identically_across_a_stop(backend):
-    """The gate's stop state (the running variances, the ramp-out's start and weight, its anchor) travels in
-    ``Runner.state_dict()``: 13.4 s straight equals 12.6 s (inside the ramp-out after a stop at 12 s),
+    """The gate's stop state (the running variances, the oscillator's history, the ramp-out's start and weight, its
+    anchor) travels in ``Runner.state_dict()``: 13.4 s straight equals 12.6 s (inside the ramp-out after a stop at 12 s),
     checkpoint, 0.8 s in a new runner, bit for bit."""
     import copy
 
@@ -335,7 +335,10 @@ def test_a_run_resumes_bit_identically_across_a_stop(backend):
     assert resumed.log.periods == straight.log.periods[-len(resumed.log.periods):]
     assert torch.equal(resumed.q, straight.q) and torch.equal(resumed.skill.ptp.weight, straight.skill.ptp.weight)
     a, b = resumed.leader.state_dict()["stop"], straight.leader.state_dict()["stop"]
-    assert torch.equal(a.pop("anchor"), b.pop("anchor")) and a == b
+    assert torch.equal(a.pop("anchor"), b.pop("anchor"))
+    ra, rb = a.pop("rule"), b.pop("rule")  # the stop rule's variances and the oscillator's history
+    assert a == b and ra.keys() == rb.keys()
+    assert all(torch.equal(ra[k], rb[k]) if isinstance(ra[k], torch.Tensor) else ra[k] == rb[k] for k in ra)
 
 
 def _gate_run(leader: SourceLeader, stop_at: float, go_at: float, seconds: float, dt: float = 1e-3) -> list[tuple]:
@@ -383,12 +386,13 @@ def test_the_stop_rule_fires_on_a_stop_and_releases_on_the_restart():
 
 def test_measured_leader_defaults_are_the_source_leaders():
     """MeasuredLeader repeats SourceLeader's gate options; both carry the documented defaults (module docstring:
-    30 % start error, a 2 s ramp-in, stop below 0.15 of the slow RMS over 0.15 periods, a 1 s ramp-out)."""
+    30 % start error, a 2 s ramp-in, stop below 0.15 of the slow RMS over 0.15 periods, a 1 s ramp-out, the
+    oscillator held while stopped)."""
     src = defaults(SourceLeader)
     assert defaults(MeasuredLeader, list(src)) == src
     assert {p: v for p, v in src.items() if p != "monitor"} == {
         "start_seed": 0, "omega_error": 0.3, "ramp_seconds": 2.0, "dt": 1e-3, "stop_ratio": 0.15, "stop_periods": 0.15,
-        "release_seconds": 1.0}
+        "release_seconds": 1.0, "hold_oscillator": True}
 
 
 def test_a_synthetic_source_past_its_first_chunk_keeps_the_leaders_phase():
