@@ -279,14 +279,15 @@ class StepController:
         fl[lay.active] = True if active is None else active
         self._fused.run()
         out, state = self._out, self._packed  # views of the step's in-place buffers
+        restart = None
         if gate is not None and (self.limits is None or out[lay.invalid] == 0.0):
             new = lay.unpack(self._fused.packed_state)
             restart = gate.observe(float(state[lay.phase]), float(state[lay.omega]), self.skill.oscillator.estimate(new.osc),
                                    new.dmp.y.clone(), float(u))
-            if restart is not None:  # into the packed state the next step reads
-                state[lay.phase], state[lay.omega] = restart
         self.p_d, self.tau_b, self.tau_f = out[lay.p_d], out[lay.tau_b], out[lay.tau_f]
-        self.phase, self.omega = state[lay.phase], state[lay.omega]
+        self.phase, self.omega = state[lay.phase], state[lay.omega]  # the step's, as the reference path reports
+        if restart is not None:  # into the packed state the next step reads
+            state[lay.phase], state[lay.omega] = restart
         return out[lay.tau_u]
 
     def _step_reference(self, u, q, qd, learn, active) -> np.ndarray:

@@ -229,13 +229,18 @@ class SourceLeader:
         u = self.measure(t)  # one sample (a live source is read once)
         self.stopped, self._engage, self._release, self._anchor = False, None, None, hold.clone()
         self._raw, self._q_hat, self.restart = None, None, None
-        self._rule = None
-        if self.stop_ratio is not None:
-            self._rule = StopHold(1, self.dt, stop_ratio=self.stop_ratio, stop_periods=self.stop_periods,
-                                  hold=self.hold_oscillator, omega_low=oscillator.omega_min or 0.1 * math.pi)
+        self._rule = self._make_rule(oscillator.omega_min or 0.1 * math.pi)
+        if self._rule is not None:
             self._rule.reset([u])
         self._mon = self.monitor.initial_state(state.omega, torch.tensor(u, dtype=state.omega.dtype))
         return state
+
+    def _make_rule(self, omega_low: float) -> StopHold | None:
+        """The stop rule of this leader's options (None without one), its history for ``Omega`` down to ``omega_low``."""
+        if self.stop_ratio is None:
+            return None
+        return StopHold(1, self.dt, stop_ratio=self.stop_ratio, stop_periods=self.stop_periods, hold=self.hold_oscillator,
+                        omega_low=omega_low)
 
     @property
     def engaged(self) -> bool:
@@ -290,22 +295,25 @@ class SourceLeader:
         mon = sd["monitor"]
         if mon is not None and (not isinstance(mon, dict) or set(mon) != set(SyncState._fields)):
             raise ValueError(f"state_dict: the criterion's state must have the fields {SyncState._fields}")
+        st, rule = sd["stop"], None
+        if (st["rule"] is None) != (self.stop_ratio is None):
+            raise ValueError("state_dict: the stop rule's state does not match this leader's stop_ratio")
+        if st["rule"] is not None:  # loaded into a rule of this leader's options before anything is set
+            options = st["rule"].get("options") if isinstance(st["rule"], dict) else None
+            if not isinstance(options, dict) or "omega_low" not in options:
+                raise ValueError("state_dict: the stop rule's state is not a StopHold state")
+            rule = self._make_rule(options["omega_low"])
+            rule.load_state_dict(st["rule"])
         self._estimate = None if sd["estimate"] is None else tuple(float(v) for v in sd["estimate"])
         self.hold = None if sd["hold"] is None else sd["hold"].clone()
         self.sync_time = None if sd["sync_time"] is None else float(sd["sync_time"])
         self.synced, self._t = bool(sd["synced"]), float(sd["t"])
         if mon is not None:
             self._mon = SyncState(**{k: v.clone() for k, v in mon.items()})
-        st = sd["stop"]
         self.stopped, self._engage = bool(st["stopped"]), None if st["engage"] is None else float(st["engage"])
         self._release = None if st["release"] is None else (float(st["release"][0]), float(st["release"][1]))
         self._anchor = None if st["anchor"] is None else st["anchor"].clone()
-        rule = st["rule"]
-        if rule is not None and not (isinstance(rule, dict) and isinstance(rule.get("options"), dict)):
-            raise ValueError("state_dict: the stop rule's state is not a StopHold state")
-        self._rule = None if rule is None else StopHold(**rule["options"])
-        if rule is not None:
-            self._rule.load_state_dict(rule)
+        self._rule = rule
         self._q_hat = None if st["q_hat"] is None else float(st["q_hat"])
         self.restart = None if st["restart"] is None else (float(st["restart"][0]), float(st["restart"][1]))
 

@@ -173,14 +173,13 @@ class StopHold:
             raise ValueError(f"state_dict: not a StopHold state (expected the keys {sorted(['options', *_FIELDS])})")
         if sd["options"] != self._options():
             raise ValueError(f"state_dict: options {sd['options']} differ from this rule's {self._options()}")
-        for f in _FIELDS:
-            if f == "count":
-                self.count = int(sd[f])
-            else:
-                v = sd[f].numpy() if isinstance(sd[f], torch.Tensor) else np.asarray(sd[f])
-                if v.shape != getattr(self, f).shape:
-                    raise ValueError(f"state_dict: {f} has shape {v.shape}, expected {getattr(self, f).shape}")
-                setattr(self, f, v.copy())
+        arrays = {f: sd[f].numpy() if isinstance(sd[f], torch.Tensor) else np.asarray(sd[f]) for f in _FIELDS if f != "count"}
+        for f, v in arrays.items():  # every shape checked before anything is set
+            if v.shape != getattr(self, f).shape:
+                raise ValueError(f"state_dict: {f} has shape {v.shape}, expected {getattr(self, f).shape}")
+        for f, v in arrays.items():
+            setattr(self, f, v.copy())
+        self.count = int(sd["count"])
 
     def _options(self) -> dict:
         return {"n": self.n, "dt": self.dt, "stop_ratio": self.stop_ratio, "stop_periods": self.stop_periods,

@@ -86,6 +86,10 @@ def test_state_dict_round_trip_and_refusals():
         StopHold(1, DT, stop_ratio=0.2).load_state_dict(sd)
     with pytest.raises(ValueError, match="not a StopHold state"):
         b.load_state_dict({"fast": 0})
+    before = {f: getattr(b, f).copy() for f in ("fast", "u", "phase")}
+    with pytest.raises(ValueError, match="since has shape"):  # the last field off: nothing set before it either
+        b.load_state_dict({**sd, "since": torch.zeros(2, dtype=torch.int64)})
+    assert all(np.array_equal(getattr(b, f), v) for f, v in before.items())
     for kw, name in (({"n": 0}, "n"), ({"dt": 0.0}, "dt"), ({"stop_ratio": 1.0}, "stop_ratio"),
                      ({"omega_low": -1.0}, "omega_low")):
         with pytest.raises(ValueError, match=name):
