@@ -276,7 +276,8 @@ def test_the_robot_disengages_when_the_leader_stops_and_reengages_when_it_goes_a
     ramp-in to the stop); within 0.5 s of the stop the robot ramps out to a hold at its pose (weight 0 by 1.5 s),
     the P-TP stops learning, and from 1.5 s after the stop until the leader moves again the joint speeds' RMS is
     below 0.05 rad/s (measured: 0.046) with no saturation; after the restart the gate re-synchronises and ramps
-    the motion in again (measured: engaged again 5.5 s after the restart, with this test's quick criterion)."""
+    the motion in again within 8 periods (measured: engaged again 2.75 s, 2.5 periods, after the restart with the
+    oscillator held through the stand; 5.5 s without the hold; with this test's quick criterion)."""
     t_stop, t_go, t_end = 12.0, 18.0, 30.0
     leader = MeasuredLeader((t_stop, t_stop, t_go, t_go), (1.0, 0.0, 0.0, 0.9), seed=1, start_seed=1, omega_error=0.1,
                             monitor=SyncMonitor(**QUICK))
@@ -307,6 +308,7 @@ def test_the_robot_disengages_when_the_leader_stops_and_reengages_when_it_goes_a
     again = (ends > t_go) & engaged
     assert bool(again.any()), "re-engaged after the restart"
     print("re-engaged", float(ends[again][0]) - t_go, "s after the restart")
+    assert float(ends[again][0]) - t_go <= 8 / 0.9  # within 8 periods of the 0.9 Hz walk
 
 
 @pytest.mark.slow
